@@ -1,0 +1,276 @@
+"""The paper's task-space controller, eqs. (9)-(11), with the pseudo-inverse of eq. (27).
+
+    e     = x_d - x                                                    (7)
+    e_N   = (I - J+ J)(g - qd)                                         (9)
+    tau   = M (J+ (xdd_d + Kv de + Kp e - Jdot qd) + phi_N) + V qd + B + E [+ G + D qd]  (10)
+    phi_N = (I - J+ J)(g_dot + K_N e_N) - (J+ Jdot J+ + d/dt J+) J (g - qd)            (11)
+
+On eq. (11): the paper prints ``K_N de_N/dt`` inside the first bracket. Substituting
+(11) and the closed loop P qdd = P phi_N (P = I - J+ J, P J+ = 0) into eq. (18) gives
+``de_N/dt = P g_dot - P phi_N - J+ Jdot e_N - (J+ Jdot J+ + d/dt J+) J (g - qd)``; eq. (20)
+``de_N/dt = -P K_N e_N - J+ Jdot e_N`` follows only with ``K_N e_N`` (not its derivative)
+inside phi_N, and only because ``J+ Jdot J+ + d/dt J+ = P Jdot^T (J J^T)^-1`` lies in the
+range of P (so P phi_N = phi_N). This module therefore uses K_N e_N.
+
+Near a singularity (smallest singular value of J below ``sigma_min``) J+ is replaced by
+the damped least-squares inverse J^T (J J^T + lambda^2 I)^-1 with
+lambda^2 = lambda_max^2 (1 - (sigma/sigma_min)^2), and the step is flagged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numba import njit
+
+from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, _elastic, _terms
+from .kinematics import point_kin, split_u
+from .params import ArmParams
+from .trajectory import ZeroSubtask
+from .validation import check_u, check_vec
+
+__all__ = ["Gains", "TaskSpaceController", "ControllerState", "pinv_terms"]
+
+
+class Trajectory(Protocol):
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+class Subtask(Protocol):
+    def __call__(
+        self, t: float, q: np.ndarray, qd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Diagonal gains of eqs. (10)-(11).
+
+    Attributes:
+        kp: (3,) Kp [1/s^2]. kv: (3,) Kv [1/s]. kn: (6,) K_N [1/s].
+    """
+
+    kp: tuple = (150.0, 150.0, 150.0)
+    kv: tuple = (2 * math.sqrt(150.0),) * 3
+    kn: tuple = (1.0,) * 6
+
+    def __post_init__(self) -> None:
+        for name, n in (("kp", 3), ("kv", 3), ("kn", 6)):
+            a = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,))
+            if not np.all(np.isfinite(a)) or np.any(a < 0):
+                raise ValueError(f"Gains.{name} must be finite and >= 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, tuple(a.tolist()))
+        if any(k <= 0 for k in self.kp):
+            raise ValueError(f"Gains.kp must be > 0, got {self.kp!r}")
+
+    @classmethod
+    def paper(cls) -> Gains:
+        """The paper's eq. (26): Kp = 150 I, Kv = 0, K_N = I (undamped error dynamics)."""
+        return cls(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(1.0,) * 6)
+
+    @classmethod
+    def critically_damped(cls, kp: float = 150.0, kn: float = 1.0) -> Gains:
+        """Kp = kp I, Kv = 2 sqrt(kp) I (critically damped eq. (16)), K_N = kn I."""
+        return cls(kp=(kp,) * 3, kv=(2 * math.sqrt(kp),) * 3, kn=(kn,) * 6)
+
+
+@njit(cache=True)
+def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
+    """J+ (6,3), d/dt J+ (6,3), smallest singular value, damping lambda^2 used."""
+    A = J @ J.T
+    ev = np.linalg.eigvalsh(A)
+    smin = math.sqrt(max(ev[0], 0.0))
+    lam2 = 0.0
+    if smin < sig0:
+        r = smin / sig0
+        lam2 = lam_max * lam_max * (1.0 - r * r)
+        for i in range(3):
+            A[i, i] += lam2
+    Ai = np.linalg.inv(A)
+    Jp = J.T @ Ai
+    Ad = Jd @ J.T + J @ Jd.T
+    Jpd = Jd.T @ Ai - Jp @ Ad @ Ai
+    return Jp, Jpd, smin, lam2
+
+
+@njit(cache=True)
+def _law(
+    arr, grav, nodes, weights, q, qd, sec, f, x_des, v_des, a_des, kp, kv, kn, g, gd,
+    sig0, lam_max, comp_g, comp_d, tau, info,
+):  # pragma: no cover - compiled
+    """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2] (17,)."""
+    buf = np.empty((7, 6))
+    point_kin(q, qd, sec, f, True, buf)
+    x = buf[0, :3]
+    xv = buf[0, 3:]
+    J = buf[1:4, :].copy()
+    Jd = buf[4:7, :].copy()
+    M = np.empty((6, 6))
+    V = np.empty((6, 6))
+    G = np.empty(6)
+    B = np.empty(6)
+    E = np.empty(6)
+    D = np.empty(6)
+    _terms(arr, grav, q, qd, nodes, weights, True, M, V, G)
+    _elastic(arr, q, qd, B, E, D)
+    Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max)
+    e = x_des - x  # (7)
+    ed = v_des - xv  # (8)
+    P = np.eye(6) - Jp @ J
+    gq = g - qd
+    eN = P @ gq  # (9)
+    acc = a_des + kv * ed + kp * e - Jd @ qd
+    qdd_task = Jp @ acc
+    phiN = P @ (gd + kn * eN) - (Jp @ Jd @ Jp + Jpd) @ (J @ gq)  # (11), K_N e_N
+    out = M @ (qdd_task + phiN) + V @ qd + B + E  # (10)
+    if comp_g:
+        out += G
+    if comp_d:
+        out += D
+    for i in range(6):
+        tau[i] = out[i]
+    for i in range(3):
+        info[i] = x[i]
+        info[3 + i] = xv[i]
+        info[6 + i] = e[i]
+    for i in range(6):
+        info[9 + i] = eN[i]
+    info[15] = smin
+    info[16] = lam2
+
+
+@dataclass
+class ControllerState:
+    """What the controller computed at its last call (for logging)."""
+
+    t: float = float("nan")
+    x: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    x_dot: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    x_d: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    e: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    e_N: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+    sigma_min: float = float("nan")
+    singular: bool = False
+    u: float = 3.0
+
+
+class TaskSpaceController:
+    """Model-based task-space controller of Kapadia & Walker, eqs. (9)-(11).
+
+    The same object drives the analytic plant and the MuJoCo plant: a plant only calls
+    :meth:`torque` with its (estimated, possibly noisy) configuration and rate.
+
+    Args:
+        params: the controller's *model* of the arm (may differ from the plant).
+        gains: Kp, Kv, K_N.
+        trajectory: x_d(t) -> (x_d, xd_dot, xd_ddot).
+        subtask: g(t, q, qd) -> (g, g_dot); default g = 0.
+        u: material coordinate of the task point in [0, 3] (3 = tip).
+        sigma_min: singular-value threshold below which damped least squares is used [-].
+        lambda_max: maximum damping of the DLS inverse [-].
+        compensate_gravity: add the model's G(q) to eq. (10) (it is part of eq. (4)).
+        compensate_damping: add the model's D(q) qd (eq. (4) has no damping; a model that
+            has it should cancel it).
+    """
+
+    def __init__(
+        self,
+        params: ArmParams,
+        gains: Gains,
+        trajectory: Trajectory,
+        subtask: Subtask | None = None,
+        *,
+        u: float = 3.0,
+        sigma_min: float = 0.02,
+        lambda_max: float = 0.05,
+        compensate_gravity: bool = True,
+        compensate_damping: bool = True,
+    ) -> None:
+        if not isinstance(params, ArmParams):
+            raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
+        if not isinstance(gains, Gains):
+            raise ValueError(f"gains must be a Gains, got {type(gains).__name__}")
+        if not (math.isfinite(sigma_min) and sigma_min > 0):
+            raise ValueError(f"sigma_min must be > 0, got {sigma_min!r}")
+        if not (math.isfinite(lambda_max) and lambda_max > 0):
+            raise ValueError(f"lambda_max must be > 0, got {lambda_max!r}")
+        self.params = params
+        self.gains = gains
+        self.trajectory: Trajectory = trajectory
+        self.subtask: Subtask = subtask if subtask is not None else ZeroSubtask()
+        self.sigma_min = float(sigma_min)
+        self.lambda_max = float(lambda_max)
+        self.compensate_gravity = bool(compensate_gravity)
+        self.compensate_damping = bool(compensate_damping)
+        self._kp = np.asarray(gains.kp)
+        self._kv = np.asarray(gains.kv)
+        self._kn = np.asarray(gains.kn)
+        self._tau = np.zeros(6)
+        self._info = np.zeros(17)
+        self.n_singular = 0
+        self.n_calls = 0
+        self.state = ControllerState()
+        self.set_task_point(u)
+
+    @property
+    def u(self) -> float:
+        """Material coordinate of the task point [-] (3 = tip)."""
+        return self._u
+
+    def set_task_point(self, u: float) -> None:
+        """Move the task point to material coordinate u in [0, 3] (e.g. a contact point)."""
+        uv, scalar = check_u(u)
+        if not scalar:
+            raise ValueError(f"u must be a scalar, got {u!r}")
+        self._u = float(uv[0])
+        self._sec, self._f = split_u(self._u)
+
+    def torque(self, t: float, q: Any, qd: Any) -> np.ndarray:
+        """Generalized force tau (6,) [N, N, N, N m^2, N m^2, N m^2] of eq. (10).
+
+        Args:
+            t: time [s]. q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
+
+        Raises:
+            ValueError: q or qd not finite / wrong shape / non-positive lengths.
+        """
+        qv = np.asarray(q, dtype=float)
+        qdv = np.asarray(qd, dtype=float)
+        if qv.shape != (6,) or qdv.shape != (6,):
+            check_vec(q, 6, "q")
+            check_vec(qd, 6, "qd")
+        if not (np.isfinite(qv).all() and np.isfinite(qdv).all()):
+            raise ValueError(f"controller got non-finite state at t={t}: q={qv}, qd={qdv}")
+        if np.any(qv[:3] <= 0):
+            raise ValueError(f"controller got non-positive section length at t={t}: q={qv}")
+        xd, xd_d, xd_dd = self.trajectory(t)
+        g, gd = self.subtask(t, qv, qdv)
+        p = self.params
+        _law(
+            p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS, qv, qdv, self._sec, self._f,
+            np.asarray(xd, float), np.asarray(xd_d, float), np.asarray(xd_dd, float),
+            self._kp, self._kv, self._kn, np.asarray(g, float), np.asarray(gd, float),
+            self.sigma_min, self.lambda_max, self.compensate_gravity, self.compensate_damping,
+            self._tau, self._info,
+        )
+        info = self._info
+        singular = info[16] > 0.0
+        self.n_calls += 1
+        if singular:
+            self.n_singular += 1
+        st = self.state
+        st.t = float(t)
+        st.x = info[0:3].copy()
+        st.x_dot = info[3:6].copy()
+        st.x_d = np.asarray(xd, float).copy()
+        st.e = info[6:9].copy()
+        st.e_N = info[9:15].copy()
+        st.sigma_min = float(info[15])
+        st.singular = bool(singular)
+        st.u = self._u
+        if not np.all(np.isfinite(self._tau)):
+            raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
+        return self._tau.copy()

@@ -1,0 +1,261 @@
+"""Constant-curvature kinematics of the planar 3-section arm (Jones & Walker), eqs. (1)-(3).
+
+Conventions:
+    * The base is at the origin with its tangent along +X; positive curvature bends toward
+      +Z; psi is the tangent angle measured from +X toward +Z [rad].
+    * ``q = [s1, s2, s3, k1, k2, k3]``: section lengths [m] and curvatures [1/m].
+    * A backbone point is named by a material coordinate ``u`` in [0, 3]: section floor(u)
+      (0-based) at fraction ``u - floor(u)`` of that section's *current* length (u = 3 is
+      the tip). Points move with the material as sections extend, so the Jacobian is the
+      derivative at fixed u.
+
+Derivation (complex notation z = X + iZ): the chord of an arc of length l and curvature k
+is ``l E(k l)`` with ``E(phi) = (exp(i phi) - 1) / (i phi)`` (a series near phi = 0, so
+k = 0 is exact and smooth). A point at fraction f of section i lies at::
+
+    z = P_i + exp(i psi_{i-1}) l E(phi),   l = f s_i,  phi = k_i l,  psi = psi_{i-1} + phi
+
+with P_i the base of section i. Its derivatives with respect to an upstream section j < i
+are ``dz/ds_j = exp(i psi_j) + i k_j (z - P_{j+1})`` and
+``dz/dk_j = exp(i psi_{j-1}) s_j^2 E'(theta_j) + i s_j (z - P_{j+1})``; the time
+derivatives of these columns give Jdot in closed form. Everything is evaluated by small
+compiled kernels (numba) because the controller calls them at 1 kHz or faster.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .validation import check_q, check_qd, check_u
+
+__all__ = ["pose", "jacobian", "jacobian_dot", "backbone", "pose_jacobian"]
+
+_NSER = 20  # series terms for |phi| < 1: truncation < 1/21! ~ 2e-20
+_SER_E = np.array([1.0 / math.factorial(n + 1) for n in range(_NSER + 3)])
+
+
+@njit(cache=True, fastmath=False)
+def _efun(phi: float) -> tuple[complex, complex, complex]:  # pragma: no cover - compiled
+    """E(phi), E'(phi), E''(phi) for E(phi) = (exp(i phi) - 1)/(i phi), smooth at 0."""
+    if abs(phi) < 1.0:
+        w = 1j * phi
+        e0 = 0.0 + 0.0j
+        e1 = 0.0 + 0.0j
+        e2 = 0.0 + 0.0j
+        for n in range(_NSER, -1, -1):
+            e0 = e0 * w + _SER_E[n]
+            e1 = e1 * w + _SER_E[n + 1] * (n + 1)
+            e2 = e2 * w + _SER_E[n + 2] * (n + 2) * (n + 1)
+        return e0, 1j * e1, -e2
+    ex = complex(math.cos(phi), math.sin(phi))
+    e0 = (ex - 1.0) / (1j * phi)
+    e1 = (ex - e0) / phi
+    e2 = (1j * ex - 2.0 * e1) / phi
+    return e0, e1, e2
+
+
+@njit(cache=True)
+def _cis(a: float) -> complex:  # pragma: no cover - compiled
+    return complex(math.cos(a), math.sin(a))
+
+
+@njit(cache=True)
+def point_kin(q, qd, sec, f, want_dot, out):  # pragma: no cover - compiled
+    """Pose, Jacobian and Jacobian rate of one material point.
+
+    Args:
+        q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
+        sec: section index 0..2; f: fraction in [0, 1] of that section.
+        want_dot: also compute Jdot (uses qd).
+        out: (7, 6) buffer. Row 0[:3] = [X, Z, psi] and row 0[3:] = [Xdot, Zdot, psidot]
+            (if want_dot); rows 1-3 = J (3, 6); rows 4-6 = Jdot (3, 6).
+    """
+    for r in range(7):
+        for c in range(6):
+            out[r, c] = 0.0
+    # Section-end angles, base positions and their rates (recursion over sections).
+    psi_b = 0.0  # psi_{j-1}
+    psid_b = 0.0
+    P = 0.0 + 0.0j
+    Pd = 0.0 + 0.0j
+    Pend = np.zeros(3, dtype=np.complex128)
+    Pdend = np.zeros(3, dtype=np.complex128)
+    psib = np.zeros(3)
+    psidb = np.zeros(3)
+    for j in range(sec):
+        s = q[j]
+        k = q[3 + j]
+        th = s * k
+        e0, e1, _ = _efun(th)
+        rot = _cis(psi_b)
+        psib[j] = psi_b
+        psidb[j] = psid_b
+        if want_dot:
+            sd = qd[j]
+            kd = qd[3 + j]
+            thd = sd * k + s * kd
+            Pd = Pd + rot * (1j * psid_b * s * e0 + sd * e0 + s * e1 * thd)
+            psid_b += thd
+        P = P + rot * s * e0
+        psi_b += th
+        Pend[j] = P
+        Pdend[j] = Pd
+    # The point itself, in section `sec` at fraction f.
+    s = q[sec]
+    k = q[3 + sec]
+    ll = f * s
+    phi = k * ll
+    e0, e1, e2 = _efun(phi)
+    rot = _cis(psi_b)
+    z = P + rot * ll * e0
+    psi = psi_b + phi
+    out[0, 0] = z.real
+    out[0, 1] = z.imag
+    out[0, 2] = psi
+    zd = 0.0 + 0.0j
+    psid = 0.0
+    if want_dot:
+        sd = qd[sec]
+        kd = qd[3 + sec]
+        lld = f * sd
+        phid = f * (sd * k + s * kd)
+        zd = Pd + rot * (1j * psid_b * ll * e0 + lld * e0 + ll * e1 * phid)
+        psid = psid_b + phid
+        out[0, 3] = zd.real
+        out[0, 4] = zd.imag
+        out[0, 5] = psid
+    # Columns of the own section.
+    cs = f * _cis(psi)  # dz/ds_i
+    ck = rot * ll * ll * e1  # dz/dk_i
+    out[1, sec] = cs.real
+    out[2, sec] = cs.imag
+    out[3, sec] = f * k
+    out[1, 3 + sec] = ck.real
+    out[2, 3 + sec] = ck.imag
+    out[3, 3 + sec] = ll
+    if want_dot:
+        dcs = 1j * f * psid * _cis(psi)
+        dck = rot * (1j * psid_b * ll * ll * e1 + 2.0 * ll * lld * e1 + ll * ll * e2 * phid)
+        out[4, sec] = dcs.real
+        out[5, sec] = dcs.imag
+        out[6, sec] = f * kd
+        out[4, 3 + sec] = dck.real
+        out[5, 3 + sec] = dck.imag
+        out[6, 3 + sec] = lld
+    # Columns of upstream sections j < sec.
+    for j in range(sec):
+        s = q[j]
+        k = q[3 + j]
+        th = s * k
+        e0, e1, e2 = _efun(th)
+        rb = _cis(psib[j])
+        rel = z - Pend[j]
+        cs = _cis(psib[j] + th) + 1j * k * rel
+        ck = rb * s * s * e1 + 1j * s * rel
+        out[1, j] = cs.real
+        out[2, j] = cs.imag
+        out[3, j] = k
+        out[1, 3 + j] = ck.real
+        out[2, 3 + j] = ck.imag
+        out[3, 3 + j] = s
+        if want_dot:
+            sd = qd[j]
+            kd = qd[3 + j]
+            thd = sd * k + s * kd
+            reld = zd - Pdend[j]
+            psid_end = psidb[j] + thd
+            dcs = 1j * psid_end * _cis(psib[j] + th) + 1j * kd * rel + 1j * k * reld
+            dck = (
+                rb * (1j * psidb[j] * s * s * e1 + 2.0 * s * sd * e1 + s * s * e2 * thd)
+                + 1j * sd * rel
+                + 1j * s * reld
+            )
+            out[4, j] = dcs.real
+            out[5, j] = dcs.imag
+            out[6, j] = kd
+            out[4, 3 + j] = dck.real
+            out[5, 3 + j] = dck.imag
+            out[6, 3 + j] = sd
+
+
+@njit(cache=True)
+def split_u(u):  # pragma: no cover - compiled
+    """Material coordinate u in [0, 3] -> (section index, fraction)."""
+    sec = int(math.floor(u))
+    if sec >= 3:
+        sec = 2
+    return sec, u - sec
+
+
+@njit(cache=True)
+def _many(q, qd, us, want_dot):  # pragma: no cover - compiled
+    n = us.shape[0]
+    buf = np.empty((7, 6))
+    res = np.empty((n, 7, 6))
+    for a in range(n):
+        sec, f = split_u(us[a])
+        point_kin(q, qd, sec, f, want_dot, buf)
+        res[a] = buf
+    return res
+
+
+def _eval(q, u, qd=None):
+    qv = check_q(q)
+    uv, scalar = check_u(u)
+    want = qd is not None
+    qdv = check_qd(qd) if want else np.zeros(6)
+    res = _many(qv, qdv, uv, want)
+    return res, scalar
+
+
+def pose(q, u=3.0) -> np.ndarray:
+    """Pose [X, Z, psi] of material point(s) u.
+
+    Args:
+        q: (6,) configuration [m, m, m, 1/m, 1/m, 1/m].
+        u: material coordinate in [0, 3] (3 = tip), scalar or (n,) array.
+
+    Returns:
+        (3,) [X [m], Z [m], psi [rad]] for scalar u, else (n, 3).
+    """
+    res, scalar = _eval(q, u)
+    out = res[:, 0, :3].copy()
+    return out[0] if scalar else out
+
+
+def jacobian(q, u=3.0) -> np.ndarray:
+    """Task Jacobian d[X, Z, psi]/dq at fixed material coordinate u, eq. (3).
+
+    Returns:
+        (3, 6) for scalar u (units: [-] and [m^2] for X, Z rows; [1/m] and [m] for psi),
+        else (n, 3, 6).
+    """
+    res, scalar = _eval(q, u)
+    out = res[:, 1:4, :].copy()
+    return out[0] if scalar else out
+
+
+def jacobian_dot(q, qd, u=3.0) -> np.ndarray:
+    """Time derivative of :func:`jacobian` along qd, for eq. (2). (3, 6) or (n, 3, 6)."""
+    res, scalar = _eval(q, u, qd)
+    out = res[:, 4:7, :].copy()
+    return out[0] if scalar else out
+
+
+def pose_jacobian(q, qd, u=3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pose (3,), task velocity (3,), J (3, 6) and Jdot (3, 6) of one point in one call."""
+    res, scalar = _eval(q, u, qd)
+    if not scalar:
+        raise ValueError(f"pose_jacobian takes a scalar u, got shape {np.shape(u)}")
+    r = res[0]
+    return r[0, :3].copy(), r[0, 3:].copy(), r[1:4].copy(), r[4:7].copy()
+
+
+def backbone(q, n: int = 100) -> np.ndarray:
+    """n points [X, Z, psi] evenly spaced in u from base (u=0) to tip (u=3). (n, 3)."""
+    if not isinstance(n, (int, np.integer)) or n < 2:
+        raise ValueError(f"backbone: n must be an integer >= 2, got {n!r}")
+    return pose(q, np.linspace(0.0, 3.0, int(n)))

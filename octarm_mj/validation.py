@@ -1,0 +1,51 @@
+"""Input checks that turn bad input into one clear ``ValueError`` naming the value."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["check_q", "check_qd", "check_u", "check_vec"]
+
+
+def check_vec(x: Any, n: int, name: str) -> np.ndarray:
+    """Return ``x`` as a finite float array of shape (n,), or raise ValueError."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {n} numbers, got {x!r}") from None
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    return np.ascontiguousarray(a)
+
+
+def check_q(q: Any, name: str = "q") -> np.ndarray:
+    """Configuration [s1, s2, s3, k1, k2, k3]: finite, shape (6,), lengths > 0."""
+    a = check_vec(q, 6, name)
+    if np.any(a[:3] <= 0):
+        i = int(np.argmax(a[:3] <= 0))
+        raise ValueError(f"{name}: section length s{i + 1}={a[i]} must be > 0 [m]")
+    return a
+
+
+def check_qd(qd: Any, name: str = "qd") -> np.ndarray:
+    return check_vec(qd, 6, name)
+
+
+def check_u(u: Any) -> tuple[np.ndarray, bool]:
+    """Material coordinate(s) in [0, 3]; returns (array (n,), was_scalar)."""
+    try:
+        a = np.asarray(u, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"u must be a number in [0, 3], got {u!r}") from None
+    scalar = a.ndim == 0
+    a = np.atleast_1d(a)
+    if a.ndim != 1:
+        raise ValueError(f"u must be a scalar or a 1-D array, got shape {a.shape}")
+    bad = ~np.isfinite(a) | (a < 0.0) | (a > 3.0)
+    if np.any(bad):
+        raise ValueError(f"u={a[bad][0]!r} is outside [0, 3]")
+    return np.ascontiguousarray(a), scalar
