@@ -55,7 +55,7 @@ class Gains:
 
     kp: tuple = (150.0, 150.0, 150.0)
     kv: tuple = (2 * math.sqrt(150.0),) * 3
-    kn: tuple = (1.0,) * 6
+    kn: tuple = (10.0,) * 6
 
     def __post_init__(self) -> None:
         for name, n in (("kp", 3), ("kv", 3), ("kn", 6)):
@@ -72,7 +72,7 @@ class Gains:
         return cls(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(1.0,) * 6)
 
     @classmethod
-    def critically_damped(cls, kp: float = 150.0, kn: float = 1.0) -> Gains:
+    def critically_damped(cls, kp: float = 150.0, kn: float = 10.0) -> Gains:
         """Kp = kp I, Kv = 2 sqrt(kp) I (critically damped eq. (16)), K_N = kn I."""
         return cls(kp=(kp,) * 3, kv=(2 * math.sqrt(kp),) * 3, kn=(kn,) * 6)
 
@@ -101,7 +101,7 @@ def _law(
     arr, grav, nodes, weights, q, qd, sec, f, x_des, v_des, a_des, kp, kv, kn, g, gd,
     sig0, lam_max, comp_g, comp_d, tau, info,
 ):  # pragma: no cover - compiled
-    """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2] (17,)."""
+    """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2, qdd_cmd(6)] (23,)."""
     buf = np.empty((7, 6))
     point_kin(q, qd, sec, f, True, buf)
     x = buf[0, :3]
@@ -140,6 +140,8 @@ def _law(
         info[9 + i] = eN[i]
     info[15] = smin
     info[16] = lam2
+    for i in range(6):
+        info[17 + i] = qdd_task[i] + phiN[i]
 
 
 @dataclass
@@ -174,6 +176,11 @@ class TaskSpaceController:
         compensate_gravity: add the model's G(q) to eq. (10) (it is part of eq. (4)).
         compensate_damping: add the model's D(q) qd (eq. (4) has no damping; a model that
             has it should cancel it).
+        lookahead: evaluate the law at the state predicted this far ahead [s] from the
+            measured one with the last commanded acceleration (q + qd h + qdd h^2/2,
+            qd + qdd h, t + h). With a zero-order hold of period T, h = T/2 makes the held
+            torque right at mid-step, which removes the O(T) bias that the hold otherwise
+            puts on the slow null-space loop (see README, "Deviations"). 0 = plain law.
     """
 
     def __init__(
@@ -188,6 +195,7 @@ class TaskSpaceController:
         lambda_max: float = 0.05,
         compensate_gravity: bool = True,
         compensate_damping: bool = True,
+        lookahead: float = 0.0,
     ) -> None:
         if not isinstance(params, ArmParams):
             raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
@@ -205,11 +213,15 @@ class TaskSpaceController:
         self.lambda_max = float(lambda_max)
         self.compensate_gravity = bool(compensate_gravity)
         self.compensate_damping = bool(compensate_damping)
+        if not (math.isfinite(lookahead) and lookahead >= 0):
+            raise ValueError(f"lookahead must be >= 0 [s], got {lookahead!r}")
+        self.lookahead = float(lookahead)
         self._kp = np.asarray(gains.kp)
         self._kv = np.asarray(gains.kv)
         self._kn = np.asarray(gains.kn)
         self._tau = np.zeros(6)
-        self._info = np.zeros(17)
+        self._info = np.zeros(23)
+        self._qdd_cmd = np.zeros(6)
         self.n_singular = 0
         self.n_calls = 0
         self.state = ControllerState()
@@ -246,6 +258,14 @@ class TaskSpaceController:
             raise ValueError(f"controller got non-finite state at t={t}: q={qv}, qd={qdv}")
         if np.any(qv[:3] <= 0):
             raise ValueError(f"controller got non-positive section length at t={t}: q={qv}")
+        h = self.lookahead
+        if h > 0.0 and self.n_calls > 0:
+            a = self._qdd_cmd
+            qv = qv + h * qdv + (0.5 * h * h) * a
+            qdv = qdv + h * a
+            t = t + h
+            if np.any(qv[:3] <= 0):
+                raise ValueError(f"predicted section length non-positive at t={t}: q={qv}")
         xd, xd_d, xd_dd = self.trajectory(t)
         g, gd = self.subtask(t, qv, qdv)
         p = self.params
@@ -257,6 +277,7 @@ class TaskSpaceController:
             self._tau, self._info,
         )
         info = self._info
+        self._qdd_cmd = info[17:23].copy()
         singular = info[16] > 0.0
         self.n_calls += 1
         if singular:

@@ -122,7 +122,7 @@ def dynamics_terms(
 def mass_matrix(params: ArmParams, q) -> np.ndarray:
     """Inertia matrix M(q) (6, 6), symmetric positive definite (Property 1, eq. (5)).
 
-    Units: [kg] (length-length), [kg m^2] (length-curvature), [kg m^3] (curvature block).
+    Units: [kg] (length-length), [kg m^2] (length-curvature), [kg m^4] (curvature block).
     """
     M, *_ = dynamics_terms(params, q, np.zeros(6), want_v=False)
     return M

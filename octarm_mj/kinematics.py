@@ -202,10 +202,13 @@ def _many(q, qd, us, want_dot):  # pragma: no cover - compiled
     return res
 
 
-def _eval(q, u, qd=None):
+_NO_QD = object()
+
+
+def _eval(q, u, qd=_NO_QD):
     qv = check_q(q)
     uv, scalar = check_u(u)
-    want = qd is not None
+    want = qd is not _NO_QD
     qdv = check_qd(qd) if want else np.zeros(6)
     res = _many(qv, qdv, uv, want)
     return res, scalar

@@ -21,6 +21,8 @@ __all__ = [
     "ZeroSubtask",
     "PostureSubtask",
     "TimeSubtask",
+    "CurlSubtask",
+    "WeightedSubtask",
 ]
 
 
@@ -138,3 +140,148 @@ class TimeSubtask:
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self._g(t), float), np.asarray(self._gd(t), float)
+
+
+class CurlSubtask:
+    """Grasping-mode sub-task: curl the arm about a held task point, inside the null space.
+
+    g = r(q) n(q), where n is the null-space direction of the task Jacobian J(q, u) (3, 6)
+    that moves the *driven* coordinates at unit rate (``drive``, e.g. k3), keeps the
+    ``fixed`` coordinates still (e.g. the tip section's length) and moves the remaining
+    ones by the weighted minimum-norm amount that keeps the task point's pose:
+    J_F y = -J d, y = W^-1 J_F^T (J_F W^-1 J_F^T)^-1 (-J d), n = d + y. Because J n = 0,
+    P g = g, so Theorem 2 gives qd's null-space part -> g exactly. The rate
+    r = clip(K (c* - c), +-r_max) drives the first driven coordinate c to c*. g_dot is the
+    exact derivative along the motion (from J and Jdot).
+
+    Args:
+        u: material coordinate of the held point (the controller's task point).
+        drive: (6,) direction of the driven coordinates (e.g. unit k3).
+        target: c* [units of the first driven coordinate].
+        gain: K [1/s]. max_rate: r_max.
+        fixed: indices held still (besides the driven ones).
+        weights: (6,) metric W on the free coordinates (large = move less).
+        hold: optional (q_hold (6,), gain (6,) [1/s]): an added posture term
+            Lambda (q_hold - q) (e.g. on the section lengths) that keeps the coordinates
+            the curl does not drive from drifting; it is projected by P like any g.
+    """
+
+    def __init__(
+        self, u: float, drive, target: float, *, gain: float = 1.0, max_rate: float = 2.0,
+        fixed: tuple[int, ...] = (), weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+        hold: tuple | None = None,
+    ) -> None:
+        from .validation import check_u
+
+        check_u(u)
+        self.u = float(u)
+        self.drive = check_vec(drive, 6, "drive")
+        if not np.any(self.drive != 0):
+            raise ValueError("CurlSubtask.drive must not be all zero")
+        self.lead = int(np.argmax(np.abs(self.drive)))
+        self.target = float(target)
+        if not (gain > 0 and max_rate > 0):
+            raise ValueError(f"CurlSubtask gain and max_rate must be > 0, got {gain}, {max_rate}")
+        self.gain, self.max_rate = float(gain), float(max_rate)
+        w = check_vec(weights, 6, "weights")
+        if np.any(w <= 0):
+            raise ValueError(f"CurlSubtask.weights must be > 0, got {w.tolist()}")
+        self.free = np.array([i for i in range(6) if self.drive[i] == 0 and i not in fixed])
+        if len(self.free) < 3:
+            raise ValueError(f"CurlSubtask needs >= 3 free coordinates, got {self.free.tolist()}")
+        self.winv = 1.0 / w[self.free]
+        self.q_hold = np.zeros(6)
+        self.hold_gain = np.zeros(6)
+        if hold is not None:
+            self.q_hold = check_vec(hold[0], 6, "hold q")
+            self.hold_gain = np.broadcast_to(np.asarray(hold[1], float), (6,)).copy()
+            if np.any(~np.isfinite(self.hold_gain)) or np.any(self.hold_gain < 0):
+                raise ValueError(f"CurlSubtask hold gain must be >= 0, got {hold[1]!r}")
+
+    def direction(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit-rate null-space direction n (6,) and its time derivative (6,)."""
+        from .kinematics import pose_jacobian
+
+        _, _, J, Jd = pose_jacobian(q, qd, self.u)
+        F, wi, d = self.free, self.winv, self.drive
+        A, Ad = J[:, F], Jd[:, F]
+        b, bd = -J @ d, -Jd @ d
+        S = (A * wi) @ A.T  # (3, 3)
+        Sd = (Ad * wi) @ A.T + (A * wi) @ Ad.T
+        Si = np.linalg.inv(S)
+        lam = Si @ b
+        lamd = Si @ (bd - Sd @ lam)
+        n = d.copy()
+        nd = np.zeros(6)
+        n[F] += wi * (A.T @ lam)
+        nd[F] = wi * (Ad.T @ lam + A.T @ lamd)
+        return n, nd
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, nd = self.direction(q, qd)
+        raw = self.gain * (self.target - q[self.lead]) / self.drive[self.lead]
+        r = float(np.clip(raw, -self.max_rate, self.max_rate))
+        rd = -self.gain * qd[self.lead] / self.drive[self.lead] if abs(raw) < self.max_rate else 0.0
+        lam = self.hold_gain
+        return r * n + lam * (self.q_hold - q), rd * n + r * nd - lam * qd
+
+
+class WeightedSubtask:
+    """Unit-consistent redundancy resolution as a sub-task.
+
+        g = J_W^# xdot_d + (I - J_W^# J) K (q* - q),   J_W^# = W^-1 J^T (J W^-1 J^T)^-1
+
+    The paper's J+ (eq. (27)) and its projector P = I - J+ J are Euclidean in q, which
+    mixes metres and 1/m: on the OctArm, J+ moves the tip mostly by shifting length between
+    sections, and a posture term K (q* - q) projected by P trades length deviations for
+    curvature ones (it can even push the lengths away from q*). With this g, both parts of
+    g lie where eq. (11) passes them unchanged (J J_W^# = I, so P J_W^# v = J_W^# v - J+ v;
+    and I - J_W^# J maps into the null space of J), and the closed loop with e_N -> 0 moves
+    as qd = J_W^# xdot_d + P_W K (q* - q), P_W = I - J_W^# J: the W-weighted resolution,
+    with the W-norm of q - q* non-increasing through the null space. g_dot is exact along
+    the motion (from J and Jdot).
+
+    Args:
+        trajectory: x_d(t) -> (x_d, xd_dot, xd_ddot) (the controller's), or None for
+            a pure posture term.
+        u: task point (material coordinate).
+        q_target: q* (6,). gain: K [1/s] (scalar or (6,)).
+        weights: (6,) W (large = move less); default lengths 100, curvatures 1
+            (a 1 cm length change costs as much as a 0.1 1/m curvature change).
+    """
+
+    def __init__(self, trajectory, u: float, q_target, *, gain=1.0,
+                 weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0)) -> None:
+        from .validation import check_u
+
+        check_u(u)
+        self.trajectory = trajectory
+        self.u = float(u)
+        self.q_target = check_vec(q_target, 6, "q_target")
+        self.gain = np.broadcast_to(np.asarray(gain, float), (6,)).copy()
+        if np.any(~np.isfinite(self.gain)) or np.any(self.gain < 0):
+            raise ValueError(f"WeightedSubtask.gain must be >= 0, got {gain!r}")
+        w = check_vec(weights, 6, "weights")
+        if np.any(w <= 0):
+            raise ValueError(f"WeightedSubtask.weights must be > 0, got {w.tolist()}")
+        self.winv = 1.0 / w
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from .kinematics import pose_jacobian
+
+        _, _, J, Jd = pose_jacobian(q, qd, self.u)
+        if self.trajectory is not None:
+            _, v, a = self.trajectory(t)
+        else:
+            v, a = np.zeros(3), np.zeros(3)
+        wi = self.winv
+        S = (J * wi) @ J.T  # (3, 3)
+        Sd = (Jd * wi) @ J.T + (J * wi) @ Jd.T
+        Si = np.linalg.inv(S)
+        Jw = (wi[:, None] * J.T) @ Si  # J_W^# (6, 3)
+        Jwd = (wi[:, None] * Jd.T) @ Si - Jw @ Sd @ Si  # d/dt J_W^#
+        y = self.gain * (self.q_target - q)
+        yd = -self.gain * qd
+        g = Jw @ v + y - Jw @ (J @ y)
+        gd = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
+        return g, gd

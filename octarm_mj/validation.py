@@ -47,5 +47,5 @@ def check_u(u: Any) -> tuple[np.ndarray, bool]:
         raise ValueError(f"u must be a scalar or a 1-D array, got shape {a.shape}")
     bad = ~np.isfinite(a) | (a < 0.0) | (a > 3.0)
     if np.any(bad):
-        raise ValueError(f"u={a[bad][0]!r} is outside [0, 3]")
+        raise ValueError(f"u={float(a[bad][0])} is outside [0, 3]")
     return np.ascontiguousarray(a), scalar

@@ -1,0 +1,201 @@
+"""Scenario ``paper``: the paper's Section V on the analytic model.
+
+Phase 1 (0 - 20 s): the tip (u = 3) tracks eq. (25). The arm starts at rest, off the path
+(the configuration that reaches x_d(0) with curvatures offset by ``Q0_OFFSET``: an initial
+tip error of about 2.5 cm and 0.08 rad). The null-space sub-task is
+:class:`~octarm_mj.trajectory.WeightedSubtask`: a unit-consistent (lengths weighted 100x)
+redundancy resolution of x_d's velocity plus a posture drift (K = 1/s) toward q_nom, the
+least-squares inverse kinematics solution of x_d(0). With the paper's plain J+ and a
+Euclidean posture term the lengths swing by +-17 cm and leave their limits (measured).
+
+Phase 2, the grasping mode (t >= 20 s): the task point jumps to the mid-point of the tip
+section (u = 2.5), whose desired pose is the pose it had at the switch (a hold); gains and
+structure unchanged. The sub-task g = K_g (q* - q) (clipped at ``GRASP_RATE``) has
+q* = the configuration at the switch with k3 raised by ``GRASP_DK3`` [1/m]: it asks for
+the section lengths and the first two curvatures to stay, and for the tip section to curl.
+Projected into the null space of the u = 2.5 Jacobian (eq. (11)), the curl of the free
+distal half is realised while the contact point holds (the paper's Figures 4, 7 and 8).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .controller import Gains, TaskSpaceController
+from .kinematics import pose
+from .params import ArmParams
+from .simulate import SimLog, simulate
+from .trajectory import CurlSubtask, HoldPose, PaperPath, WeightedSubtask
+
+__all__ = ["PaperScenario", "nominal_posture", "run_paper", "paper_metrics"]
+
+Q0_OFFSET = np.array([0.0, 0.0, 0.0, 0.2, -0.2, 0.3])
+GRASP_DK3 = 8.0  # [1/m] extra tip curvature asked for in the grasping mode
+GRASP_GAIN = 1.0  # K_g [1/s] of the curl rate
+GRASP_RATE = 2.0  # clip on the curl rate [1/(m s)]
+HOLD_GAIN = (2.0, 2.0, 2.0, 0.0, 0.0, 0.0)  # [1/s] keep the section lengths (Fig. 8)
+POSTURE_GAIN = 1.0  # [1/s] phase-1 null-space drift toward q_nom
+
+
+def nominal_posture(params: ArmParams, x: np.ndarray, *, u: float = 3.0) -> np.ndarray:
+    """Configuration reaching pose x (3,) at u, closest to the rest posture (least squares).
+
+    The 3 redundant directions are fixed by a small penalty on the distance to the straight
+    rest configuration (lengths weighted 10x, per metre vs per 1/m), inside the limits.
+    """
+    qr = params.q_rest
+    w = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1]) * 0.05
+
+    def res(q: np.ndarray) -> np.ndarray:
+        return np.r_[10.0 * (pose(q, u) - x), w * (q - qr)]
+
+    lo, hi = params.q_lower(), params.q_upper()
+    start = np.clip(qr + np.array([0, 0, 0, 0.5, 0.5, -0.5]), lo, hi)
+    sol = least_squares(res, start, bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    err = np.linalg.norm(pose(sol.x, u)[:2] - x[:2])
+    if err > 5e-3:
+        raise ValueError(f"target {np.round(x, 4).tolist()} is outside the workspace (miss {err:.3f} m)")
+    return sol.x
+
+
+@dataclass
+class PaperScenario:
+    """Phase switching of the `paper` scenario (the ``on_step`` hook of simulate)."""
+
+    params: ArmParams
+    switch_at: float = 20.0
+    switched: bool = False
+    x_hold: np.ndarray | None = None
+    q_switch: np.ndarray | None = None
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, ctrl: TaskSpaceController) -> None:
+        if self.switched or t < self.switch_at - 1e-12:
+            return
+        self.switched = True
+        self.q_switch = q.copy()
+        ctrl.set_task_point(2.5)
+        self.x_hold = pose(q, 2.5)
+        ctrl.trajectory = HoldPose(tuple(self.x_hold))
+        k3_target = min(q[5] + GRASP_DK3, 0.95 * self.params.max_curvature[2])
+        ctrl.subtask = CurlSubtask(
+            2.5, (0, 0, 0, 0, 0, 1.0), k3_target, gain=GRASP_GAIN, max_rate=GRASP_RATE, fixed=(2,),
+            hold=(tuple(q), HOLD_GAIN),
+        )
+
+
+def run_paper(
+    *, gains: Gains, params: ArmParams | None = None, seed: int = 0, snr_db: float | None = 60.0,
+    duration: float = 40.0, switch_at: float = 20.0, dt: float = 1e-3, progress: bool = False,
+) -> tuple[SimLog, PaperScenario]:
+    """Simulate the paper's two phases; returns the log and the scenario state."""
+    p = params if params is not None else ArmParams()
+    xd0 = PaperPath()(0.0)[0]
+    q_nom = nominal_posture(p, xd0)
+    q0 = q_nom + Q0_OFFSET
+    ctrl = TaskSpaceController(
+        p, gains, PaperPath(), WeightedSubtask(PaperPath(), 3.0, q_nom, gain=POSTURE_GAIN)
+    )
+    scen = PaperScenario(p, switch_at=switch_at)
+    log = simulate(
+        p, ctrl, q0, duration=duration, dt=dt, snr_db=snr_db, seed=seed, on_step=scen,
+        progress=progress,
+    )
+    log.extra["n_singular"] = ctrl.n_singular
+    return log, scen
+
+
+def paper_metrics(log: SimLog, scen: PaperScenario, *, gains_name: str, gains: Gains, seed: int,
+                  snr_db: float | None, duration: float) -> dict[str, Any]:
+    """The metrics of issue 2, section 7 (true positions, not the noisy estimates)."""
+    t = log.t
+    w = (t >= 5.0) & (t <= scen.switch_at)
+    en = np.linalg.norm(log.e_true[:, :2], axis=1)
+    k20 = int(np.argmin(np.abs(t - scen.switch_at)))
+    drift = float("nan")
+    if scen.switched and t[-1] > scen.switch_at:
+        p2 = t >= scen.switch_at
+        drift = float(np.max(np.linalg.norm(log.x_mid[p2, :2] - log.x_mid[k20, :2], axis=1)))
+    sim_t = float(t[-1]) if len(t) else 0.0
+    return {
+        "scenario": "paper",
+        "status": log.status,
+        "message": log.message,
+        "gains": gains_name,
+        "kp": list(gains.kp), "kv": list(gains.kv), "kn": list(gains.kn),
+        "seed": seed,
+        "snr_db": snr_db,
+        "duration_s": duration,
+        "simulated_s": sim_t,
+        "wall_s": log.wall_s,
+        "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
+        "tip_rms_error_m": float(np.sqrt(np.mean(en[w] ** 2))) if w.any() else float("nan"),
+        "tip_max_error_m": float(en[w].max()) if w.any() else float("nan"),
+        "tip_error_at_switch_m": float(en[k20]) if len(t) > k20 and t[k20] <= scen.switch_at + 1e-9 else float("nan"),
+        "psi_rms_error_rad": float(np.sqrt(np.mean(log.e_true[w, 2] ** 2))) if w.any() else float("nan"),
+        "grasp_point_drift_m": drift,
+        "k3_at_switch": float(log.q[k20, 5]) if scen.switched else float("nan"),
+        "k3_final": float(log.q[-1, 5]),
+        "lengths_change_after_switch_m": (
+            float(np.max(np.abs(log.q[t >= scen.switch_at, :3] - log.q[k20, :3]))) if scen.switched else float("nan")
+        ),
+        "e_N_final": float(np.linalg.norm(log.e_N[-1])),
+        "peak_tau": float(np.max(np.abs(log.tau))),
+        "peak_tau_per_input": np.max(np.abs(log.tau), axis=0).tolist(),
+        "n_singular_steps": int(log.singular.sum()),
+        "min_limit_margin": _limit_margin(log.q, scen.params),
+    }
+
+
+def _limit_margin(q: np.ndarray, p: ArmParams) -> dict[str, float]:
+    """Smallest distance to the length [m] and curvature [1/m] limits (negative = violated)."""
+    s, k = q[:, :3], q[:, 3:]
+    ms = np.minimum(s - np.asarray(p.min_length), np.asarray(p.max_length) - s)
+    mk = np.asarray(p.max_curvature) - np.abs(k)
+    return {"length_m": float(ms.min()), "curvature_1_per_m": float(mk.min())}
+
+
+def write_outputs(out: str, log: SimLog, scen: PaperScenario, metrics: dict[str, Any]) -> list[str]:
+    """metrics.json, log.npz and the figures into ``out``."""
+    from . import plots
+
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "metrics.json"), "w") as f:
+        json.dump(metrics, f, indent=2)
+    log.save(os.path.join(out, "log.npz"))
+    files = []
+    if len(log.t) > 2:
+        files = plots.paper_figures(out, log, t_switch=scen.switch_at)
+        t_end = float(log.t[-1])
+        times = [0.0, 5.0, 12.0, min(20.0, t_end), 25.0, 30.0, 40.0]
+        files.append(plots.arm_shapes(
+            os.path.join(out, "arm_shapes.png"), log.q, log.t,
+            times=[x for x in times if x <= t_end + 1e-9],
+            target=np.array([PaperPath()(tt)[0] for tt in np.linspace(0.0, 12.0, 100)]),
+            title="paper scenario: backbone snapshots",
+        ))
+    return files
+
+
+def main_paper(args: Any) -> int:
+    t0 = time.perf_counter()
+    gains = Gains.paper() if args.gains == "paper" else Gains.critically_damped(150.0)
+    log, scen = run_paper(
+        gains=gains, seed=args.seed, snr_db=args.snr, duration=args.duration,
+        switch_at=args.switch_at if args.switch_at is not None else 20.0, progress=not args.quiet,
+    )
+    m = paper_metrics(log, scen, gains_name=args.gains, gains=gains, seed=args.seed,
+                      snr_db=args.snr, duration=args.duration)
+    out = args.out or os.path.join("renders", "paper")
+    write_outputs(out, log, scen, m)
+    print(f"paper [{args.gains} gains]: {log.status}{' (' + log.message + ')' if log.message else ''}")
+    print(f"  tip RMS error 5-20 s: {m['tip_rms_error_m'] * 1e3:.3f} mm, max {m['tip_max_error_m'] * 1e3:.3f} mm")
+    print(f"  grasp point drift 20-40 s: {m['grasp_point_drift_m'] * 1e3:.3f} mm; peak |tau| {m['peak_tau']:.2f}")
+    print(f"  outputs in {out} ({time.perf_counter() - t0:.1f} s)")
+    return 0 if log.status == "ok" or args.gains == "paper" else 1
