@@ -1,0 +1,381 @@
+"""MJCF generator: the OctArm as a discretized extensible backbone (the "hardware").
+
+World axes: the paper's X is world +x, the paper's Z is world +y, psi is the yaw about
+world +z; the arm's base is at ``BASE`` = (0, 0, ARM_HEIGHT) pointing along +x, so the arm
+moves in a horizontal plane and gravity (-z) is orthogonal to it, as in the paper's set-up.
+
+Discretization of section i (N segments of rest length l0 = L0_i / N): N hinge points at
+the material coordinates f = (n + 1/2) / N, n = 0..N-1, joined by straight links: a half
+link (base to first hinge), N - 1 full links, a half link (last hinge to section end).
+Body ``s{i}_j{n}`` sits at hinge n and has two joints: a slide along the incoming link
+(its extension) and a hinge about z (the bend at that point). Body ``s{i}_end`` (the next
+section's base; ``tip`` for the last one) has a slide only. On a constant-curvature shape
+(s, k) every hinge turns theta/N (theta = s k) and every link is stretched by the same
+fraction (s - L0)/L0; the hinge points then lie exactly on the arc's chords... more
+precisely, the tangent is piecewise constant and equal to the arc's tangent at each link's
+mid-arc, so positions converge as O(1/N^2).
+
+Elasticity (identical energies on constant-curvature shapes, with delta = s - L0):
+    * bending: U_b = EI/(2 L0) theta^2. N hinges, each phi = theta/N with stiffness c_h:
+      N c_h phi^2 / 2 = c_h theta^2 / (2N)  =>  c_h = N EI / L0.
+    * extension: U_e = K_a/2 delta^2. Full links stretch delta/N, half links delta/(2N);
+      stiffness N K_a (full) and 2N K_a (half) give (N-1) N K_a (delta/N)^2/2 +
+      2 (2N K_a) (delta/2N)^2/2 = K_a delta^2/2 (springs in series: total compliance 1/K_a).
+    * damping (Rayleigh b/2 thetadot^2 + a/2 sdot^2), by the same argument: hinge N b,
+      full slide N a, half slide 2N a.
+Mass: section mass m_i spread as in the analytic model (uniform in the material
+coordinate): m_i (1 - eps) / N at each hinge point (the midpoint rule, O(1/N^2)) and
+eps m_i at the section's end body (MuJoCo needs a mass on every moving body);
+eps = EPS_END / N^2 keeps the discretization error O(1/N^2). Rotational inertia about z:
+(r^2/4) per unit mass, as the analytic model's cross-sections.
+
+Actuation: a section's chambers apply a uniform bending moment m_i and axial force f_i.
+Fixed tendon ``bend{i}`` sums the section's hinge angles (length = theta_i) and ``ext{i}``
+its slides (length = s_i - L0_i); a motor on each. Virtual work on constant-curvature
+shapes: m dtheta + f ds = (f + m k) ds + (m s) dk, so tau_s = f + m k and tau_k = m s
+(:func:`octarm_mj.hardware.ctrl_from_tau` inverts it).
+
+Limits: hinge angles |phi| <= k_max L_max / N; slides within the length limits
+(min_length, max_length) shared as the extension is; motors limited to ``MOMENT_LIMIT``
+[N m] and ``FORCE_LIMIT`` [N] (assumed actuator capacities). The arm's geoms do not
+collide with each other (contype/conaffinity), only with objects of the scene.
+
+Run ``python -m octarm_mj.mjcf`` to (re)write ``models/octarm.xml`` and
+``models/scene_grasp.xml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import ArmParams
+
+__all__ = [
+    "DEFAULT_SEGMENTS",
+    "Cylinder",
+    "build_mjcf",
+    "write_models",
+    "ARM_HEIGHT",
+    "FORCE_LIMIT",
+    "MOMENT_LIMIT",
+]
+
+DEFAULT_SEGMENTS = 10
+ARM_HEIGHT = 0.10  # [m] height of the arm's plane above the floor (table top at 0.05)
+TABLE_TOP = 0.05  # [m]
+EPS_END = 0.5  # end-body mass fraction times N^2
+FORCE_LIMIT = (200.0, 150.0, 100.0)  # [N] axial force capacity per section (assumed)
+MOMENT_LIMIT = (6.0, 4.0, 2.0)  # [N m] bending moment capacity per section (assumed)
+TIMESTEP = 5e-4  # [s] default physics step
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """The object to grasp: a free cylinder standing on the table.
+
+    Attributes:
+        pos: (x, y) of its axis in world coordinates = paper (X, Z) [m].
+        radius: [m]. height: [m]. mass: [kg]. friction: sliding friction with the table.
+    """
+
+    pos: tuple = (0.58, 0.20)
+    radius: float = 0.04
+    height: float = 0.12
+    mass: float = 0.2
+    friction: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "height", "mass", "friction"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"Cylinder.{name} must be > 0, got {v!r}")
+        p = np.asarray(self.pos, dtype=float)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"Cylinder.pos must be 2 finite numbers, got {self.pos!r}")
+        object.__setattr__(self, "pos", (float(p[0]), float(p[1])))
+
+
+def _f(x: float) -> str:
+    return f"{x:.9g}"
+
+
+def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]], list[list[str]]]:
+    """Nested bodies of the arm; returns (xml, hinge names per section, slide names)."""
+    hinges: list[list[str]] = [[], [], []]
+    slides: list[list[str]] = [[], [], []]
+    lines: list[str] = []
+    depth = 0
+    r_base, r_tip = p.radius[0], p.radius[2] * 0.8
+    total = sum(p.rest_length)
+
+    def radius_at(arc: float) -> float:
+        return r_base + (r_tip - r_base) * min(max(arc / total, 0.0), 1.0)
+
+    arc0 = 0.0
+    lines.append(f'{ind}<body name="base" pos="0 0 {_f(ARM_HEIGHT)}" childclass="octarm">')
+    lines.append(f'{ind}  <geom class="visual" type="cylinder" size="{_f(1.3 * r_base)} 0.02" '
+                 f'pos="-0.02 0 0" euler="0 90 0" rgba="0.25 0.25 0.3 1"/>')
+    depth = 1
+    for i in range(3):
+        L0 = p.rest_length[i]
+        l0 = L0 / n_seg
+        m = p.mass[i]
+        eps = EPS_END / n_seg**2
+        rho = p.radius[i] ** 2 / 4.0
+        kh = n_seg * p.bending_stiffness[i] / L0
+        bh = n_seg * p.bending_damping[i]
+        phi_max = p.max_curvature[i] * p.max_length[i] / n_seg
+        dlo = (p.min_length[i] - L0) / n_seg
+        dhi = (p.max_length[i] - L0) / n_seg
+        for n in range(n_seg):
+            half = n == 0
+            ks = (2 if half else 1) * n_seg * p.axial_stiffness[i]
+            cs = (2 if half else 1) * n_seg * p.axial_damping[i]
+            lo, hi = (dlo / 2, dhi / 2) if half else (dlo, dhi)
+            pos = l0 / 2 if half else l0
+            mm = m * (1 - eps) / n_seg
+            name = f"s{i + 1}_j{n}"
+            sl, hg = f"{name}_slide", f"{name}_hinge"
+            slides[i].append(sl)
+            hinges[i].append(hg)
+            pad = ind + "  " * depth
+            arc = arc0 + (n + 0.5) * l0
+            rad = radius_at(arc)
+            lines += [
+                f'{pad}<body name="{name}" pos="{_f(pos)} 0 0">',
+                f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(ks)}" damping="{_f(cs)}" '
+                f'range="{_f(lo)} {_f(hi)}"/>',
+                f'{pad}  <joint name="{hg}" class="hinge" stiffness="{_f(kh)}" damping="{_f(bh)}" '
+                f'range="{_f(-phi_max)} {_f(phi_max)}"/>',
+                f'{pad}  <inertial pos="0 0 0" mass="{_f(mm)}" '
+                f'diaginertia="{_f(mm * rho)} {_f(mm * rho)} {_f(mm * rho)}"/>',
+            ]
+            seg_len = l0 / 2 if n == n_seg - 1 else l0
+            # Collision capsule from this hinge to the next, long enough to cover the
+            # link at maximum extension (consecutive capsules overlap; no self-contact).
+            cap = seg_len * p.max_length[i] / L0
+            lines.append(
+                f'{pad}  <geom class="collision" type="capsule" size="{_f(rad)}" '
+                f'fromto="0 0 0 {_f(cap)} 0 0" name="{name}_col"/>'
+            )
+            lines.append(
+                f'{pad}  <geom class="visual" type="capsule" size="{_f(rad)}" '
+                f'fromto="0 0 0 {_f(cap)} 0 0" material="sec{i + 1}"/>'
+            )
+            depth += 1
+        # Section end: slide for the last half link (its length change).
+        pad = ind + "  " * depth
+        ename = "tip" if i == 2 else f"s{i + 1}_end"
+        sl = f"s{i + 1}_end_slide"
+        slides[i].append(sl)
+        me = m * eps
+        rad = radius_at(arc0 + L0)
+        lines += [
+            f'{pad}<body name="{ename}" pos="{_f(l0 / 2)} 0 0">',
+            f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(2 * n_seg * p.axial_stiffness[i])}" '
+            f'damping="{_f(2 * n_seg * p.axial_damping[i])}" range="{_f(dlo / 2)} {_f(dhi / 2)}"/>',
+            f'{pad}  <inertial pos="0 0 0" mass="{_f(me)}" '
+            f'diaginertia="{_f(me * rho)} {_f(me * rho)} {_f(me * rho)}"/>',
+            f'{pad}  <site name="{ename}_site" size="0.005"/>',
+        ]
+        if i == 2:
+            lines.append(f'{pad}  <geom class="collision" type="sphere" size="{_f(rad)}" name="tip_col"/>')
+            lines.append(f'{pad}  <geom class="visual" type="sphere" size="{_f(rad)}" material="sec3"/>')
+        else:
+            lines.append(f'{pad}  <geom class="visual" type="cylinder" size="{_f(rad * 1.15)} 0.006" '
+                         f'euler="0 90 0" rgba="0.2 0.2 0.2 1"/>')
+        depth += 1
+        arc0 += L0
+    for d in range(depth - 1, -1, -1):
+        lines.append(ind + "  " * d + "</body>")
+    return "\n".join(lines), hinges, slides
+
+
+def _arm_parts(p: ArmParams, n_seg: int, timestep: float) -> dict[str, str]:
+    body, hinges, slides = _arm_body(p, n_seg, "    ")
+    tendons, acts, sensors = [], [], []
+    for i in range(3):
+        tendons.append(f'    <fixed name="bend{i + 1}">')
+        tendons += [f'      <joint joint="{h}" coef="1"/>' for h in hinges[i]]
+        tendons.append("    </fixed>")
+        tendons.append(f'    <fixed name="ext{i + 1}">')
+        tendons += [f'      <joint joint="{s}" coef="1"/>' for s in slides[i]]
+        tendons.append("    </fixed>")
+    for i in range(3):
+        fl = FORCE_LIMIT[i]
+        acts.append(f'    <motor name="force{i + 1}" tendon="ext{i + 1}" ctrlrange="{_f(-fl)} {_f(fl)}"/>')
+    for i in range(3):
+        ml = MOMENT_LIMIT[i]
+        acts.append(f'    <motor name="moment{i + 1}" tendon="bend{i + 1}" ctrlrange="{_f(-ml)} {_f(ml)}"/>')
+    for i in range(3):
+        sensors.append(f'    <tendonpos name="theta{i + 1}" tendon="bend{i + 1}"/>')
+        sensors.append(f'    <tendonpos name="delta{i + 1}" tendon="ext{i + 1}"/>')
+    sensors.append('    <framepos name="tip_pos" objtype="site" objname="tip_site"/>')
+    defaults = f"""  <default>
+    <default class="octarm">
+      <joint armature="0" limited="true"/>
+      <default class="slide">
+        <joint type="slide" axis="1 0 0"/>
+      </default>
+      <default class="hinge">
+        <joint type="hinge" axis="0 0 1"/>
+      </default>
+      <default class="visual">
+        <geom contype="0" conaffinity="0" group="1" mass="0"/>
+      </default>
+      <default class="collision">
+        <geom contype="2" conaffinity="0" group="3" mass="0" friction="0.8 0.01 0.001"
+              solref="0.004 1" solimp="0.95 0.99 0.0005" rgba="0.8 0.3 0.3 0.3"/>
+      </default>
+    </default>
+  </default>"""
+    assets = """  <asset>
+    <material name="sec1" rgba="0.80 0.45 0.25 1" specular="0.3" shininess="0.3"/>
+    <material name="sec2" rgba="0.85 0.55 0.30 1" specular="0.3" shininess="0.3"/>
+    <material name="sec3" rgba="0.90 0.65 0.35 1" specular="0.3" shininess="0.3"/>
+  </asset>"""
+    return {
+        "compiler": '  <compiler angle="radian" autolimits="true"/>',
+        "option": f'  <option timestep="{_f(timestep)}" integrator="implicitfast" gravity="0 0 -9.81"/>',
+        "defaults": defaults,
+        "assets": assets,
+        "body": body,
+        "tendon": "  <tendon>\n" + "\n".join(tendons) + "\n  </tendon>",
+        "actuator": "  <actuator>\n" + "\n".join(acts) + "\n  </actuator>",
+        "sensor": "  <sensor>\n" + "\n".join(sensors) + "\n  </sensor>",
+    }
+
+
+def _scene_body(cyl: Cylinder) -> str:
+    cx, cy = cyl.pos
+    hz = cyl.height / 2
+    return f"""    <light name="key" pos="0.4 -0.6 1.6" dir="0 0.4 -1" diffuse="0.8 0.8 0.8" castshadow="true"/>
+    <light name="fill" pos="0.4 0.8 1.2" dir="0 -0.4 -1" diffuse="0.3 0.3 0.3" castshadow="false"/>
+    <geom name="floor" type="plane" size="2 2 0.05" material="grid" contype="1" conaffinity="1" pos="0 0 -0.7"/>
+    <geom name="table" type="box" size="0.6 0.5 0.025" pos="0.45 0.1 {_f(TABLE_TOP - 0.025)}"
+          material="table" contype="1" conaffinity="1" friction="{_f(cyl.friction)} 0.005 0.0001"/>
+    <camera name="top" pos="0.42 0.12 1.25" xyaxes="1 0 0 0 1 0" fovy="50"/>
+    <camera name="oblique" pos="0.45 -0.75 0.85" xyaxes="1 0 0 0 0.72 0.69" fovy="45"/>
+    <body name="cylinder" pos="{_f(cx)} {_f(cy)} {_f(TABLE_TOP + hz)}">
+      <freejoint name="cylinder_free"/>
+      <geom name="cylinder_geom" type="cylinder" size="{_f(cyl.radius)} {_f(hz)}" mass="{_f(cyl.mass)}"
+            contype="1" conaffinity="3" friction="{_f(cyl.friction)} 0.005 0.0001" material="object"
+            solref="0.004 1" solimp="0.95 0.99 0.0005"/>
+      <site name="cylinder_site" size="0.005"/>
+    </body>"""
+
+
+_SCENE_ASSETS = """  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" width="512" height="512"/>
+    <material name="grid" texture="grid" texrepeat="4 4" reflectance="0.1"/>
+    <material name="table" rgba="0.55 0.5 0.45 1"/>
+    <material name="object" rgba="0.2 0.45 0.8 1"/>
+  </asset>
+  <visual>
+    <global offwidth="1280" offheight="960"/>
+    <quality shadowsize="2048"/>
+  </visual>"""
+
+
+def _home_key(p: ArmParams, n_seg: int, cyl: Cylinder | None) -> str:
+    # Home: straight arm at rest (all arm joints 0); the cylinder where it stands.
+    nq_arm = 3 * (2 * n_seg + 1)
+    q = ["0"] * nq_arm
+    if cyl is not None:
+        q += [_f(cyl.pos[0]), _f(cyl.pos[1]), _f(TABLE_TOP + cyl.height / 2), "1", "0", "0", "0"]
+    return f'  <keyframe>\n    <key name="home" qpos="{" ".join(q)}"/>\n  </keyframe>'
+
+
+def build_mjcf(
+    params: ArmParams | None = None,
+    segments: int = DEFAULT_SEGMENTS,
+    scene: str = "arm",
+    *,
+    cylinder: Cylinder | None = None,
+    timestep: float = TIMESTEP,
+) -> str:
+    """MJCF text of the arm (``scene="arm"``) or the grasp scene (``scene="grasp"``).
+
+    Args:
+        params: the arm (default ``ArmParams()``).
+        segments: N, segments per section (>= 1).
+        scene: "arm" (the arm alone, as models/octarm.xml) or "grasp" (arm, table,
+            cylinder, lights, cameras; self-contained).
+        cylinder: the object of the grasp scene (default :class:`Cylinder`).
+        timestep: physics step [s].
+
+    Returns:
+        A complete MJCF document.
+    """
+    p = params if params is not None else ArmParams()
+    if not isinstance(p, ArmParams):
+        raise ValueError(f"params must be an ArmParams, got {type(p).__name__}")
+    if isinstance(segments, bool) or not isinstance(segments, (int, np.integer)) or segments < 1:
+        raise ValueError(f"segments must be an integer >= 1, got {segments!r}")
+    if scene not in ("arm", "grasp"):
+        raise ValueError(f"scene must be 'arm' or 'grasp', got {scene!r}")
+    if not (isinstance(timestep, (int, float)) and 0 < timestep <= 0.01):
+        raise ValueError(f"timestep must be in (0, 0.01] s, got {timestep!r}")
+    n = int(segments)
+    parts = _arm_parts(p, n, float(timestep))
+    if scene == "arm":
+        return "\n".join([
+            f'<mujoco model="octarm_N{n}">',
+            parts["compiler"], parts["option"], parts["defaults"], parts["assets"],
+            "  <worldbody>", parts["body"], "  </worldbody>",
+            parts["tendon"], parts["actuator"], parts["sensor"], _home_key(p, n, None),
+            "</mujoco>", "",
+        ])
+    cyl = cylinder if cylinder is not None else Cylinder()
+    return "\n".join([
+        f'<mujoco model="octarm_grasp_N{n}">',
+        parts["compiler"], parts["option"], parts["defaults"], parts["assets"], _SCENE_ASSETS,
+        "  <worldbody>", _scene_body(cyl), parts["body"], "  </worldbody>",
+        parts["tendon"], parts["actuator"], parts["sensor"], _home_key(p, n, cyl),
+        "</mujoco>", "",
+    ])
+
+
+def write_models(out_dir: str = "models", *, params: ArmParams | None = None,
+                 segments: int = DEFAULT_SEGMENTS) -> list[str]:
+    """Write ``octarm.xml`` (the arm) and ``scene_grasp.xml`` (includes the arm)."""
+    p = params if params is not None else ArmParams()
+    os.makedirs(out_dir, exist_ok=True)
+    arm = build_mjcf(p, segments, "arm")
+    cyl = Cylinder()
+    scene = "\n".join([
+        '<mujoco model="octarm_scene_grasp">',
+        '  <include file="octarm.xml"/>',
+        _SCENE_ASSETS,
+        "  <worldbody>", _scene_body(cyl), "  </worldbody>",
+        "</mujoco>", "",
+    ])
+    files = []
+    for name, text in (("octarm.xml", arm), ("scene_grasp.xml", scene)):
+        path = os.path.join(out_dir, name)
+        with open(path, "w") as f:
+            f.write(f"<!-- Generated by `python -m octarm_mj.mjcf` (N = {segments}); do not edit. -->\n")
+            f.write(text)
+        files.append(path)
+    return files
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m octarm_mj.mjcf", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="models", help="output folder (default models/)")
+    ap.add_argument("--segments", type=int, default=DEFAULT_SEGMENTS, help="segments per section")
+    a = ap.parse_args(argv)
+    if a.segments < 1:
+        ap.error(f"--segments must be >= 1, got {a.segments}")
+    for f in write_models(a.out, segments=a.segments):
+        print(f)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,598 @@
+"""Tests of octarm_mj.controller: the task-space law of Kapadia & Walker, eqs. (7)-(30).
+
+* ``pinv_terms``: the pseudo-inverse of eq. (27) and its properties (28)-(30), its time
+  derivative, the damped least-squares (DLS) branch.
+* The closed loop of eqs. (12)-(13) at random states: tau fed to the exact model gives
+  J qdd + Jdot qd = xdd_d + Kv de + Kp e (eq. (16)) and P qdd = phi_N (eq. (11)).
+* Theorem 1 (e'' + Kv e' + Kp e = 0 in closed form) and Theorem 2 (|e_N| decays at rate
+  K_N, eq. (24)) on continuous-time simulations with the exact model.
+* Input validation, the task-point switch.
+
+Scales: J+ mixes units ([-], [m^-2], ...), so matrices are compared relative to their own
+largest entry; accelerations relative to the largest term of the equation being checked.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from octarm_mj.controller import ControllerState, Gains, TaskSpaceController, pinv_terms
+from octarm_mj.dynamics import dynamics_terms, forward_dynamics
+from octarm_mj.kinematics import jacobian, jacobian_dot, pose, pose_jacobian
+from octarm_mj.params import ArmParams
+from octarm_mj.simulate import simulate
+from octarm_mj.trajectory import (
+    CurlSubtask,
+    HoldPose,
+    PaperPath,
+    TimeSubtask,
+    WeightedSubtask,
+    ZeroSubtask,
+)
+
+P = ArmParams()  # the paper's set-up: no gravity in the plane of motion
+PG = ArmParams(gravity=(0.0, -9.81))  # arm in a vertical plane
+LO, HI = P.q_lower(), P.q_upper()
+SIG0, LAM = 0.02, 0.05  # controller defaults: DLS threshold and maximum damping
+# A configuration that reaches the paper's x_d(0) = (0.7494, 0.124, 0) with the tip
+# (octarm_mj.paper.nominal_posture, rounded; only needs to be a regular, in-range posture).
+Q_REF = np.array([0.2772, 0.2428, 0.2422, 0.9421, -0.1067, -0.9712])
+
+
+def random_q(rng, u: float = 3.0, smin: float = 0.05) -> np.ndarray:
+    """Random q inside the limits with sigma_min(J(q, u)) > smin (away from DLS)."""
+    while True:
+        q = rng.uniform(LO, HI)
+        if np.linalg.svd(jacobian(q, u), compute_uv=False)[-1] > smin:
+            return q
+
+
+def random_qd(rng) -> np.ndarray:
+    """Rates typical of the arm: ~0.1 m/s extension, ~5 (1/m)/s bending."""
+    return np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 5.0, 3)]
+
+
+def small(a, ref) -> float:
+    """max |a| relative to the largest entry of ref (for "a == 0" checks)."""
+    return float(np.max(np.abs(a)) / max(np.max(np.abs(ref)), 1e-300))
+
+
+def rel(a, b) -> float:
+    """max |a - b| relative to the largest entry of b."""
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+class FixedTrajectory:
+    """x_d, xd_dot, xd_ddot frozen at given values (a trajectory 'sample')."""
+
+    def __init__(self, x, v, a):
+        self.x, self.v, self.a = (np.asarray(z, float) for z in (x, v, a))
+
+    def __call__(self, t):
+        return self.x.copy(), self.v.copy(), self.a.copy()
+
+
+def const_subtask(g, gd) -> TimeSubtask:
+    g, gd = np.asarray(g, float), np.asarray(gd, float)
+    return TimeSubtask(lambda t: g, lambda t: gd)
+
+
+# =========================================================================== pinv_terms
+def _pinv(q, qd, u=3.0):
+    J = jacobian(q, u)
+    Jd = jacobian_dot(q, qd, u)
+    return J, Jd, pinv_terms(J, Jd, SIG0, LAM)
+
+
+@pytest.mark.parametrize("u", [3.0, 2.5, 2.0])
+def test_pinv_properties_28_to_30(u):
+    rng = np.random.default_rng(11 + int(10 * u))
+    for _ in range(20):
+        q = random_q(rng, u)
+        J, _, (Jp, _, smin, lam2) = _pinv(q, random_qd(rng), u)
+        I3, I6 = np.eye(3), np.eye(6)
+        # Returned sigma is sigma_min(J); above the threshold no damping is applied.
+        sv = np.linalg.svd(J, compute_uv=False)
+        assert smin == pytest.approx(sv[-1], rel=1e-9)  # eigvalsh of J J^T vs SVD: round-off
+        assert lam2 == 0.0
+        # Tolerances: J+ has entries up to 1/sigma_min <= 20 (sigma > 0.05), so products
+        # carry round-off ~ cond(J J^T) eps ~ 1e-12; 1e-10 leaves margin.
+        tol = 1e-10
+        assert rel(Jp, np.linalg.pinv(J)) < tol  # eq. (27) is the Moore-Penrose inverse
+        assert np.abs(J @ Jp - I3).max() < tol  # (28)
+        assert rel(J @ Jp @ J, J) < tol  # (29)
+        assert rel(Jp @ J @ Jp, Jp) < tol
+        assert np.abs((Jp @ J).T - Jp @ J).max() < tol
+        assert np.abs((J @ Jp).T - J @ Jp).max() < tol
+        Pn = I6 - Jp @ J  # (30)
+        assert np.abs(Pn @ Pn - Pn).max() < tol
+        assert np.abs(Pn.T - Pn).max() < tol
+        assert small(J @ Pn, J) < tol  # J P = 0 relative to |J|
+        assert small(Pn @ Jp, Jp) < tol  # P J+ = 0 relative to |J+|
+        # P has rank n - m = 3 (eigenvalues 0, 0, 0, 1, 1, 1)
+        ev = np.sort(np.linalg.eigvalsh(0.5 * (Pn + Pn.T)))
+        assert np.allclose(ev, [0, 0, 0, 1, 1, 1], atol=1e-10)
+
+
+@pytest.mark.parametrize("u", [3.0, 2.5])
+def test_pinv_dot_matches_finite_difference(u):
+    rng = np.random.default_rng(21 + int(10 * u))
+    for _ in range(10):
+        q = random_q(rng, u)
+        qd = random_qd(rng)
+        _, _, (_, Jpd, _, _) = _pinv(q, qd, u)
+
+        def jp(s, q=q, qd=qd):
+            return np.linalg.pinv(jacobian(q + s * qd, u))
+
+        # 4th-order central difference along the motion q(s) = q + s qd; with h = 1e-4 s
+        # the truncation error h^4 d^5J+/ds^5 / 30 and the round-off eps |J+| / h are both
+        # < 1e-10 relative; 1e-7 is a safe bound.
+        h = 1e-4
+        fd = (-jp(2 * h) + 8 * jp(h) - 8 * jp(-h) + jp(-2 * h)) / (12 * h)
+        assert rel(Jpd, fd) < 1e-7
+
+
+def test_pinv_dot_identity_and_projector():
+    """J+ Jdot J+ + d/dt J+ = (I - J+ J) Jdot^T (J J^T)^-1 (the reason P phi_N = phi_N)."""
+    rng = np.random.default_rng(31)
+    for _ in range(20):
+        u = float(rng.choice([3.0, 2.5, 2.2]))
+        q = random_q(rng, u)
+        J, Jd, (Jp, Jpd, _, _) = _pinv(q, random_qd(rng), u)
+        Pn = np.eye(6) - Jp @ J
+        lhs = Jp @ Jd @ Jp + Jpd
+        rhs = Pn @ Jd.T @ np.linalg.inv(J @ J.T)
+        assert rel(lhs, rhs) < 1e-10  # algebraic identity: round-off only
+        assert rel(Pn @ lhs, lhs) < 1e-10  # its columns lie in the range of P
+        assert small(J @ lhs, lhs) < 1e-10  # ... i.e. in the null space of J
+
+
+def test_pinv_dls_branch_matches_svd_formula():
+    """Below sigma_min: J^T (J J^T + lam^2 I)^-1 = V diag(s / (s^2 + lam^2)) U^T."""
+    rng = np.random.default_rng(41)
+    for s_small in (1.5e-2, 5e-3, 1e-6, 0.0):
+        U, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+        s = np.array([1.2, 0.4, s_small])
+        J = U @ np.diag(s) @ V[:, :3].T
+        Jd = rng.normal(size=(3, 6))
+        Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, SIG0, LAM)
+        assert smin == pytest.approx(s_small, abs=1e-8)  # sqrt of a round-off-level eigenvalue
+        expect_lam2 = LAM**2 * (1 - (s_small / SIG0) ** 2)
+        assert lam2 == pytest.approx(expect_lam2, rel=1e-6, abs=1e-12)
+        ref = V[:, :3] @ np.diag(s / (s**2 + lam2)) @ U.T
+        assert rel(Jp, ref) < 1e-10  # closed form; round-off only
+        assert np.all(np.isfinite(Jpd))
+        # d/dt J+ is the derivative at fixed damping lam^2 (lam^2 itself is not differentiated).
+        h = 1e-6
+
+        def dls(Jx, lam2=lam2):
+            return Jx.T @ np.linalg.inv(Jx @ Jx.T + lam2 * np.eye(3))
+
+        fd = (dls(J + h * Jd) - dls(J - h * Jd)) / (2 * h)
+        # central FD: h^2 |d^3/ds^3| / 6 with |J+| <= 1/(2 lam) = 10, derivatives scale
+        # with 1/lam^2 -> relative error < 1e-6
+        assert rel(Jpd, fd) < 1e-5
+
+
+def test_pinv_exactly_rank_deficient_is_finite():
+    # u = 0.5: the point is inside section 1, J has only 2 non-zero columns -> rank 2.
+    J = jacobian(P.q_rest, 0.5)
+    assert np.linalg.matrix_rank(J) == 2
+    Jp, Jpd, smin, lam2 = pinv_terms(J, jacobian_dot(P.q_rest, np.ones(6), 0.5), SIG0, LAM)
+    assert smin < 1e-8  # exact rank deficiency up to round-off
+    assert lam2 == pytest.approx(LAM**2, rel=1e-9)
+    assert np.all(np.isfinite(Jp)) and np.all(np.isfinite(Jpd))
+    # J = 0 (the base, u = 0): A = lam^2 I, J+ = 0.
+    Jp0, Jpd0, s0, l0 = pinv_terms(np.zeros((3, 6)), np.zeros((3, 6)), SIG0, LAM)
+    assert s0 == 0.0 and l0 == pytest.approx(LAM**2)
+    assert np.all(Jp0 == 0) and np.all(Jpd0 == 0)
+
+
+# =========================================================================== DLS in the law
+def test_controller_flags_singular_steps_and_stays_finite():
+    traj = HoldPose(tuple(pose(P.q_rest, 3.0) + [0.01, 0.02, 0.1]))
+    ctrl = TaskSpaceController(P, Gains.paper(), traj, u=3.0)
+    qd = np.r_[0.05, -0.02, 0.01, 1.0, -2.0, 0.5]
+    # Regular: the straight arm at u = 3 has sigma_min ~ 0.10 > 0.02.
+    tau = ctrl.torque(0.0, P.q_rest, qd)
+    assert not ctrl.state.singular and ctrl.n_singular == 0 and ctrl.n_calls == 1
+    assert ctrl.state.sigma_min == pytest.approx(0.1011, abs=1e-3)
+    assert np.all(np.isfinite(tau))
+    # Exact rank deficiency (u = 0.5, rank 2; u = 1.0, point at the end of section 1; u = 0,
+    # J = 0): DLS, flagged, no NaN anywhere.
+    for k, u in enumerate((0.5, 1.0, 0.0), start=1):
+        ctrl.set_task_point(u)
+        ctrl.trajectory = HoldPose(tuple(pose(P.q_rest, u) + [0.01, 0.01, 0.05]))
+        tau = ctrl.torque(0.0, P.q_rest, qd)
+        assert ctrl.state.singular
+        assert ctrl.n_singular == k
+        assert ctrl.state.sigma_min < 1e-8
+        assert np.all(np.isfinite(tau))
+        assert np.all(np.isfinite(ctrl.state.e_N))
+    # Back to a regular configuration: the flag clears, the counter keeps its value.
+    ctrl.set_task_point(3.0)
+    ctrl.trajectory = traj
+    ctrl.torque(0.0, P.q_rest, qd)
+    assert not ctrl.state.singular and ctrl.n_singular == 3 and ctrl.n_calls == 5
+
+
+def test_controller_dls_threshold():
+    """A threshold above sigma_min(J) switches the same regular state to DLS."""
+    rng = np.random.default_rng(51)
+    q = random_q(rng, 3.0, smin=0.1)
+    sv = np.linalg.svd(jacobian(q, 3.0), compute_uv=False)[-1]
+    traj = HoldPose(tuple(pose(q, 3.0)))
+    lo = TaskSpaceController(P, Gains(), traj, sigma_min=0.5 * sv)
+    hi = TaskSpaceController(P, Gains(), traj, sigma_min=2.0 * sv)
+    qd = random_qd(rng)
+    t_lo, t_hi = lo.torque(0.0, q, qd), hi.torque(0.0, q, qd)
+    assert not lo.state.singular and hi.state.singular
+    assert lo.state.sigma_min == pytest.approx(sv, rel=1e-9)
+    assert np.all(np.isfinite(t_hi))
+    assert not np.allclose(t_lo, t_hi)  # the damping changes the command
+
+
+# =========================================================================== closed loop
+CLOSED_LOOP_CASES = [
+    # (params, u, compensate_damping, compensate_gravity)
+    (P, 3.0, True, True),
+    (P, 2.5, True, True),
+    (PG, 3.0, True, True),
+    (PG, 2.2, False, True),
+]
+
+
+@pytest.mark.parametrize("params,u,comp_d,comp_g", CLOSED_LOOP_CASES)
+def test_closed_loop_acceleration_decomposition(params, u, comp_d, comp_g):
+    """Eqs. (12)-(16): M qdd + ... = tau  =>  J qdd + Jdot qd = xdd_d + Kv de + Kp e and
+    P qdd = phi_N (eq. (11), computed here independently with numpy's pinv and the identity
+    J+ Jdot J+ + d/dt J+ = P Jdot^T (J J^T)^-1)."""
+    rng = np.random.default_rng(61 + int(10 * u) + 7 * comp_d)
+    for _ in range(10):
+        q = random_q(rng, u)
+        qd = random_qd(rng)
+        kp = rng.uniform(10, 300, 3)
+        kv = rng.uniform(0, 40, 3)
+        kn = rng.uniform(0.5, 10, 6)
+        xd = pose(q, u) + rng.normal(0, [0.02, 0.02, 0.1])
+        vd = rng.normal(0, [0.05, 0.05, 0.3])
+        ad = rng.normal(0, [0.2, 0.2, 1.0])
+        g = random_qd(rng)
+        gd = rng.normal(0, [0.5, 0.5, 0.5, 20, 20, 20])
+        ctrl = TaskSpaceController(
+            params, Gains(kp=tuple(kp), kv=tuple(kv), kn=tuple(kn)),
+            FixedTrajectory(xd, vd, ad), const_subtask(g, gd), u=u,
+            compensate_damping=comp_d, compensate_gravity=comp_g,
+        )
+        tau = ctrl.torque(0.3, q, qd)
+        qdd = forward_dynamics(params, q, qd, tau, damping=comp_d)
+        x, xv, J, Jd = pose_jacobian(q, qd, u)
+        e, ed = xd - x, vd - xv
+        # Task-space closed loop, eq. (16): xdd = J qdd + Jdot qd = xdd_d + Kv de + Kp e.
+        lhs = J @ qdd + Jd @ qd
+        rhs = ad + kv * ed + kp * e
+        # Tolerance: qdd passes through M (cond ~1e5) twice, so round-off ~ 1e5 eps |qdd|;
+        # relative to the largest term of the equation it is < 1e-10; 1e-9 is the bound.
+        scale = max(np.abs(rhs).max(), np.abs(Jd @ qd).max(), np.abs(kp * e).max())
+        assert np.abs(lhs - rhs).max() < 1e-9 * scale
+        # Null-space part, eq. (11) with K_N e_N.
+        Jp = np.linalg.pinv(J)
+        Pn = np.eye(6) - Jp @ J
+        eN = Pn @ (g - qd)
+        phiN = Pn @ (gd + kn * eN) - Pn @ Jd.T @ np.linalg.solve(J @ J.T, J @ (g - qd))
+        qdd_ref = Jp @ (ad + kv * ed + kp * e - Jd @ qd) + phiN  # eq. (13)
+        sq = np.abs(qdd_ref).max()
+        assert np.abs(Pn @ qdd - phiN).max() < 1e-9 * sq  # same round-off bound
+        assert np.abs(qdd - qdd_ref).max() < 1e-9 * sq
+        # What the controller reports.
+        assert np.allclose(ctrl.state.e, e, atol=1e-13)
+        assert np.allclose(ctrl.state.x_dot, xv, atol=1e-13)
+        assert np.allclose(ctrl.state.e_N, eN, atol=1e-10 * np.abs(g - qd).max())
+
+
+def test_gravity_and_damping_compensation_terms():
+    """compensate_gravity / compensate_damping add exactly G(q) and D(q) qd to eq. (10)."""
+    rng = np.random.default_rng(71)
+    q, qd = random_q(rng), random_qd(rng)
+    traj = FixedTrajectory(pose(q) + 0.01, [0.01, 0.0, 0.1], [0.0, 0.1, 0.0])
+    torques = {}
+    for cg in (False, True):
+        for cd in (False, True):
+            c = TaskSpaceController(PG, Gains(), traj, compensate_gravity=cg, compensate_damping=cd)
+            torques[cg, cd] = c.torque(0.0, q, qd)
+    _, _, G, _, _, D = dynamics_terms(PG, q, qd)
+    scale = np.abs(torques[True, True]).max()
+    # differences of O(scale) numbers: round-off ~ eps * scale; 1e-12 * scale bound
+    assert np.abs(torques[True, False] - torques[False, False] - G).max() < 1e-12 * scale
+    assert np.abs(torques[False, True] - torques[False, False] - D).max() < 1e-12 * scale
+    assert np.abs(torques[True, True] - torques[False, False] - G - D).max() < 1e-12 * scale
+
+
+def test_mismatched_damping_breaks_the_task_loop():
+    """Sanity check of the previous test's sensitivity: without compensation of a damped
+    plant, eq. (16) no longer holds (by far more than the 1e-9 tolerance)."""
+    rng = np.random.default_rng(81)
+    q, qd = random_q(rng), random_qd(rng)
+    xd = pose(q) + 0.01
+    ctrl = TaskSpaceController(P, Gains(), FixedTrajectory(xd, np.zeros(3), np.zeros(3)),
+                               compensate_damping=False)
+    tau = ctrl.torque(0.0, q, qd)
+    qdd = forward_dynamics(P, q, qd, tau, damping=True)
+    x, xv, J, Jd = pose_jacobian(q, qd)
+    rhs = np.asarray(ctrl.gains.kv) * (-xv) + np.asarray(ctrl.gains.kp) * (xd - x)
+    assert np.abs(J @ qdd + Jd @ qd - rhs).max() > 1e-3 * np.abs(rhs).max()
+
+
+# =========================================================================== gains
+def test_gains_paper_and_critically_damped():
+    g = Gains.paper()  # eq. (26)
+    assert g.kp == (150.0,) * 3 and g.kv == (0.0,) * 3 and g.kn == (1.0,) * 6
+    for kp in (1.0, 150.0, 400.0):
+        c = Gains.critically_damped(kp)
+        assert c.kp == (kp,) * 3
+        assert c.kv == pytest.approx((2 * math.sqrt(kp),) * 3, rel=1e-15)
+    assert Gains.critically_damped(150.0, kn=3.0).kn == (3.0,) * 6
+    # scalars broadcast, tuples are stored as floats
+    b = Gains(kp=100, kv=5, kn=2)
+    assert b.kp == (100.0,) * 3 and b.kv == (5.0,) * 3 and b.kn == (2.0,) * 6
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(kp=(-1.0, 150.0, 150.0)),
+        dict(kp=(0.0, 150.0, 150.0)),
+        dict(kp=(np.nan, 1.0, 1.0)),
+        dict(kp=(np.inf, 1.0, 1.0)),
+        dict(kv=(-0.1, 0.0, 0.0)),
+        dict(kv=(np.nan, 0.0, 0.0)),
+        dict(kn=(1.0,) * 5 + (-1.0,)),
+        dict(kn=(np.nan,) * 6),
+        dict(kp=(1.0, 2.0)),
+        dict(kn=(1.0,) * 3),
+        dict(kv="fast"),
+    ],
+)
+def test_gains_validation(kw):
+    with pytest.raises(ValueError):
+        Gains(**kw)
+
+
+# =========================================================================== Theorem 1
+# Initial condition: off the posture that reaches x_d(0), moving.
+Q0 = Q_REF + np.array([0.01, -0.01, 0.005, 0.2, -0.2, 0.3])
+QD0 = np.array([0.02, -0.01, 0.01, 0.5, -0.3, 0.4])
+DT = 1e-3  # RK4 with continuous control: error ~ (w dt)^4 w t e0 with w ~ 14 rad/s is ~1e-9
+
+
+def analytic_error(t, e0, ed0, kp, kv):
+    """Per component solution of e'' + kv e' + kp e = 0 (any damping ratio)."""
+    out = np.empty((t.size, 3))
+    for i in range(3):
+        A = np.array([[0.0, 1.0], [-kp[i], -kv[i]]])
+        out[:, i] = [(expm(A * tt) @ [e0[i], ed0[i]])[0] for tt in t]
+    return out
+
+
+def _error_rate(log, traj):
+    return np.array([traj(t)[1] for t in log.t]) - log.x_dot  # eq. (8)
+
+
+THEOREM1_CASES = {
+    "critical_hold": (Gains.critically_damped(150.0), HoldPose(tuple(pose(Q_REF))), None),
+    "underdamped_path_weighted": (
+        Gains(kp=(150.0, 100.0, 200.0), kv=(5.0, 3.0, 2.0), kn=(1.0,) * 6),
+        PaperPath(),
+        WeightedSubtask(PaperPath(), 3.0, Q_REF, gain=1.0),
+    ),
+    "undamped_path": (Gains(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(1.0,) * 6), PaperPath(), None),
+}
+_T1_LOGS: dict = {}
+
+
+def theorem1_log(name):
+    if name not in _T1_LOGS:
+        gains, traj, sub = THEOREM1_CASES[name]
+        ctrl = TaskSpaceController(P, gains, traj, sub)
+        _T1_LOGS[name] = simulate(P, ctrl, Q0, QD0, duration=2.0, dt=DT, continuous=True)
+    return _T1_LOGS[name]
+
+
+@pytest.mark.parametrize("name", list(THEOREM1_CASES))
+def test_theorem1_error_follows_linear_ode(name):
+    gains, traj, _ = THEOREM1_CASES[name]
+    log = theorem1_log(name)
+    assert log.status == "ok", log.message
+    assert len(log.t) == 2001
+    assert not log.singular.any()  # the theorem's precondition: no singularity on the way
+    ed = _error_rate(log, traj)
+    assert np.abs(log.e[0]).max() > 0.02 and np.abs(ed[0]).max() > 0.05  # a real transient
+    idx = np.arange(0, len(log.t), 20)
+    ea = analytic_error(log.t[idx], log.e[0], ed[0], gains.kp, gains.kv)
+    dev = np.abs(ea - log.e[idx]).max(axis=0)
+    # 1e-6 m / rad over 2 s: the RK4 error at dt = 1 ms (measured ~4e-10).
+    assert np.all(dev < 1e-6), dev
+    # the error signal seen by the controller is the true one (no noise)
+    assert np.array_equal(log.e, log.e_true)
+
+
+def test_theorem1_undamped_energy_is_conserved_damped_decays():
+    """Kv = 0 (the paper's eq. (26)): (e'^2 + Kp e^2)/2 is an invariant of eq. (16) per
+    component; with Kv > 0 it decays as ~exp(-Kv t)."""
+    out = {}
+    for name in ("undamped_path", "underdamped_path_weighted"):
+        gains, traj, _ = THEOREM1_CASES[name]
+        log = theorem1_log(name)
+        assert log.status == "ok", log.message
+        ed = _error_rate(log, traj)
+        en = 0.5 * (ed**2 + np.asarray(gains.kp) * log.e**2)
+        out[name] = en / en[0]
+    # RK4 energy drift of an undamped oscillator at w dt ~ 0.014 over 2 s is ~1e-8
+    # (measured 6e-9); 1e-3 ("a few %" in spirit) is a loose bound that still excludes decay.
+    assert np.abs(out["undamped_path"] - 1.0).max() < 1e-3
+    # Kv = (5, 3, 2) 1/s: after 2 s the energy ratio is ~exp(-Kv t) (<= 0.3 each).
+    assert np.all(out["underdamped_path_weighted"][-1] < 0.3)
+    assert np.all(out["underdamped_path_weighted"][-1] < 1e-2 * out["undamped_path"][-1] + 0.3)
+
+
+# =========================================================================== Theorem 2
+def _time_subtask():
+    a = np.array([0.05, 0.05, 0.025, 0.25, 0.25, 0.25])
+    return TimeSubtask(
+        lambda t: a * np.array([np.sin(t), np.cos(t), np.sin(2 * t), np.cos(t), np.sin(t),
+                                np.sin(3 * t)]),
+        lambda t: a * np.array([np.cos(t), -np.sin(t), 2 * np.cos(2 * t), -np.sin(t),
+                                np.cos(t), 3 * np.cos(3 * t)]),
+    )
+
+
+def _theorem2_run(u, kn, sub_name, duration):
+    q0 = Q_REF + np.array([0.0, 0.0, 0.0, 0.1, -0.1, 0.15])
+    qd0 = np.array([0.01, -0.01, 0.005, 0.3, -0.2, 0.3])
+    traj = HoldPose(tuple(pose(q0, u) + np.array([0.01, -0.01, 0.02])))
+    if sub_name == "curl":
+        sub = CurlSubtask(u, (0, 0, 0, 0, 0, 1.0), q0[5] + 1.0, gain=1.0, max_rate=2.0,
+                          fixed=(2,))
+    elif sub_name == "weighted":
+        sub = WeightedSubtask(traj, u, Q_REF, gain=1.0)
+    else:
+        sub = _time_subtask()
+    kn_t = (kn,) * 6 if np.isscalar(kn) else tuple(kn)
+    gains = Gains(kp=(150.0,) * 3, kv=(2 * math.sqrt(150.0),) * 3, kn=kn_t)
+    ctrl = TaskSpaceController(P, gains, traj, sub, u=u)
+    return simulate(P, ctrl, q0, qd0, duration=duration, dt=DT, continuous=True)
+
+
+@pytest.mark.parametrize(
+    "u,kn,sub_name",
+    [(3.0, 1.0, "curl"), (3.0, 5.0, "weighted"), (2.5, 1.0, "weighted"), (2.5, 5.0, "curl"),
+     (3.0, 1.0, "time")],
+)
+def test_theorem2_null_space_error_decays_at_rate_kn(u, kn, sub_name):
+    """Eq. (24) with K_N = kn I: d/dt |e_N|^2/2 = -kn |e_N|^2 (e_N^T J+ = 0), so
+    |e_N(t)| = |e_N(0)| exp(-kn t) exactly."""
+    log = _theorem2_run(u, kn, sub_name, duration=1.0)
+    assert log.status == "ok", log.message
+    assert not log.singular.any()
+    assert np.all(log.u == u)
+    n = np.linalg.norm(log.e_N, axis=1)
+    assert n[0] > 0.3  # a real initial sub-task error
+    pred = n[0] * np.exp(-kn * log.t)
+    # 1e-6 relative: RK4 at dt = 1 ms on the 12-state closed loop (measured <= 1.3e-9).
+    assert np.abs(n / pred - 1.0).max() < 1e-6
+    slope = np.polyfit(log.t, np.log(n), 1)[0]
+    assert slope == pytest.approx(-kn, rel=1e-6)  # same error budget
+
+
+def test_theorem2_diagonal_kn_bounds_the_rate():
+    """Non-uniform K_N: dV/dt = -e_N^T K_N e_N, so d/dt ln|e_N| lies in [-max K_N, -min K_N]."""
+    kn = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    log = _theorem2_run(3.0, kn, "time", duration=0.5)
+    assert log.status == "ok", log.message
+    lnn = np.log(np.linalg.norm(log.e_N, axis=1))
+    rate = np.diff(lnn) / np.diff(log.t)
+    # finite differences of a smooth rate over 1 ms: 1e-3 slack on the bounds
+    assert np.all(rate < -min(kn) + 1e-3) and np.all(rate > -max(kn) - 1e-3)
+    assert rate.max() - rate.min() > 0.1  # the rate does vary (not a trivial case)
+
+
+# =========================================================================== bad input
+@pytest.fixture(scope="module")
+def ctrl():
+    return TaskSpaceController(P, Gains(), HoldPose(tuple(pose(Q_REF))))
+
+
+@pytest.mark.parametrize(
+    "q,qd,pattern",
+    [
+        (np.r_[Q_REF[:5], np.nan], np.zeros(6), "non-finite"),
+        (Q_REF, np.r_[np.zeros(5), np.inf], "non-finite"),
+        (Q_REF[:5], np.zeros(6), r"q must have shape \(6,\)"),
+        (Q_REF, np.zeros(7), r"qd must have shape \(6,\)"),
+        (np.tile(Q_REF, (2, 1)), np.zeros(6), "shape"),
+        (np.r_[0.0, Q_REF[1:]], np.zeros(6), "non-positive section length"),
+        (np.r_[Q_REF[0], -0.2, Q_REF[2:]], np.zeros(6), "non-positive section length"),
+        ("abc", np.zeros(6), ""),
+    ],
+)
+def test_torque_bad_state(ctrl, q, qd, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        ctrl.torque(0.0, q, qd)
+
+
+@pytest.mark.parametrize("u", [3.5, -0.1, np.nan, np.inf])
+def test_set_task_point_out_of_range(u):
+    c = TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)))
+    with pytest.raises(ValueError, match="u"):
+        c.set_task_point(u)
+    assert c.u == 3.0  # unchanged
+    with pytest.raises(ValueError, match="u"):
+        TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)), u=u)
+
+
+def test_set_task_point_names_u_and_rejects_arrays():
+    c = TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)))
+    with pytest.raises(ValueError, match=r"u=3\.5"):
+        c.set_task_point(3.5)
+    with pytest.raises(ValueError, match="scalar"):
+        c.set_task_point([1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    "kw,pattern",
+    [
+        (dict(params="octarm"), "params must be an ArmParams"),
+        (dict(params=None), "params must be an ArmParams"),
+        (dict(gains={"kp": 1}), "gains must be a Gains"),
+        (dict(gains=None), "gains must be a Gains"),
+        (dict(sigma_min=0.0), "sigma_min"),
+        (dict(sigma_min=-1e-3), "sigma_min"),
+        (dict(sigma_min=np.nan), "sigma_min"),
+        (dict(lambda_max=0.0), "lambda_max"),
+        (dict(lookahead=-1e-3), "lookahead"),
+    ],
+)
+def test_constructor_validation(kw, pattern):
+    args = dict(params=P, gains=Gains(), trajectory=HoldPose((0.7, 0.1, 0.0)))
+    args.update(kw)
+    with pytest.raises(ValueError, match=pattern):
+        TaskSpaceController(**args)
+
+
+def test_defaults_and_state_before_first_call():
+    c = TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)))
+    assert isinstance(c.subtask, ZeroSubtask)
+    assert c.u == 3.0 and c.n_calls == 0 and c.n_singular == 0
+    assert isinstance(c.state, ControllerState) and np.all(np.isnan(c.state.x))
+
+
+# =========================================================================== task point
+def test_set_task_point_switches_pose():
+    rng = np.random.default_rng(91)
+    q, qd = random_q(rng, 2.5), random_qd(rng)
+    c = TaskSpaceController(P, Gains(), HoldPose(tuple(pose(q, 3.0))), u=3.0)
+    tau3 = c.torque(0.0, q, qd)
+    assert np.allclose(c.state.x, pose(q, 3.0), rtol=0, atol=1e-14)  # same kernel: round-off
+    assert c.state.u == 3.0
+    c.set_task_point(2.5)
+    assert c.u == 2.5
+    tau25 = c.torque(0.0, q, qd)
+    assert c.state.u == 2.5
+    assert np.allclose(c.state.x, pose(q, 2.5), rtol=0, atol=1e-14)
+    assert np.allclose(c.state.e, np.array(pose(q, 3.0)) - pose(q, 2.5), atol=1e-14)
+    _, xv, J, _ = pose_jacobian(q, qd, 2.5)
+    assert np.allclose(c.state.x_dot, xv, atol=1e-13)
+    assert np.allclose(c.state.e_N, (np.eye(6) - np.linalg.pinv(J) @ J) @ (-qd), atol=1e-10)
+    assert not np.allclose(tau3, tau25)
+    # and back
+    c.set_task_point(3)
+    assert c.u == 3.0 and isinstance(c.u, float)
+    c.torque(0.0, q, qd)
+    assert np.allclose(c.state.x, pose(q, 3.0), atol=1e-14)
