@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kinematics import point_kin
+from .kinematics import point_from_frames, section_frames
 from .params import ArmParams
 from .validation import check_q, check_qd, check_vec
 
@@ -56,6 +56,11 @@ GAUSS_WEIGHTS = 0.5 * _GW
 def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cover - compiled
     """Accumulate M (6,6), V (6,6) (if want_v) and G (6,) by quadrature."""
     buf = np.empty((7, 6))
+    Pb = np.empty(4, dtype=np.complex128)
+    Pdb = np.empty(4, dtype=np.complex128)
+    psb = np.empty(4)
+    psdb = np.empty(4)
+    section_frames(q, qd, want_v, Pb, Pdb, psb, psdb)
     for a in range(6):
         G[a] = 0.0
         for b in range(6):
@@ -65,7 +70,7 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
         m = arr[0, i]
         rho = arr[1, i]
         for g in range(nodes.shape[0]):
-            point_kin(q, qd, i, nodes[g], want_v, buf)
+            point_from_frames(q, qd, i, nodes[g], want_v, Pb, Pdb, psb, psdb, buf)
             w = weights[g] * m
             for a in range(6):
                 jxa = buf[1, a]

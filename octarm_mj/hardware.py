@@ -18,8 +18,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
+import math
+
 import mujoco
 import numpy as np
+from numba import njit
 
 from .params import ArmParams
 from .validation import check_q, check_u, check_vec
@@ -209,6 +212,44 @@ def material_pose(model: mujoco.MjModel, data: mujoco.MjData, u) -> np.ndarray:
     Returns:
         (3,) for scalar u, else (n, 3).
     """
+    ix = arm_index(model)
+    uv, scalar = check_u(u)
+    out = np.empty((len(uv), 3))
+    _material_pose_kernel(data.xpos[ix.point_body], data.qpos[ix.hinge_qpos], uv, out)
+    return out[0] if scalar else out
+
+
+@njit(cache=True)
+def _material_pose_kernel(pts, phi, us, out):  # pragma: no cover - compiled
+    """pts (3, N+2, 3) polyline body positions, phi (3, N) hinge angles, us (m,)."""
+    n = phi.shape[1]
+    psi0 = np.zeros(4)
+    for i in range(3):
+        psi0[i + 1] = psi0[i] + phi[i].sum()
+    for a in range(us.shape[0]):
+        uu = us[a]
+        sec = min(int(math.floor(uu)), 2)
+        f = uu - sec
+        # knots: 0, (j + 1/2)/N for j < N, 1; find the link j (0..N) containing f
+        j = int(math.floor(f * n + 0.5))
+        if j > n:
+            j = n
+        k0 = 0.0 if j == 0 else (j - 0.5) / n
+        k1 = 1.0 if j == n else (j + 0.5) / n
+        w = (f - k0) / (k1 - k0)
+        out[a, 0] = pts[sec, j, 0] + w * (pts[sec, j + 1, 0] - pts[sec, j, 0])
+        out[a, 1] = pts[sec, j, 1] + w * (pts[sec, j + 1, 1] - pts[sec, j, 1])
+        # tangent at the knots: 0, cum(phi) - phi/2 at hinges, theta at the end
+        c = 0.0
+        for m in range(j):
+            c += phi[sec, m]
+        a0 = 0.0 if j == 0 else c - 0.5 * phi[sec, j - 1]  # knot j = hinge j-1 (or base)
+        a1 = c if j == n else c + 0.5 * phi[sec, j]  # knot j+1 = hinge j (or the end)
+        out[a, 2] = psi0[sec] + a0 + w * (a1 - a0)
+
+
+def _material_pose_reference(model: mujoco.MjModel, data: mujoco.MjData, u) -> np.ndarray:
+    """Pure-numpy version of :func:`material_pose` (kept for the tests)."""
     ix = arm_index(model)
     uv, scalar = check_u(u)
     n = ix.n_seg

@@ -63,6 +63,38 @@ def _cis(a: float) -> complex:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def section_frames(q, qd, want_dot, Pb, Pdb, psb, psdb):  # pragma: no cover - compiled
+    """Base position Pb[j] (complex), its rate Pdb[j], tangent angle psb[j] and its rate
+    psdb[j] of every section j = 0..2 and of the tip (index 3). Arrays of length 4."""
+    psi_b = 0.0
+    psid_b = 0.0
+    P = 0.0 + 0.0j
+    Pd = 0.0 + 0.0j
+    for j in range(3):
+        Pb[j] = P
+        Pdb[j] = Pd
+        psb[j] = psi_b
+        psdb[j] = psid_b
+        s = q[j]
+        k = q[3 + j]
+        th = s * k
+        e0, e1, _ = _efun(th)
+        rot = _cis(psi_b)
+        if want_dot:
+            sd = qd[j]
+            kd = qd[3 + j]
+            thd = sd * k + s * kd
+            Pd = Pd + rot * (1j * psid_b * s * e0 + sd * e0 + s * e1 * thd)
+            psid_b += thd
+        P = P + rot * s * e0
+        psi_b += th
+    Pb[3] = P
+    Pdb[3] = Pd
+    psb[3] = psi_b
+    psdb[3] = psid_b
+
+
+@njit(cache=True)
 def point_kin(q, qd, sec, f, want_dot, out):  # pragma: no cover - compiled
     """Pose, Jacobian and Jacobian rate of one material point.
 
@@ -73,36 +105,24 @@ def point_kin(q, qd, sec, f, want_dot, out):  # pragma: no cover - compiled
         out: (7, 6) buffer. Row 0[:3] = [X, Z, psi] and row 0[3:] = [Xdot, Zdot, psidot]
             (if want_dot); rows 1-3 = J (3, 6); rows 4-6 = Jdot (3, 6).
     """
+    Pb = np.empty(4, dtype=np.complex128)
+    Pdb = np.empty(4, dtype=np.complex128)
+    psb = np.empty(4)
+    psdb = np.empty(4)
+    section_frames(q, qd, want_dot, Pb, Pdb, psb, psdb)
+    point_from_frames(q, qd, sec, f, want_dot, Pb, Pdb, psb, psdb, out)
+
+
+@njit(cache=True)
+def point_from_frames(q, qd, sec, f, want_dot, Pb, Pdb, psb, psdb, out):  # pragma: no cover
+    """:func:`point_kin` given the section frames of :func:`section_frames`."""
     for r in range(7):
         for c in range(6):
             out[r, c] = 0.0
-    # Section-end angles, base positions and their rates (recursion over sections).
-    psi_b = 0.0  # psi_{j-1}
-    psid_b = 0.0
-    P = 0.0 + 0.0j
-    Pd = 0.0 + 0.0j
-    Pend = np.zeros(3, dtype=np.complex128)
-    Pdend = np.zeros(3, dtype=np.complex128)
-    psib = np.zeros(3)
-    psidb = np.zeros(3)
-    for j in range(sec):
-        s = q[j]
-        k = q[3 + j]
-        th = s * k
-        e0, e1, _ = _efun(th)
-        rot = _cis(psi_b)
-        psib[j] = psi_b
-        psidb[j] = psid_b
-        if want_dot:
-            sd = qd[j]
-            kd = qd[3 + j]
-            thd = sd * k + s * kd
-            Pd = Pd + rot * (1j * psid_b * s * e0 + sd * e0 + s * e1 * thd)
-            psid_b += thd
-        P = P + rot * s * e0
-        psi_b += th
-        Pend[j] = P
-        Pdend[j] = Pd
+    P = Pb[sec]
+    Pd = Pdb[sec]
+    psi_b = psb[sec]
+    psid_b = psdb[sec]
     # The point itself, in section `sec` at fraction f.
     s = q[sec]
     k = q[3 + sec]
@@ -151,9 +171,9 @@ def point_kin(q, qd, sec, f, want_dot, out):  # pragma: no cover - compiled
         k = q[3 + j]
         th = s * k
         e0, e1, e2 = _efun(th)
-        rb = _cis(psib[j])
-        rel = z - Pend[j]
-        cs = _cis(psib[j] + th) + 1j * k * rel
+        rb = _cis(psb[j])
+        rel = z - Pb[j + 1]
+        cs = _cis(psb[j] + th) + 1j * k * rel
         ck = rb * s * s * e1 + 1j * s * rel
         out[1, j] = cs.real
         out[2, j] = cs.imag
@@ -165,11 +185,11 @@ def point_kin(q, qd, sec, f, want_dot, out):  # pragma: no cover - compiled
             sd = qd[j]
             kd = qd[3 + j]
             thd = sd * k + s * kd
-            reld = zd - Pdend[j]
-            psid_end = psidb[j] + thd
-            dcs = 1j * psid_end * _cis(psib[j] + th) + 1j * kd * rel + 1j * k * reld
+            reld = zd - Pdb[j + 1]
+            psid_end = psdb[j] + thd
+            dcs = 1j * psid_end * _cis(psb[j] + th) + 1j * kd * rel + 1j * k * reld
             dck = (
-                rb * (1j * psidb[j] * s * s * e1 + 2.0 * s * sd * e1 + s * s * e2 * thd)
+                rb * (1j * psdb[j] * s * s * e1 + 2.0 * s * sd * e1 + s * s * e2 * thd)
                 + 1j * sd * rel
                 + 1j * s * reld
             )

@@ -54,10 +54,24 @@ def awgn(
         return np.asarray(x, float).copy()
     if not (math.isfinite(snr_db) and snr_db > 0):
         raise ValueError(f"snr_db must be > 0 dB, got {snr_db!r}")
-    xv = np.asarray(x, float)
-    parts = xv.reshape(groups, -1)
-    sigma = np.sqrt(np.mean(parts**2, axis=1, keepdims=True) / 10.0 ** (snr_db / 10.0))
-    return (parts + sigma * rng.standard_normal(parts.shape)).reshape(xv.shape)
+    xv = np.ascontiguousarray(x, dtype=float)
+    if xv.ndim != 1 or xv.shape[0] % groups:
+        raise ValueError(f"awgn: x of shape {xv.shape} does not split into {groups} groups")
+    out = np.empty_like(xv)
+    _awgn_kernel(xv, groups, 10.0 ** (-snr_db / 10.0), rng.standard_normal(xv.shape[0]), out)
+    return out
+
+
+@njit(cache=True)
+def _awgn_kernel(x, groups, ratio, z, out):  # pragma: no cover - compiled
+    n = x.shape[0] // groups
+    for g in range(groups):
+        p = 0.0
+        for i in range(g * n, (g + 1) * n):
+            p += x[i] * x[i]
+        sig = math.sqrt(p / n * ratio)
+        for i in range(g * n, (g + 1) * n):
+            out[i] = x[i] + sig * z[i]
 
 
 @njit(cache=True)

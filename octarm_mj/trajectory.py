@@ -11,8 +11,63 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from .kinematics import point_kin, split_u
 from .validation import check_vec
+
+
+@njit(cache=True)
+def _weighted_kernel(q, qd, sec, f, v, a, winv, gain, qt, out):  # pragma: no cover - compiled
+    """g, g_dot of WeightedSubtask into out (2, 6)."""
+    buf = np.empty((7, 6))
+    point_kin(q, qd, sec, f, True, buf)
+    J = buf[1:4, :].copy()
+    Jd = buf[4:7, :].copy()
+    JW = J * winv
+    JdW = Jd * winv
+    S = JW @ J.T.copy()
+    Sd = JdW @ J.T.copy() + JW @ Jd.T.copy()
+    Si = np.linalg.inv(S)
+    Jw = JW.T.copy() @ Si
+    Jwd = JdW.T.copy() @ Si - Jw @ (Sd @ Si)
+    y = gain * (qt - q)
+    yd = -gain * qd
+    out[0] = Jw @ v + y - Jw @ (J @ y)
+    out[1] = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
+
+
+@njit(cache=True)
+def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - compiled
+    """Null-space direction n and its rate of CurlSubtask into out (2, 6)."""
+    buf = np.empty((7, 6))
+    point_kin(q, qd, sec, f, True, buf)
+    nf = free.shape[0]
+    A = np.empty((3, nf))
+    Ad = np.empty((3, nf))
+    for r in range(3):
+        for c in range(nf):
+            A[r, c] = buf[1 + r, free[c]]
+            Ad[r, c] = buf[4 + r, free[c]]
+    J = buf[1:4, :].copy()
+    Jd = buf[4:7, :].copy()
+    b = -(J @ d)
+    bd = -(Jd @ d)
+    AW = A * winv_f
+    AdW = Ad * winv_f
+    S = AW @ A.T.copy()
+    Sd = AdW @ A.T.copy() + AW @ Ad.T.copy()
+    Si = np.linalg.inv(S)
+    lam = Si @ b
+    lamd = Si @ (bd - Sd @ lam)
+    y = AW.T.copy() @ lam
+    yd = AdW.T.copy() @ lam + AW.T.copy() @ lamd
+    for i in range(6):
+        out[0, i] = d[i]
+        out[1, i] = 0.0
+    for c in range(nf):
+        out[0, free[c]] += y[c]
+        out[1, free[c]] = yd[c]
 
 __all__ = [
     "PaperPath",
@@ -186,10 +241,13 @@ class CurlSubtask:
         w = check_vec(weights, 6, "weights")
         if np.any(w <= 0):
             raise ValueError(f"CurlSubtask.weights must be > 0, got {w.tolist()}")
-        self.free = np.array([i for i in range(6) if self.drive[i] == 0 and i not in fixed])
+        self.free = np.array(
+            [i for i in range(6) if self.drive[i] == 0 and i not in fixed], dtype=np.int64
+        )
         if len(self.free) < 3:
             raise ValueError(f"CurlSubtask needs >= 3 free coordinates, got {self.free.tolist()}")
         self.winv = 1.0 / w[self.free]
+        self._sec, self._f = split_u(self.u)
         self.q_hold = np.zeros(6)
         self.hold_gain = np.zeros(6)
         if hold is not None:
@@ -200,22 +258,12 @@ class CurlSubtask:
 
     def direction(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unit-rate null-space direction n (6,) and its time derivative (6,)."""
-        from .kinematics import pose_jacobian
-
-        _, _, J, Jd = pose_jacobian(q, qd, self.u)
-        F, wi, d = self.free, self.winv, self.drive
-        A, Ad = J[:, F], Jd[:, F]
-        b, bd = -J @ d, -Jd @ d
-        S = (A * wi) @ A.T  # (3, 3)
-        Sd = (Ad * wi) @ A.T + (A * wi) @ Ad.T
-        Si = np.linalg.inv(S)
-        lam = Si @ b
-        lamd = Si @ (bd - Sd @ lam)
-        n = d.copy()
-        nd = np.zeros(6)
-        n[F] += wi * (A.T @ lam)
-        nd[F] = wi * (Ad.T @ lam + A.T @ lamd)
-        return n, nd
+        out = np.empty((2, 6))
+        _curl_kernel(
+            np.asarray(q, float), np.asarray(qd, float), self._sec, self._f, self.drive,
+            self.free, self.winv, out,
+        )
+        return out[0], out[1]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nd = self.direction(q, qd)
@@ -265,23 +313,16 @@ class WeightedSubtask:
         if np.any(w <= 0):
             raise ValueError(f"WeightedSubtask.weights must be > 0, got {w.tolist()}")
         self.winv = 1.0 / w
+        self._sec, self._f = split_u(self.u)
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        from .kinematics import pose_jacobian
-
-        _, _, J, Jd = pose_jacobian(q, qd, self.u)
         if self.trajectory is not None:
             _, v, a = self.trajectory(t)
         else:
             v, a = np.zeros(3), np.zeros(3)
-        wi = self.winv
-        S = (J * wi) @ J.T  # (3, 3)
-        Sd = (Jd * wi) @ J.T + (J * wi) @ Jd.T
-        Si = np.linalg.inv(S)
-        Jw = (wi[:, None] * J.T) @ Si  # J_W^# (6, 3)
-        Jwd = (wi[:, None] * Jd.T) @ Si - Jw @ Sd @ Si  # d/dt J_W^#
-        y = self.gain * (self.q_target - q)
-        yd = -self.gain * qd
-        g = Jw @ v + y - Jw @ (J @ y)
-        gd = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
-        return g, gd
+        out = np.empty((2, 6))
+        _weighted_kernel(
+            np.asarray(q, float), np.asarray(qd, float), self._sec, self._f,
+            np.asarray(v, float), np.asarray(a, float), self.winv, self.gain, self.q_target, out,
+        )
+        return out[0], out[1]

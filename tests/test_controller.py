@@ -367,8 +367,10 @@ def test_gains_validation(kw):
 
 # =========================================================================== Theorem 1
 # Initial condition: off the posture that reaches x_d(0), moving.
-Q0 = Q_REF + np.array([0.01, -0.01, 0.005, 0.2, -0.2, 0.3])
-QD0 = np.array([0.02, -0.01, 0.01, 0.5, -0.3, 0.4])
+# (The pseudo-inverse resolution of an oscillating error drifts in q, see README; these
+# amplitudes keep the lengths near their physical range over the 2 s.)
+Q0 = Q_REF + np.array([0.005, -0.005, 0.0025, 0.1, -0.1, 0.15])
+QD0 = np.array([0.01, -0.005, 0.005, 0.25, -0.15, 0.2])
 DT = 1e-3  # RK4 with continuous control: error ~ (w dt)^4 w t e0 with w ~ 14 rad/s is ~1e-9
 
 
@@ -388,11 +390,15 @@ def _error_rate(log, traj):
 THEOREM1_CASES = {
     "critical_hold": (Gains.critically_damped(150.0), HoldPose(tuple(pose(Q_REF))), None),
     "underdamped_path_weighted": (
-        Gains(kp=(150.0, 100.0, 200.0), kv=(5.0, 3.0, 2.0), kn=(1.0,) * 6),
+        Gains(kp=(150.0, 100.0, 200.0), kv=(5.0, 3.0, 2.0), kn=(5.0,) * 6),
         PaperPath(),
         WeightedSubtask(PaperPath(), 3.0, Q_REF, gain=1.0),
     ),
-    "undamped_path": (Gains(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(1.0,) * 6), PaperPath(), None),
+    "undamped_path_weighted": (
+        Gains(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(5.0,) * 6),
+        PaperPath(),
+        WeightedSubtask(PaperPath(), 3.0, Q_REF, gain=1.0),
+    ),
 }
 _T1_LOGS: dict = {}
 
@@ -413,7 +419,7 @@ def test_theorem1_error_follows_linear_ode(name):
     assert len(log.t) == 2001
     assert not log.singular.any()  # the theorem's precondition: no singularity on the way
     ed = _error_rate(log, traj)
-    assert np.abs(log.e[0]).max() > 0.02 and np.abs(ed[0]).max() > 0.05  # a real transient
+    assert np.abs(log.e[0]).max() > 0.01 and np.abs(ed[0]).max() > 0.05  # a real transient
     idx = np.arange(0, len(log.t), 20)
     ea = analytic_error(log.t[idx], log.e[0], ed[0], gains.kp, gains.kv)
     dev = np.abs(ea - log.e[idx]).max(axis=0)
@@ -427,7 +433,7 @@ def test_theorem1_undamped_energy_is_conserved_damped_decays():
     """Kv = 0 (the paper's eq. (26)): (e'^2 + Kp e^2)/2 is an invariant of eq. (16) per
     component; with Kv > 0 it decays as ~exp(-Kv t)."""
     out = {}
-    for name in ("undamped_path", "underdamped_path_weighted"):
+    for name in ("undamped_path_weighted", "underdamped_path_weighted"):
         gains, traj, _ = THEOREM1_CASES[name]
         log = theorem1_log(name)
         assert log.status == "ok", log.message
@@ -436,10 +442,10 @@ def test_theorem1_undamped_energy_is_conserved_damped_decays():
         out[name] = en / en[0]
     # RK4 energy drift of an undamped oscillator at w dt ~ 0.014 over 2 s is ~1e-8
     # (measured 6e-9); 1e-3 ("a few %" in spirit) is a loose bound that still excludes decay.
-    assert np.abs(out["undamped_path"] - 1.0).max() < 1e-3
+    assert np.abs(out["undamped_path_weighted"] - 1.0).max() < 1e-3
     # Kv = (5, 3, 2) 1/s: after 2 s the energy ratio is ~exp(-Kv t) (<= 0.3 each).
     assert np.all(out["underdamped_path_weighted"][-1] < 0.3)
-    assert np.all(out["underdamped_path_weighted"][-1] < 1e-2 * out["undamped_path"][-1] + 0.3)
+    assert np.all(out["underdamped_path_weighted"][-1] < 1e-2 * out["undamped_path_weighted"][-1] + 0.3)
 
 
 # =========================================================================== Theorem 2
@@ -455,8 +461,10 @@ def _time_subtask():
 
 def _theorem2_run(u, kn, sub_name, duration):
     q0 = Q_REF + np.array([0.0, 0.0, 0.0, 0.1, -0.1, 0.15])
-    qd0 = np.array([0.01, -0.01, 0.005, 0.3, -0.2, 0.3])
-    traj = HoldPose(tuple(pose(q0, u) + np.array([0.01, -0.01, 0.02])))
+    qd0 = np.array([0.005, -0.005, 0.0025, 0.3, -0.3, 0.6])
+    # Hold the task point where it starts: the task transient then comes from qd0 only (a
+    # pose offset along J's weakest direction, sigma ~ 0.09, would swing the lengths).
+    traj = HoldPose(tuple(pose(q0, u)))
     if sub_name == "curl":
         sub = CurlSubtask(u, (0, 0, 0, 0, 0, 1.0), q0[5] + 1.0, gain=1.0, max_rate=2.0,
                           fixed=(2,))
@@ -473,7 +481,7 @@ def _theorem2_run(u, kn, sub_name, duration):
 @pytest.mark.parametrize(
     "u,kn,sub_name",
     [(3.0, 1.0, "curl"), (3.0, 5.0, "weighted"), (2.5, 1.0, "weighted"), (2.5, 5.0, "curl"),
-     (3.0, 1.0, "time")],
+     (3.0, 5.0, "time")],
 )
 def test_theorem2_null_space_error_decays_at_rate_kn(u, kn, sub_name):
     """Eq. (24) with K_N = kn I: d/dt |e_N|^2/2 = -kn |e_N|^2 (e_N^T J+ = 0), so
@@ -494,7 +502,7 @@ def test_theorem2_null_space_error_decays_at_rate_kn(u, kn, sub_name):
 def test_theorem2_diagonal_kn_bounds_the_rate():
     """Non-uniform K_N: dV/dt = -e_N^T K_N e_N, so d/dt ln|e_N| lies in [-max K_N, -min K_N]."""
     kn = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
-    log = _theorem2_run(3.0, kn, "time", duration=0.5)
+    log = _theorem2_run(2.5, kn, "time", duration=0.5)
     assert log.status == "ok", log.message
     lnn = np.log(np.linalg.norm(log.e_N, axis=1))
     rate = np.diff(lnn) / np.diff(log.t)
@@ -519,7 +527,7 @@ def ctrl():
         (np.tile(Q_REF, (2, 1)), np.zeros(6), "shape"),
         (np.r_[0.0, Q_REF[1:]], np.zeros(6), "non-positive section length"),
         (np.r_[Q_REF[0], -0.2, Q_REF[2:]], np.zeros(6), "non-positive section length"),
-        ("abc", np.zeros(6), ""),
+        ("abc", np.zeros(6), None),
     ],
 )
 def test_torque_bad_state(ctrl, q, qd, pattern):

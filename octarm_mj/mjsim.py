@@ -1,0 +1,227 @@
+"""The plant loop on MuJoCo: estimator -> controller -> actuator map -> physics (ZOH).
+
+Per control period ``control_dt`` (default 1 ms): read q-hat and its rate from the segment
+joints (:func:`octarm_mj.hardware.estimate`), add sensor noise (as in the analytic
+simulation), call the *same* :class:`~octarm_mj.controller.TaskSpaceController` that drives
+the analytic model, map its tau to the six motors by virtual work, clip to the motors'
+ranges, and hold the controls over ``control_dt / timestep`` physics steps
+(``implicitfast``). Contact, friction and the discretized backbone's extra modes are
+MuJoCo's and unknown to the controller.
+
+A run stops with ``status = "diverged"`` when MuJoCo reports a warning (e.g. bad
+acceleration, which makes MuJoCo reset the state), the state turns non-finite, or the
+controller raises; the log up to that moment is kept.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .controller import TaskSpaceController
+from .hardware import arm_index, ctrl_from_tau, estimate, material_pose
+from .simulate import awgn
+
+__all__ = ["MjLog", "run_mujoco", "mujoco_warnings"]
+
+
+def mujoco_warnings(data: mujoco.MjData) -> dict[str, int]:
+    """Non-zero MuJoCo warning counters by name."""
+    out = {}
+    for i in range(len(data.warning)):
+        n = int(data.warning[i].number)
+        if n:
+            out[mujoco.mjtWarning(i).name] = n
+    return out
+
+
+@dataclass
+class MjLog:
+    """Time series of one MuJoCo run, one row per control step.
+
+    Attributes:
+        t: (n,) [s]. qpos, qvel: (n, nq), (n, nv) MuJoCo state. ctrl: (n, nu) motor controls
+        [N, N m]. q_hat, qd_hat: (n, 6) estimator (noise-free); q_meas: (n, 6) what the
+        controller saw. tau: (n, 6). x, x_d, e: (n, 3) the controller's task point pose,
+        desired pose, error. x_mj: (n, 3) MuJoCo's pose of the task point. u: (n,) task
+        point. e_N: (n, 6). singular: (n,) bool. phase: (n,) int (scenario-defined).
+        status, message, wall_s, warnings: how it ended.
+    """
+
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    q_hat: np.ndarray
+    qd_hat: np.ndarray
+    q_meas: np.ndarray
+    tau: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    e: np.ndarray
+    x_mj: np.ndarray
+    u: np.ndarray
+    e_N: np.ndarray
+    singular: np.ndarray
+    phase: np.ndarray
+    status: str = "ok"
+    message: str = ""
+    wall_s: float = 0.0
+    warnings: dict[str, int] = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def save(self, path: str) -> None:
+        arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+        arrays["time"] = self.t
+        np.savez_compressed(path, status=self.status, message=self.message, **arrays)
+
+
+Hook = Callable[[float, mujoco.MjModel, mujoco.MjData, TaskSpaceController], int | None]
+FrameHook = Callable[[float, mujoco.MjModel, mujoco.MjData, int], None]
+
+
+def run_mujoco(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    controller: TaskSpaceController | None,
+    *,
+    duration: float,
+    control_dt: float = 1e-3,
+    snr_db: float | None = None,
+    seed: int = 0,
+    on_step: Hook | None = None,
+    on_frame: FrameHook | None = None,
+    frame_dt: float | None = None,
+    progress: bool = False,
+    stop: Callable[[], str | None] | None = None,
+) -> MjLog:
+    """Run the controller on MuJoCo for ``duration`` seconds from the current ``data``.
+
+    Args:
+        model, data: a compiled octarm model and its state (modified in place).
+        controller: the task-space controller; None applies zero controls.
+        duration: simulated time [s]. control_dt: control period [s] (a multiple of the
+            model's timestep).
+        snr_db: sensor noise SNR [dB] or None. seed: noise seed.
+        on_step: ``f(t, model, data, controller) -> phase | None`` called before every
+            control step (contact events, phase switches, external forces); its return
+            value is logged as the phase.
+        on_frame: ``g(t, model, data, phase)`` called every ``frame_dt`` [s] (video).
+        progress: show a progress bar.
+        stop: ``h() -> reason | None`` checked after every control step; a reason ends
+            the run early with status "stopped" (e.g. an early success criterion).
+
+    Returns:
+        :class:`MjLog`.
+    """
+    ix = arm_index(model)
+    h = model.opt.timestep
+    if not (isinstance(control_dt, (int, float)) and control_dt > 0):
+        raise ValueError(f"control_dt must be > 0 [s], got {control_dt!r}")
+    n_sub = int(round(control_dt / h))
+    if n_sub < 1 or abs(n_sub * h - control_dt) > 1e-9:
+        raise ValueError(f"control_dt={control_dt} must be a multiple of the timestep {h}")
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 [s], got {duration!r}")
+    if snr_db is not None and not snr_db > 0:
+        raise ValueError(f"snr_db must be > 0 dB, got {snr_db!r}")
+    n = int(round(duration / control_dt))
+    rng = np.random.default_rng(seed)
+    L = {
+        "qpos": np.full((n + 1, model.nq), np.nan),
+        "qvel": np.full((n + 1, model.nv), np.nan),
+        "ctrl": np.full((n + 1, model.nu), np.nan),
+    }
+    for k6 in ("q_hat", "qd_hat", "q_meas", "tau", "e_N"):
+        L[k6] = np.full((n + 1, 6), np.nan)
+    for k3 in ("x", "x_d", "e", "x_mj"):
+        L[k3] = np.full((n + 1, 3), np.nan)
+    t0_sim = float(data.time)
+    t_arr = t0_sim + np.arange(n + 1) * control_dt
+    u_arr = np.full(n + 1, np.nan)
+    sing = np.zeros(n + 1, dtype=bool)
+    phase_arr = np.zeros(n + 1, dtype=int)
+    lo, hi = model.actuator_ctrlrange[ix.act, 0], model.actuator_ctrlrange[ix.act, 1]
+    status, message = "ok", ""
+    last = n
+    phase = 0
+    next_frame = t0_sim
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n, unit="step", mininterval=1.0, desc="mujoco")
+    base_warn = {i: int(data.warning[i].number) for i in range(len(data.warning))}
+    wall0 = time.perf_counter()
+    tau = np.zeros(6)
+    for k in range(n + 1):
+        t = float(data.time)
+        qh, qdh = estimate(model, data)
+        try:
+            if on_step is not None:
+                ph = on_step(t, model, data, controller)
+                if ph is not None:
+                    phase = int(ph)
+            if controller is not None:
+                qm = awgn(qh, snr_db, rng, groups=2) if snr_db is not None else qh
+                qdm = awgn(qdh, snr_db, rng, groups=2) if snr_db is not None else qdh
+                tau = controller.torque(t - t0_sim, qm, qdm)
+                c = np.clip(ctrl_from_tau(qm, tau), lo, hi)
+                data.ctrl[ix.act] = c
+                st = controller.state
+                L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
+                L["x_mj"][k] = material_pose(model, data, st.u)
+                u_arr[k], sing[k] = st.u, st.singular
+            else:
+                qm = qh
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
+            break
+        L["qpos"][k], L["qvel"][k], L["ctrl"][k] = data.qpos, data.qvel, data.ctrl
+        L["q_hat"][k], L["qd_hat"][k], L["q_meas"][k], L["tau"][k] = qh, qdh, qm, tau
+        phase_arr[k] = phase
+        if on_frame is not None and frame_dt is not None and t >= next_frame - 1e-9:
+            on_frame(t, model, data, phase)
+            next_frame += frame_dt
+        if k == n:
+            break
+        t_expect = data.time + n_sub * h
+        mujoco.mj_step(model, data, n_sub)
+        # MuJoCo resets the state (time too) on a bad acceleration; the counters are
+        # read every 50 steps and at any sign of trouble (they are slow to read).
+        suspicious = abs(data.time - t_expect) > 1e-6 or k % 50 == 0
+        new_warn = {}
+        if suspicious:
+            new_warn = {
+                mujoco.mjtWarning(i).name: int(data.warning[i].number) - base_warn[i]
+                for i in range(len(data.warning))
+                if int(data.warning[i].number) > base_warn[i]
+            }
+        if new_warn or abs(data.time - t_expect) > 1e-6:
+            status, last = "diverged", k
+            message = f"t={data.time:.4f} s: MuJoCo warning {new_warn}"
+            break
+        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", k
+            break
+        if stop is not None:
+            reason = stop()
+            if reason:
+                status, message, last = "stopped", reason, k
+                break
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    m = last + 1
+    return MjLog(
+        t=t_arr[:m], u=u_arr[:m], singular=sing[:m], phase=phase_arr[:m], status=status,
+        message=message, wall_s=time.perf_counter() - wall0, warnings=mujoco_warnings(data),
+        **{k: v[:m] for k, v in L.items()},
+    )
