@@ -1,6 +1,93 @@
-"""octarm_mj: the 3-section planar OctArm, its analytic model and task-space controller."""
+"""octarm_mj: the 3-section planar OctArm in MuJoCo, its analytic model and the
+task-space controller of Kapadia & Walker."""
 
-from .kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
-from .params import ArmParams
+import os as _os
 
-__all__ = ["ArmParams", "backbone", "jacobian", "jacobian_dot", "pose", "pose_jacobian"]
+# Offscreen rendering needs its GL backend chosen before mujoco is first imported.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
+from .controller import Gains, TaskSpaceController  # noqa: E402
+from .dynamics import (  # noqa: E402
+    bending_force,
+    coriolis,
+    damping_force,
+    dynamics_terms,
+    energy,
+    extension_force,
+    forward_dynamics,
+    gravity_force,
+    mass_matrix,
+)
+from .hardware import (  # noqa: E402
+    ctrl_from_tau,
+    estimate,
+    material_pose,
+    q_from_qpos,
+    qpos_from_q,
+    tau_from_ctrl,
+)
+from .kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian  # noqa: E402
+from .params import ArmParams  # noqa: E402
+from .simulate import SimLog, awgn, simulate  # noqa: E402
+from .trajectory import (  # noqa: E402
+    CurlSubtask,
+    HoldPose,
+    MinJerk,
+    PaperPath,
+    PostureSubtask,
+    TimeSubtask,
+    WeightedSubtask,
+    ZeroSubtask,
+)
+
+_LAZY = {"build_mjcf": "mjcf", "Cylinder": "mjcf"}
+
+
+def __getattr__(name: str):
+    # octarm_mj.mjcf is loaded on first use, so that `python -m octarm_mj.mjcf` runs
+    # the module fresh (no runpy warning).
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'octarm_mj' has no attribute {name!r}")
+
+
+__all__ = [
+    "ArmParams",
+    "Cylinder",
+    "CurlSubtask",
+    "Gains",
+    "HoldPose",
+    "MinJerk",
+    "PaperPath",
+    "PostureSubtask",
+    "SimLog",
+    "TaskSpaceController",
+    "TimeSubtask",
+    "WeightedSubtask",
+    "ZeroSubtask",
+    "awgn",
+    "backbone",
+    "bending_force",
+    "build_mjcf",
+    "coriolis",
+    "ctrl_from_tau",
+    "damping_force",
+    "dynamics_terms",
+    "energy",
+    "estimate",
+    "extension_force",
+    "forward_dynamics",
+    "gravity_force",
+    "jacobian",
+    "jacobian_dot",
+    "mass_matrix",
+    "material_pose",
+    "pose",
+    "pose_jacobian",
+    "q_from_qpos",
+    "qpos_from_q",
+    "simulate",
+    "tau_from_ctrl",
+]

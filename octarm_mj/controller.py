@@ -49,12 +49,17 @@ class Subtask(Protocol):
 class Gains:
     """Diagonal gains of eqs. (10)-(11).
 
+    The defaults are this project's: Kp = 100 I, Kv = 2 sqrt(Kp) = 20 I (critically damped
+    eq. (16)) and K_N = 10 I (a null-space time constant of 0.1 s). Kv above ~20
+    destabilizes the MuJoCo plant at a 1 kHz zero-order hold (its unmodelled fast modes),
+    and K_N = 1 lets the null-space velocity error of a 1 kHz hold grow large (README).
+
     Attributes:
         kp: (3,) Kp [1/s^2]. kv: (3,) Kv [1/s]. kn: (6,) K_N [1/s].
     """
 
-    kp: tuple = (150.0, 150.0, 150.0)
-    kv: tuple = (2 * math.sqrt(150.0),) * 3
+    kp: tuple = (100.0, 100.0, 100.0)
+    kv: tuple = (20.0, 20.0, 20.0)
     kn: tuple = (10.0,) * 6
 
     def __post_init__(self) -> None:
@@ -72,7 +77,7 @@ class Gains:
         return cls(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(1.0,) * 6)
 
     @classmethod
-    def critically_damped(cls, kp: float = 150.0, kn: float = 10.0) -> Gains:
+    def critically_damped(cls, kp: float = 100.0, kn: float = 10.0) -> Gains:
         """Kp = kp I, Kv = 2 sqrt(kp) I (critically damped eq. (16)), K_N = kn I."""
         return cls(kp=(kp,) * 3, kv=(2 * math.sqrt(kp),) * 3, kn=(kn,) * 6)
 

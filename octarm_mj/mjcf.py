@@ -70,8 +70,8 @@ ARM_HEIGHT = 0.10  # [m] height of the arm's plane above the floor (table top at
 TABLE_TOP = 0.05  # [m]
 EPS_END = 0.5  # end-body mass fraction times N^2
 FORCE_LIMIT = (200.0, 150.0, 100.0)  # [N] axial force capacity per section (assumed)
-MOMENT_LIMIT = (6.0, 4.0, 2.0)  # [N m] bending moment capacity per section (assumed)
-TIMESTEP = 5e-4  # [s] default physics step
+MOMENT_LIMIT = (10.0, 6.0, 4.0)  # [N m] bending moment capacity per section (assumed)
+TIMESTEP = 1e-3  # [s] default physics step
 
 
 @dataclass(frozen=True)
@@ -264,8 +264,12 @@ def _scene_body(cyl: Cylinder) -> str:
     <body name="cylinder" pos="{_f(cx)} {_f(cy)} {_f(TABLE_TOP + hz)}">
       <freejoint name="cylinder_free"/>
       <geom name="cylinder_geom" type="cylinder" size="{_f(cyl.radius)} {_f(hz)}" mass="{_f(cyl.mass)}"
-            contype="1" conaffinity="3" friction="{_f(cyl.friction)} 0.005 0.0001" material="object"
-            solref="0.004 1" solimp="0.95 0.99 0.0005"/>
+            contype="1" conaffinity="1" friction="{_f(cyl.friction)} 0.005 0.0001" material="object"/>
+      <!-- The arm touches the cylinder's side through a coaxial capsule of the same radius
+           (an analytic capsule-capsule contact: one contact per arm segment, fast). -->
+      <geom name="cylinder_grip" type="capsule" size="{_f(cyl.radius)} {_f(max(hz - cyl.radius, 1e-3))}"
+            mass="0" contype="0" conaffinity="2" group="3" friction="0.8 0.01 0.001"
+            solref="0.004 1" solimp="0.95 0.99 0.0005" margin="0.003" gap="0.003" rgba="0.2 0.45 0.8 0.3"/>
       <site name="cylinder_site" size="0.005"/>
     </body>"""
 
@@ -335,7 +339,8 @@ def build_mjcf(
     return "\n".join([
         f'<mujoco model="octarm_grasp_N{n}">',
         parts["compiler"], parts["option"], parts["defaults"], parts["assets"], _SCENE_ASSETS,
-        "  <worldbody>", _scene_body(cyl), parts["body"], "  </worldbody>",
+        # The arm first, so that its joints come first in qpos (the cylinder's after).
+        "  <worldbody>", parts["body"], _scene_body(cyl), "  </worldbody>",
         parts["tendon"], parts["actuator"], parts["sensor"], _home_key(p, n, cyl),
         "</mujoco>", "",
     ])

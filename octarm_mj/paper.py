@@ -185,7 +185,7 @@ def write_outputs(out: str, log: SimLog, scen: PaperScenario, metrics: dict[str,
 
 def main_paper(args: Any) -> int:
     t0 = time.perf_counter()
-    gains = Gains.paper() if args.gains == "paper" else Gains.critically_damped(150.0)
+    gains = Gains.paper() if args.gains == "paper" else Gains()
     log, scen = run_paper(
         gains=gains, seed=args.seed, snr_db=args.snr, duration=args.duration,
         switch_at=args.switch_at if args.switch_at is not None else 20.0, progress=not args.quiet,

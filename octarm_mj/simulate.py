@@ -50,10 +50,12 @@ def awgn(
     treats the lengths and the curvatures as two signals). ``snr_db=None`` (or inf)
     returns x unchanged.
     """
-    if snr_db is None or math.isinf(snr_db):
+    if snr_db is None or snr_db == math.inf:
         return np.asarray(x, float).copy()
     if not (math.isfinite(snr_db) and snr_db > 0):
         raise ValueError(f"snr_db must be > 0 dB, got {snr_db!r}")
+    if isinstance(groups, bool) or not isinstance(groups, (int, np.integer)) or groups < 1:
+        raise ValueError(f"awgn: groups must be an integer >= 1, got {groups!r}")
     xv = np.ascontiguousarray(x, dtype=float)
     if xv.ndim != 1 or xv.shape[0] % groups:
         raise ValueError(f"awgn: x of shape {xv.shape} does not split into {groups} groups")

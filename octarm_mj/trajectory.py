@@ -18,8 +18,8 @@ from .validation import check_vec
 
 
 @njit(cache=True)
-def _weighted_kernel(q, qd, sec, f, v, a, winv, gain, qt, out):  # pragma: no cover - compiled
-    """g, g_dot of WeightedSubtask into out (2, 6)."""
+def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover - compiled
+    """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6)."""
     buf = np.empty((7, 6))
     point_kin(q, qd, sec, f, True, buf)
     J = buf[1:4, :].copy()
@@ -31,8 +31,6 @@ def _weighted_kernel(q, qd, sec, f, v, a, winv, gain, qt, out):  # pragma: no co
     Si = np.linalg.inv(S)
     Jw = JW.T.copy() @ Si
     Jwd = JdW.T.copy() @ Si - Jw @ (Sd @ Si)
-    y = gain * (qt - q)
-    yd = -gain * qd
     out[0] = Jw @ v + y - Jw @ (J @ y)
     out[1] = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
 
@@ -78,6 +76,7 @@ __all__ = [
     "TimeSubtask",
     "CurlSubtask",
     "WeightedSubtask",
+    "ConfigPath",
 ]
 
 
@@ -138,6 +137,50 @@ class MinJerk:
         sdd = (60 * r - 180 * r**2 + 120 * r**3) / T**2 if inside else 0.0
         d = b - a
         return a + s * d, sd * d, sdd * d
+
+
+@dataclass(frozen=True)
+class ConfigPath:
+    """A minimum-jerk path in configuration space and the task-space image of point u.
+
+    q*(t) goes from q_a to q_b over [t0, t0 + duration]; as a trajectory it returns
+    x_d = pose(q*, u), xdot_d = J q*_dot, xddot_d = J q*_ddot + Jdot q*_dot, so that a
+    task-space controller and a configuration sub-task (:class:`WeightedSubtask`) agree.
+    """
+
+    q_a: tuple
+    q_b: tuple
+    t0: float
+    duration: float
+    u: float = 3.0
+
+    def __post_init__(self) -> None:
+        from .validation import check_q, check_u
+
+        object.__setattr__(self, "q_a", tuple(check_q(self.q_a, "q_a")))
+        object.__setattr__(self, "q_b", tuple(check_q(self.q_b, "q_b")))
+        check_u(self.u)
+        if not self.duration > 0:
+            raise ValueError(f"ConfigPath.duration must be > 0, got {self.duration!r}")
+
+    def config(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q*(t), q*_dot, q*_ddot (each (6,))."""
+        a, b = np.asarray(self.q_a), np.asarray(self.q_b)
+        T = self.duration
+        r = min(max((t - self.t0) / T, 0.0), 1.0)
+        inside = 0.0 < (t - self.t0) < T
+        s = 10 * r**3 - 15 * r**4 + 6 * r**5
+        sd = (30 * r**2 - 60 * r**3 + 30 * r**4) / T if inside else 0.0
+        sdd = (60 * r - 180 * r**2 + 120 * r**3) / T**2 if inside else 0.0
+        d = b - a
+        return a + s * d, sd * d, sdd * d
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        from .kinematics import pose_jacobian
+
+        qs, qsd, qsdd = self.config(t)
+        x, _, J, Jd = pose_jacobian(qs, qsd, self.u)
+        return x, J @ qsd, J @ qsdd + Jd @ qsd
 
 
 @dataclass(frozen=True)
@@ -207,7 +250,9 @@ class CurlSubtask:
     J_F y = -J d, y = W^-1 J_F^T (J_F W^-1 J_F^T)^-1 (-J d), n = d + y. Because J n = 0,
     P g = g, so Theorem 2 gives qd's null-space part -> g exactly. The rate
     r = clip(K (c* - c), +-r_max) drives the first driven coordinate c to c*. g_dot is the
-    exact derivative along the motion (from J and Jdot).
+    exact derivative along the motion (from J and Jdot). Where the curl is blocked (by
+    the object), qd cannot follow g and the null-space loop of eq. (11) presses with
+    M P K_N (g - qd): the grasp's squeeze grows with K r_max.
 
     Args:
         u: material coordinate of the held point (the controller's task point).
@@ -216,6 +261,9 @@ class CurlSubtask:
         gain: K [1/s]. max_rate: r_max.
         fixed: indices held still (besides the driven ones).
         weights: (6,) metric W on the free coordinates (large = move less).
+        ramp: if given, the set point c*(t) moves from the value at the first call to
+            ``target`` at this rate [units of c per s], and r = c*_dot + K (c* - c) (a
+            stiff position loop on a smooth set point); else c* = target.
         hold: optional (q_hold (6,), gain (6,) [1/s]): an added posture term
             Lambda (q_hold - q) (e.g. on the section lengths) that keeps the coordinates
             the curl does not drive from drifting; it is projected by P like any g.
@@ -225,6 +273,7 @@ class CurlSubtask:
         self, u: float, drive, target: float, *, gain: float = 1.0, max_rate: float = 2.0,
         fixed: tuple[int, ...] = (), weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
         hold: tuple | None = None,
+        ramp: float | None = None,
     ) -> None:
         from .validation import check_u
 
@@ -248,6 +297,11 @@ class CurlSubtask:
             raise ValueError(f"CurlSubtask needs >= 3 free coordinates, got {self.free.tolist()}")
         self.winv = 1.0 / w[self.free]
         self._sec, self._f = split_u(self.u)
+        if ramp is not None and not (np.isfinite(ramp) and ramp > 0):
+            raise ValueError(f"CurlSubtask.ramp must be > 0, got {ramp!r}")
+        self.ramp = None if ramp is None else float(ramp)
+        self._t0: float | None = None
+        self._c0 = 0.0
         self.q_hold = np.zeros(6)
         self.hold_gain = np.zeros(6)
         if hold is not None:
@@ -267,9 +321,25 @@ class CurlSubtask:
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nd = self.direction(q, qd)
-        raw = self.gain * (self.target - q[self.lead]) / self.drive[self.lead]
+        dl = self.drive[self.lead]
+        c = q[self.lead] / dl  # progress along the drive, in units of the lead coordinate
+        cd = qd[self.lead] / dl
+        if self.ramp is None:
+            cs, csd = self.target / dl, 0.0
+        else:
+            if self._t0 is None:
+                self._t0, self._c0 = float(t), float(c)
+            c_end = self.target / dl
+            span = c_end - self._c0
+            tau = abs(span) / self.ramp
+            if tau <= 0 or t - self._t0 >= tau:
+                cs, csd = c_end, 0.0
+            else:
+                cs = self._c0 + span * (t - self._t0) / tau
+                csd = span / tau
+        raw = csd + self.gain * (cs - c)
         r = float(np.clip(raw, -self.max_rate, self.max_rate))
-        rd = -self.gain * qd[self.lead] / self.drive[self.lead] if abs(raw) < self.max_rate else 0.0
+        rd = self.gain * (csd - cd) if abs(raw) < self.max_rate else 0.0
         lam = self.hold_gain
         return r * n + lam * (self.q_hold - q), rd * n + r * nd - lam * qd
 
@@ -289,11 +359,15 @@ class WeightedSubtask:
     with the W-norm of q - q* non-increasing through the null space. g_dot is exact along
     the motion (from J and Jdot).
 
+    With a moving target q*(t) (a :class:`ConfigPath`), the posture term becomes
+    P_W (q*_dot + K (q* - q)); when x_d(t) is the image of q*(t) (J q*_dot = xdot_d),
+    g = q*_dot + P_W K (q* - q): the arm follows the configuration path itself.
+
     Args:
         trajectory: x_d(t) -> (x_d, xd_dot, xd_ddot) (the controller's), or None for
             a pure posture term.
         u: task point (material coordinate).
-        q_target: q* (6,). gain: K [1/s] (scalar or (6,)).
+        q_target: q* (6,), or a :class:`ConfigPath`. gain: K [1/s] (scalar or (6,)).
         weights: (6,) W (large = move less); default lengths 100, curvatures 1
             (a 1 cm length change costs as much as a 0.1 1/m curvature change).
     """
@@ -305,7 +379,10 @@ class WeightedSubtask:
         check_u(u)
         self.trajectory = trajectory
         self.u = float(u)
-        self.q_target = check_vec(q_target, 6, "q_target")
+        self.path = q_target if isinstance(q_target, ConfigPath) else None
+        self.q_target = (
+            np.asarray(self.path.q_b, float) if self.path else check_vec(q_target, 6, "q_target")
+        )
         self.gain = np.broadcast_to(np.asarray(gain, float), (6,)).copy()
         if np.any(~np.isfinite(self.gain)) or np.any(self.gain < 0):
             raise ValueError(f"WeightedSubtask.gain must be >= 0, got {gain!r}")
@@ -320,9 +397,18 @@ class WeightedSubtask:
             _, v, a = self.trajectory(t)
         else:
             v, a = np.zeros(3), np.zeros(3)
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        if self.path is not None:
+            qs, qsd, qsdd = self.path.config(t)
+            y = qsd + self.gain * (qs - q)
+            yd = qsdd + self.gain * (qsd - qd)
+        else:
+            y = self.gain * (self.q_target - q)
+            yd = -self.gain * qd
         out = np.empty((2, 6))
         _weighted_kernel(
-            np.asarray(q, float), np.asarray(qd, float), self._sec, self._f,
-            np.asarray(v, float), np.asarray(a, float), self.winv, self.gain, self.q_target, out,
+            q, qd, self._sec, self._f, np.asarray(v, float), np.asarray(a, float), self.winv,
+            y, yd, out,
         )
         return out[0], out[1]

@@ -163,7 +163,8 @@ def test_pinv_dls_branch_matches_svd_formula():
         J = U @ np.diag(s) @ V[:, :3].T
         Jd = rng.normal(size=(3, 6))
         Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, SIG0, LAM)
-        assert smin == pytest.approx(s_small, abs=1e-8)  # sqrt of a round-off-level eigenvalue
+        # sigma = sqrt(eig(J J^T)); an eigenvalue error of eps |J J^T| ~ 3e-16 gives <= 2e-8
+        assert smin == pytest.approx(s_small, abs=1e-7)
         expect_lam2 = LAM**2 * (1 - (s_small / SIG0) ** 2)
         assert lam2 == pytest.approx(expect_lam2, rel=1e-6, abs=1e-12)
         ref = V[:, :3] @ np.diag(s / (s**2 + lam2)) @ U.T
@@ -186,7 +187,7 @@ def test_pinv_exactly_rank_deficient_is_finite():
     J = jacobian(P.q_rest, 0.5)
     assert np.linalg.matrix_rank(J) == 2
     Jp, Jpd, smin, lam2 = pinv_terms(J, jacobian_dot(P.q_rest, np.ones(6), 0.5), SIG0, LAM)
-    assert smin < 1e-8  # exact rank deficiency up to round-off
+    assert smin < 1e-7  # exact rank deficiency: sqrt(eps |J J^T|) ~ 1e-8 round-off
     assert lam2 == pytest.approx(LAM**2, rel=1e-9)
     assert np.all(np.isfinite(Jp)) and np.all(np.isfinite(Jpd))
     # J = 0 (the base, u = 0): A = lam^2 I, J+ = 0.
@@ -213,7 +214,7 @@ def test_controller_flags_singular_steps_and_stays_finite():
         tau = ctrl.torque(0.0, P.q_rest, qd)
         assert ctrl.state.singular
         assert ctrl.n_singular == k
-        assert ctrl.state.sigma_min < 1e-8
+        assert ctrl.state.sigma_min < 1e-7  # zero up to sqrt(eps |J J^T|)
         assert np.all(np.isfinite(tau))
         assert np.all(np.isfinite(ctrl.state.e_N))
     # Back to a regular configuration: the flag clears, the counter keeps its value.
@@ -267,9 +268,13 @@ def test_closed_loop_acceleration_decomposition(params, u, comp_d, comp_g):
         g = random_qd(rng)
         gd = rng.normal(0, [0.5, 0.5, 0.5, 20, 20, 20])
         ctrl = TaskSpaceController(
-            params, Gains(kp=tuple(kp), kv=tuple(kv), kn=tuple(kn)),
-            FixedTrajectory(xd, vd, ad), const_subtask(g, gd), u=u,
-            compensate_damping=comp_d, compensate_gravity=comp_g,
+            params,
+            Gains(kp=tuple(kp), kv=tuple(kv), kn=tuple(kn)),
+            FixedTrajectory(xd, vd, ad),
+            const_subtask(g, gd),
+            u=u,
+            compensate_damping=comp_d,
+            compensate_gravity=comp_g,
         )
         tau = ctrl.torque(0.3, q, qd)
         qdd = forward_dynamics(params, q, qd, tau, damping=comp_d)
@@ -321,8 +326,9 @@ def test_mismatched_damping_breaks_the_task_loop():
     rng = np.random.default_rng(81)
     q, qd = random_q(rng), random_qd(rng)
     xd = pose(q) + 0.01
-    ctrl = TaskSpaceController(P, Gains(), FixedTrajectory(xd, np.zeros(3), np.zeros(3)),
-                               compensate_damping=False)
+    ctrl = TaskSpaceController(
+        P, Gains(), FixedTrajectory(xd, np.zeros(3), np.zeros(3)), compensate_damping=False
+    )
     tau = ctrl.torque(0.0, q, qd)
     qdd = forward_dynamics(P, q, qd, tau, damping=True)
     x, xv, J, Jd = pose_jacobian(q, qd)
@@ -443,19 +449,27 @@ def test_theorem1_undamped_energy_is_conserved_damped_decays():
     # RK4 energy drift of an undamped oscillator at w dt ~ 0.014 over 2 s is ~1e-8
     # (measured 6e-9); 1e-3 ("a few %" in spirit) is a loose bound that still excludes decay.
     assert np.abs(out["undamped_path_weighted"] - 1.0).max() < 1e-3
-    # Kv = (5, 3, 2) 1/s: after 2 s the energy ratio is ~exp(-Kv t) (<= 0.3 each).
-    assert np.all(out["underdamped_path_weighted"][-1] < 0.3)
-    assert np.all(out["underdamped_path_weighted"][-1] < 1e-2 * out["undamped_path_weighted"][-1] + 0.3)
+    # Kv > 0: dE/dt = -Kv e'^2 and e'^2 averages to E over a cycle, so E ~ exp(-Kv t)
+    # (measured 6.5e-5, 3.0e-3, 1.8e-2 vs exp(-Kv 2 s) = 4.5e-5, 2.5e-3, 1.8e-2); the factor 2
+    # covers the ripple of an underdamped oscillator (damping ratio <= 0.2).
+    kv = np.asarray(THEOREM1_CASES["underdamped_path_weighted"][0].kv)
+    ratio = out["underdamped_path_weighted"][-1] / np.exp(-kv * 2.0)
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
 
 
 # =========================================================================== Theorem 2
 def _time_subtask():
     a = np.array([0.05, 0.05, 0.025, 0.25, 0.25, 0.25])
     return TimeSubtask(
-        lambda t: a * np.array([np.sin(t), np.cos(t), np.sin(2 * t), np.cos(t), np.sin(t),
-                                np.sin(3 * t)]),
-        lambda t: a * np.array([np.cos(t), -np.sin(t), 2 * np.cos(2 * t), -np.sin(t),
-                                np.cos(t), 3 * np.cos(3 * t)]),
+        lambda t: (
+            a * np.array([np.sin(t), np.cos(t), np.sin(2 * t), np.cos(t), np.sin(t), np.sin(3 * t)])
+        ),
+        lambda t: (
+            a
+            * np.array(
+                [np.cos(t), -np.sin(t), 2 * np.cos(2 * t), -np.sin(t), np.cos(t), 3 * np.cos(3 * t)]
+            )
+        ),
     )
 
 
@@ -466,8 +480,7 @@ def _theorem2_run(u, kn, sub_name, duration):
     # pose offset along J's weakest direction, sigma ~ 0.09, would swing the lengths).
     traj = HoldPose(tuple(pose(q0, u)))
     if sub_name == "curl":
-        sub = CurlSubtask(u, (0, 0, 0, 0, 0, 1.0), q0[5] + 1.0, gain=1.0, max_rate=2.0,
-                          fixed=(2,))
+        sub = CurlSubtask(u, (0, 0, 0, 0, 0, 1.0), q0[5] + 1.0, gain=1.0, max_rate=2.0, fixed=(2,))
     elif sub_name == "weighted":
         sub = WeightedSubtask(traj, u, Q_REF, gain=1.0)
     else:
@@ -480,8 +493,13 @@ def _theorem2_run(u, kn, sub_name, duration):
 
 @pytest.mark.parametrize(
     "u,kn,sub_name",
-    [(3.0, 1.0, "curl"), (3.0, 5.0, "weighted"), (2.5, 1.0, "weighted"), (2.5, 5.0, "curl"),
-     (3.0, 5.0, "time")],
+    [
+        (3.0, 1.0, "curl"),
+        (3.0, 5.0, "weighted"),
+        (2.5, 1.0, "weighted"),
+        (2.5, 5.0, "curl"),
+        (3.0, 5.0, "time"),
+    ],
 )
 def test_theorem2_null_space_error_decays_at_rate_kn(u, kn, sub_name):
     """Eq. (24) with K_N = kn I: d/dt |e_N|^2/2 = -kn |e_N|^2 (e_N^T J+ = 0), so
@@ -604,3 +622,27 @@ def test_set_task_point_switches_pose():
     assert c.u == 3.0 and isinstance(c.u, float)
     c.torque(0.0, q, qd)
     assert np.allclose(c.state.x, pose(q, 3.0), atol=1e-14)
+
+
+# =========================================================================== lookahead
+def test_lookahead_evaluates_law_at_predicted_state():
+    """lookahead h: from the 2nd call on, the law runs at (t + h, q + h qd + h^2/2 a, qd + h a)
+    with a the acceleration commanded by the previous call."""
+    rng = np.random.default_rng(95)
+    h = 5e-4
+    traj = PaperPath()
+    sub = WeightedSubtask(traj, 3.0, Q_REF, gain=1.0)
+    look = TaskSpaceController(P, Gains(), traj, sub, lookahead=h)
+    plain = TaskSpaceController(P, Gains(), traj, sub)
+    q0, qd0 = random_q(rng), random_qd(rng)
+    tau0 = look.torque(0.1, q0, qd0)
+    assert np.array_equal(tau0, plain.torque(0.1, q0, qd0))  # 1st call: no prediction
+    assert look.state.t == 0.1
+    # with the exact model, the commanded acceleration is the forward dynamics of tau0
+    a = forward_dynamics(P, q0, qd0, tau0, damping=True)
+    q1, qd1 = random_q(rng), random_qd(rng)
+    tau1 = look.torque(0.2, q1, qd1)
+    ref = plain.torque(0.2 + h, q1 + h * qd1 + 0.5 * h * h * a, qd1 + h * a)
+    # a carries round-off ~cond(M) eps ~1e-11 relative; through h it is invisible: 1e-9
+    assert rel(tau1, ref) < 1e-9
+    assert look.state.t == pytest.approx(0.2 + h, abs=1e-15)
