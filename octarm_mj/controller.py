@@ -40,9 +40,7 @@ class Trajectory(Protocol):
 
 
 class Subtask(Protocol):
-    def __call__(
-        self, t: float, q: np.ndarray, qd: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]: ...
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)
@@ -103,8 +101,28 @@ def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _law(
-    arr, grav, nodes, weights, q, qd, sec, f, x_des, v_des, a_des, kp, kv, kn, g, gd,
-    sig0, lam_max, comp_g, comp_d, tau, info,
+    arr,
+    grav,
+    nodes,
+    weights,
+    q,
+    qd,
+    sec,
+    f,
+    x_des,
+    v_des,
+    a_des,
+    kp,
+    kv,
+    kn,
+    g,
+    gd,
+    sig0,
+    lam_max,
+    comp_g,
+    comp_d,
+    tau,
+    info,
 ):  # pragma: no cover - compiled
     """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2, qdd_cmd(6)] (23,)."""
     buf = np.empty((7, 6))
@@ -275,11 +293,28 @@ class TaskSpaceController:
         g, gd = self.subtask(t, qv, qdv)
         p = self.params
         _law(
-            p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS, qv, qdv, self._sec, self._f,
-            np.asarray(xd, float), np.asarray(xd_d, float), np.asarray(xd_dd, float),
-            self._kp, self._kv, self._kn, np.asarray(g, float), np.asarray(gd, float),
-            self.sigma_min, self.lambda_max, self.compensate_gravity, self.compensate_damping,
-            self._tau, self._info,
+            p.arrays,
+            p.gravity_array,
+            GAUSS_NODES,
+            GAUSS_WEIGHTS,
+            qv,
+            qdv,
+            self._sec,
+            self._f,
+            np.asarray(xd, float),
+            np.asarray(xd_d, float),
+            np.asarray(xd_dd, float),
+            self._kp,
+            self._kv,
+            self._kn,
+            np.asarray(g, float),
+            np.asarray(gd, float),
+            self.sigma_min,
+            self.lambda_max,
+            self.compensate_gravity,
+            self.compensate_damping,
+            self._tau,
+            self._info,
         )
         info = self._info
         self._qdd_cmd = info[17:23].copy()

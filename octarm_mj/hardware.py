@@ -15,16 +15,14 @@ small cached :class:`ArmIndex` of the arm's joint and body ids (built from the n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
-
-import math
 
 import mujoco
 import numpy as np
 from numba import njit
 
-from .params import ArmParams
 from .validation import check_q, check_u, check_vec
 
 __all__ = [
@@ -86,17 +84,16 @@ def _index_cached(model_id: int, model: mujoco.MjModel) -> ArmIndex:
     hq, sq, hd, sd, pb = [], [], [], [], []
     for i in range(3):
         h = [_id(model, J, f"s{i + 1}_j{k}_hinge") for k in range(n)]
-        s = [_id(model, J, f"s{i + 1}_j{k}_slide") for k in range(n)] + [
-            _id(model, J, f"s{i + 1}_end_slide")
-        ]
+        s = [_id(model, J, f"s{i + 1}_j{k}_slide") for k in range(n)] + [_id(model, J, f"s{i + 1}_end_slide")]
         hq.append(model.jnt_qposadr[h])
         sq.append(model.jnt_qposadr[s])
         hd.append(model.jnt_dofadr[h])
         sd.append(model.jnt_dofadr[s])
         base = "base" if i == 0 else f"s{i}_end"
         end = "tip" if i == 2 else f"s{i + 1}_end"
-        pb.append([_id(model, B, base)] + [_id(model, B, f"s{i + 1}_j{k}") for k in range(n)]
-                  + [_id(model, B, end)])
+        pb.append(
+            [_id(model, B, base)] + [_id(model, B, f"s{i + 1}_j{k}") for k in range(n)] + [_id(model, B, end)]
+        )
     act = np.array(
         [_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"force{i + 1}") for i in range(3)]
         + [_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"moment{i + 1}") for i in range(3)]
@@ -119,9 +116,17 @@ def _index_cached(model_id: int, model: mujoco.MjModel) -> ArmIndex:
             gsec.append(2)
             gseg.append(n)
     return ArmIndex(
-        n_seg=n, rest_length=L0, hinge_qpos=np.array(hq), slide_qpos=np.array(sq),
-        hinge_dof=np.array(hd), slide_dof=np.array(sd), point_body=np.array(pb),
-        act=act, arm_geoms=np.array(geoms), geom_sec=np.array(gsec), geom_seg=np.array(gseg),
+        n_seg=n,
+        rest_length=L0,
+        hinge_qpos=np.array(hq),
+        slide_qpos=np.array(sq),
+        hinge_dof=np.array(hd),
+        slide_dof=np.array(sd),
+        point_body=np.array(pb),
+        act=act,
+        arm_geoms=np.array(geoms),
+        geom_sec=np.array(gsec),
+        geom_seg=np.array(gseg),
     )
 
 

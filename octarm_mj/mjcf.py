@@ -118,8 +118,10 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
 
     arc0 = 0.0
     lines.append(f'{ind}<body name="base" pos="0 0 {_f(ARM_HEIGHT)}" childclass="octarm">')
-    lines.append(f'{ind}  <geom class="visual" type="cylinder" size="{_f(1.3 * r_base)} 0.02" '
-                 f'pos="-0.02 0 0" euler="0 90 0" rgba="0.25 0.25 0.3 1"/>')
+    lines.append(
+        f'{ind}  <geom class="visual" type="cylinder" size="{_f(1.3 * r_base)} 0.02" '
+        f'pos="-0.02 0 0" euler="0 90 0" rgba="0.25 0.25 0.3 1"/>'
+    )
     depth = 1
     for i in range(3):
         L0 = p.rest_length[i]
@@ -187,8 +189,10 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
             lines.append(f'{pad}  <geom class="collision" type="sphere" size="{_f(rad)}" name="tip_col"/>')
             lines.append(f'{pad}  <geom class="visual" type="sphere" size="{_f(rad)}" material="sec3"/>')
         else:
-            lines.append(f'{pad}  <geom class="visual" type="cylinder" size="{_f(rad * 1.15)} 0.006" '
-                         f'euler="0 90 0" rgba="0.2 0.2 0.2 1"/>')
+            lines.append(
+                f'{pad}  <geom class="visual" type="cylinder" size="{_f(rad * 1.15)} 0.006" '
+                f'euler="0 90 0" rgba="0.2 0.2 0.2 1"/>'
+            )
         depth += 1
         arc0 += L0
     for d in range(depth - 1, -1, -1):
@@ -216,7 +220,7 @@ def _arm_parts(p: ArmParams, n_seg: int, timestep: float) -> dict[str, str]:
         sensors.append(f'    <tendonpos name="theta{i + 1}" tendon="bend{i + 1}"/>')
         sensors.append(f'    <tendonpos name="delta{i + 1}" tendon="ext{i + 1}"/>')
     sensors.append('    <framepos name="tip_pos" objtype="site" objname="tip_site"/>')
-    defaults = f"""  <default>
+    defaults = """  <default>
     <default class="octarm">
       <joint armature="0" limited="true"/>
       <default class="slide">
@@ -328,38 +332,68 @@ def build_mjcf(
     n = int(segments)
     parts = _arm_parts(p, n, float(timestep))
     if scene == "arm":
-        return "\n".join([
-            f'<mujoco model="octarm_N{n}">',
-            parts["compiler"], parts["option"], parts["defaults"], parts["assets"],
-            "  <worldbody>", parts["body"], "  </worldbody>",
-            parts["tendon"], parts["actuator"], parts["sensor"], _home_key(p, n, None),
-            "</mujoco>", "",
-        ])
+        return "\n".join(
+            [
+                f'<mujoco model="octarm_N{n}">',
+                parts["compiler"],
+                parts["option"],
+                parts["defaults"],
+                parts["assets"],
+                "  <worldbody>",
+                parts["body"],
+                "  </worldbody>",
+                parts["tendon"],
+                parts["actuator"],
+                parts["sensor"],
+                _home_key(p, n, None),
+                "</mujoco>",
+                "",
+            ]
+        )
     cyl = cylinder if cylinder is not None else Cylinder()
-    return "\n".join([
-        f'<mujoco model="octarm_grasp_N{n}">',
-        parts["compiler"], parts["option"], parts["defaults"], parts["assets"], _SCENE_ASSETS,
-        # The arm first, so that its joints come first in qpos (the cylinder's after).
-        "  <worldbody>", parts["body"], _scene_body(cyl), "  </worldbody>",
-        parts["tendon"], parts["actuator"], parts["sensor"], _home_key(p, n, cyl),
-        "</mujoco>", "",
-    ])
+    return "\n".join(
+        [
+            f'<mujoco model="octarm_grasp_N{n}">',
+            parts["compiler"],
+            parts["option"],
+            parts["defaults"],
+            parts["assets"],
+            _SCENE_ASSETS,
+            # The arm first, so that its joints come first in qpos (the cylinder's after).
+            "  <worldbody>",
+            parts["body"],
+            _scene_body(cyl),
+            "  </worldbody>",
+            parts["tendon"],
+            parts["actuator"],
+            parts["sensor"],
+            _home_key(p, n, cyl),
+            "</mujoco>",
+            "",
+        ]
+    )
 
 
-def write_models(out_dir: str = "models", *, params: ArmParams | None = None,
-                 segments: int = DEFAULT_SEGMENTS) -> list[str]:
+def write_models(
+    out_dir: str = "models", *, params: ArmParams | None = None, segments: int = DEFAULT_SEGMENTS
+) -> list[str]:
     """Write ``octarm.xml`` (the arm) and ``scene_grasp.xml`` (includes the arm)."""
     p = params if params is not None else ArmParams()
     os.makedirs(out_dir, exist_ok=True)
     arm = build_mjcf(p, segments, "arm")
     cyl = Cylinder()
-    scene = "\n".join([
-        '<mujoco model="octarm_scene_grasp">',
-        '  <include file="octarm.xml"/>',
-        _SCENE_ASSETS,
-        "  <worldbody>", _scene_body(cyl), "  </worldbody>",
-        "</mujoco>", "",
-    ])
+    scene = "\n".join(
+        [
+            '<mujoco model="octarm_scene_grasp">',
+            '  <include file="octarm.xml"/>',
+            _SCENE_ASSETS,
+            "  <worldbody>",
+            _scene_body(cyl),
+            "  </worldbody>",
+            "</mujoco>",
+            "",
+        ]
+    )
     files = []
     for name, text in (("octarm.xml", arm), ("scene_grasp.xml", scene)):
         path = os.path.join(out_dir, name)

@@ -77,12 +77,12 @@ class MjLog:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def save(self, path: str) -> None:
-        arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+        arrays: dict[str, Any] = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
         arrays["time"] = self.t
         np.savez_compressed(path, status=self.status, message=self.message, **arrays)
 
 
-Hook = Callable[[float, mujoco.MjModel, mujoco.MjData, TaskSpaceController], int | None]
+Hook = Callable[[float, mujoco.MjModel, mujoco.MjData, Any], int | None]
 FrameHook = Callable[[float, mujoco.MjModel, mujoco.MjData, int], None]
 
 
@@ -133,7 +133,7 @@ def run_mujoco(
         raise ValueError(f"snr_db must be > 0 dB, got {snr_db!r}")
     n = int(round(duration / control_dt))
     rng = np.random.default_rng(seed)
-    L = {
+    L: dict[str, Any] = {
         "qpos": np.full((n + 1, model.nq), np.nan),
         "qvel": np.full((n + 1, model.nv), np.nan),
         "ctrl": np.full((n + 1, model.nu), np.nan),
@@ -221,7 +221,13 @@ def run_mujoco(
         bar.close()
     m = last + 1
     return MjLog(
-        t=t_arr[:m], u=u_arr[:m], singular=sing[:m], phase=phase_arr[:m], status=status,
-        message=message, wall_s=time.perf_counter() - wall0, warnings=mujoco_warnings(data),
+        t=t_arr[:m],
+        u=u_arr[:m],
+        singular=sing[:m],
+        phase=phase_arr[:m],
+        status=status,
+        message=message,
+        wall_s=time.perf_counter() - wall0,
+        warnings=mujoco_warnings(data),
         **{k: v[:m] for k, v in L.items()},
     )

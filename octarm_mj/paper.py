@@ -85,14 +85,26 @@ class PaperScenario:
         ctrl.trajectory = HoldPose(tuple(self.x_hold))
         k3_target = min(q[5] + GRASP_DK3, 0.95 * self.params.max_curvature[2])
         ctrl.subtask = CurlSubtask(
-            2.5, (0, 0, 0, 0, 0, 1.0), k3_target, gain=GRASP_GAIN, max_rate=GRASP_RATE, fixed=(2,),
+            2.5,
+            (0, 0, 0, 0, 0, 1.0),
+            k3_target,
+            gain=GRASP_GAIN,
+            max_rate=GRASP_RATE,
+            fixed=(2,),
             hold=(tuple(q), HOLD_GAIN),
         )
 
 
 def run_paper(
-    *, gains: Gains, params: ArmParams | None = None, seed: int = 0, snr_db: float | None = 60.0,
-    duration: float = 40.0, switch_at: float = 20.0, dt: float = 1e-3, progress: bool = False,
+    *,
+    gains: Gains,
+    params: ArmParams | None = None,
+    seed: int = 0,
+    snr_db: float | None = 60.0,
+    duration: float = 40.0,
+    switch_at: float = 20.0,
+    dt: float = 1e-3,
+    progress: bool = False,
 ) -> tuple[SimLog, PaperScenario]:
     """Simulate the paper's two phases; returns the log and the scenario state."""
     p = params if params is not None else ArmParams()
@@ -104,15 +116,30 @@ def run_paper(
     )
     scen = PaperScenario(p, switch_at=switch_at)
     log = simulate(
-        p, ctrl, q0, duration=duration, dt=dt, snr_db=snr_db, seed=seed, on_step=scen,
+        p,
+        ctrl,
+        q0,
+        duration=duration,
+        dt=dt,
+        snr_db=snr_db,
+        seed=seed,
+        on_step=scen,
         progress=progress,
     )
     log.extra["n_singular"] = ctrl.n_singular
     return log, scen
 
 
-def paper_metrics(log: SimLog, scen: PaperScenario, *, gains_name: str, gains: Gains, seed: int,
-                  snr_db: float | None, duration: float) -> dict[str, Any]:
+def paper_metrics(
+    log: SimLog,
+    scen: PaperScenario,
+    *,
+    gains_name: str,
+    gains: Gains,
+    seed: int,
+    snr_db: float | None,
+    duration: float,
+) -> dict[str, Any]:
     """The metrics of issue 2, section 7 (true positions, not the noisy estimates)."""
     t = log.t
     w = (t >= 5.0) & (t <= scen.switch_at)
@@ -128,7 +155,9 @@ def paper_metrics(log: SimLog, scen: PaperScenario, *, gains_name: str, gains: G
         "status": log.status,
         "message": log.message,
         "gains": gains_name,
-        "kp": list(gains.kp), "kv": list(gains.kv), "kn": list(gains.kn),
+        "kp": list(gains.kp),
+        "kv": list(gains.kv),
+        "kn": list(gains.kn),
         "seed": seed,
         "snr_db": snr_db,
         "duration_s": duration,
@@ -137,13 +166,17 @@ def paper_metrics(log: SimLog, scen: PaperScenario, *, gains_name: str, gains: G
         "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
         "tip_rms_error_m": float(np.sqrt(np.mean(en[w] ** 2))) if w.any() else float("nan"),
         "tip_max_error_m": float(en[w].max()) if w.any() else float("nan"),
-        "tip_error_at_switch_m": float(en[k20]) if len(t) > k20 and t[k20] <= scen.switch_at + 1e-9 else float("nan"),
+        "tip_error_at_switch_m": (
+            float(en[k20]) if len(t) and abs(t[k20] - scen.switch_at) < 1e-6 else float("nan")
+        ),
         "psi_rms_error_rad": float(np.sqrt(np.mean(log.e_true[w, 2] ** 2))) if w.any() else float("nan"),
         "grasp_point_drift_m": drift,
         "k3_at_switch": float(log.q[k20, 5]) if scen.switched else float("nan"),
         "k3_final": float(log.q[-1, 5]),
         "lengths_change_after_switch_m": (
-            float(np.max(np.abs(log.q[t >= scen.switch_at, :3] - log.q[k20, :3]))) if scen.switched else float("nan")
+            float(np.max(np.abs(log.q[t >= scen.switch_at, :3] - log.q[k20, :3])))
+            if scen.switched
+            else float("nan")
         ),
         "e_N_final": float(np.linalg.norm(log.e_N[-1])),
         "peak_tau": float(np.max(np.abs(log.tau))),
@@ -174,12 +207,16 @@ def write_outputs(out: str, log: SimLog, scen: PaperScenario, metrics: dict[str,
         files = plots.paper_figures(out, log, t_switch=scen.switch_at)
         t_end = float(log.t[-1])
         times = [0.0, 5.0, 12.0, min(20.0, t_end), 25.0, 30.0, 40.0]
-        files.append(plots.arm_shapes(
-            os.path.join(out, "arm_shapes.png"), log.q, log.t,
-            times=[x for x in times if x <= t_end + 1e-9],
-            target=np.array([PaperPath()(tt)[0] for tt in np.linspace(0.0, 12.0, 100)]),
-            title="paper scenario: backbone snapshots",
-        ))
+        files.append(
+            plots.arm_shapes(
+                os.path.join(out, "arm_shapes.png"),
+                log.q,
+                log.t,
+                times=[x for x in times if x <= t_end + 1e-9],
+                target=np.array([PaperPath()(tt)[0] for tt in np.linspace(0.0, 12.0, 100)]),
+                title="paper scenario: backbone snapshots",
+            )
+        )
     return files
 
 
@@ -187,15 +224,28 @@ def main_paper(args: Any) -> int:
     t0 = time.perf_counter()
     gains = Gains.paper() if args.gains == "paper" else Gains()
     log, scen = run_paper(
-        gains=gains, seed=args.seed, snr_db=args.snr, duration=args.duration,
-        switch_at=args.switch_at if args.switch_at is not None else 20.0, progress=not args.quiet,
+        gains=gains,
+        seed=args.seed,
+        snr_db=args.snr,
+        duration=args.duration,
+        switch_at=args.switch_at if args.switch_at is not None else 20.0,
+        progress=not args.quiet,
     )
-    m = paper_metrics(log, scen, gains_name=args.gains, gains=gains, seed=args.seed,
-                      snr_db=args.snr, duration=args.duration)
+    m = paper_metrics(
+        log,
+        scen,
+        gains_name=args.gains,
+        gains=gains,
+        seed=args.seed,
+        snr_db=args.snr,
+        duration=args.duration,
+    )
     out = args.out or os.path.join("renders", "paper")
     write_outputs(out, log, scen, m)
     print(f"paper [{args.gains} gains]: {log.status}{' (' + log.message + ')' if log.message else ''}")
-    print(f"  tip RMS error 5-20 s: {m['tip_rms_error_m'] * 1e3:.3f} mm, max {m['tip_max_error_m'] * 1e3:.3f} mm")
-    print(f"  grasp point drift 20-40 s: {m['grasp_point_drift_m'] * 1e3:.3f} mm; peak |tau| {m['peak_tau']:.2f}")
+    rms, mx = m["tip_rms_error_m"] * 1e3, m["tip_max_error_m"] * 1e3
+    print(f"  tip RMS error 5-20 s: {rms:.3f} mm, max {mx:.3f} mm")
+    drift = m["grasp_point_drift_m"] * 1e3
+    print(f"  grasp point drift 20-40 s: {drift:.3f} mm; peak |tau| {m['peak_tau']:.2f}")
     print(f"  outputs in {out} ({time.perf_counter() - t0:.1f} s)")
     return 0 if log.status == "ok" or args.gains == "paper" else 1

@@ -95,9 +95,7 @@ class ArmParams:
         for f in fields(self):
             if f.name == "gravity":
                 continue
-            val = _check_triple(
-                f.name, getattr(self, f.name), positive=f.name in positive, nonneg=True
-            )
+            val = _check_triple(f.name, getattr(self, f.name), positive=f.name in positive, nonneg=True)
             object.__setattr__(self, f.name, val)
         try:
             g = np.asarray(self.gravity, dtype=float)

@@ -31,10 +31,27 @@ def _save(fig, path: str) -> str:
 
 
 def time_series(
-    path: str, t: np.ndarray, series: Sequence[tuple[str, np.ndarray, Sequence[str]]], *,
-    title: str, t_switch: float | None = None,
+    path: str,
+    t: np.ndarray,
+    series: Sequence[tuple[str, np.ndarray, Sequence[str]]],
+    *,
+    title: str,
+    t_switch: float | None = None,
 ) -> str:
-    """One panel per (ylabel, data (n, m), legend labels)."""
+    """One panel per (ylabel, data (n, m), legend labels); a note if there is no data."""
+    if len(t) == 0:
+        fig, ax = plt.subplots(figsize=(7, 2.5))
+        ax.text(
+            0.5,
+            0.5,
+            "no data in this window (the run stopped earlier)",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+        )
+        ax.set_title(title)
+        ax.set_axis_off()
+        return _save(fig, path)
     fig, axes = plt.subplots(len(series), 1, figsize=(7, 2.2 * len(series)), sharex=True)
     axes = np.atleast_1d(axes)
     for ax, (ylabel, data, labels) in zip(axes, series, strict=True):
@@ -51,8 +68,15 @@ def time_series(
     return _save(fig, path)
 
 
-def arm_shapes(path: str, q: np.ndarray, t: np.ndarray, *, times: Sequence[float],
-               target: np.ndarray | None = None, title: str = "OctArm backbone") -> str:
+def arm_shapes(
+    path: str,
+    q: np.ndarray,
+    t: np.ndarray,
+    *,
+    times: Sequence[float],
+    target: np.ndarray | None = None,
+    title: str = "OctArm backbone",
+) -> str:
     """Backbone snapshots at the given times, in the paper's (X, Z) plane."""
     fig, ax = plt.subplots(figsize=(6, 4.5))
     cmap = plt.get_cmap("viridis")
@@ -83,40 +107,64 @@ def paper_figures(out: str, log, *, t_switch: float) -> list[str]:
     lab = ["e_X", "e_Z", "e_psi"]
     files = [
         time_series(
-            os.path.join(out, "fig3_tip_errors.png"), t[p1],
-            [("e_X, e_Z [m]", log.e_true[p1, :2], lab[:2]), ("e_psi [rad]", log.e_true[p1, 2:], lab[2:])],
+            os.path.join(out, "fig3_tip_errors.png"),
+            t[p1],
+            [
+                ("e_X, e_Z [m]", log.e_true[p1, :2], lab[:2]),
+                ("e_psi [rad]", log.e_true[p1, 2:], lab[2:]),
+            ],
             title="Fig. 3: tip control phase tracking errors (true tip, u = 3)",
         ),
         time_series(
-            os.path.join(out, "fig4_grasp_errors.png"), t[p2],
-            [("e_X, e_Z [m]", log.e_true[p2, :2], lab[:2]), ("e_psi [rad]", log.e_true[p2, 2:], lab[2:])],
+            os.path.join(out, "fig4_grasp_errors.png"),
+            t[p2],
+            [
+                ("e_X, e_Z [m]", log.e_true[p2, :2], lab[:2]),
+                ("e_psi [rad]", log.e_true[p2, 2:], lab[2:]),
+            ],
             title="Fig. 4: grasping phase tracking errors (u = 2.5)",
         ),
         time_series(
-            os.path.join(out, "fig5_tip_positions.png"), t,
+            os.path.join(out, "fig5_tip_positions.png"),
+            t,
             [
-                ("X [m]", np.c_[log.x_tip[:, 0], log.x_mid[:, 0], log.x_d[:, 0]], ["tip", "u = 2.5", "x_d"]),
-                ("Z [m]", np.c_[log.x_tip[:, 1], log.x_mid[:, 1], log.x_d[:, 1]], ["tip", "u = 2.5", "x_d"]),
+                (
+                    "X [m]",
+                    np.c_[log.x_tip[:, 0], log.x_mid[:, 0], log.x_d[:, 0]],
+                    ["tip", "u = 2.5", "x_d"],
+                ),
+                (
+                    "Z [m]",
+                    np.c_[log.x_tip[:, 1], log.x_mid[:, 1], log.x_d[:, 1]],
+                    ["tip", "u = 2.5", "x_d"],
+                ),
             ],
-            title="Fig. 5: tip section positions", t_switch=t_switch,
+            title="Fig. 5: tip section positions",
+            t_switch=t_switch,
         ),
         time_series(
-            os.path.join(out, "fig6_inputs.png"), t,
+            os.path.join(out, "fig6_inputs.png"),
+            t,
             [
                 ("tau_s [N]", log.tau[:, :3], ["tau_s1", "tau_s2", "tau_s3"]),
                 ("tau_k [N m^2]", log.tau[:, 3:], ["tau_k1", "tau_k2", "tau_k3"]),
             ],
-            title="Fig. 6: section length and curvature control inputs", t_switch=t_switch,
+            title="Fig. 6: section length and curvature control inputs",
+            t_switch=t_switch,
         ),
         time_series(
-            os.path.join(out, "fig7_curvatures.png"), t,
+            os.path.join(out, "fig7_curvatures.png"),
+            t,
             [("k [1/m]", log.q[:, 3:], ["k1", "k2", "k3"])],
-            title="Fig. 7: section curvatures", t_switch=t_switch,
+            title="Fig. 7: section curvatures",
+            t_switch=t_switch,
         ),
         time_series(
-            os.path.join(out, "fig8_lengths.png"), t,
+            os.path.join(out, "fig8_lengths.png"),
+            t,
             [("s [m]", log.q[:, :3], ["s1", "s2", "s3"])],
-            title="Fig. 8: section lengths", t_switch=t_switch,
+            title="Fig. 8: section lengths",
+            t_switch=t_switch,
         ),
     ]
     return files

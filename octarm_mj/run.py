@@ -39,17 +39,29 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument("--scenario", choices=SCENARIOS, default="grasp", help="what to run (default grasp)")
-    ap.add_argument("--gains", choices=("default", "paper"), default="default",
-                    help="default: critically damped Kv = 2 sqrt(Kp); paper: Kp = 150, Kv = 0, K_N = 1")
+    ap.add_argument(
+        "--gains",
+        choices=("default", "paper"),
+        default="default",
+        help="default: critically damped Kv = 2 sqrt(Kp); paper: Kp = 150, Kv = 0, K_N = 1",
+    )
     ap.add_argument("--out", default=None, help="output folder (default renders/<scenario>)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     ap.add_argument("--snr", type=_positive("--snr"), default=60.0, help="sensor SNR [dB] (default 60)")
     ap.add_argument("--no-noise", action="store_true", help="no sensor noise")
     ap.add_argument("--duration", type=_positive("--duration"), default=None, help="simulated time [s]")
-    ap.add_argument("--switch-at", type=_positive("--switch-at"), default=None,
-                    help="switch to the grasping mode at this time [s] instead of on contact")
-    ap.add_argument("--segments", type=_positive("--segments", integer=True), default=None,
-                    help="MuJoCo segments per section (default: see octarm_mj.mjcf)")
+    ap.add_argument(
+        "--switch-at",
+        type=_positive("--switch-at"),
+        default=None,
+        help="switch to the grasping mode at this time [s] instead of on contact",
+    )
+    ap.add_argument(
+        "--segments",
+        type=_positive("--segments", integer=True),
+        default=None,
+        help="MuJoCo segments per section (default: see octarm_mj.mjcf)",
+    )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap

@@ -105,8 +105,7 @@ def design_grasp(params: ArmParams, cfg: GraspConfig) -> tuple[np.ndarray, np.nd
     n = np.array([-math.sin(x[2]), math.cos(x[2])])
     r_arm = _arm_radius(params, cfg.u_touch)
     c = x[:2] + (cfg.cylinder_radius + r_arm + 0.002) * n
-    cyl = Cylinder(pos=tuple(c), radius=cfg.cylinder_radius, mass=cfg.cylinder_mass,
-                   friction=cfg.friction)
+    cyl = Cylinder(pos=tuple(c), radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.friction)
     q0 = qt.copy()
     q0[3:] += np.asarray(cfg.swing)
     q_end = qt.copy()
@@ -176,8 +175,15 @@ def _contact_u(model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray) -> f
 class GraspEvents:
     """The ``on_step`` hook of the grasp: contact event, wrap, hold test, bookkeeping."""
 
-    def __init__(self, model: mujoco.MjModel, params: ArmParams, cfg: GraspConfig,
-                 cyl: Cylinder, *, switch_at: float | None = None) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        params: ArmParams,
+        cfg: GraspConfig,
+        cyl: Cylinder,
+        *,
+        switch_at: float | None = None,
+    ) -> None:
         self.model, self.params, self.cfg, self.cyl = model, params, cfg, cyl
         self.switch_at = switch_at
         self.phase = 0
@@ -212,8 +218,9 @@ class GraspEvents:
         self.contact_force.append(f)
         return list(pos)
 
-    def __call__(self, t: float, model: mujoco.MjModel, data: mujoco.MjData,
-                 ctrl: TaskSpaceController) -> int:
+    def __call__(
+        self, t: float, model: mujoco.MjModel, data: mujoco.MjData, ctrl: TaskSpaceController
+    ) -> int:
         cs = self._update_contacts(data)
         self._k += 1
         center = data.xpos[self.cyl_body][:2]
@@ -226,7 +233,7 @@ class GraspEvents:
                 self._start_wrap(t, model, data, ctrl, cs)
         elif self.phase == 1:
             self.contact_point_track.append(material_pose(model, data, self.contact_u))
-            if t >= self.t_wrap_end:
+            if self.t_wrap_end is not None and t >= self.t_wrap_end:
                 self.wrap_deg = wrap_angle_deg(center, cs)
                 self.n_contacts = len(cs)
                 self.hold_ref = center.copy()
@@ -236,9 +243,7 @@ class GraspEvents:
             self.contact_point_track.append(material_pose(model, data, self.contact_u))
             self.hold_max_disp = max(self.hold_max_disp, float(np.linalg.norm(center - self.hold_ref)))
             if self._k % 10 == 0:
-                self.wrap_min_during_hold = min(
-                    self.wrap_min_during_hold, wrap_angle_deg(center, cs)
-                )
+                self.wrap_min_during_hold = min(self.wrap_min_during_hold, wrap_angle_deg(center, cs))
             k = int((t - self.t_hold0) // (PUSH_S + SETTLE_S))
             in_push = (t - self.t_hold0) - k * (PUSH_S + SETTLE_S) < PUSH_S
             data.xfrc_applied[self.cyl_body] = 0.0
@@ -267,8 +272,13 @@ class GraspEvents:
         drive = np.zeros(6)
         drive[5] = 1.0
         ctrl.subtask = CurlSubtask(
-            u_c, drive, k_target, gain=self.cfg.curl_gain, max_rate=self.cfg.curl_max_rate,
-            ramp=self.cfg.curl_ramp, fixed=(2,),
+            u_c,
+            drive,
+            k_target,
+            gain=self.cfg.curl_gain,
+            max_rate=self.cfg.curl_max_rate,
+            ramp=self.cfg.curl_ramp,
+            fixed=(2,),
             weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
             hold=(tuple(qh), (3.0, 3.0, 0.0, 0.0, 0.0, 0.0)),
         )
@@ -276,18 +286,27 @@ class GraspEvents:
         self.phase = 1
 
 
-def build_grasp_model(params: ArmParams, cfg: GraspConfig, segments: int,
-                      timestep: float = TIMESTEP) -> tuple[str, mujoco.MjModel, Cylinder, np.ndarray, np.ndarray]:
+def build_grasp_model(
+    params: ArmParams, cfg: GraspConfig, segments: int, timestep: float = TIMESTEP
+) -> tuple[str, mujoco.MjModel, Cylinder, np.ndarray, np.ndarray]:
     q0, q_end, cyl = design_grasp(params, cfg)
     xml = build_mjcf(params, segments, "grasp", cylinder=cyl, timestep=timestep)
     return xml, mujoco.MjModel.from_xml_string(xml), cyl, q0, q_end
 
 
 def run_grasp(
-    *, params: ArmParams | None = None, cfg: GraspConfig | None = None,
-    segments: int = DEFAULT_SEGMENTS, seed: int = 0, snr_db: float | None = 60.0,
-    switch_at: float | None = None, duration: float | None = None, progress: bool = False,
-    on_frame=None, frame_dt: float | None = None, timestep: float = TIMESTEP,
+    *,
+    params: ArmParams | None = None,
+    cfg: GraspConfig | None = None,
+    segments: int = DEFAULT_SEGMENTS,
+    seed: int = 0,
+    snr_db: float | None = 60.0,
+    switch_at: float | None = None,
+    duration: float | None = None,
+    progress: bool = False,
+    on_frame=None,
+    frame_dt: float | None = None,
+    timestep: float = TIMESTEP,
     controller_params: ArmParams | None = None,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
     """Run the grasp; returns the log, the event record, the MJCF text and the model."""
@@ -301,7 +320,9 @@ def run_grasp(
     traj = ConfigPath(tuple(q0), tuple(q_end), 0.5, c.approach_s)
     gains = Gains(kp=(c.kp,) * 3, kv=(c.kv,) * 3, kn=(c.kn,) * 6)
     ctrl = TaskSpaceController(
-        controller_params if controller_params is not None else p, gains, traj,
+        controller_params if controller_params is not None else p,
+        gains,
+        traj,
         WeightedSubtask(traj, 3.0, traj, gain=2.0),
     )
     ev = GraspEvents(model, p, c, cyl, switch_at=switch_at)
@@ -309,8 +330,16 @@ def run_grasp(
     if duration is None:
         duration = c.approach_s + 0.5 + c.wrap_s + hold_s + 1.0
     log = run_mujoco(
-        model, data, ctrl, duration=duration, snr_db=snr_db, seed=seed, on_step=ev,
-        on_frame=on_frame, frame_dt=frame_dt, progress=progress,
+        model,
+        data,
+        ctrl,
+        duration=duration,
+        snr_db=snr_db,
+        seed=seed,
+        on_step=ev,
+        on_frame=on_frame,
+        frame_dt=frame_dt,
+        progress=progress,
         stop=lambda: "hold test finished" if ev.phase == 3 else None,
     )
     log.extra["n_singular"] = ctrl.n_singular
@@ -335,22 +364,34 @@ def slide_without_arm(xml: str, cyl: Cylinder, force: float, *, duration: float 
     return float(np.linalg.norm(data.xpos[b][:2] - p0))
 
 
-def grasp_metrics(log: MjLog, ev: GraspEvents, *, seed: int, segments: int,
-                  snr_db: float | None, slide_m: float) -> dict[str, Any]:
+def grasp_metrics(
+    log: MjLog, ev: GraspEvents, *, seed: int, segments: int, snr_db: float | None, slide_m: float
+) -> dict[str, Any]:
     drift = float("nan")
-    if ev.contact_point_track:
+    if ev.contact_point_track and ev.contact_pose is not None:
         tr = np.array(ev.contact_point_track)
         drift = float(np.max(np.linalg.norm(tr[:, :2] - ev.contact_pose[:2], axis=1)))
     sim_t = float(log.t[-1] - log.t[0]) if len(log.t) else 0.0
     success = bool(
-        log.status in ("ok", "stopped") and ev.phase == 3 and ev.wrap_deg >= 180.0
+        log.status in ("ok", "stopped")
+        and ev.phase == 3
+        and ev.wrap_deg >= 180.0
         and ev.hold_max_disp <= 0.01
     )
-    reason = "ok" if success else (
-        "diverged" if log.status == "diverged" else
-        "no contact" if ev.contact_time is None else
-        "wrap below 180 deg" if ev.wrap_deg < 180.0 else
-        "slipped" if ev.hold_max_disp > 0.01 else "incomplete"
+    reason = (
+        "ok"
+        if success
+        else (
+            "diverged"
+            if log.status == "diverged"
+            else "no contact"
+            if ev.contact_time is None
+            else "wrap below 180 deg"
+            if ev.wrap_deg < 180.0
+            else "slipped"
+            if ev.hold_max_disp > 0.01
+            else "incomplete"
+        )
     )
     return {
         "scenario": "grasp",
@@ -381,10 +422,18 @@ def grasp_metrics(log: MjLog, ev: GraspEvents, *, seed: int, segments: int,
     }
 
 
-def run_tip(*, params: ArmParams | None = None, segments: int = DEFAULT_SEGMENTS, seed: int = 0,
-            snr_db: float | None = 60.0, gains: Gains | None = None, duration: float = 20.0,
-            progress: bool = False, timestep: float = TIMESTEP,
-            controller_params: ArmParams | None = None) -> tuple[MjLog, str, mujoco.MjModel]:
+def run_tip(
+    *,
+    params: ArmParams | None = None,
+    segments: int = DEFAULT_SEGMENTS,
+    seed: int = 0,
+    snr_db: float | None = 60.0,
+    gains: Gains | None = None,
+    duration: float = 20.0,
+    progress: bool = False,
+    timestep: float = TIMESTEP,
+    controller_params: ArmParams | None = None,
+) -> tuple[MjLog, str, mujoco.MjModel]:
     """The paper's phase 1 (eq. (25)) on the MuJoCo arm."""
     p = params if params is not None else ArmParams()
     xml = build_mjcf(p, segments, "arm", timestep=timestep)
@@ -395,16 +444,17 @@ def run_tip(*, params: ArmParams | None = None, segments: int = DEFAULT_SEGMENTS
     mujoco.mj_forward(model, data)
     ctrl = TaskSpaceController(
         controller_params if controller_params is not None else p,
-        gains if gains is not None else Gains(), PaperPath(),
+        gains if gains is not None else Gains(),
+        PaperPath(),
         WeightedSubtask(PaperPath(), 3.0, qn, gain=1.0),
     )
-    log = run_mujoco(model, data, ctrl, duration=duration, snr_db=snr_db, seed=seed,
-                     progress=progress)
+    log = run_mujoco(model, data, ctrl, duration=duration, snr_db=snr_db, seed=seed, progress=progress)
     return log, xml, model
 
 
-def tip_metrics(log: MjLog, *, gains_name: str, seed: int, segments: int,
-                snr_db: float | None) -> dict[str, Any]:
+def tip_metrics(
+    log: MjLog, *, gains_name: str, seed: int, segments: int, snr_db: float | None
+) -> dict[str, Any]:
     t = log.t
     w = t >= 5.0
     en = np.linalg.norm(log.x_d[:, :2] - log.x_mj[:, :2], axis=1)
@@ -422,7 +472,9 @@ def tip_metrics(log: MjLog, *, gains_name: str, seed: int, segments: int,
         "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
         "tip_rms_error_m": float(np.sqrt(np.mean(en[w] ** 2))) if w.any() else float("nan"),
         "tip_max_error_m": float(en[w].max()) if w.any() else float("nan"),
-        "psi_rms_error_rad": float(np.sqrt(np.mean((log.x_d[w, 2] - log.x_mj[w, 2]) ** 2))) if w.any() else float("nan"),
+        "psi_rms_error_rad": float(np.sqrt(np.mean((log.x_d[w, 2] - log.x_mj[w, 2]) ** 2)))
+        if w.any()
+        else float("nan"),
         "peak_ctrl": np.nanmax(np.abs(log.ctrl), axis=0).tolist() if len(t) else [],
         "warnings": log.warnings,
     }
@@ -437,37 +489,58 @@ def _write_common(out: str, log: MjLog, xml: str, metrics: dict[str, Any]) -> No
         f.write(xml)
 
 
-def _mujoco_plots(out: str, log: MjLog, name: str, t_switch: float | None,
-                  contact_force: list[float] | None = None) -> list[str]:
+def _mujoco_plots(
+    out: str,
+    log: MjLog,
+    name: str,
+    t_switch: float | None,
+    contact_force: list[float] | None = None,
+) -> list[str]:
     from . import plots
 
     t = log.t
     files = [
         plots.time_series(
-            os.path.join(out, f"{name}_errors.png"), t,
-            [("e_X, e_Z [m]", log.x_d[:, :2] - log.x_mj[:, :2], ["e_X", "e_Z"]),
-             ("e_psi [rad]", (log.x_d[:, 2] - log.x_mj[:, 2])[:, None], ["e_psi"])],
-            title=f"{name}: task errors of the task point (MuJoCo pose)", t_switch=t_switch,
+            os.path.join(out, f"{name}_errors.png"),
+            t,
+            [
+                ("e_X, e_Z [m]", log.x_d[:, :2] - log.x_mj[:, :2], ["e_X", "e_Z"]),
+                ("e_psi [rad]", (log.x_d[:, 2] - log.x_mj[:, 2])[:, None], ["e_psi"]),
+            ],
+            title=f"{name}: task errors of the task point (MuJoCo pose)",
+            t_switch=t_switch,
         ),
         plots.time_series(
-            os.path.join(out, f"{name}_configuration.png"), t,
-            [("s [m]", log.q_hat[:, :3], ["s1", "s2", "s3"]),
-             ("k [1/m]", log.q_hat[:, 3:], ["k1", "k2", "k3"])],
-            title=f"{name}: section lengths and curvatures (estimator)", t_switch=t_switch,
+            os.path.join(out, f"{name}_configuration.png"),
+            t,
+            [
+                ("s [m]", log.q_hat[:, :3], ["s1", "s2", "s3"]),
+                ("k [1/m]", log.q_hat[:, 3:], ["k1", "k2", "k3"]),
+            ],
+            title=f"{name}: section lengths and curvatures (estimator)",
+            t_switch=t_switch,
         ),
         plots.time_series(
-            os.path.join(out, f"{name}_inputs.png"), t,
-            [("f [N]", log.ctrl[:, :3], ["f1", "f2", "f3"]),
-             ("m [N m]", log.ctrl[:, 3:6], ["m1", "m2", "m3"])],
-            title=f"{name}: actuator inputs", t_switch=t_switch,
+            os.path.join(out, f"{name}_inputs.png"),
+            t,
+            [
+                ("f [N]", log.ctrl[:, :3], ["f1", "f2", "f3"]),
+                ("m [N m]", log.ctrl[:, 3:6], ["m1", "m2", "m3"]),
+            ],
+            title=f"{name}: actuator inputs",
+            t_switch=t_switch,
         ),
     ]
     if contact_force is not None and len(contact_force) == len(t):
-        files.append(plots.time_series(
-            os.path.join(out, f"{name}_contact_force.png"), t,
-            [("normal force [N]", np.asarray(contact_force)[:, None], ["arm-cylinder"])],
-            title=f"{name}: arm-cylinder contact force", t_switch=t_switch,
-        ))
+        files.append(
+            plots.time_series(
+                os.path.join(out, f"{name}_contact_force.png"),
+                t,
+                [("normal force [N]", np.asarray(contact_force)[:, None], ["arm-cylinder"])],
+                title=f"{name}: arm-cylinder contact force",
+                t_switch=t_switch,
+            )
+        )
     return files
 
 
@@ -478,25 +551,38 @@ def main_mujoco(args: Any) -> int:
     t0 = time.perf_counter()
     if args.scenario == "tip":
         gains = Gains.paper() if args.gains == "paper" else Gains()
-        log, xml, _ = run_tip(segments=segments, seed=args.seed, snr_db=args.snr, gains=gains,
-                              duration=args.duration or 20.0, progress=not args.quiet)
-        m = tip_metrics(log, gains_name=args.gains, seed=args.seed, segments=segments,
-                        snr_db=args.snr)
+        log, xml, _ = run_tip(
+            segments=segments,
+            seed=args.seed,
+            snr_db=args.snr,
+            gains=gains,
+            duration=args.duration or 20.0,
+            progress=not args.quiet,
+        )
+        m = tip_metrics(log, gains_name=args.gains, seed=args.seed, segments=segments, snr_db=args.snr)
         _write_common(out, log, xml, m)
         _mujoco_plots(out, log, "tip", None)
         print(f"tip [{args.gains} gains, N={segments}]: {log.status} {log.message}")
-        print(f"  tip RMS error 5-20 s: {m['tip_rms_error_m'] * 1e3:.3f} mm, "
-              f"max {m['tip_max_error_m'] * 1e3:.3f} mm; {m['realtime_factor']:.1f}x real time")
+        print(
+            f"  tip RMS error 5-20 s: {m['tip_rms_error_m'] * 1e3:.3f} mm, "
+            f"max {m['tip_max_error_m'] * 1e3:.3f} mm; {m['realtime_factor']:.1f}x real time"
+        )
         print(f"  outputs in {out} ({time.perf_counter() - t0:.1f} s)")
         return 0 if log.status == "ok" or args.gains == "paper" else 1
     from .video import VideoRecorder
 
-    rec = None if args.no_video else VideoRecorder(
-        os.path.join(out, "grasp.mp4"), snapshots=(0.0, 2.5, 5.0, 8.0, 12.0)
+    rec = (
+        None
+        if args.no_video
+        else VideoRecorder(os.path.join(out, "grasp.mp4"), snapshots=(0.0, 2.5, 5.0, 8.0, 12.0))
     )
     log, ev, xml, model = run_grasp(
-        segments=segments, seed=args.seed, snr_db=args.snr, switch_at=args.switch_at,
-        duration=args.duration, progress=not args.quiet,
+        segments=segments,
+        seed=args.seed,
+        snr_db=args.snr,
+        switch_at=args.switch_at,
+        duration=args.duration,
+        progress=not args.quiet,
         on_frame=None if rec is None else rec.frame_hook(PHASES),
         frame_dt=None if rec is None else 1.0 / rec.fps,
     )
@@ -516,10 +602,14 @@ def main_mujoco(args: Any) -> int:
     _write_common(out, log, xml, m)
     _mujoco_plots(out, log, "grasp", ev.contact_time, ev.contact_force)
     print(f"grasp [N={segments}]: {m['reason']} ({log.status}{': ' + log.message if log.message else ''})")
-    print(f"  contact at t={ev.contact_time} s, u_c={ev.contact_u}; wrap {ev.wrap_deg:.0f} deg; "
-          f"hold displacement {1e3 * (ev.hold_max_disp or 0):.2f} mm under {ev.force:.2f} N "
-          f"(without the arm: {1e3 * slide:.0f} mm)")
-    print(f"  {m['realtime_factor']:.1f}x real time without video; outputs in {out} "
-          f"({time.perf_counter() - t0:.1f} s)")
+    print(
+        f"  contact at t={ev.contact_time} s, u_c={ev.contact_u}; wrap {ev.wrap_deg:.0f} deg; "
+        f"hold displacement {1e3 * (ev.hold_max_disp or 0):.2f} mm under {ev.force:.2f} N "
+        f"(without the arm: {1e3 * slide:.0f} mm)"
+    )
+    print(
+        f"  {m['realtime_factor']:.1f}x real time without video; outputs in {out} "
+        f"({time.perf_counter() - t0:.1f} s)"
+    )
     _ = (TABLE_TOP, mujoco_warnings)
     return 0 if m["success"] else 1

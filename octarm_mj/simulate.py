@@ -40,9 +40,7 @@ from .validation import check_q, check_qd
 __all__ = ["awgn", "SimLog", "simulate", "rk4_step"]
 
 
-def awgn(
-    x: np.ndarray, snr_db: float | None, rng: np.random.Generator, *, groups: int = 1
-) -> np.ndarray:
+def awgn(x: np.ndarray, snr_db: float | None, rng: np.random.Generator, *, groups: int = 1) -> np.ndarray:
     """``x`` plus white Gaussian noise at ``snr_db`` relative to x's measured power.
 
     MATLAB ``awgn(x, snr, 'measured')``: noise power = mean(x^2) / 10^(snr/10), computed
@@ -110,13 +108,23 @@ def _rk4(arr, grav, q, qd, tau, h, damping):  # pragma: no cover - compiled
 
 
 def rk4_step(
-    params: ArmParams, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float, *,
+    params: ArmParams,
+    q: np.ndarray,
+    qd: np.ndarray,
+    tau: np.ndarray,
+    h: float,
+    *,
     damping: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One RK4 step of eq. (4) with constant tau over the step of h [s]."""
     return _rk4(
-        params.arrays, params.gravity_array, np.asarray(q, float), np.asarray(qd, float),
-        np.asarray(tau, float), float(h), bool(damping),
+        params.arrays,
+        params.gravity_array,
+        np.asarray(q, float),
+        np.asarray(qd, float),
+        np.asarray(tau, float),
+        float(h),
+        bool(damping),
     )
 
 
@@ -156,7 +164,7 @@ class SimLog:
 
     def save(self, path: str) -> None:
         """Write every array to an ``.npz`` file (plus status and message)."""
-        arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+        arrays: dict[str, Any] = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
         np.savez_compressed(path, status=self.status, message=self.message, **arrays)
 
 
@@ -212,7 +220,7 @@ def simulate(
     rng = np.random.default_rng(seed)
     n = int(round(duration / dt))
     h = dt / substeps
-    log = {k: np.full((n + 1, 6), np.nan) for k in _FIELDS6}
+    log: dict[str, Any] = {k: np.full((n + 1, 6), np.nan) for k in _FIELDS6}
     log.update({k: np.full((n + 1, 3), np.nan) for k in _FIELDS3})
     t_arr = np.arange(n + 1) * dt
     u_arr = np.full(n + 1, np.nan)
@@ -277,15 +285,25 @@ def simulate(
         bar.close()
     m = last + 1
     out = SimLog(
-        t=t_arr[:m], u=u_arr[:m], singular=sing[:m], status=status, message=message,
-        wall_s=time.perf_counter() - wall0, **{k: v[:m] for k, v in log.items()},
+        t=t_arr[:m],
+        u=u_arr[:m],
+        singular=sing[:m],
+        status=status,
+        message=message,
+        wall_s=time.perf_counter() - wall0,
+        **{k: v[:m] for k, v in log.items()},
     )
     return out
 
 
 def _rk4_continuous(
-    plant: ArmParams, ctrl: TaskSpaceController, q: np.ndarray, qd: np.ndarray, t: float,
-    h: float, damping: bool,
+    plant: ArmParams,
+    ctrl: TaskSpaceController,
+    q: np.ndarray,
+    qd: np.ndarray,
+    t: float,
+    h: float,
+    damping: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
     arr, grav = plant.arrays, plant.gravity_array
 

@@ -67,6 +67,7 @@ def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - com
         out[0, free[c]] += y[c]
         out[1, free[c]] = yd[c]
 
+
 __all__ = [
     "PaperPath",
     "HoldPose",
@@ -270,8 +271,15 @@ class CurlSubtask:
     """
 
     def __init__(
-        self, u: float, drive, target: float, *, gain: float = 1.0, max_rate: float = 2.0,
-        fixed: tuple[int, ...] = (), weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+        self,
+        u: float,
+        drive,
+        target: float,
+        *,
+        gain: float = 1.0,
+        max_rate: float = 2.0,
+        fixed: tuple[int, ...] = (),
+        weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
         hold: tuple | None = None,
         ramp: float | None = None,
     ) -> None:
@@ -290,9 +298,7 @@ class CurlSubtask:
         w = check_vec(weights, 6, "weights")
         if np.any(w <= 0):
             raise ValueError(f"CurlSubtask.weights must be > 0, got {w.tolist()}")
-        self.free = np.array(
-            [i for i in range(6) if self.drive[i] == 0 and i not in fixed], dtype=np.int64
-        )
+        self.free = np.array([i for i in range(6) if self.drive[i] == 0 and i not in fixed], dtype=np.int64)
         if len(self.free) < 3:
             raise ValueError(f"CurlSubtask needs >= 3 free coordinates, got {self.free.tolist()}")
         self.winv = 1.0 / w[self.free]
@@ -314,8 +320,14 @@ class CurlSubtask:
         """Unit-rate null-space direction n (6,) and its time derivative (6,)."""
         out = np.empty((2, 6))
         _curl_kernel(
-            np.asarray(q, float), np.asarray(qd, float), self._sec, self._f, self.drive,
-            self.free, self.winv, out,
+            np.asarray(q, float),
+            np.asarray(qd, float),
+            self._sec,
+            self._f,
+            self.drive,
+            self.free,
+            self.winv,
+            out,
         )
         return out[0], out[1]
 
@@ -372,17 +384,22 @@ class WeightedSubtask:
             (a 1 cm length change costs as much as a 0.1 1/m curvature change).
     """
 
-    def __init__(self, trajectory, u: float, q_target, *, gain=1.0,
-                 weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0)) -> None:
+    def __init__(
+        self,
+        trajectory,
+        u: float,
+        q_target,
+        *,
+        gain=1.0,
+        weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+    ) -> None:
         from .validation import check_u
 
         check_u(u)
         self.trajectory = trajectory
         self.u = float(u)
         self.path = q_target if isinstance(q_target, ConfigPath) else None
-        self.q_target = (
-            np.asarray(self.path.q_b, float) if self.path else check_vec(q_target, 6, "q_target")
-        )
+        self.q_target = np.asarray(self.path.q_b, float) if self.path else check_vec(q_target, 6, "q_target")
         self.gain = np.broadcast_to(np.asarray(gain, float), (6,)).copy()
         if np.any(~np.isfinite(self.gain)) or np.any(self.gain < 0):
             raise ValueError(f"WeightedSubtask.gain must be >= 0, got {gain!r}")
@@ -408,7 +425,15 @@ class WeightedSubtask:
             yd = -self.gain * qd
         out = np.empty((2, 6))
         _weighted_kernel(
-            q, qd, self._sec, self._f, np.asarray(v, float), np.asarray(a, float), self.winv,
-            y, yd, out,
+            q,
+            qd,
+            self._sec,
+            self._f,
+            np.asarray(v, float),
+            np.asarray(a, float),
+            self.winv,
+            y,
+            yd,
+            out,
         )
         return out[0], out[1]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -40,7 +41,7 @@ def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Rend
     for name in ("osmesa",):
         try:
             backend = importlib.import_module(f"mujoco.{name}")
-            gl_context.GLContext = backend.GLContext
+            gl_context.GLContext = backend.GLContext  # type: ignore[attr-defined]
             os.environ["MUJOCO_GL"] = name
             return mujoco.Renderer(model, height=height, width=width)
         except Exception as exc:  # noqa: BLE001
@@ -65,13 +66,22 @@ class VideoRecorder:
         camera: name of a camera in the model.
     """
 
-    def __init__(self, path: str, *, width: int = 640, height: int = 480, fps: int = 30,
-                 camera: str = "top", snapshots: Sequence[float] = ()) -> None:
+    def __init__(
+        self,
+        path: str,
+        *,
+        width: int = 640,
+        height: int = 480,
+        fps: int = 30,
+        camera: str = "top",
+        snapshots: Sequence[float] = (),
+    ) -> None:
         if width < 16 or height < 16 or fps < 1:
             raise ValueError(f"bad video size/fps: {width}x{height} @ {fps}")
         self.path, self.width, self.height, self.fps, self.camera = path, width, height, fps, camera
         self._renderer: mujoco.Renderer | None = None
-        self._writer = None
+        self._writer: Any = None
+        self._last: np.ndarray = np.zeros((height, width, 3), np.uint8)
         self.render_s = 0.0
         self.n_frames = 0
         self._font = _font(18)
@@ -86,7 +96,10 @@ class VideoRecorder:
         os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
         self._renderer = make_renderer(model, self.height, self.width)
         self._writer = mediapy.VideoWriter(
-            self.path, shape=(self.height, self.width), fps=self.fps, codec="h264",
+            self.path,
+            shape=(self.height, self.width),
+            fps=self.fps,
+            codec="h264",
             encoded_format="yuv420p",
         )
         self._writer.__enter__()

@@ -1,0 +1,156 @@
+"""Benchmark: ``python -m octarm_mj.bench [--quick]``.
+
+Prints the median time per call of the analytic model's functions and of one whole
+controller step (model terms + control law + sub-task), the MuJoCo costs per control and
+per physics step, and the real-time factor of the ``grasp`` scenario without video for
+N = 5, 10, 20, 40 segments per section. Timings are medians over repeats of
+``timeit`` batches on this machine; the first call of each compiled kernel is excluded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+import timeit
+
+import numpy as np
+
+from . import ArmParams, Gains, TaskSpaceController, coriolis, jacobian, mass_matrix, pose
+from .controller import _law
+from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
+from .simulate import rk4_step
+from .trajectory import PaperPath, WeightedSubtask, ZeroSubtask
+
+
+def _median_us(fn, number: int = 2000, repeat: int = 7) -> float:
+    fn()
+    return float(np.median(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6)
+
+
+def analytic_table() -> list[tuple[str, float]]:
+    p = ArmParams()
+    q = np.array([0.28, 0.24, 0.25, 0.7, -0.3, -0.5])
+    qd = np.array([0.01, -0.02, 0.03, 0.3, -0.2, 0.5])
+    ctrl_w = TaskSpaceController(p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q))
+    ctrl_0 = TaskSpaceController(p, Gains(), PaperPath(), ZeroSubtask())
+    tau = np.zeros(6)
+    info = np.zeros(23)
+    z3 = np.zeros(3)
+    kp, kv, kn = np.full(3, 100.0), np.full(3, 20.0), np.full(6, 10.0)
+    rows = [
+        ("pose(q, 3.0)", _median_us(lambda: pose(q, 3.0))),
+        ("jacobian(q, 3.0)", _median_us(lambda: jacobian(q, 3.0))),
+        ("mass_matrix(p, q)", _median_us(lambda: mass_matrix(p, q))),
+        ("coriolis(p, q, qd)", _median_us(lambda: coriolis(p, q, qd))),
+        ("dynamics_terms (M, V, G, B, E, D)", _median_us(lambda: dynamics_terms(p, q, qd))),
+        (
+            "control law kernel only (eqs. 9-11 + model terms)",
+            _median_us(
+                lambda: _law(
+                    p.arrays,
+                    p.gravity_array,
+                    GAUSS_NODES,
+                    GAUSS_WEIGHTS,
+                    q,
+                    qd,
+                    2,
+                    1.0,
+                    z3,
+                    z3,
+                    z3,
+                    kp,
+                    kv,
+                    kn,
+                    qd,
+                    qd,
+                    0.02,
+                    0.05,
+                    True,
+                    True,
+                    tau,
+                    info,
+                )
+            ),
+        ),
+        ("torque() step, g = 0", _median_us(lambda: ctrl_0.torque(0.1, q, qd))),
+        (
+            "torque() step, WeightedSubtask (scenario default)",
+            _median_us(lambda: ctrl_w.torque(0.1, q, qd)),
+        ),
+        (
+            "rk4_step of the analytic plant (4 model evaluations)",
+            _median_us(lambda: rk4_step(p, q, qd, tau, 1e-3)),
+        ),
+    ]
+    return rows
+
+
+def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]:
+    import mujoco
+
+    from .hardware import ctrl_from_tau, estimate
+    from .scenarios import GraspConfig, build_grasp_model, run_grasp
+
+    out = []
+    for n in segments:
+        p = ArmParams()
+        _, model, _, q0, _ = build_grasp_model(p, GraspConfig(), n)
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, 0)
+        from .hardware import qpos_from_q
+
+        data.qpos[:] = qpos_from_q(model, q0, qpos=data.qpos)
+        mujoco.mj_forward(model, data)
+        phys = _median_us(lambda m=model, d=data: mujoco.mj_step(m, d), number=200, repeat=5)
+        ctrl = TaskSpaceController(p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q0))
+
+        def control_step(m=model, d=data, c=ctrl) -> None:
+            qh, qdh = estimate(m, d)
+            tau = c.torque(0.1, qh, qdh)
+            d.ctrl[:6] = ctrl_from_tau(qh, tau)
+
+        cstep = _median_us(control_step, number=500, repeat=5)
+        row = {"N": n, "nv": model.nv, "physics_step_us (free arm)": phys, "control_step_us": cstep}
+        if not quick or n <= 10:
+            t0 = time.perf_counter()
+            log, ev, _, _ = run_grasp(segments=n)
+            row["grasp_sim_s"] = float(log.t[-1])
+            row["grasp_wall_s"] = time.perf_counter() - t0
+            row["grasp_rtf"] = row["grasp_sim_s"] / log.wall_s
+            row["grasp_outcome"] = (
+                f"wrap {ev.wrap_deg:.0f} deg, hold {1e3 * ev.hold_max_disp:.1f} mm"
+                if ev.phase >= 2
+                else f"phase {ev.phase} ({log.status})"
+            )
+        out.append(row)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m octarm_mj.bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="grasp runs only for N <= 10")
+    ap.add_argument("--no-mujoco", action="store_true", help="analytic model only")
+    a = ap.parse_args(argv)
+    print(
+        f"# octarm_mj benchmark, {time.strftime('%Y-%m-%d')}, {platform.processor() or platform.machine()}, "
+        f"python {platform.python_version()}"
+    )
+    print("\n| analytic model / controller | median us per call |\n|---|---|")
+    for name, us in analytic_table():
+        print(f"| {name} | {us:.1f} |")
+    if a.no_mujoco:
+        return 0
+    print("\n| N | nv | physics step [us] | control step [us] | grasp RTF (no video) | grasp outcome |")
+    print("|---|---|---|---|---|---|")
+    for r in mujoco_table(quick=a.quick):
+        print(
+            f"| {r['N']} | {r['nv']} | {r['physics_step_us (free arm)']:.0f} | {r['control_step_us']:.0f} | "
+            f"{r.get('grasp_rtf', float('nan')):.2f} | {r.get('grasp_outcome', 'not run (--quick)')} |",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
