@@ -273,7 +273,7 @@ def _scene_body(cyl: Cylinder) -> str:
            (an analytic capsule-capsule contact: one contact per arm segment, fast). -->
       <geom name="cylinder_grip" type="capsule" size="{_f(cyl.radius)} {_f(max(hz - cyl.radius, 1e-3))}"
             mass="0" contype="0" conaffinity="2" group="3" friction="0.8 0.01 0.001"
-            solref="0.004 1" solimp="0.95 0.99 0.0005" margin="0.003" gap="0.003" rgba="0.2 0.45 0.8 0.3"/>
+            solref="0.004 1" solimp="0.95 0.99 0.0005" rgba="0.2 0.45 0.8 0.3"/>
       <site name="cylinder_site" size="0.005"/>
     </body>"""
 

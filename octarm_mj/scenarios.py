@@ -71,13 +71,16 @@ class GraspConfig:
             touching configuration (guarantees contact) [1/m].
         wrap_s: time allowed for the wrap before the hold test [s].
         squeeze: target k3 as a multiple of the cylinder-hugging curvature.
+        curl_gain, curl_max_rate, curl_ramp: the curl sub-task's position gain [1/s], rate
+            clip [1/(m s)] and set-point ramp [1/(m s)] (see CurlSubtask).
+        hold_gain: once wrapped, posture gain [1/s] holding s1, s2, k1, k2 (0 = off).
         kp, kv, kn: controller gains, the same in every phase: Kp = 400 with Kv = 20
             (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on MuJoCo, and
             the grip's stiffness grows with Kp), K_N = 10.
     """
 
     cylinder_radius: float = 0.035
-    cylinder_mass: float = 0.15
+    cylinder_mass: float = 0.10
     friction: float = 0.5
     u_touch: float = 2.1
     q_touch: tuple = (0.30, 0.28, 0.26, 1.2, 1.0, 0.0)
@@ -89,6 +92,7 @@ class GraspConfig:
     curl_gain: float = 20.0
     curl_max_rate: float = 40.0
     curl_ramp: float = 4.0
+    hold_gain: float = 10.0
     kp: float = 400.0
     kv: float = 20.0
     kn: float = 10.0
@@ -128,9 +132,7 @@ def arm_cylinder_contacts(model: mujoco.MjModel, data: mujoco.MjData) -> list[tu
     (See :func:`_contact_arrays` for the vectorized form used in the loop.)
 
     The arm touches the cylinder's side geom ``cylinder_grip`` (a coaxial capsule of the
-    cylinder's radius) which has margin = gap = 3 mm: MuJoCo reports arm geoms within
-    3 mm of its surface (these count as contact points for the wrap angle) but pushes
-    only on penetration.
+    cylinder's radius; margin 0, so every reported contact carries force).
     """
     idx, geoms, pos, dist = _contact_arrays(model, data)
     return [(int(g), p.copy(), float(d)) for g, p, d in zip(geoms, pos, dist, strict=True)]
@@ -151,8 +153,31 @@ def _contact_arrays(model: mujoco.MjModel, data: mujoco.MjData):
     return idx, other, data.contact.pos[:n][idx].copy(), data.contact.dist[:n][idx].copy()
 
 
+TOUCH_TOL = 1e-3  # [m] an arm geom within this distance of the cylinder touches it
+
+
+def touching_points(model: mujoco.MjModel, data: mujoco.MjData, tol: float = TOUCH_TOL) -> list[np.ndarray]:
+    """Points where the arm touches the cylinder's side (geometric, from mj_geomDistance).
+
+    For each arm collision geom within ``tol`` of the cylinder's side geom, the nearest
+    point on the cylinder. (MuJoCo's active contacts flicker between steps under a
+    squeeze; the geometric test is what "the arm's contact points" means for the wrap.)
+    """
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
+    ft = np.zeros(6)
+    out = []
+    for g in arm_index(model).arm_geoms:
+        dist = mujoco.mj_geomDistance(model, data, int(g), cid, 0.01, ft)
+        if dist <= tol:
+            out.append(ft[3:].copy())
+    return out
+
+
 def wrap_angle_deg(center: np.ndarray, points: list[np.ndarray]) -> float:
-    """360 minus the largest angular gap between contact points around the axis [deg]."""
+    """360 minus the largest angular gap between contact points around the axis [deg].
+
+    (In the plane, a free object is held only if this exceeds 180.)
+    """
     if len(points) < 2:
         return 0.0
     ang = np.sort([math.atan2(p[1] - center[1], p[0] - center[0]) for p in points])
@@ -234,8 +259,17 @@ class GraspEvents:
         elif self.phase == 1:
             self.contact_point_track.append(material_pose(model, data, self.contact_u))
             if self.t_wrap_end is not None and t >= self.t_wrap_end:
-                self.wrap_deg = wrap_angle_deg(center, cs)
-                self.n_contacts = len(cs)
+                touch = touching_points(model, data)
+                self.wrap_deg = wrap_angle_deg(center, touch)
+                self.n_contacts = len(touch)
+                # The wrap is done: hold the configuration the curl does not drive
+                # (s1, s2, k1, k2) where it is; the curl keeps squeezing along k3.
+                sub = ctrl.subtask
+                if isinstance(sub, CurlSubtask) and self.cfg.hold_gain > 0:
+                    qh, _ = estimate(model, data)
+                    sub.q_hold = qh.copy()
+                    hg = self.cfg.hold_gain
+                    sub.hold_gain = np.array([hg, hg, 0.0, hg, hg, 0.0])
                 self.hold_ref = center.copy()
                 self.t_hold0 = t
                 self.phase = 2
@@ -243,7 +277,9 @@ class GraspEvents:
             self.contact_point_track.append(material_pose(model, data, self.contact_u))
             self.hold_max_disp = max(self.hold_max_disp, float(np.linalg.norm(center - self.hold_ref)))
             if self._k % 10 == 0:
-                self.wrap_min_during_hold = min(self.wrap_min_during_hold, wrap_angle_deg(center, cs))
+                self.wrap_min_during_hold = min(
+                    self.wrap_min_during_hold, wrap_angle_deg(center, touching_points(model, data))
+                )
             k = int((t - self.t_hold0) // (PUSH_S + SETTLE_S))
             in_push = (t - self.t_hold0) - k * (PUSH_S + SETTLE_S) < PUSH_S
             data.xfrc_applied[self.cyl_body] = 0.0
