@@ -85,12 +85,12 @@
                         <body name="s1_j9" pos="0.03 0 0">
                           <joint name="s1_j9_slide" class="slide" stiffness="6000" damping="200" range="-0.008 0.01"/>
                           <joint name="s1_j9_hinge" class="hinge" stiffness="20" damping="2" range="-0.32 0.32"/>
-                          <inertial pos="0 0 0" mass="0.08955" diaginertia="4.53346875e-05 4.53346875e-05 4.53346875e-05"/>
+                          <inertial pos="0 0 0" mass="0.08955" diaginertia="2.26673437e-05 2.26673437e-05 2.26673437e-05"/>
                           <geom class="collision" type="capsule" size="0.0365178571" fromto="0 0 0 0.02 0 0" name="s1_j9_col"/>
                           <geom class="visual" type="capsule" size="0.0365178571" fromto="0 0 0 0.02 0 0" material="sec1"/>
                           <body name="s1_end" pos="0.015 0 0">
                             <joint name="s1_end_slide" class="slide" stiffness="12000" damping="400" range="-0.004 0.005"/>
-                            <inertial pos="0 0 0" mass="0.0045" diaginertia="2.278125e-06 2.278125e-06 2.278125e-06"/>
+                            <inertial pos="0 0 0" mass="0.0045" diaginertia="1.14196875e-05 1.14196875e-05 1.14196875e-05"/>
                             <site name="s1_end_site" size="0.005"/>
                             <geom class="visual" type="cylinder" size="0.0414821429 0.006" euler="0 90 0" rgba="0.2 0.2 0.2 1"/>
                             <body name="s2_j0" pos="0.014 0 0">
@@ -150,12 +150,12 @@
                                               <body name="s2_j9" pos="0.028 0 0">
                                                 <joint name="s2_j9_slide" class="slide" stiffness="4500" damping="140" range="-0.007 0.01"/>
                                                 <joint name="s2_j9_hinge" class="hinge" stiffness="10.7142857" damping="1" range="-0.456 0.456"/>
-                                                <inertial pos="0 0 0" mass="0.0597" diaginertia="1.8283125e-05 1.8283125e-05 1.8283125e-05"/>
+                                                <inertial pos="0 0 0" mass="0.0597" diaginertia="9.1415625e-06 9.1415625e-06 9.1415625e-06"/>
                                                 <geom class="collision" type="capsule" size="0.0281547619" fromto="0 0 0 0.019 0 0" name="s2_j9_col"/>
                                                 <geom class="visual" type="capsule" size="0.0281547619" fromto="0 0 0 0.019 0 0" material="sec2"/>
                                                 <body name="s2_end" pos="0.014 0 0">
                                                   <joint name="s2_end_slide" class="slide" stiffness="9000" damping="280" range="-0.0035 0.005"/>
-                                                  <inertial pos="0 0 0" mass="0.003" diaginertia="9.1875e-07 9.1875e-07 9.1875e-07"/>
+                                                  <inertial pos="0 0 0" mass="0.003" diaginertia="3.63945313e-06 3.63945313e-06 3.63945313e-06"/>
                                                   <site name="s2_end_site" size="0.005"/>
                                                   <geom class="visual" type="cylinder" size="0.0318988095 0.006" euler="0 90 0" rgba="0.2 0.2 0.2 1"/>
                                                   <body name="s3_j0" pos="0.013 0 0">
@@ -215,7 +215,7 @@
                                                                     <body name="s3_j9" pos="0.026 0 0">
                                                                       <joint name="s3_j9_slide" class="slide" stiffness="3000" damping="80" range="-0.006 0.01"/>
                                                                       <joint name="s3_j9_hinge" class="hinge" stiffness="4.61538462" damping="0.4" range="-0.72 0.72"/>
-                                                                      <inertial pos="0 0 0" mass="0.034825" diaginertia="5.44140625e-06 5.44140625e-06 5.44140625e-06"/>
+                                                                      <inertial pos="0 0 0" mass="0.034825" diaginertia="2.72070313e-06 2.72070313e-06 2.72070313e-06"/>
                                                                       <geom class="collision" type="capsule" size="0.0203869048" fromto="0 0 0 0.018 0 0" name="s3_j9_col"/>
                                                                       <geom class="visual" type="capsule" size="0.0203869048" fromto="0 0 0 0.018 0 0" material="sec3"/>
                                                                       <body name="tip" pos="0.013 0 0">

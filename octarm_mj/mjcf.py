@@ -27,7 +27,10 @@ Mass: section mass m_i spread as in the analytic model (uniform in the material
 coordinate): m_i (1 - eps) / N at each hinge point (the midpoint rule, O(1/N^2)) and
 eps m_i at the section's end body (MuJoCo needs a mass on every moving body);
 eps = EPS_END / N^2 keeps the discretization error O(1/N^2). Rotational inertia about z:
-(r^2/4) per unit mass, as the analytic model's cross-sections.
+(r^2/4) per unit mass, as the analytic model's cross-sections; a hinge point's share is
+split half-and-half between the bodies of its incoming and outgoing links (the
+cross-section's tangent is their mean), which keeps the rotational energy O(1/N^2) too
+(putting it all on the outgoing link would make it O(1/N)).
 
 Actuation: a section's chambers apply a uniform bending moment m_i and axial force f_i.
 Fixed tendon ``bend{i}`` sums the section's hinge angles (length = theta_i) and ``ext{i}``
@@ -141,6 +144,10 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
             lo, hi = (dlo / 2, dhi / 2) if half else (dlo, dhi)
             pos = l0 / 2 if half else l0
             mm = m * (1 - eps) / n_seg
+            # Rotational inertia of the cross-section at hinge n, split half-and-half
+            # between the links on either side (its tangent is their mean): this body
+            # carries its own outgoing half and the incoming half of hinge n + 1.
+            rot = 0.5 * mm * rho * (2.0 if n < n_seg - 1 else 1.0)
             name = f"s{i + 1}_j{n}"
             sl, hg = f"{name}_slide", f"{name}_hinge"
             slides[i].append(sl)
@@ -154,8 +161,7 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
                 f'range="{_f(lo)} {_f(hi)}"/>',
                 f'{pad}  <joint name="{hg}" class="hinge" stiffness="{_f(kh)}" damping="{_f(bh)}" '
                 f'range="{_f(-phi_max)} {_f(phi_max)}"/>',
-                f'{pad}  <inertial pos="0 0 0" mass="{_f(mm)}" '
-                f'diaginertia="{_f(mm * rho)} {_f(mm * rho)} {_f(mm * rho)}"/>',
+                f'{pad}  <inertial pos="0 0 0" mass="{_f(mm)}" diaginertia="{_f(rot)} {_f(rot)} {_f(rot)}"/>',
             ]
             seg_len = l0 / 2 if n == n_seg - 1 else l0
             # Collision capsule from this hinge to the next, long enough to cover the
@@ -176,13 +182,18 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
         sl = f"s{i + 1}_end_slide"
         slides[i].append(sl)
         me = m * eps
+        # The end body turns with the section's last link, which is also the incoming link
+        # of the next section's first hinge: it carries that cross-section's incoming half.
+        rot_e = me * rho
+        if i < 2:
+            rot_e += 0.5 * p.mass[i + 1] * (1 - eps) / n_seg * p.radius[i + 1] ** 2 / 4.0
         rad = radius_at(arc0 + L0)
         lines += [
             f'{pad}<body name="{ename}" pos="{_f(l0 / 2)} 0 0">',
             f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(2 * n_seg * p.axial_stiffness[i])}" '
             f'damping="{_f(2 * n_seg * p.axial_damping[i])}" range="{_f(dlo / 2)} {_f(dhi / 2)}"/>',
             f'{pad}  <inertial pos="0 0 0" mass="{_f(me)}" '
-            f'diaginertia="{_f(me * rho)} {_f(me * rho)} {_f(me * rho)}"/>',
+            f'diaginertia="{_f(rot_e)} {_f(rot_e)} {_f(rot_e)}"/>',
             f'{pad}  <site name="{ename}_site" size="0.005"/>',
         ]
         if i == 2:

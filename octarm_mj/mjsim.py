@@ -205,7 +205,8 @@ def run_mujoco(
             }
         if new_warn or abs(data.time - t_expect) > 1e-6:
             status, last = "diverged", k
-            message = f"t={data.time:.4f} s: MuJoCo warning {new_warn}"
+            # (MuJoCo has reset data.time on a bad acceleration: report the step's time.)
+            message = f"t={t:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
             break
         if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
             status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", k

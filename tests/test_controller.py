@@ -461,14 +461,9 @@ def test_theorem1_undamped_energy_is_conserved_damped_decays():
 def _time_subtask():
     a = np.array([0.05, 0.05, 0.025, 0.25, 0.25, 0.25])
     return TimeSubtask(
+        lambda t: a * np.array([np.sin(t), np.cos(t), np.sin(2 * t), np.cos(t), np.sin(t), np.sin(3 * t)]),
         lambda t: (
-            a * np.array([np.sin(t), np.cos(t), np.sin(2 * t), np.cos(t), np.sin(t), np.sin(3 * t)])
-        ),
-        lambda t: (
-            a
-            * np.array(
-                [np.cos(t), -np.sin(t), 2 * np.cos(2 * t), -np.sin(t), np.cos(t), 3 * np.cos(3 * t)]
-            )
+            a * np.array([np.cos(t), -np.sin(t), 2 * np.cos(2 * t), -np.sin(t), np.cos(t), 3 * np.cos(3 * t)])
         ),
     )
 

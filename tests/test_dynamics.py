@@ -60,9 +60,7 @@ def fd4(fun, x: np.ndarray, h: np.ndarray) -> np.ndarray:
     for j in range(x.size):
         e = np.zeros_like(x)
         e[j] = h[j]
-        cols.append(
-            (-fun(x + 2 * e) + 8 * fun(x + e) - 8 * fun(x - e) + fun(x - 2 * e)) / (12 * h[j])
-        )
+        cols.append((-fun(x + 2 * e) + 8 * fun(x + e) - 8 * fun(x - e) + fun(x - 2 * e)) / (12 * h[j]))
     return np.stack(cols, axis=-1)
 
 
@@ -215,9 +213,7 @@ def test_coriolis_equals_christoffel_form(kind):
         M = mass_matrix(P0, q)
         dM = fd4(lambda x: mass_matrix(P0, x), q, H_Q)  # dM[a, b, i] = dM_ab / dq_i
         # Gamma_kij = 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k)
-        gamma = 0.5 * (
-            np.einsum("kji->kij", dM) + np.einsum("kij->kij", dM) - np.einsum("ijk->kij", dM)
-        )
+        gamma = 0.5 * (np.einsum("kji->kij", dM) + np.einsum("kij->kij", dM) - np.einsum("ijk->kij", dM))
         Vref = np.einsum("kij,i->kj", gamma, qd)
         V = coriolis(P0, q, qd)
         scale = np.max(np.abs(norm_mat(Vref, M)))
@@ -357,9 +353,7 @@ def test_forward_dynamics_satisfies_lagrange_equations(kind, damping):
 def test_static_hold_and_rest():
     rng = np.random.default_rng(10101)
     # straight arm at rest length, no gravity, no input: an equilibrium
-    np.testing.assert_allclose(
-        forward_dynamics(P0, P0.q_rest, np.zeros(6), np.zeros(6)), 0.0, atol=1e-12
-    )
+    np.testing.assert_allclose(forward_dynamics(P0, P0.q_rest, np.zeros(6), np.zeros(6)), 0.0, atol=1e-12)
     # any q is held still by tau = G + B + E (sign convention of eq. (4))
     for kind in KINDS:
         q = random_q(rng, kind)

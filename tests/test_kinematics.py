@@ -40,9 +40,7 @@ def fd4(fun, x: np.ndarray, h: np.ndarray) -> np.ndarray:
     for j in range(x.size):
         e = np.zeros_like(x)
         e[j] = h[j]
-        cols.append(
-            (-fun(x + 2 * e) + 8 * fun(x + e) - 8 * fun(x - e) + fun(x - 2 * e)) / (12 * h[j])
-        )
+        cols.append((-fun(x + 2 * e) + 8 * fun(x + e) - 8 * fun(x - e) + fun(x - 2 * e)) / (12 * h[j]))
     return np.stack(cols, axis=-1)
 
 
@@ -177,9 +175,7 @@ def test_vectorized_u_matches_scalar_loop():
         # the vector path runs the same compiled kernel per point: bitwise identical
         np.testing.assert_array_equal(pose(q, us), np.array([pose(q, u) for u in us]))
         np.testing.assert_array_equal(jacobian(q, us), np.array([jacobian(q, u) for u in us]))
-        np.testing.assert_array_equal(
-            jacobian_dot(q, qd, us), np.array([jacobian_dot(q, qd, u) for u in us])
-        )
+        np.testing.assert_array_equal(jacobian_dot(q, qd, us), np.array([jacobian_dot(q, qd, u) for u in us]))
         assert pose(q, us).shape == (us.size, 3)
         assert jacobian(q, us).shape == (us.size, 3, 6)
         assert jacobian_dot(q, qd, list(us)).shape == (us.size, 3, 6)

@@ -57,9 +57,7 @@ def test_derived_arrays():
     # derived rows are simple products/quotients of the fields: tolerance = a few ulps
     np.testing.assert_allclose(a[0], p.mass, rtol=1e-15)
     np.testing.assert_allclose(a[1], np.asarray(p.radius) ** 2 / 4, rtol=1e-15)
-    np.testing.assert_allclose(
-        a[2], np.asarray(p.bending_stiffness) / np.asarray(p.rest_length), rtol=1e-15
-    )
+    np.testing.assert_allclose(a[2], np.asarray(p.bending_stiffness) / np.asarray(p.rest_length), rtol=1e-15)
     np.testing.assert_allclose(a[3], p.axial_stiffness, rtol=1e-15)
     np.testing.assert_allclose(a[4], p.rest_length, rtol=1e-15)
     np.testing.assert_allclose(a[5], p.bending_damping, rtol=1e-15)

@@ -1,0 +1,157 @@
+"""The checked-in MJCF models (models/*.xml), menagerie style: they compile, have a
+"home" keyframe, step stably under random actuation, are deterministic, are what the
+generator writes today; plus the generator's input checks and the arm's collision filter.
+"""
+
+from __future__ import annotations
+
+import filecmp
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported)
+
+# isort: split
+import mujoco
+
+from octarm_mj.hardware import arm_index, qpos_from_q
+from octarm_mj.mjcf import DEFAULT_SEGMENTS, build_mjcf, write_models
+from octarm_mj.params import ArmParams
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODEL_FILES = sorted(MODELS_DIR.glob("*.xml"))
+SIM_TIME = 1.0  # [s]
+CTRL_PERIOD = 0.01  # [s] a new random control every 10 ms
+
+
+def test_models_dir_has_the_two_models():
+    assert {p.name for p in MODEL_FILES} >= {"octarm.xml", "scene_grasp.xml"}
+
+
+def _random_actuation_run(path: Path, seed: int) -> tuple[np.ndarray, mujoco.MjData]:
+    model = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(model)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    rng = np.random.default_rng(seed)
+    lo, hi = model.actuator_ctrlrange.T
+    assert np.all(model.actuator_ctrllimited == 1) and np.all(lo < hi)
+    n_sub = int(round(CTRL_PERIOD / model.opt.timestep))
+    arm = set(arm_index(model).arm_geoms.tolist())
+    for _ in range(int(round(SIM_TIME / CTRL_PERIOD))):
+        data.ctrl[:] = rng.uniform(lo, hi)
+        mujoco.mj_step(model, data, n_sub)
+        for c in data.contact[: data.ncon]:
+            assert not (c.geom1 in arm and c.geom2 in arm), "arm-arm contact"
+    return data.qpos.copy(), data
+
+
+@pytest.mark.parametrize("path", MODEL_FILES, ids=lambda p: p.name)
+def test_model_compiles_and_steps(path):
+    model = mujoco.MjModel.from_xml_path(str(path))
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    assert key >= 0, f"{path.name} has no 'home' keyframe"
+    assert model.nu == 6
+    # The home keyframe is the straight arm at rest: all arm joints at zero.
+    ix = arm_index(model)
+    arm_qpos = np.concatenate([ix.hinge_qpos.ravel(), ix.slide_qpos.ravel()])
+    np.testing.assert_array_equal(model.key_qpos[key][arm_qpos], 0.0)
+    qpos, data = _random_actuation_run(path, seed=7)
+    warnings = {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning)}
+    assert not any(warnings.values()), warnings
+    assert np.all(np.isfinite(qpos)) and np.all(np.isfinite(data.qvel))
+    assert data.time == pytest.approx(SIM_TIME)
+    # the same seed gives the same final state, bit for bit
+    qpos2, _ = _random_actuation_run(path, seed=7)
+    np.testing.assert_array_equal(qpos, qpos2)
+    # ... and the actuation did something (the arm is not at home)
+    assert np.abs(qpos[arm_qpos]).max() > 1e-3
+
+
+def test_octarm_xml_is_current():
+    text = (MODELS_DIR / "octarm.xml").read_text()
+    first, rest = text.split("\n", 1)
+    assert first.startswith("<!--") and first.endswith("-->")
+    assert f"N = {DEFAULT_SEGMENTS}" in first
+    assert rest == build_mjcf(ArmParams(), DEFAULT_SEGMENTS, "arm"), (
+        "models/octarm.xml is stale: run `python -m octarm_mj.mjcf`"
+    )
+
+
+def test_write_models_reproduces_checked_in_files(tmp_path):
+    written = write_models(str(tmp_path))
+    assert sorted(Path(p).name for p in written) == ["octarm.xml", "scene_grasp.xml"]
+    for p in written:
+        name = Path(p).name
+        assert filecmp.cmp(p, MODELS_DIR / name, shallow=False), (
+            f"models/{name} is stale: run `python -m octarm_mj.mjcf`"
+        )
+    # The written scene compiles from its own folder (it includes octarm.xml).
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "scene_grasp.xml"))
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cylinder") >= 0
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"segments": 0}, "got 0"),
+        ({"segments": -3}, "got -3"),
+        ({"segments": 2.5}, "got 2.5"),
+        ({"segments": True}, "got True"),
+        ({"segments": "10"}, "got '10'"),
+        ({"scene": "foo"}, "got 'foo'"),
+        ({"params": "default"}, "got str"),
+        ({"params": {"mass": (1, 1, 1)}}, "got dict"),
+        ({"timestep": 0.0}, "got 0.0"),
+        ({"timestep": 0.05}, "got 0.05"),
+    ],
+)
+def test_build_mjcf_rejects_bad_input(kwargs, needle):
+    with pytest.raises(ValueError) as exc:
+        build_mjcf(**kwargs)
+    assert needle in str(exc.value)
+    assert next(iter(kwargs)) in str(exc.value)  # names the argument too
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_grasp_scene_compiles(n):
+    model = mujoco.MjModel.from_xml_string(build_mjcf(ArmParams(), n, "grasp"))
+    for body in ("cylinder", "tip", "base"):
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body) >= 0, body
+    # arm joints first (3 sections x (2N + 1)), then the cylinder's free joint
+    assert model.nq == 3 * (2 * n + 1) + 7
+    assert arm_index(model).n_seg == n
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
+    mujoco.mj_step(model, data, 100)
+    assert np.all(np.isfinite(data.qpos))
+    assert not any(int(w.number) for w in data.warning)
+
+
+@pytest.mark.parametrize("n", [3, 10])
+def test_arm_geoms_do_not_collide_with_each_other(n):
+    p = ArmParams()
+    model = mujoco.MjModel.from_xml_string(build_mjcf(p, n, "grasp"))
+    data = mujoco.MjData(model)
+    # Curled: every section near its curvature limit and extended (section 3 turns
+    # 0.33 * 19 = 6.3 rad, a full loop), so the arm's capsules overlap one another.
+    q = np.array([0.36, 0.34, 0.33, 0.95 * 8.0, 0.95 * 12.0, 0.95 * 20.0])
+    assert np.all(q <= p.q_upper())
+    data.qpos[:] = qpos_from_q(model, q, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    ix = arm_index(model)
+    arm = sorted(ix.arm_geoms.tolist())
+    assert len(arm) == 3 * n + 1  # one capsule per segment, the tip sphere
+    # The test is meaningful: non-neighbouring arm geoms do interpenetrate here.
+    overlapping = [
+        (g1, g2)
+        for a, g1 in enumerate(arm)
+        for g2 in arm[a + 2 :]
+        if mujoco.mj_geomDistance(model, data, g1, g2, 0.05, None) < 0
+    ]
+    assert overlapping
+    arm_set = set(arm)
+    pairs = [(c.geom1, c.geom2) for c in data.contact[: data.ncon]]
+    assert not [pr for pr in pairs if pr[0] in arm_set and pr[1] in arm_set], pairs
