@@ -73,7 +73,7 @@ class GraspConfig:
         squeeze: target k3 as a multiple of the cylinder-hugging curvature.
         curl_gain, curl_max_rate, curl_ramp: the curl sub-task's position gain [1/s], rate
             clip [1/(m s)] and set-point ramp [1/(m s)] (see CurlSubtask).
-        hold_gain: once wrapped, posture gain [1/s] holding s1, s2, k1, k2 (0 = off).
+        hold_gain: once wrapped, posture gain [1/s] holding s1, s2, s3, k1, k2 (0 = off).
         kp, kv, kn: controller gains, the same in every phase: Kp = 400 with Kv = 20
             (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on MuJoCo, and
             the grip's stiffness grows with Kp), K_N = 10.
@@ -263,13 +263,13 @@ class GraspEvents:
                 self.wrap_deg = wrap_angle_deg(center, touch)
                 self.n_contacts = len(touch)
                 # The wrap is done: hold the configuration the curl does not drive
-                # (s1, s2, k1, k2) where it is; the curl keeps squeezing along k3.
+                # (s1, s2, s3, k1, k2) where it is; the curl keeps squeezing along k3.
                 sub = ctrl.subtask
                 if isinstance(sub, CurlSubtask) and self.cfg.hold_gain > 0:
                     qh, _ = estimate(model, data)
                     sub.q_hold = qh.copy()
                     hg = self.cfg.hold_gain
-                    sub.hold_gain = np.array([hg, hg, 0.0, hg, hg, 0.0])
+                    sub.hold_gain = np.array([hg, hg, hg, hg, hg, 0.0])
                 self.hold_ref = center.copy()
                 self.t_hold0 = t
                 self.phase = 2
@@ -316,7 +316,7 @@ class GraspEvents:
             ramp=self.cfg.curl_ramp,
             fixed=(2,),
             weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
-            hold=(tuple(qh), (3.0, 3.0, 0.0, 0.0, 0.0, 0.0)),
+            hold=(tuple(qh), (3.0, 3.0, 10.0, 0.0, 0.0, 0.0)),
         )
         self.t_wrap_end = t + self.cfg.wrap_s
         self.phase = 1
