@@ -51,8 +51,8 @@ def main(argv: list[str] | None = None) -> int:
         print("\n| gains | outcome (MuJoCo `tip`, 20 s, N=10) | tip RMS 5-20 s [mm] | tip max [mm] |")
         print("|---|---|---|---|")
         for name, g in GAIN_SETS.items():
-            log, _, _ = run_tip(gains=g)
-            m = tip_metrics(log, gains_name=name, seed=0, segments=10, snr_db=60.0)
+            mlog, _, _ = run_tip(gains=g)
+            m = tip_metrics(mlog, gains_name=name, seed=0, segments=10, snr_db=60.0)
             outcome = "ok" if m["status"] == "ok" else f"diverged at {m['duration_s']:.1f} s"
             print(
                 f"| {name} | {outcome} | {_mm(m['tip_rms_error_m'])} | {_mm(m['tip_max_error_m'])} |",

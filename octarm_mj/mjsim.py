@@ -100,6 +100,7 @@ def run_mujoco(
     frame_dt: float | None = None,
     progress: bool = False,
     stop: Callable[[], str | None] | None = None,
+    delay_steps: int = 0,
 ) -> MjLog:
     """Run the controller on MuJoCo for ``duration`` seconds from the current ``data``.
 
@@ -116,6 +117,10 @@ def run_mujoco(
         progress: show a progress bar.
         stop: ``h() -> reason | None`` checked after every control step; a reason ends
             the run early with status "stopped" (e.g. an early success criterion).
+        delay_steps: actuator delay in control periods (the controls computed at step k
+            reach the motors at step k + delay_steps; zeros before).
+
+    A Ctrl-C ends the run with status "interrupted" and the log so far.
 
     Returns:
         :class:`MjLog`.
@@ -131,6 +136,9 @@ def run_mujoco(
         raise ValueError(f"duration must be > 0 [s], got {duration!r}")
     if snr_db is not None and not snr_db > 0:
         raise ValueError(f"snr_db must be > 0 dB, got {snr_db!r}")
+    if isinstance(delay_steps, bool) or not isinstance(delay_steps, int) or delay_steps < 0:
+        raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
+    pending = [np.zeros(len(ix.act)) for _ in range(delay_steps)]
     n = int(round(duration / control_dt))
     rng = np.random.default_rng(seed)
     L: dict[str, Any] = {
@@ -160,64 +168,72 @@ def run_mujoco(
     base_warn = {i: int(data.warning[i].number) for i in range(len(data.warning))}
     wall0 = time.perf_counter()
     tau = np.zeros(6)
-    for k in range(n + 1):
-        t = float(data.time)
-        qh, qdh = estimate(model, data)
-        try:
-            if on_step is not None:
-                ph = on_step(t, model, data, controller)
-                if ph is not None:
-                    phase = int(ph)
-            if controller is not None:
-                qm = awgn(qh, snr_db, rng, groups=2) if snr_db is not None else qh
-                qdm = awgn(qdh, snr_db, rng, groups=2) if snr_db is not None else qdh
-                tau = controller.torque(t - t0_sim, qm, qdm)
-                c = np.clip(ctrl_from_tau(qm, tau), lo, hi)
-                data.ctrl[ix.act] = c
-                st = controller.state
-                L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
-                L["x_mj"][k] = material_pose(model, data, st.u)
-                u_arr[k], sing[k] = st.u, st.singular
-            else:
-                qm = qh
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
-            status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
-            break
-        L["qpos"][k], L["qvel"][k], L["ctrl"][k] = data.qpos, data.qvel, data.ctrl
-        L["q_hat"][k], L["qd_hat"][k], L["q_meas"][k], L["tau"][k] = qh, qdh, qm, tau
-        phase_arr[k] = phase
-        if on_frame is not None and frame_dt is not None and t >= next_frame - 1e-9:
-            on_frame(t, model, data, phase)
-            next_frame += frame_dt
-        if k == n:
-            break
-        t_expect = data.time + n_sub * h
-        mujoco.mj_step(model, data, n_sub)
-        # MuJoCo resets the state (time too) on a bad acceleration; the counters are
-        # read every 50 steps and at any sign of trouble (they are slow to read).
-        suspicious = abs(data.time - t_expect) > 1e-6 or k % 50 == 0
-        new_warn = {}
-        if suspicious:
-            new_warn = {
-                mujoco.mjtWarning(i).name: int(data.warning[i].number) - base_warn[i]
-                for i in range(len(data.warning))
-                if int(data.warning[i].number) > base_warn[i]
-            }
-        if new_warn or abs(data.time - t_expect) > 1e-6:
-            status, last = "diverged", k
-            # (MuJoCo has reset data.time on a bad acceleration: report the step's time.)
-            message = f"t={t:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
-            break
-        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-            status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", k
-            break
-        if stop is not None:
-            reason = stop()
-            if reason:
-                status, message, last = "stopped", reason, k
+    k = -1
+    try:
+        for k in range(n + 1):
+            t = float(data.time)
+            qh, qdh = estimate(model, data)
+            try:
+                if on_step is not None:
+                    ph = on_step(t, model, data, controller)
+                    if ph is not None:
+                        phase = int(ph)
+                if controller is not None:
+                    qm = awgn(qh, snr_db, rng, groups=2) if snr_db is not None else qh
+                    qdm = awgn(qdh, snr_db, rng, groups=2) if snr_db is not None else qdh
+                    tau = controller.torque(t - t0_sim, qm, qdm)
+                    c = np.clip(ctrl_from_tau(qm, tau), lo, hi)
+                    if delay_steps:
+                        pending.append(c)
+                        c = pending.pop(0)
+                    data.ctrl[ix.act] = c
+                    st = controller.state
+                    L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
+                    L["x_mj"][k] = material_pose(model, data, st.u)
+                    u_arr[k], sing[k] = st.u, st.singular
+                else:
+                    qm = qh
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
                 break
-        if bar is not None:
-            bar.update(1)
+            L["qpos"][k], L["qvel"][k], L["ctrl"][k] = data.qpos, data.qvel, data.ctrl
+            L["q_hat"][k], L["qd_hat"][k], L["q_meas"][k], L["tau"][k] = qh, qdh, qm, tau
+            phase_arr[k] = phase
+            if on_frame is not None and frame_dt is not None and t >= next_frame - 1e-9:
+                on_frame(t, model, data, phase)
+                next_frame += frame_dt
+            if k == n:
+                break
+            t_expect = data.time + n_sub * h
+            mujoco.mj_step(model, data, n_sub)
+            # MuJoCo resets the state (time too) on a bad acceleration; the counters are
+            # read every 50 steps and at any sign of trouble (they are slow to read).
+            suspicious = abs(data.time - t_expect) > 1e-6 or k % 50 == 0
+            new_warn = {}
+            if suspicious:
+                new_warn = {
+                    mujoco.mjtWarning(i).name: int(data.warning[i].number) - base_warn[i]
+                    for i in range(len(data.warning))
+                    if int(data.warning[i].number) > base_warn[i]
+                }
+            if new_warn or abs(data.time - t_expect) > 1e-6:
+                status, last = "diverged", k
+                # (MuJoCo has reset data.time on a bad acceleration: report the step's time.)
+                message = f"t={t:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
+                break
+            if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+                status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", k
+                break
+            if stop is not None:
+                reason = stop()
+                if reason:
+                    status, message, last = "stopped", reason, k
+                    break
+            if bar is not None:
+                bar.update(1)
+    except KeyboardInterrupt:
+        status, last = "interrupted", max(k - 1, -1)
+        message = f"t={float(data.time):.4f} s: interrupted (Ctrl-C)"
     if bar is not None:
         bar.close()
     m = last + 1

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -105,14 +104,19 @@ def run_paper(
     switch_at: float = 20.0,
     dt: float = 1e-3,
     progress: bool = False,
+    controller_params: ArmParams | None = None,
 ) -> tuple[SimLog, PaperScenario]:
-    """Simulate the paper's two phases; returns the log and the scenario state."""
+    """Simulate the paper's two phases; returns the log and the scenario state.
+
+    ``params`` is the plant; the controller uses ``controller_params`` (default: the same).
+    """
     p = params if params is not None else ArmParams()
+    pc = controller_params if controller_params is not None else p
     xd0 = PaperPath()(0.0)[0]
     q_nom = nominal_posture(p, xd0)
     q0 = q_nom + Q0_OFFSET
     ctrl = TaskSpaceController(
-        p, gains, PaperPath(), WeightedSubtask(PaperPath(), 3.0, q_nom, gain=POSTURE_GAIN)
+        pc, gains, PaperPath(), WeightedSubtask(PaperPath(), 3.0, q_nom, gain=POSTURE_GAIN)
     )
     scen = PaperScenario(p, switch_at=switch_at)
     log = simulate(
@@ -218,34 +222,3 @@ def write_outputs(out: str, log: SimLog, scen: PaperScenario, metrics: dict[str,
             )
         )
     return files
-
-
-def main_paper(args: Any) -> int:
-    t0 = time.perf_counter()
-    gains = Gains.paper() if args.gains == "paper" else Gains()
-    log, scen = run_paper(
-        gains=gains,
-        seed=args.seed,
-        snr_db=args.snr,
-        duration=args.duration,
-        switch_at=args.switch_at if args.switch_at is not None else 20.0,
-        progress=not args.quiet,
-    )
-    m = paper_metrics(
-        log,
-        scen,
-        gains_name=args.gains,
-        gains=gains,
-        seed=args.seed,
-        snr_db=args.snr,
-        duration=args.duration,
-    )
-    out = args.out or os.path.join("renders", "paper")
-    write_outputs(out, log, scen, m)
-    print(f"paper [{args.gains} gains]: {log.status}{' (' + log.message + ')' if log.message else ''}")
-    rms, mx = m["tip_rms_error_m"] * 1e3, m["tip_max_error_m"] * 1e3
-    print(f"  tip RMS error 5-20 s: {rms:.3f} mm, max {mx:.3f} mm")
-    drift = m["grasp_point_drift_m"] * 1e3
-    print(f"  grasp point drift 20-40 s: {drift:.3f} mm; peak |tau| {m['peak_tau']:.2f}")
-    print(f"  outputs in {out} ({time.perf_counter() - t0:.1f} s)")
-    return 0 if log.status == "ok" or args.gains == "paper" else 1

@@ -23,7 +23,6 @@ curvatures [1/m], gravity [m/s^2] expressed in the paper's (X, Z) plane.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 from typing import Any
@@ -152,13 +151,25 @@ class ArmParams:
         """Upper configuration limits [m, m, m, 1/m, 1/m, 1/m]."""
         return np.array([*self.max_length, *self.max_curvature])
 
-    def scaled(self, **factors: float) -> ArmParams:
-        """Return a copy with fields multiplied by scalar factors, e.g. ``mass=1.2``."""
+    def scaled(self, **factors: Any) -> ArmParams:
+        """A copy with fields multiplied by factors: a number or one per section.
+
+        Example: ``p.scaled(mass=1.2, bending_stiffness=(0.8, 1.0, 1.2))``.
+        """
+        names = {f.name for f in fields(self)} - {"gravity"}
         kw: dict[str, Any] = {}
         for name, fac in factors.items():
-            if not math.isfinite(fac) or fac <= 0:
+            if name not in names:
+                raise ValueError(f"ArmParams has no per-section field {name!r}")
+            try:
+                arr = np.broadcast_to(np.asarray(fac, dtype=float), (NSEC,))
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"scale factor for {name} must be a number or 3 numbers, got {fac!r}"
+                ) from None
+            if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
                 raise ValueError(f"scale factor for {name} must be > 0, got {fac!r}")
-            kw[name] = tuple(float(x) * fac for x in getattr(self, name))
+            kw[name] = tuple(float(x) * float(a) for x, a in zip(getattr(self, name), arr, strict=True))
         return _replace(self, **kw)
 
 

@@ -5,81 +5,170 @@ Scenarios:
     tip    the paper's phase 1 (eq. (25), 20 s) on the MuJoCo plant.
     grasp  (default) the MuJoCo arm approaches a cylinder, senses contact, wraps and holds
            it; a hold test pushes the cylinder in 8 directions; writes grasp.mp4.
+
+An episode can also come from a TOML file (``--config FILE``, see octarm_mj.config); the
+options given on the command line override its fields. Every run writes the
+configuration it used as config.toml next to its outputs.
+
+Exit status: 0 if the run succeeded, 1 if it ran but failed (diverged, no grasp, ...),
+2 for bad input (one line on stderr naming the value).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
+from typing import Any, NoReturn
 
 __all__ = ["main", "build_parser"]
 
 SCENARIOS = ("paper", "tip", "grasp")
 
 
-def _positive(name: str, *, integer: bool = False):
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        """One line on stderr and exit status 2 (no usage dump)."""
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _number(name: str, *, integer: bool = False, minimum: float | None = None, strict: bool = True):
     def conv(text: str):
         try:
             v = int(text) if integer else float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"{name} must be {'an integer' if integer else 'a number'}, got {text!r}"
+            ) from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if minimum is not None and (v <= minimum if strict else v < minimum):
+            rel = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"{name} must be {rel} {minimum:g}, got {text!r}")
         return v
 
     return conv
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    doc = __doc__ or ""
+    ap = _Parser(
         prog="python -m octarm_mj.run",
-        description=__doc__.split("\n\n", 1)[0],
-        epilog=__doc__.split("\n\n", 1)[1],
+        description=doc.split("\n\n", 1)[0],
+        epilog=doc.split("\n\n", 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("--scenario", choices=SCENARIOS, default="grasp", help="what to run (default grasp)")
+    ap.add_argument("--scenario", choices=SCENARIOS, default=None, help="what to run (default grasp)")
+    ap.add_argument("--config", default=None, help="episode configuration (TOML)")
     ap.add_argument(
         "--gains",
         choices=("default", "paper"),
-        default="default",
-        help="default: critically damped Kv = 2 sqrt(Kp); paper: Kp = 150, Kv = 0, K_N = 1",
+        default=None,
+        help="default: the scenario's; paper: Kp = 150, Kv = 0, K_N = 1",
     )
+    ap.add_argument("--kp", type=_number("--kp", minimum=0), default=None, help="Kp [1/s^2]")
+    ap.add_argument("--kv", type=_number("--kv", minimum=0, strict=False), default=None, help="Kv [1/s]")
+    ap.add_argument("--kn", type=_number("--kn", minimum=0, strict=False), default=None, help="K_N [1/s]")
     ap.add_argument("--out", default=None, help="output folder (default renders/<scenario>)")
-    ap.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    ap.add_argument("--snr", type=_positive("--snr"), default=60.0, help="sensor SNR [dB] (default 60)")
+    ap.add_argument(
+        "--seed",
+        type=_number("--seed", integer=True, minimum=0, strict=False),
+        default=None,
+        help="noise seed (default 0)",
+    )
+    ap.add_argument(
+        "--snr", type=_number("--snr", minimum=0), default=None, help="sensor SNR [dB] (default 60)"
+    )
     ap.add_argument("--no-noise", action="store_true", help="no sensor noise")
-    ap.add_argument("--duration", type=_positive("--duration"), default=None, help="simulated time [s]")
+    ap.add_argument(
+        "--duration", type=_number("--duration", minimum=0), default=None, help="simulated time [s]"
+    )
     ap.add_argument(
         "--switch-at",
-        type=_positive("--switch-at"),
+        type=_number("--switch-at", minimum=0),
         default=None,
         help="switch to the grasping mode at this time [s] instead of on contact",
     )
     ap.add_argument(
         "--segments",
-        type=_positive("--segments", integer=True),
+        type=_number("--segments", integer=True, minimum=1, strict=False),
         default=None,
-        help="MuJoCo segments per section (default: see octarm_mj.mjcf)",
+        help="MuJoCo segments per section N (default 10)",
+    )
+    ap.add_argument(
+        "--control-hz",
+        type=_number("--control-hz", minimum=0),
+        default=None,
+        help="control rate [Hz] (default 1000)",
+    )
+    ap.add_argument(
+        "--delay",
+        type=_number("--delay", minimum=0, strict=False),
+        default=None,
+        help="actuator delay [s] (default 0)",
+    )
+    ap.add_argument(
+        "--cylinder-radius",
+        type=_number("--cylinder-radius", minimum=0),
+        default=None,
+        help="cylinder radius [m] (default 0.035)",
+    )
+    ap.add_argument(
+        "--cylinder-mass",
+        type=_number("--cylinder-mass", minimum=0),
+        default=None,
+        help="cylinder mass [kg] (default 0.1)",
     )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def config_from_args(args: Any):
+    """The :class:`~octarm_mj.config.EpisodeConfig` of a parsed command line."""
+    from .config import EpisodeConfig, load_config
+
+    cfg = load_config(args.config) if args.config else EpisodeConfig(scenario=args.scenario or "grasp")
+    over: dict[str, Any] = {
+        "scenario": args.scenario,
+        "seed": args.seed,
+        "duration": args.duration,
+        "kp": args.kp,
+        "kv": args.kv,
+        "kn": args.kn,
+        "segments": args.segments,
+        "snr_db": args.snr,
+        "control_hz": args.control_hz,
+        "actuator_delay_s": args.delay,
+        "cylinder_radius": args.cylinder_radius,
+        "cylinder_mass": args.cylinder_mass,
+    }
+    if args.gains == "paper":
+        over.update(kp=150.0, kv=0.0, kn=1.0)
+    cfg = cfg.with_overrides(**over)
     if args.no_noise:
-        args.snr = None
-    if args.scenario == "paper":
-        from .paper import main_paper
+        from dataclasses import replace
 
-        if args.duration is None:
-            args.duration = 40.0
-        return main_paper(args)
-    from .scenarios import main_mujoco
+        cfg = replace(cfg, snr_db=None)
+    return cfg
 
-    return main_mujoco(args)
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:
+        ap.error(str(exc))
+    from .scenarios import run_config, summary_lines
+
+    out = args.out or os.path.join("renders", cfg.scenario)
+    m = run_config(cfg, out=out, video=not args.no_video, progress=not args.quiet, switch_at=args.switch_at)
+    for line in summary_lines(m, out):
+        print(line)
+    return 0 if m.get("reason") == "ok" else 1
 
 
 if __name__ == "__main__":

@@ -34,8 +34,8 @@ import numpy as np
 from .controller import Gains, TaskSpaceController
 from .hardware import arm_index, estimate, material_pose, qpos_from_q
 from .kinematics import pose
-from .mjcf import DEFAULT_SEGMENTS, TABLE_TOP, TIMESTEP, Cylinder, build_mjcf
-from .mjsim import MjLog, mujoco_warnings, run_mujoco
+from .mjcf import DEFAULT_SEGMENTS, TIMESTEP, Cylinder, build_mjcf
+from .mjsim import MjLog, run_mujoco
 from .paper import Q0_OFFSET, nominal_posture
 from .params import ArmParams
 from .trajectory import ConfigPath, CurlSubtask, HoldPose, PaperPath, WeightedSubtask
@@ -48,7 +48,7 @@ __all__ = [
     "run_tip",
     "wrap_angle_deg",
     "arm_cylinder_contacts",
-    "main_mujoco",
+    "run_config",
 ]
 
 PHASES = ("approach", "wrap", "hold test", "done")
@@ -81,6 +81,8 @@ class GraspConfig:
 
     cylinder_radius: float = 0.035
     cylinder_mass: float = 0.10
+    cylinder_dx: float = 0.0
+    cylinder_dy: float = 0.0
     friction: float = 0.5
     u_touch: float = 2.1
     q_touch: tuple = (0.30, 0.28, 0.26, 1.2, 1.0, 0.0)
@@ -108,7 +110,7 @@ def design_grasp(params: ArmParams, cfg: GraspConfig) -> tuple[np.ndarray, np.nd
     x = pose(qt, cfg.u_touch)
     n = np.array([-math.sin(x[2]), math.cos(x[2])])
     r_arm = _arm_radius(params, cfg.u_touch)
-    c = x[:2] + (cfg.cylinder_radius + r_arm + 0.002) * n
+    c = x[:2] + (cfg.cylinder_radius + r_arm + 0.002) * n + np.array([cfg.cylinder_dx, cfg.cylinder_dy])
     cyl = Cylinder(pos=tuple(c), radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.friction)
     q0 = qt.copy()
     q0[3:] += np.asarray(cfg.swing)
@@ -344,6 +346,8 @@ def run_grasp(
     frame_dt: float | None = None,
     timestep: float = TIMESTEP,
     controller_params: ArmParams | None = None,
+    control_dt: float = 1e-3,
+    delay_steps: int = 0,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
     """Run the grasp; returns the log, the event record, the MJCF text and the model."""
     p = params if params is not None else ArmParams()
@@ -370,6 +374,8 @@ def run_grasp(
         data,
         ctrl,
         duration=duration,
+        control_dt=control_dt,
+        delay_steps=delay_steps,
         snr_db=snr_db,
         seed=seed,
         on_step=ev,
@@ -469,6 +475,8 @@ def run_tip(
     progress: bool = False,
     timestep: float = TIMESTEP,
     controller_params: ArmParams | None = None,
+    control_dt: float = 1e-3,
+    delay_steps: int = 0,
 ) -> tuple[MjLog, str, mujoco.MjModel]:
     """The paper's phase 1 (eq. (25)) on the MuJoCo arm."""
     p = params if params is not None else ArmParams()
@@ -484,7 +492,17 @@ def run_tip(
         PaperPath(),
         WeightedSubtask(PaperPath(), 3.0, qn, gain=1.0),
     )
-    log = run_mujoco(model, data, ctrl, duration=duration, snr_db=snr_db, seed=seed, progress=progress)
+    log = run_mujoco(
+        model,
+        data,
+        ctrl,
+        duration=duration,
+        snr_db=snr_db,
+        seed=seed,
+        progress=progress,
+        control_dt=control_dt,
+        delay_steps=delay_steps,
+    )
     return log, xml, model
 
 
@@ -580,72 +598,160 @@ def _mujoco_plots(
     return files
 
 
-def main_mujoco(args: Any) -> int:
-    """CLI entry of the MuJoCo scenarios (``tip``, ``grasp``)."""
-    segments = args.segments or DEFAULT_SEGMENTS
-    out = args.out or os.path.join("renders", args.scenario)
-    t0 = time.perf_counter()
-    if args.scenario == "tip":
-        gains = Gains.paper() if args.gains == "paper" else Gains()
-        log, xml, _ = run_tip(
-            segments=segments,
-            seed=args.seed,
-            snr_db=args.snr,
-            gains=gains,
-            duration=args.duration or 20.0,
-            progress=not args.quiet,
-        )
-        m = tip_metrics(log, gains_name=args.gains, seed=args.seed, segments=segments, snr_db=args.snr)
-        _write_common(out, log, xml, m)
-        _mujoco_plots(out, log, "tip", None)
-        print(f"tip [{args.gains} gains, N={segments}]: {log.status} {log.message}")
-        print(
-            f"  tip RMS error 5-20 s: {m['tip_rms_error_m'] * 1e3:.3f} mm, "
-            f"max {m['tip_max_error_m'] * 1e3:.3f} mm; {m['realtime_factor']:.1f}x real time"
-        )
-        print(f"  outputs in {out} ({time.perf_counter() - t0:.1f} s)")
-        return 0 if log.status == "ok" or args.gains == "paper" else 1
-    from .video import VideoRecorder
+def run_config(
+    cfg: Any,
+    *,
+    out: str | None = None,
+    video: bool = False,
+    progress: bool = False,
+    switch_at: float | None = None,
+) -> dict[str, Any]:
+    """Run one :class:`~octarm_mj.config.EpisodeConfig`; write outputs to ``out`` if given.
 
-    rec = (
-        None
-        if args.no_video
-        else VideoRecorder(os.path.join(out, "grasp.mp4"), snapshots=(0.0, 2.5, 5.0, 8.0, 12.0))
+    Returns the metrics (with ``reason`` and ``status``); never raises for a failed run.
+    """
+    import dataclasses
+
+    from .config import save_config
+
+    t0 = time.perf_counter()
+    plant, model_p = cfg.plant, cfg.model_params()
+    cdt = 1.0 / cfg.control_hz
+    ts = min(TIMESTEP, cdt)
+    delay = int(round(cfg.actuator_delay_s / cdt))
+    if out:
+        os.makedirs(out, exist_ok=True)
+        save_config(cfg, os.path.join(out, "config.toml"))
+    if cfg.scenario == "paper":
+        from .paper import paper_metrics, run_paper, write_outputs
+
+        gains = _gains(cfg, Gains())
+        log_p, scen = run_paper(
+            gains=gains,
+            params=plant,
+            controller_params=model_p,
+            seed=cfg.seed,
+            snr_db=cfg.snr_db,
+            duration=cfg.duration or 40.0,
+            dt=cdt,
+            switch_at=switch_at or 20.0,
+            progress=progress,
+        )
+        m = paper_metrics(
+            log_p,
+            scen,
+            gains_name=_gains_name(gains),
+            gains=gains,
+            seed=cfg.seed,
+            snr_db=cfg.snr_db,
+            duration=cfg.duration or 40.0,
+        )
+        m["reason"] = "ok" if log_p.status == "ok" else log_p.status
+        if out:
+            write_outputs(out, log_p, scen, m)
+        return m
+    if cfg.scenario == "tip":
+        gains = _gains(cfg, Gains())
+        log, xml, _ = run_tip(
+            params=plant,
+            controller_params=model_p,
+            segments=cfg.segments,
+            seed=cfg.seed,
+            snr_db=cfg.snr_db,
+            gains=gains,
+            duration=cfg.duration or 20.0,
+            progress=progress,
+            timestep=ts,
+            control_dt=cdt,
+            delay_steps=delay,
+        )
+        m = tip_metrics(
+            log, gains_name=_gains_name(gains), seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db
+        )
+        m["reason"] = "ok" if log.status == "ok" else log.status
+        if out:
+            _write_common(out, log, xml, m)
+            _mujoco_plots(out, log, "tip", None)
+        return m
+    gc = GraspConfig()
+    gc = dataclasses.replace(
+        gc,
+        cylinder_radius=cfg.cylinder_radius,
+        cylinder_mass=cfg.cylinder_mass,
+        friction=cfg.cylinder_friction,
+        cylinder_dx=cfg.cylinder_dx,
+        cylinder_dy=cfg.cylinder_dy,
+        kp=cfg.kp if cfg.kp is not None else gc.kp,
+        kv=cfg.kv if cfg.kv is not None else gc.kv,
+        kn=cfg.kn if cfg.kn is not None else gc.kn,
     )
+    rec = None
+    if video and out:
+        from .video import VideoRecorder
+
+        rec = VideoRecorder(os.path.join(out, "grasp.mp4"), snapshots=(0.0, 2.5, 5.0, 8.0, 12.0))
     log, ev, xml, model = run_grasp(
-        segments=segments,
-        seed=args.seed,
-        snr_db=args.snr,
-        switch_at=args.switch_at,
-        duration=args.duration,
-        progress=not args.quiet,
+        params=plant,
+        controller_params=model_p,
+        cfg=gc,
+        segments=cfg.segments,
+        seed=cfg.seed,
+        snr_db=cfg.snr_db,
+        switch_at=switch_at,
+        duration=cfg.duration,
+        progress=progress,
         on_frame=None if rec is None else rec.frame_hook(PHASES),
         frame_dt=None if rec is None else 1.0 / rec.fps,
+        timestep=ts,
+        control_dt=cdt,
+        delay_steps=delay,
     )
-    video_s = 0.0
+    log.extra.pop("data", None)
+    render_s = 0.0
     if rec is not None:
-        tv = time.perf_counter()
         rec.close()
-        video_s = rec.render_s + (time.perf_counter() - tv)
+        render_s = rec.render_s
     slide = slide_without_arm(xml, ev.cyl, ev.force)
-    m = grasp_metrics(log, ev, seed=args.seed, segments=segments, snr_db=args.snr, slide_m=slide)
-    m["video_s"] = video_s
+    m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
+    m["wall_s"] = max(log.wall_s - render_s, 1e-9)
+    m["realtime_factor"] = m["duration_s"] / m["wall_s"]
+    m["video_s"] = render_s
+    m["total_wall_s"] = time.perf_counter() - t0
     if rec is not None:
-        m["video"] = os.path.join(out, "grasp.mp4")
-        # The realtime factor excludes the rendering time spent inside the loop.
-        m["wall_s"] = max(log.wall_s - rec.render_s, 1e-9)
-        m["realtime_factor"] = m["duration_s"] / m["wall_s"]
-    _write_common(out, log, xml, m)
-    _mujoco_plots(out, log, "grasp", ev.contact_time, ev.contact_force)
-    print(f"grasp [N={segments}]: {m['reason']} ({log.status}{': ' + log.message if log.message else ''})")
-    print(
-        f"  contact at t={ev.contact_time} s, u_c={ev.contact_u}; wrap {ev.wrap_deg:.0f} deg; "
-        f"hold displacement {1e3 * (ev.hold_max_disp or 0):.2f} mm under {ev.force:.2f} N "
-        f"(without the arm: {1e3 * slide:.0f} mm)"
-    )
-    print(
-        f"  {m['realtime_factor']:.1f}x real time without video; outputs in {out} "
-        f"({time.perf_counter() - t0:.1f} s)"
-    )
-    _ = (TABLE_TOP, mujoco_warnings)
-    return 0 if m["success"] else 1
+        m["video"] = os.path.join(out or ".", "grasp.mp4")
+    if out:
+        _write_common(out, log, xml, m)
+        _mujoco_plots(out, log, "grasp", ev.contact_time, ev.contact_force)
+    return m
+
+
+def _gains(cfg: Any, default: Gains) -> Gains:
+    kp = cfg.kp if cfg.kp is not None else default.kp[0]
+    kv = cfg.kv if cfg.kv is not None else default.kv[0]
+    kn = cfg.kn if cfg.kn is not None else default.kn[0]
+    return Gains(kp=(kp,) * 3, kv=(kv,) * 3, kn=(kn,) * 6)
+
+
+def _gains_name(g: Gains) -> str:
+    return f"Kp={g.kp[0]:g}, Kv={g.kv[0]:g}, K_N={g.kn[0]:g}"
+
+
+def summary_lines(m: dict[str, Any], out: str) -> list[str]:
+    """The few lines the command line prints after a run."""
+    sc = m["scenario"]
+    msg = f": {m['message']}" if m.get("message") else ""
+    lines = [f"{sc}: {m.get('reason', m['status'])} ({m['status']}{msg})"]
+    if sc == "grasp":
+        hd = m.get("hold_test_max_displacement_m") or 0.0
+        lines.append(
+            f"  contact at t={m['contact_time_s']} s, u_c={m['contact_u']}; "
+            f"wrap {m['wrap_angle_deg']:.0f} deg; hold displacement {1e3 * hd:.2f} mm under "
+            f"{m['hold_test_force_N']:.2f} N (without the arm: {1e3 * m['slide_without_arm_m']:.0f} mm)"
+        )
+    elif sc in ("tip", "paper"):
+        rms, mx = 1e3 * m["tip_rms_error_m"], 1e3 * m["tip_max_error_m"]
+        lines.append(f"  tip RMS error 5-20 s: {rms:.3f} mm, max {mx:.3f} mm")
+        if sc == "paper":
+            lines.append(f"  grasp-point drift 20-40 s: {1e3 * m['grasp_point_drift_m']:.3f} mm")
+    lines.append(f"  {m['realtime_factor']:.1f}x real time (without video); outputs in {out}")
+    return lines

@@ -1,0 +1,233 @@
+"""One episode's configuration: a validated frozen dataclass, saved and loaded as TOML.
+
+Everything an episode depends on: scenario, seed, duration, gains, plant parameters, the
+controller's model as per-section scale factors on the plant's (mass, bending and axial
+stiffness, damping), plant segments N, sensor noise, control rate, actuator delay and the
+cylinder. ``python -m octarm_mj.run --config FILE`` runs one; command-line options
+override its fields; every run writes the configuration it used as ``config.toml``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from .params import ArmParams
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["EpisodeConfig", "load_config", "save_config", "run_episode"]
+
+SCENARIOS = ("paper", "tip", "grasp")
+_SCALES = ("model_mass_scale", "model_bending_scale", "model_axial_scale", "model_damping_scale")
+
+
+def _triple(name: str, v: Any) -> tuple[float, float, float]:
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        v = (v, v, v)
+    try:
+        t = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        raise ValueError(f"EpisodeConfig.{name} must be a number or 3 numbers, got {v!r}") from None
+    if len(t) != 3 or not all(math.isfinite(x) and x > 0 for x in t):
+        raise ValueError(f"EpisodeConfig.{name} must be 3 positive numbers, got {v!r}")
+    return t  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """One episode.
+
+    Attributes:
+        scenario: "paper", "tip" or "grasp". seed: noise seed.
+        duration: simulated time [s] (None: the scenario's default).
+        kp, kv, kn: gains (None: the scenario's defaults) [1/s^2, 1/s, 1/s].
+        plant: the true arm's parameters (an :class:`ArmParams`).
+        model_*_scale: the controller's model = plant scaled per section by these
+            factors (mass, bending stiffness EI, axial stiffness, both dampings).
+        segments: MuJoCo segments per section N (>= 1).
+        snr_db: sensor SNR [dB] (> 0) or None for no noise.
+        control_hz: control rate [Hz] (the MuJoCo timestep is min(1 ms, its period)).
+        actuator_delay_s: actuator delay [s] (rounded to whole control periods).
+        cylinder_dx, cylinder_dy: cylinder offset from its designed place [m].
+        cylinder_radius [m], cylinder_mass [kg], cylinder_friction [-].
+    """
+
+    scenario: str = "grasp"
+    seed: int = 0
+    duration: float | None = None
+    kp: float | None = None
+    kv: float | None = None
+    kn: float | None = None
+    plant: ArmParams = field(default_factory=ArmParams)
+    model_mass_scale: tuple = (1.0, 1.0, 1.0)
+    model_bending_scale: tuple = (1.0, 1.0, 1.0)
+    model_axial_scale: tuple = (1.0, 1.0, 1.0)
+    model_damping_scale: tuple = (1.0, 1.0, 1.0)
+    segments: int = 10
+    snr_db: float | None = 60.0
+    control_hz: float = 1000.0
+    actuator_delay_s: float = 0.0
+    cylinder_dx: float = 0.0
+    cylinder_dy: float = 0.0
+    cylinder_radius: float = 0.035
+    cylinder_mass: float = 0.10
+    cylinder_friction: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"EpisodeConfig.scenario must be one of {SCENARIOS}, got {self.scenario!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"EpisodeConfig.seed must be an integer >= 0, got {self.seed!r}")
+        if not isinstance(self.plant, ArmParams):
+            raise ValueError(f"EpisodeConfig.plant must be an ArmParams, got {type(self.plant).__name__}")
+        for name in _SCALES:
+            object.__setattr__(self, name, _triple(name, getattr(self, name)))
+        if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
+            raise ValueError(f"EpisodeConfig.segments must be an integer >= 1, got {self.segments!r}")
+        checks = {
+            "duration": (self.duration, True, True),
+            "kp": (self.kp, True, True),
+            "kv": (self.kv, True, False),
+            "kn": (self.kn, True, False),
+            "snr_db": (self.snr_db, True, True),
+            "control_hz": (self.control_hz, False, True),
+            "actuator_delay_s": (self.actuator_delay_s, False, False),
+            "cylinder_dx": (self.cylinder_dx, False, None),
+            "cylinder_dy": (self.cylinder_dy, False, None),
+            "cylinder_radius": (self.cylinder_radius, False, True),
+            "cylinder_mass": (self.cylinder_mass, False, True),
+            "cylinder_friction": (self.cylinder_friction, False, True),
+        }
+        for name, (v, optional, strict) in checks.items():
+            if v is None and optional:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"EpisodeConfig.{name} must be a finite number, got {v!r}")
+            if strict is True and v <= 0:
+                raise ValueError(f"EpisodeConfig.{name} must be > 0, got {v!r}")
+            if strict is False and v < 0:
+                raise ValueError(f"EpisodeConfig.{name} must be >= 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if 1000.0 % self.control_hz > 1e-9 and self.control_hz < 1000.0:
+            raise ValueError(
+                f"EpisodeConfig.control_hz must divide 1000 Hz or exceed it, got {self.control_hz!r}"
+            )
+        if not 0.005 <= self.cylinder_radius <= 0.06:
+            raise ValueError(
+                f"EpisodeConfig.cylinder_radius={self.cylinder_radius} m is outside [0.005, 0.06] m "
+                "(the tip section cannot wrap a larger one within its curvature limit)"
+            )
+        if math.hypot(self.cylinder_dx, self.cylinder_dy) > 0.2:
+            raise ValueError(
+                f"EpisodeConfig cylinder offset ({self.cylinder_dx}, {self.cylinder_dy}) m puts it "
+                "outside the workspace of the approach (|offset| <= 0.2 m)"
+            )
+
+    # -- derived -----------------------------------------------------------------------
+    def model_params(self) -> ArmParams:
+        """The controller's model: the plant scaled per section."""
+        d = self.model_damping_scale
+        return self.plant.scaled(
+            mass=self.model_mass_scale,
+            bending_stiffness=self.model_bending_scale,
+            axial_stiffness=self.model_axial_scale,
+            bending_damping=d,
+            axial_damping=d,
+        )
+
+    def with_overrides(self, **kw: Any) -> EpisodeConfig:
+        """A copy with some fields replaced (None values are ignored)."""
+        return replace(self, **{k: v for k, v in kw.items() if v is not None})
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["plant"] = {f.name: list(getattr(self.plant, f.name)) for f in fields(self.plant)}
+        for k in _SCALES:
+            d[k] = list(d[k])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EpisodeConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"EpisodeConfig has no field(s) {sorted(unknown)}")
+        d = dict(d)
+        if "plant" in d:
+            pd = d["plant"]
+            if not isinstance(pd, dict):
+                raise ValueError(f"EpisodeConfig.plant must be a table of ArmParams fields, got {pd!r}")
+            pk = {f.name for f in fields(ArmParams)}
+            bad = set(pd) - pk
+            if bad:
+                raise ValueError(f"ArmParams has no field(s) {sorted(bad)}")
+            d["plant"] = ArmParams(**{k: tuple(v) for k, v in pd.items()})
+        for k in ("duration", "kp", "kv", "kn", "snr_db"):
+            if d.get(k) == "none":
+                d[k] = None
+        return cls(**d)
+
+
+def _toml_value(v: Any) -> str:
+    if v is None:
+        return '"none"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def save_config(cfg: EpisodeConfig, path: str) -> None:
+    """Write ``cfg`` as TOML (``none`` for unset optional values)."""
+    d = cfg.to_dict()
+    plant = d.pop("plant")
+    lines = ["# octarm_mj episode configuration"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in d.items()]
+    lines += ["", "[plant]"] + [f"{k} = {_toml_value(v)}" for k, v in plant.items()]
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def load_config(path: str) -> EpisodeConfig:
+    """Read and validate a TOML configuration (errors name the field)."""
+    try:
+        with open(path, "rb") as f:
+            d = tomllib.load(f)
+    except OSError as exc:
+        raise ValueError(f"cannot read config {path!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config {path!r} is not valid TOML: {exc}") from None
+    try:
+        return EpisodeConfig.from_dict(d)
+    except TypeError as exc:
+        raise ValueError(f"config {path!r}: {exc}") from None
+
+
+def run_episode(
+    cfg: EpisodeConfig | dict[str, Any],
+    *,
+    out: str | None = None,
+    video: bool = False,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run one episode; returns its metrics (and writes outputs to ``out`` if given).
+
+    Never raises for a failed or diverged episode: the metrics say why
+    (``reason``: ok, no contact, slipped, wrap below 180 deg, diverged, interrupted).
+    """
+    if isinstance(cfg, dict):
+        cfg = EpisodeConfig.from_dict(cfg)
+    from . import scenarios
+
+    return scenarios.run_config(cfg, out=out, video=video, progress=progress)
