@@ -668,7 +668,14 @@ def run_config(
         m = tip_metrics(
             log, gains_name=_gains_name(gains), seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db
         )
-        m["reason"] = "ok" if log.status == "ok" else log.status
+        err = m["tip_rms_error_m"]
+        if log.status != "ok":
+            m["reason"] = log.status
+        elif err > 0.01:  # the robustness target: tip RMS error <= 1 cm
+            m["reason"] = "tracking error above 1 cm"
+        else:
+            m["reason"] = "ok"
+        m["success"] = m["reason"] == "ok"
         if out:
             _write_common(out, log, xml, m)
             _mujoco_plots(out, log, "tip", None)

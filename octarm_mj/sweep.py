@@ -1,0 +1,323 @@
+"""Seeded robustness sweeps on Dask: ``python -m octarm_mj.sweep --scenario grasp --samples 200``.
+
+Episodes are drawn by a Latin hypercube (scipy.stats.qmc, seeded) over the ranges in
+``RANGES``: the controller's model against the plant, per section, mass, bending
+stiffness and axial stiffness each scaled by a factor in [0.8, 1.2], and the sensor SNR
+in [40, 60] dB; episode i uses noise seed i. They run in parallel on Dask distributed (a
+``LocalCluster`` with one single-threaded worker process per core by default, or
+``--scheduler ADDRESS``). One row per episode is appended to ``results.csv`` as soon as it
+finishes, so an interrupted sweep keeps every finished row and ``--resume`` runs only the
+missing ones. At the end: ``summary.md`` / ``summary.json`` (success rate with a 95 %
+Wilson interval, outcomes against each knob) and ``summary.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+__all__ = ["RANGES", "draw_episodes", "episode_row", "run_sweep", "summarize", "main"]
+
+# knob -> (low, high); the *_s{i} knobs are per-section scale factors of the model.
+RANGES: dict[str, tuple[float, float]] = {
+    **{f"mass_s{i}": (0.8, 1.2) for i in (1, 2, 3)},
+    **{f"bending_s{i}": (0.8, 1.2) for i in (1, 2, 3)},
+    **{f"axial_s{i}": (0.8, 1.2) for i in (1, 2, 3)},
+    "snr_db": (40.0, 60.0),
+}
+FIELDS = [
+    "episode",
+    *RANGES,
+    "success",
+    "reason",
+    "status",
+    "wrap_angle_deg",
+    "hold_test_max_displacement_m",
+    "contact_u",
+    "contact_time_s",
+    "tip_rms_error_m",
+    "max_penetration_m",
+    "realtime_factor",
+    "wall_s",
+]
+
+
+def draw_episodes(
+    n: int, *, scenario: str = "grasp", seed: int = 0, segments: int = 10, duration: float | None = None
+) -> list[dict[str, Any]]:
+    """n episode configurations (as dicts for :class:`~octarm_mj.config.EpisodeConfig`)."""
+    from scipy.stats import qmc
+
+    if n < 1:
+        raise ValueError(f"samples must be >= 1, got {n}")
+    keys = list(RANGES)
+    u = qmc.LatinHypercube(d=len(keys), seed=seed).random(n)
+    lo = np.array([RANGES[k][0] for k in keys])
+    hi = np.array([RANGES[k][1] for k in keys])
+    x = lo + u * (hi - lo)
+    eps = []
+    for i in range(n):
+        k = dict(zip(keys, x[i].tolist(), strict=True))
+        eps.append(
+            {
+                "episode": i,
+                "knobs": k,
+                "config": {
+                    "scenario": scenario,
+                    "seed": i,
+                    "segments": segments,
+                    "snr_db": k["snr_db"],
+                    "duration": duration,
+                    "model_mass_scale": [k["mass_s1"], k["mass_s2"], k["mass_s3"]],
+                    "model_bending_scale": [k["bending_s1"], k["bending_s2"], k["bending_s3"]],
+                    "model_axial_scale": [k["axial_s1"], k["axial_s2"], k["axial_s3"]],
+                },
+            }
+        )
+    return eps
+
+
+def episode_row(ep: dict[str, Any]) -> dict[str, Any]:
+    """Run one drawn episode and return its results row (never raises)."""
+    import octarm_mj  # noqa: F401  (sets MUJOCO_GL before mujoco in a fresh worker)
+
+    from .config import run_episode
+
+    t0 = time.perf_counter()
+    try:
+        m = run_episode(ep["config"])
+    except Exception as exc:  # noqa: BLE001 - a crash is a result too
+        m = {"success": False, "reason": "crashed", "status": f"crashed: {type(exc).__name__}: {exc}"}
+    row: dict[str, Any] = {"episode": ep["episode"], **ep["knobs"]}
+    if "success" not in m:
+        m["success"] = m.get("reason") == "ok"
+    for k in FIELDS:
+        if k not in row:
+            row[k] = m.get(k, "")
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _read_done(path: str) -> set[int]:
+    if not os.path.exists(path):
+        return set()
+    with open(path, newline="") as f:
+        return {int(r["episode"]) for r in csv.DictReader(f) if r.get("episode", "").isdigit()}
+
+
+def run_sweep(
+    eps: list[dict[str, Any]],
+    out: str,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> str:
+    """Run the episodes on Dask, appending rows to ``out/results.csv``; returns its path."""
+    from distributed import Client, LocalCluster, as_completed
+
+    os.makedirs(out, exist_ok=True)
+    path = os.path.join(out, "results.csv")
+    done = _read_done(path) if resume else set()
+    if not resume and os.path.exists(path):
+        os.remove(path)
+    todo = [e for e in eps if e["episode"] not in done]
+    with open(os.path.join(out, "episodes.json"), "w") as f:
+        json.dump(eps, f)
+    if not todo:
+        return path
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    new_file = not os.path.exists(path)
+    t0 = time.perf_counter()
+    try:
+        with open(path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=FIELDS)
+            if new_file:
+                w.writeheader()
+            futures = [
+                client.submit(episode_row, e, key=f"episode-{e['episode']}-{time.time_ns()}", pure=False)
+                for e in todo
+            ]
+            for i, fut in enumerate(as_completed(futures), 1):
+                row = fut.result()
+                w.writerow({k: row.get(k, "") for k in FIELDS})
+                f.flush()
+                if progress:
+                    el = time.perf_counter() - t0
+                    print(
+                        f"[{i}/{len(todo)}] episode {row['episode']}: {row['reason']} "
+                        f"({el / i * (len(todo) - i):.0f} s left)",
+                        flush=True,
+                    )
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return path
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (c - h, c + h)
+
+
+def summarize(path: str, out: str) -> dict[str, Any]:
+    """Success rate and outcomes against each knob -> summary.md, summary.json, summary.png."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    n = len(rows)
+    ok = [r["success"] in ("True", "true", "1") for r in rows]
+    k = int(sum(ok))
+    lo, hi = _wilson(k, n)
+    reasons: dict[str, int] = {}
+    for r in rows:
+        reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
+
+    def num(r: dict[str, str], key: str) -> float:
+        try:
+            return float(r[key])
+        except (KeyError, ValueError):
+            return float("nan")
+
+    def med(vals: list[float]) -> float:
+        v = np.asarray(vals, float)
+        v = v[np.isfinite(v)]
+        return float(np.median(v)) if len(v) else float("nan")
+
+    per_knob: dict[str, list[dict[str, Any]]] = {}
+    for knob, (a, b) in RANGES.items():
+        edges = np.linspace(a, b, 4)
+        bins: list[dict[str, Any]] = []
+        for j in range(3):
+            sel = [i for i, r in enumerate(rows) if edges[j] <= num(r, knob) <= edges[j + 1]]
+            bins.append(
+                {
+                    "range": [float(edges[j]), float(edges[j + 1])],
+                    "n": len(sel),
+                    "success_rate": float(np.mean([ok[i] for i in sel])) if sel else float("nan"),
+                    "median_hold_mm": float(
+                        np.nanmedian([1e3 * num(rows[i], "hold_test_max_displacement_m") for i in sel])
+                    )
+                    if sel
+                    else float("nan"),
+                    "median_wrap_deg": float(np.nanmedian([num(rows[i], "wrap_angle_deg") for i in sel]))
+                    if sel
+                    else float("nan"),
+                }
+            )
+        per_knob[knob] = bins
+    summary = {
+        "episodes": n,
+        "successes": k,
+        "success_rate": k / n if n else float("nan"),
+        "wilson95": [lo, hi],
+        "reasons": reasons,
+        "per_knob": per_knob,
+        "ranges": {kk: list(v) for kk, v in RANGES.items()},
+    }
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    lines = [
+        f"# Sweep summary ({n} episodes)",
+        "",
+        f"Success rate: {k}/{n} = {100 * k / max(n, 1):.1f} % (95 % Wilson interval "
+        f"{100 * lo:.1f}-{100 * hi:.1f} %)",
+        "",
+        "Outcomes: " + ", ".join(f"{a}: {b}" for a, b in reasons.items()),
+        "",
+        "| knob | range | n | success | median hold [mm] | median wrap [deg] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for knob, bins in per_knob.items():
+        for bn in bins:
+            rng = f"{bn['range'][0]:.3g}-{bn['range'][1]:.3g}"
+            sr, mh, mw = 100 * bn["success_rate"], bn["median_hold_mm"], bn["median_wrap_deg"]
+            lines.append(f"| {knob} | {rng} | {bn['n']} | {sr:.0f} % | {mh:.2f} | {mw:.0f} |")
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        knobs = list(RANGES)
+        fig, axes = plt.subplots(2, len(knobs), figsize=(2.2 * len(knobs), 4.5), squeeze=False)
+        for j, knob in enumerate(knobs):
+            xs = [num(r, knob) for r in rows]
+            col = ["tab:green" if o else "tab:red" for o in ok]
+            axes[0, j].scatter(xs, [1e3 * num(r, "hold_test_max_displacement_m") for r in rows], c=col, s=6)
+            axes[1, j].scatter(xs, [num(r, "wrap_angle_deg") for r in rows], c=col, s=6)
+            axes[1, j].set_xlabel(knob, fontsize=7)
+        axes[0, 0].set_ylabel("hold displacement [mm]")
+        axes[1, 0].set_ylabel("wrap [deg]")
+        fig.tight_layout()
+        fig.savefig(os.path.join(out, "summary.png"), dpi=90)
+        plt.close(fig)
+    except Exception:  # noqa: BLE001 - the tables matter more than the picture
+        pass
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .run import _number, _Parser
+
+    ap = _Parser(prog="python -m octarm_mj.sweep", description=(__doc__ or "").split("\n\n")[0])
+    ap.add_argument("--scenario", choices=("grasp", "tip"), default="grasp")
+    ap.add_argument(
+        "--samples", type=_number("--samples", integer=True, minimum=1, strict=False), default=200
+    )
+    ap.add_argument(
+        "--seed",
+        type=_number("--seed", integer=True, minimum=0, strict=False),
+        default=0,
+        help="seed of the Latin hypercube",
+    )
+    ap.add_argument(
+        "--segments", type=_number("--segments", integer=True, minimum=1, strict=False), default=10
+    )
+    ap.add_argument(
+        "--duration",
+        type=_number("--duration", minimum=0),
+        default=None,
+        help="simulated time per episode [s] (default: the scenario's)",
+    )
+    ap.add_argument("--out", default=None, help="output folder (default renders/sweep_<scenario>)")
+    ap.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    ap.add_argument(
+        "--workers", type=_number("--workers", integer=True, minimum=1, strict=False), default=None
+    )
+    ap.add_argument("--resume", action="store_true", help="run only episodes missing from results.csv")
+    a = ap.parse_args(argv)
+    out = a.out or os.path.join("renders", f"sweep_{a.scenario}")
+    eps = draw_episodes(a.samples, scenario=a.scenario, seed=a.seed, segments=a.segments, duration=a.duration)
+    path = run_sweep(eps, out, scheduler=a.scheduler, workers=a.workers, resume=a.resume)
+    s = summarize(path, out)
+    print(
+        f"{s['successes']}/{s['episodes']} succeeded ({100 * s['success_rate']:.1f} %, 95 % CI "
+        f"{100 * s['wilson95'][0]:.1f}-{100 * s['wilson95'][1]:.1f} %); {out}/summary.md"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
