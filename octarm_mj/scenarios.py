@@ -55,6 +55,7 @@ PHASES = ("approach", "wrap", "hold test", "done")
 HOLD_FORCE_FACTOR = 1.25
 PUSH_S = 0.6  # [s] push duration per direction
 SETTLE_S = 0.3  # [s] pause between pushes
+TIP_POSTURE_GAIN = 1.0  # [1/s] null-space posture gain of the tip scenario
 
 
 @dataclass(frozen=True)
@@ -490,7 +491,7 @@ def run_tip(
         controller_params if controller_params is not None else p,
         gains if gains is not None else Gains(),
         PaperPath(),
-        WeightedSubtask(PaperPath(), 3.0, qn, gain=1.0),
+        WeightedSubtask(PaperPath(), 3.0, qn, gain=TIP_POSTURE_GAIN),
     )
     log = run_mujoco(
         model,
