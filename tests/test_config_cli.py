@@ -1,0 +1,207 @@
+"""Episode configuration (TOML), the command line's bad-input handling, determinism
+(serial and through Dask) and a failed episode's reason.
+
+Property-based tests (hypothesis) draw valid and invalid configurations; the settings
+are derandomized (seeded) so CI is repeatable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
+from octarm_mj.config import EpisodeConfig, load_config, run_episode, save_config
+from octarm_mj.params import ArmParams
+from octarm_mj.run import main as run_main
+
+SETTINGS = settings(
+    max_examples=40,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+
+pos = st.floats(0.01, 100.0, allow_nan=False)
+scale = st.floats(0.5, 1.5, allow_nan=False)
+
+
+@st.composite
+def configs(draw):
+    return EpisodeConfig(
+        scenario=draw(st.sampled_from(["paper", "tip", "grasp"])),
+        seed=draw(st.integers(0, 10_000)),
+        duration=draw(st.one_of(st.none(), st.floats(0.1, 100.0))),
+        kp=draw(st.one_of(st.none(), pos)),
+        kv=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
+        kn=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
+        plant=ArmParams().scaled(mass=draw(scale), bending_stiffness=draw(scale)),
+        model_mass_scale=tuple(draw(st.lists(scale, min_size=3, max_size=3))),
+        model_bending_scale=draw(scale),
+        segments=draw(st.integers(1, 60)),
+        snr_db=draw(st.one_of(st.none(), st.floats(1.0, 120.0))),
+        control_hz=draw(st.sampled_from([1000.0, 500.0, 250.0, 2000.0])),
+        actuator_delay_s=draw(st.floats(0.0, 0.05)),
+        cylinder_dx=draw(st.floats(-0.1, 0.1)),
+        cylinder_radius=draw(st.floats(0.01, 0.06)),
+    )
+
+
+@SETTINGS
+@given(cfg=configs())
+def test_toml_round_trip(cfg, tmp_path):
+    # Exact equality: floats are written with repr() and read back bit-identical.
+    path = tmp_path / "c.toml"
+    save_config(cfg, str(path))
+    assert load_config(str(path)) == cfg
+
+
+BAD = [
+    ("scenario", "swim"),
+    ("seed", -1),
+    ("seed", 1.5),
+    ("duration", 0.0),
+    ("duration", math.nan),
+    ("kp", -1.0),
+    ("kv", -0.1),
+    ("segments", 0),
+    ("segments", 2.5),
+    ("snr_db", 0.0),
+    ("snr_db", -3.0),
+    ("control_hz", 0.0),
+    ("control_hz", 300.0),
+    ("actuator_delay_s", -0.01),
+    ("cylinder_radius", -0.01),
+    ("cylinder_radius", 0.5),
+    ("cylinder_mass", 0.0),
+    ("cylinder_friction", math.inf),
+    ("model_mass_scale", (1.0, -1.0, 1.0)),
+    ("model_axial_scale", (1.0, 1.0)),
+    ("cylinder_dx", 0.5),
+]
+
+
+@pytest.mark.parametrize(("field", "value"), BAD)
+def test_bad_fields_name_themselves(field, value):
+    with pytest.raises(ValueError, match=field):
+        EpisodeConfig(**{field: value})
+
+
+@SETTINGS
+@given(value=st.one_of(st.floats(max_value=0.0), st.just(math.nan), st.just(-math.inf)))
+def test_bad_snr_property(value):
+    with pytest.raises(ValueError, match="snr_db"):
+        EpisodeConfig(snr_db=value)
+
+
+def test_load_config_errors(tmp_path):
+    p = tmp_path / "x.toml"
+    p.write_text("segmnets = 3\n")
+    with pytest.raises(ValueError, match="segmnets"):
+        load_config(str(p))
+    p.write_text("segments = [\n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        load_config(str(p))
+    p.write_text("[plant]\nmass = [1.0, -1.0, 1.0]\n")
+    with pytest.raises(ValueError, match="mass"):
+        load_config(str(p))
+    with pytest.raises(ValueError, match="cannot read"):
+        load_config(str(tmp_path / "missing.toml"))
+
+
+def test_model_params_scales_per_section():
+    cfg = EpisodeConfig(model_mass_scale=(1.2, 1.0, 0.8), model_bending_scale=0.9)
+    m = cfg.model_params()
+    assert m.mass == pytest.approx((0.9 * 1.2, 0.6, 0.35 * 0.8))
+    assert m.bending_stiffness == pytest.approx(tuple(0.9 * x for x in ArmParams().bending_stiffness))
+    assert m.rest_length == ArmParams().rest_length  # geometry is not mismatched
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--scenario", "swim"], "swim"),
+        (["--snr", "0"], "--snr"),
+        (["--snr", "-5"], "--snr"),
+        (["--segments", "0"], "--segments"),
+        (["--cylinder-radius", "-0.01"], "--cylinder-radius"),
+        (["--cylinder-radius", "0.3"], "cylinder_radius"),
+        (["--duration", "abc"], "--duration"),
+        (["--bogus"], "--bogus"),
+        (["--config", "/nonexistent/c.toml"], "c.toml"),
+    ],
+)
+def test_cli_rejects_bad_input_with_one_line(argv, needle, capsys):
+    with pytest.raises(SystemExit) as exc:
+        run_main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+
+
+def _strip(m):
+    """Metrics without the timing fields, as canonical JSON (NaN == NaN there)."""
+    import json
+
+    return json.dumps(
+        {k: v for k, v in m.items() if "wall" not in k and "realtime" not in k}, sort_keys=True, default=str
+    )
+
+
+TIP_SHORT = EpisodeConfig(scenario="tip", duration=0.3, seed=3, snr_db=50.0)
+
+
+def test_same_config_same_metrics_serial():
+    a, b = run_episode(TIP_SHORT), run_episode(TIP_SHORT)
+    assert _strip(a) == _strip(b)
+    c = run_episode(replace(TIP_SHORT, seed=4))
+    assert _strip(c) != _strip(a)
+
+
+def test_same_config_same_metrics_through_dask():
+    distributed = pytest.importorskip("distributed")
+    serial = run_episode(TIP_SHORT)
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        remote = client.submit(run_episode, TIP_SHORT.to_dict(), pure=False).result()
+    assert _strip(remote) == _strip(serial)
+
+
+def test_failed_grasp_ends_with_a_reason_not_a_crash(tmp_path):
+    # The cylinder moved 18 cm away (up-left) from where the approach aims: never touched.
+    cfg = EpisodeConfig(scenario="grasp", cylinder_dx=-0.1, cylinder_dy=0.15, duration=4.5)
+    m = run_episode(cfg, out=str(tmp_path))
+    assert m["success"] is False and m["reason"] == "no contact"
+    assert (tmp_path / "metrics.json").exists() and (tmp_path / "log.npz").exists()
+    assert (tmp_path / "config.toml").exists()
+    assert load_config(str(tmp_path / "config.toml")) == cfg
+
+
+def test_actuator_delay_shifts_controls():
+    # With a 5 ms delay the motors see the controls of 5 steps earlier (zeros before).
+    import mujoco
+
+    from octarm_mj import Gains, HoldPose, TaskSpaceController, build_mjcf, pose, qpos_from_q
+    from octarm_mj.mjsim import run_mujoco
+
+    p = ArmParams()
+    q = np.array([0.3, 0.28, 0.26, 1.0, 0.5, -0.3])
+    logs = []
+    for delay in (0, 5):
+        m = mujoco.MjModel.from_xml_string(build_mjcf(p, 3, "arm"))
+        d = mujoco.MjData(m)
+        d.qpos[:] = qpos_from_q(m, q)
+        mujoco.mj_forward(m, d)
+        ctrl = TaskSpaceController(p, Gains(), HoldPose(tuple(pose(q, 3.0) + [0.01, 0, 0])))
+        logs.append(run_mujoco(m, d, ctrl, duration=0.02, delay_steps=delay))
+    assert np.all(logs[1].ctrl[:5] == 0)
+    assert np.allclose(logs[1].ctrl[5], logs[0].ctrl[0])
