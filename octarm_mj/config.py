@@ -125,8 +125,8 @@ class EpisodeConfig:
             )
         if math.hypot(self.cylinder_dx, self.cylinder_dy) > 0.2:
             raise ValueError(
-                f"EpisodeConfig.cylinder_dx, cylinder_dy = ({self.cylinder_dx}, {self.cylinder_dy}) m puts it "
-                "outside the workspace of the approach (|offset| <= 0.2 m)"
+                f"EpisodeConfig.cylinder_dx, cylinder_dy = ({self.cylinder_dx}, {self.cylinder_dy}) m "
+                "puts it outside the workspace of the approach (|offset| <= 0.2 m)"
             )
 
     # -- derived -----------------------------------------------------------------------

@@ -1,0 +1,76 @@
+"""End-to-end scenario checks against the issues' targets (seeded, 60 dB unless stated).
+
+These are the slowest tests of the suite (one MuJoCo grasp ~15-25 s, a tip run ~4 s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
+from octarm_mj.config import EpisodeConfig, run_episode
+
+
+@pytest.fixture(scope="module")
+def grasp_metrics():
+    return run_episode(EpisodeConfig(scenario="grasp", seed=0))
+
+
+def test_default_grasp_meets_its_targets(grasp_metrics):
+    m = grasp_metrics
+    assert m["reason"] == "ok", m
+    assert m["contact_time_s"] is not None and 2.0 <= m["contact_u"] <= 2.3
+    assert m["wrap_angle_deg"] >= 180.0  # issue 3: a planar grasp needs > 180 deg
+    assert m["wrap_angle_min_during_hold_deg"] >= 180.0
+    assert m["hold_test_max_displacement_m"] <= 0.01  # issue 3: <= 1 cm
+    assert m["hold_test_force_N"] > m["table_friction_limit_N"]
+    assert m["slide_without_arm_m"] > 0.05  # the same push slides a free cylinder away
+    assert m["max_penetration_m"] <= 0.002  # issue 3: <= 2 mm
+    assert m["warnings"] == {}
+
+
+def test_paper_default_gains_track_and_hold():
+    m = run_episode(EpisodeConfig(scenario="paper", duration=26.0))
+    assert m["status"] == "ok"
+    # Measured 0.43 mm RMS / 1.3 mm max over 5-20 s; bounds with ~2x margin.
+    assert m["tip_rms_error_m"] < 1e-3 and m["tip_max_error_m"] < 3e-3
+    assert m["grasp_point_drift_m"] < 2e-3  # measured 0.67 mm over 20-40 s
+    assert m["k3_final"] > m["k3_at_switch"] + 3.0  # the free part curls
+
+
+def test_paper_gains_diverge_as_documented():
+    # Kv = 0: undamped error dynamics; the 1 kHz hold makes them grow (README table).
+    m = run_episode(EpisodeConfig(scenario="paper", kp=150.0, kv=0.0, kn=1.0, duration=10.0))
+    assert m["status"] == "diverged" and 3.0 < m["simulated_s"] < 8.0
+
+
+@pytest.mark.parametrize("mass", [0.8, 1.2])
+def test_tip_mass_mismatch_within_1cm(mass):
+    # Issue 4: +-20 % model mass -> tip error <= 1 cm (measured 0.37 mm at 1.2).
+    m = run_episode(EpisodeConfig(scenario="tip", model_mass_scale=mass, duration=10.0))
+    assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limitation (README): the law cancels the model's elastic forces; a model "
+    "20 % stiffer than the plant leaves a negative stiffness ~0.2 K_a/m (~1000 1/s^2 on the "
+    "axial modes) that Kp = 100 cannot hold (the analytic plant leaves its range in 0.12 s), "
+    "and a 20 % softer model leaves steady errors of several cm",
+)
+@pytest.mark.parametrize("stiffness", [0.8, 1.2])
+def test_tip_stiffness_mismatch_within_1cm(stiffness):
+    m = run_episode(
+        EpisodeConfig(
+            scenario="tip", model_bending_scale=stiffness, model_axial_scale=stiffness, duration=10.0
+        )
+    )
+    assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
+
+
+def test_tip_on_mujoco_meets_5mm():
+    m = run_episode(EpisodeConfig(scenario="tip"))
+    # Issue 3 target: <= 5 mm RMS over 5-20 s (measured 0.45 mm).
+    assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.005, m
+    assert np.isfinite(m["tip_max_error_m"])
