@@ -14,7 +14,8 @@ the curvatures, and their two rates (each a 3-vector). The noise variance of a s
 the curvatures, mixing units: at |k| ~ 5 1/m it would put 3 mm of noise on every length.)
 Seeded.
 
-A run that diverges (non-finite state, the arm far outside its physical range: a length
+A Ctrl-C ends the run with status "interrupted" and the log so far. A run that diverges
+(non-finite state, the arm far outside its physical range: a length
 below half its minimum or above 1.5 times its maximum, or a curvature above twice its
 limit, or the controller raising) stops
 with ``status = "diverged"`` and a message; the log up to that point is kept.
@@ -238,49 +239,54 @@ def simulate(
         bar = tqdm(total=n, unit="step", mininterval=1.0, desc="simulate")
     wall0 = time.perf_counter()
     last = n
-    for k in range(n + 1):
-        t = k * dt
-        try:
-            qm = awgn(q, snr_db, rng, groups=2) if snr_db is not None else q
-            qdm = awgn(qd, snr_db, rng, groups=2) if snr_db is not None else qd
-            if on_step is not None:
-                on_step(t, qm, qdm, controller)
-            tau = controller.torque(t, qm, qdm)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
-            status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
-            break
-        st = controller.state
-        log["q"][k], log["qd"][k] = q, qd
-        log["q_meas"][k], log["qd_meas"][k] = qm, qdm
-        log["tau"][k], log["e_N"][k] = tau, st.e_N
-        log["x"][k], log["x_dot"][k], log["x_d"][k], log["e"][k] = st.x, st.x_dot, st.x_d, st.e
-        tm = pose(q, np.array([3.0, 2.5, st.u]))
-        log["x_tip"][k], log["x_mid"][k] = tm[0], tm[1]
-        log["e_true"][k] = st.x_d - tm[2]
-        u_arr[k], sing[k] = st.u, st.singular
-        if k == n:
-            break
-        try:
-            for j in range(substeps):
-                if continuous:
-                    q, qd = _rk4_continuous(plant, controller, q, qd, t + j * h, h, plant_damping)
-                else:
-                    q, qd = _rk4(arr, grav, q, qd, tau, h, plant_damping)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
-            status, message, last = "diverged", f"t={t:.4f} s: {exc}", k
-            break
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            status, message, last = "diverged", f"t={t + dt:.4f} s: non-finite state", k
-            break
-        if np.any(q[:3] < lo) or np.any(q[:3] > hi) or np.any(np.abs(q[3:]) > kmax):
-            status, last = "diverged", k
-            message = (
-                f"t={t + dt:.4f} s: the arm left its physical range (lengths in "
-                f"[{lo.min():.3f}, {hi.max():.3f}] m, |k| <= 2 x limit), q={q.round(4).tolist()}"
-            )
-            break
-        if bar is not None:
-            bar.update(1)
+    k = -1
+    try:
+        for k in range(n + 1):
+            t = k * dt
+            try:
+                qm = awgn(q, snr_db, rng, groups=2) if snr_db is not None else q
+                qdm = awgn(qd, snr_db, rng, groups=2) if snr_db is not None else qd
+                if on_step is not None:
+                    on_step(t, qm, qdm, controller)
+                tau = controller.torque(t, qm, qdm)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
+                break
+            st = controller.state
+            log["q"][k], log["qd"][k] = q, qd
+            log["q_meas"][k], log["qd_meas"][k] = qm, qdm
+            log["tau"][k], log["e_N"][k] = tau, st.e_N
+            log["x"][k], log["x_dot"][k], log["x_d"][k], log["e"][k] = st.x, st.x_dot, st.x_d, st.e
+            tm = pose(q, np.array([3.0, 2.5, st.u]))
+            log["x_tip"][k], log["x_mid"][k] = tm[0], tm[1]
+            log["e_true"][k] = st.x_d - tm[2]
+            u_arr[k], sing[k] = st.u, st.singular
+            if k == n:
+                break
+            try:
+                for j in range(substeps):
+                    if continuous:
+                        q, qd = _rk4_continuous(plant, controller, q, qd, t + j * h, h, plant_damping)
+                    else:
+                        q, qd = _rk4(arr, grav, q, qd, tau, h, plant_damping)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                status, message, last = "diverged", f"t={t:.4f} s: {exc}", k
+                break
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+                status, message, last = "diverged", f"t={t + dt:.4f} s: non-finite state", k
+                break
+            if np.any(q[:3] < lo) or np.any(q[:3] > hi) or np.any(np.abs(q[3:]) > kmax):
+                status, last = "diverged", k
+                message = (
+                    f"t={t + dt:.4f} s: the arm left its physical range (lengths in "
+                    f"[{lo.min():.3f}, {hi.max():.3f}] m, |k| <= 2 x limit), q={q.round(4).tolist()}"
+                )
+                break
+            if bar is not None:
+                bar.update(1)
+    except KeyboardInterrupt:
+        status, last = "interrupted", max(k - 1, -1)
+        message = f"t={k * dt:.4f} s: interrupted (Ctrl-C)"
     if bar is not None:
         bar.close()
     m = last + 1

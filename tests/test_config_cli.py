@@ -205,3 +205,30 @@ def test_actuator_delay_shifts_controls():
         logs.append(run_mujoco(m, d, ctrl, duration=0.02, delay_steps=delay))
     assert np.all(logs[1].ctrl[:5] == 0)
     assert np.allclose(logs[1].ctrl[5], logs[0].ctrl[0])
+
+
+def test_ctrl_c_keeps_the_log_analytic_and_mujoco():
+    # A KeyboardInterrupt raised inside the loop (as Ctrl-C would) ends the run with
+    # status "interrupted" and the finite rows logged so far, in both plants.
+    import mujoco
+
+    from octarm_mj import Gains, HoldPose, TaskSpaceController, build_mjcf, pose, qpos_from_q, simulate
+    from octarm_mj.mjsim import run_mujoco
+
+    p = ArmParams()
+    q = np.array([0.3, 0.28, 0.26, 1.0, 0.5, -0.3])
+
+    def interrupt(t, *args):
+        if t >= 0.05:
+            raise KeyboardInterrupt
+
+    ctrl = TaskSpaceController(p, Gains(), HoldPose(tuple(pose(q, 3.0))))
+    log = simulate(p, ctrl, q, duration=1.0, on_step=interrupt)
+    assert log.status == "interrupted" and 40 <= len(log.t) <= 51 and np.all(np.isfinite(log.q))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(p, 3, "arm"))
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos_from_q(m, q)
+    mujoco.mj_forward(m, d)
+    ctrl = TaskSpaceController(p, Gains(), HoldPose(tuple(pose(q, 3.0))))
+    mlog = run_mujoco(m, d, ctrl, duration=1.0, on_step=interrupt)
+    assert mlog.status == "interrupted" and 40 <= len(mlog.t) <= 51 and np.all(np.isfinite(mlog.qpos))
