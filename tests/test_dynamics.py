@@ -414,13 +414,23 @@ def energy_scale(p, q, qd):
 
 
 def test_energy_conserved_without_damping():
-    # 5 s instead of 10 s: forward_dynamics costs ~0.1 ms per call, so 10 s of RK4 at
-    # dt = 2e-4 s (200k calls) would take ~35 s alone; 5 s (~10 s runtime) covers ~65
-    # periods of the fastest mode (~84 rad/s) and ~2 of the slowest (~3 rad/s). Energy is
-    # sampled every 10 steps (2 ms, still ~40 samples per fastest period).
+    # 10 s of the unforced undamped model (issue 2), RK4 at dt = 2e-4 s with the package's
+    # compiled step (octarm_mj.simulate.rk4_step; the pure-Python RK4 of this file over
+    # forward_dynamics would take ~35 s): ~130 periods of the fastest mode (~84 rad/s), ~5
+    # of the slowest (~3 rad/s). Energy sampled every 10 steps (2 ms).
+    from octarm_mj.simulate import rk4_step
+
     rng = np.random.default_rng(11001)
     q0, qd0 = random_deflection(rng)
-    x, es = rk4(PG, q0, qd0, 2e-4, 25_000, damping=False, every=10)
+    q, qd = q0.copy(), qd0.copy()
+    es = [energy(PG, q, qd)]
+    zero = np.zeros(6)
+    for k in range(50_000):
+        q, qd = rk4_step(PG, q, qd, zero, 2e-4, damping=False)
+        if (k + 1) % 10 == 0:
+            es.append(energy(PG, q, qd))
+    es = np.array(es)
+    x = np.r_[q, qd]
     assert np.all(np.isfinite(x))
     scale = energy_scale(PG, q0, qd0)
     assert scale > 1.0  # a real deflection, several J
