@@ -166,6 +166,15 @@ def run_mujoco(
 
         bar = tqdm(total=n, unit="step", mininterval=1.0, desc="mujoco")
     base_warn = {i: int(data.warning[i].number) for i in range(len(data.warning))}
+    if controller is not None:
+        # Compile the numba kernels (first call only) on a copy, outside the timed loop.
+        import copy
+
+        qh0, qdh0 = estimate(model, data)
+        try:
+            copy.deepcopy(controller).torque(0.0, qh0, qdh0)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            pass  # the loop will meet the same error and report it
     wall0 = time.perf_counter()
     tau = np.zeros(6)
     k = -1

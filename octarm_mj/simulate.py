@@ -237,6 +237,13 @@ def simulate(
         from tqdm import tqdm
 
         bar = tqdm(total=n, unit="step", mininterval=1.0, desc="simulate")
+    import copy
+
+    try:  # compile the kernels (first call only) on a copy, outside the timed loop
+        copy.deepcopy(controller).torque(0.0, q, qd)
+        _rk4(arr, grav, q, qd, np.zeros(6), h, plant_damping)
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+        pass  # the loop will meet the same error and report it
     wall0 = time.perf_counter()
     last = n
     k = -1
