@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from _fd import fd4, fd4_scalar
 
 from octarm_mj.dynamics import (
     GAUSS_NODES,
@@ -52,21 +53,6 @@ def random_q(rng, kind: str = "random") -> np.ndarray:
 def random_qd(rng) -> np.ndarray:
     """Rates typical of the arm: ~0.1 m/s extension, ~5 (1/m)/s bending."""
     return np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 5.0, 3)]
-
-
-def fd4(fun, x: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """4th-order central difference d fun / d x_j, stacked on the LAST axis."""
-    cols = []
-    for j in range(x.size):
-        e = np.zeros_like(x)
-        e[j] = h[j]
-        cols.append((-fun(x + 2 * e) + 8 * fun(x + e) - 8 * fun(x - e) + fun(x - 2 * e)) / (12 * h[j]))
-    return np.stack(cols, axis=-1)
-
-
-def fd4_scalar(fun, h: float):
-    """4th-order central difference of fun(t) at t = 0."""
-    return (-fun(2 * h) + 8 * fun(h) - 8 * fun(-h) + fun(-2 * h)) / (12 * h)
 
 
 def norm_mat(A: np.ndarray, M: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from _fd import fd4, fd4_scalar
 from scipy.integrate import solve_ivp
 
 from octarm_mj.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
@@ -32,21 +33,6 @@ def random_q(rng, kind: str = "random") -> np.ndarray:
     elif kind == "mixed":
         q[3 + rng.integers(3)] = 0.0
     return q
-
-
-def fd4(fun, x: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """4th-order central difference d fun / d x_j, stacked on the last axis."""
-    cols = []
-    for j in range(x.size):
-        e = np.zeros_like(x)
-        e[j] = h[j]
-        cols.append((-fun(x + 2 * e) + 8 * fun(x + e) - 8 * fun(x - e) + fun(x - 2 * e)) / (12 * h[j]))
-    return np.stack(cols, axis=-1)
-
-
-def fd4_scalar(fun, h: float):
-    """4th-order central difference of fun(t) at t = 0."""
-    return (-fun(2 * h) + 8 * fun(h) - 8 * fun(-h) + fun(-2 * h)) / (12 * h)
 
 
 def ode_pose(q: np.ndarray, u: float) -> np.ndarray:
