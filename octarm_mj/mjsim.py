@@ -76,10 +76,12 @@ class MjLog:
     warnings: dict[str, int] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
-    def save(self, path: str) -> None:
+    def save(self, path: str, *, compressed: bool = True) -> None:
+        """Write every array (plus ``time``, status and message) to an ``.npz`` file."""
         arrays: dict[str, Any] = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
         arrays["time"] = self.t
-        np.savez_compressed(path, status=self.status, message=self.message, **arrays)
+        save = np.savez_compressed if compressed else np.savez
+        save(path, status=self.status, message=self.message, **arrays)
 
 
 Hook = Callable[[float, mujoco.MjModel, mujoco.MjData, Any], int | None]
@@ -101,6 +103,8 @@ def run_mujoco(
     progress: bool = False,
     stop: Callable[[], str | None] | None = None,
     delay_steps: int = 0,
+    on_checkpoint: Callable[[MjLog], None] | None = None,
+    checkpoint_dt: float = 1.0,
 ) -> MjLog:
     """Run the controller on MuJoCo for ``duration`` seconds from the current ``data``.
 
@@ -119,6 +123,8 @@ def run_mujoco(
             the run early with status "stopped" (e.g. an early success criterion).
         delay_steps: actuator delay in control periods (the controls computed at step k
             reach the motors at step k + delay_steps; zeros before).
+        on_checkpoint: called with the log so far (status "running") every
+            ``checkpoint_dt`` simulated seconds, so that a crash loses at most that much.
 
     A Ctrl-C ends the run with status "interrupted" and the log so far.
 
@@ -177,6 +183,21 @@ def run_mujoco(
             pass  # the loop will meet the same error and report it
     wall0 = time.perf_counter()
     tau = np.zeros(6)
+    every = max(int(round(checkpoint_dt / control_dt)), 1)
+
+    def _make_log(m: int, st: str, msg: str) -> MjLog:
+        return MjLog(
+            t=t_arr[:m],
+            u=u_arr[:m],
+            singular=sing[:m],
+            phase=phase_arr[:m],
+            status=st,
+            message=msg,
+            wall_s=time.perf_counter() - wall0,
+            warnings=mujoco_warnings(data),
+            **{kk: v[:m] for kk, v in L.items()},
+        )
+
     k = -1
     try:
         for k in range(n + 1):
@@ -238,6 +259,8 @@ def run_mujoco(
                 if reason:
                     status, message, last = "stopped", reason, k
                     break
+            if on_checkpoint is not None and (k + 1) % every == 0:
+                on_checkpoint(_make_log(k + 1, "running", ""))
             if bar is not None:
                 bar.update(1)
     except KeyboardInterrupt:
@@ -245,15 +268,4 @@ def run_mujoco(
         message = f"t={float(data.time):.4f} s: interrupted (Ctrl-C)"
     if bar is not None:
         bar.close()
-    m = last + 1
-    return MjLog(
-        t=t_arr[:m],
-        u=u_arr[:m],
-        singular=sing[:m],
-        phase=phase_arr[:m],
-        status=status,
-        message=message,
-        wall_s=time.perf_counter() - wall0,
-        warnings=mujoco_warnings(data),
-        **{k: v[:m] for k, v in L.items()},
-    )
+    return _make_log(last + 1, status, message)

@@ -349,6 +349,7 @@ def run_grasp(
     controller_params: ArmParams | None = None,
     control_dt: float = 1e-3,
     delay_steps: int = 0,
+    on_checkpoint=None,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
     """Run the grasp; returns the log, the event record, the MJCF text and the model."""
     p = params if params is not None else ArmParams()
@@ -377,6 +378,7 @@ def run_grasp(
         duration=duration,
         control_dt=control_dt,
         delay_steps=delay_steps,
+        on_checkpoint=on_checkpoint,
         snr_db=snr_db,
         seed=seed,
         on_step=ev,
@@ -478,6 +480,7 @@ def run_tip(
     controller_params: ArmParams | None = None,
     control_dt: float = 1e-3,
     delay_steps: int = 0,
+    on_checkpoint=None,
 ) -> tuple[MjLog, str, mujoco.MjModel]:
     """The paper's phase 1 (eq. (25)) on the MuJoCo arm."""
     p = params if params is not None else ArmParams()
@@ -503,6 +506,7 @@ def run_tip(
         progress=progress,
         control_dt=control_dt,
         delay_steps=delay_steps,
+        on_checkpoint=on_checkpoint,
     )
     return log, xml, model
 
@@ -665,6 +669,7 @@ def run_config(
             timestep=ts,
             control_dt=cdt,
             delay_steps=delay,
+            on_checkpoint=_checkpointer(out),
         )
         m = tip_metrics(
             log, gains_name=_gains_name(gains), seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db
@@ -713,6 +718,7 @@ def run_config(
         timestep=ts,
         control_dt=cdt,
         delay_steps=delay,
+        on_checkpoint=_checkpointer(out),
     )
     log.extra.pop("data", None)
     render_s = 0.0
@@ -731,6 +737,19 @@ def run_config(
         _write_common(out, log, xml, m)
         _mujoco_plots(out, log, "grasp", ev.contact_time, ev.contact_force)
     return m
+
+
+def _checkpointer(out: str | None):
+    """Write the log so far (uncompressed, fast) and a "running" metrics.json to ``out``."""
+    if not out:
+        return None
+
+    def write(log: MjLog) -> None:
+        log.save(os.path.join(out, "log.npz"), compressed=False)
+        with open(os.path.join(out, "metrics.json"), "w") as f:
+            json.dump({"status": "running", "simulated_s": float(log.t[-1]) if len(log.t) else 0.0}, f)
+
+    return write
 
 
 def _gains(cfg: Any, default: Gains) -> Gains:

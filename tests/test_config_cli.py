@@ -232,3 +232,29 @@ def test_ctrl_c_keeps_the_log_analytic_and_mujoco():
     ctrl = TaskSpaceController(p, Gains(), HoldPose(tuple(pose(q, 3.0))))
     mlog = run_mujoco(m, d, ctrl, duration=1.0, on_step=interrupt)
     assert mlog.status == "interrupted" and 40 <= len(mlog.t) <= 51 and np.all(np.isfinite(mlog.qpos))
+
+
+def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
+    # The log is written every simulated second while running: a run killed after 1.5 s
+    # (here: stopped by an exception from inside the loop that is *not* handled, as a
+    # crash would be) leaves log.npz with the first second and a "running" metrics.json.
+    import json
+
+    import octarm_mj.scenarios as S
+
+    orig = S.GraspEvents.__call__
+
+    def boom(self, t, *a):
+        if t >= 1.5:
+            raise RuntimeError("simulated crash")
+        return orig(self, t, *a)
+
+    S.GraspEvents.__call__ = boom
+    try:
+        with pytest.raises(RuntimeError, match="simulated crash"):
+            run_episode(EpisodeConfig(scenario="grasp", duration=3.0), out=str(tmp_path))
+    finally:
+        S.GraspEvents.__call__ = orig
+    d = np.load(tmp_path / "log.npz")
+    assert 0.99 <= float(d["time"][-1]) <= 1.5 and str(d["status"]) == "running"
+    assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "running"
