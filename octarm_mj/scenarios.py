@@ -255,7 +255,7 @@ class GraspEvents:
         self.cyl_xy.append(center.copy())
         if self.phase == 0:
             hit = (self.switch_at is None and len(cs) > 0) or (
-                self.switch_at is not None and t >= self.switch_at
+                self.switch_at is not None and t >= self.switch_at - 1e-9
             )
             if hit:
                 self._start_wrap(t, model, data, ctrl, cs)

@@ -258,3 +258,17 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
     d = np.load(tmp_path / "log.npz")
     assert 0.99 <= float(d["time"][-1]) <= 1.5 and str(d["status"]) == "running"
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "running"
+
+
+def test_switch_at_gives_the_papers_timed_switch():
+    # --switch-at: the grasping mode starts at the given time (before any contact here),
+    # at the planned material coordinate, and the task point holds its pose from then on.
+    from octarm_mj.scenarios import run_grasp
+
+    log, ev, _, _ = run_grasp(switch_at=1.0, duration=1.5, snr_db=None)
+    assert ev.contact_time == pytest.approx(1.0, abs=1e-3)
+    assert ev.contact_u == pytest.approx(2.1)
+    k = np.searchsorted(log.t, 1.0 - 1e-9)  # first row at t >= 1.0
+    assert np.all(log.phase[:k] == 0) and np.all(log.phase[k:] == 1)
+    assert np.all(log.u[k:] == pytest.approx(2.1))
+    assert np.ptp(log.x_d[k:], axis=0).max() == 0.0  # a hold: x_d constant after the switch
