@@ -217,10 +217,13 @@ def run_mujoco(
                         pending.append(c)
                         c = pending.pop(0)
                     data.ctrl[ix.act] = c
-                    st = controller.state
-                    L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
-                    L["x_mj"][k] = material_pose(model, data, st.u)
-                    u_arr[k], sing[k] = st.u, st.singular
+                    st = getattr(controller, "state", None)
+                    if st is not None:
+                        L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
+                        L["x_mj"][k] = material_pose(model, data, st.u)
+                        u_arr[k], sing[k] = st.u, st.singular
+                    else:
+                        L["x_mj"][k] = material_pose(model, data, 3.0)
                 else:
                     qm = qh
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .controller import TaskSpaceController
+from .controller import ControllerState, TaskSpaceController
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, _elastic, _terms
 from .kinematics import pose
 from .params import ArmParams
@@ -169,6 +169,8 @@ class SimLog:
         np.savez_compressed(path, status=self.status, message=self.message, **arrays)
 
 
+_NO_STATE = ControllerState(u=3.0)  # logged for controllers without a `state`
+
 _FIELDS6 = ("q", "qd", "q_meas", "qd_meas", "tau", "e_N")
 _FIELDS3 = ("x", "x_dot", "x_d", "e", "e_true", "x_tip", "x_mid")
 
@@ -259,7 +261,7 @@ def simulate(
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
                 status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
                 break
-            st = controller.state
+            st = getattr(controller, "state", None) or _NO_STATE
             log["q"][k], log["qd"][k] = q, qd
             log["q_meas"][k], log["qd_meas"][k] = qm, qdm
             log["tau"][k], log["e_N"][k] = tau, st.e_N

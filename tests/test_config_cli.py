@@ -272,3 +272,38 @@ def test_switch_at_gives_the_papers_timed_switch():
     assert np.all(log.phase[:k] == 0) and np.all(log.phase[k:] == 1)
     assert np.all(log.u[k:] == pytest.approx(2.1))
     assert np.ptp(log.x_d[k:], axis=0).max() == 0.0  # a hold: x_d constant after the switch
+
+
+class JointPD:
+    """A user's own controller: joint-space PD plus the model's elastic forces."""
+
+    def __init__(self, params, q_ref):
+        from octarm_mj import bending_force, extension_force
+
+        self.q_ref = np.asarray(q_ref)
+        self.ff = bending_force(params, q_ref) + extension_force(params, q_ref)
+
+    def torque(self, t, q, qd):
+        kp = np.array([300.0, 300.0, 300.0, 0.05, 0.05, 0.02])
+        return self.ff + kp * (self.q_ref - q) - 0.2 * kp * qd
+
+
+def test_a_custom_controller_drives_both_plants():
+    # Any object with torque(t, q, qd) drives either plant; without a `state` the task
+    # fields of the log stay NaN. A joint PD holding a bent pose keeps it on both.
+    import mujoco
+
+    from octarm_mj import build_mjcf, qpos_from_q, simulate
+    from octarm_mj.mjsim import run_mujoco
+
+    p = ArmParams()
+    q = np.array([0.3, 0.28, 0.26, 1.0, 0.5, -0.3])
+    log = simulate(p, JointPD(p, q), q, duration=0.5)
+    assert log.status == "ok" and np.abs(log.q[-1] - q).max() < 1e-6
+    assert np.all(np.isnan(log.e))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(p, 5, "arm"))
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos_from_q(m, q)
+    mujoco.mj_forward(m, d)
+    mlog = run_mujoco(m, d, JointPD(p, q), duration=0.5)
+    assert mlog.status == "ok" and np.abs(mlog.q_hat[-1] - q).max() < 0.02
