@@ -75,6 +75,8 @@ class GraspConfig:
         curl_gain, curl_max_rate, curl_ramp: the curl sub-task's position gain [1/s], rate
             clip [1/(m s)] and set-point ramp [1/(m s)] (see CurlSubtask).
         hold_gain: once wrapped, posture gain [1/s] holding s1, s2, s3, k1, k2 (0 = off).
+        approach_posture_gain: gain [1/s] of the approach's configuration-path sub-task.
+        wrap_hold_gain: gain [1/s] holding s1, s2, s3 during the wrap.
         kp, kv, kn: controller gains, the same in every phase: Kp = 400 with Kv = 20
             (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on MuJoCo, and
             the grip's stiffness grows with Kp), K_N = 10.
@@ -96,6 +98,8 @@ class GraspConfig:
     curl_max_rate: float = 40.0
     curl_ramp: float = 4.0
     hold_gain: float = 10.0
+    approach_posture_gain: float = 2.0
+    wrap_hold_gain: float = 3.0
     kp: float = 400.0
     kv: float = 20.0
     kn: float = 10.0
@@ -319,7 +323,7 @@ class GraspEvents:
             ramp=self.cfg.curl_ramp,
             fixed=(2,),
             weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
-            hold=(tuple(qh), (3.0, 3.0, 10.0, 0.0, 0.0, 0.0)),
+            hold=(tuple(qh), (self.cfg.wrap_hold_gain,) * 3 + (0.0, 0.0, 0.0)),
         )
         self.t_wrap_end = t + self.cfg.wrap_s
         self.phase = 1
@@ -365,7 +369,7 @@ def run_grasp(
         controller_params if controller_params is not None else p,
         gains,
         traj,
-        WeightedSubtask(traj, 3.0, traj, gain=2.0),
+        WeightedSubtask(traj, 3.0, traj, gain=c.approach_posture_gain),
     )
     ev = GraspEvents(model, p, c, cyl, switch_at=switch_at)
     hold_s = 8 * (PUSH_S + SETTLE_S)
