@@ -76,7 +76,7 @@ class GraspConfig:
             clip [1/(m s)] and set-point ramp [1/(m s)] (see CurlSubtask).
         hold_gain: once wrapped, posture gain [1/s] holding s1, s2, s3, k1, k2 (0 = off).
         approach_posture_gain: gain [1/s] of the approach's configuration-path sub-task.
-        wrap_hold_gain: gain [1/s] holding s1, s2, s3 during the wrap.
+        wrap_hold_gains: gains [1/s] holding s1, s2, s3 during the wrap.
         kp, kv, kn: controller gains, the same in every phase: Kp = 400 with Kv = 20
             (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on MuJoCo, and
             the grip's stiffness grows with Kp), K_N = 10.
@@ -99,7 +99,7 @@ class GraspConfig:
     curl_ramp: float = 4.0
     hold_gain: float = 10.0
     approach_posture_gain: float = 2.0
-    wrap_hold_gain: float = 3.0
+    wrap_hold_gains: tuple = (3.0, 3.0, 10.0)
     kp: float = 400.0
     kv: float = 20.0
     kn: float = 10.0
@@ -323,7 +323,7 @@ class GraspEvents:
             ramp=self.cfg.curl_ramp,
             fixed=(2,),
             weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
-            hold=(tuple(qh), (self.cfg.wrap_hold_gain,) * 3 + (0.0, 0.0, 0.0)),
+            hold=(tuple(qh), tuple(self.cfg.wrap_hold_gains) + (0.0, 0.0, 0.0)),
         )
         self.t_wrap_end = t + self.cfg.wrap_s
         self.phase = 1
