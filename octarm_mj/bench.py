@@ -127,10 +127,40 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
     return out
 
 
+def sweep_throughput(n: int = 8, *, scenario: str = "grasp", workers: int = 2) -> dict[str, float]:
+    """Episodes per minute of a small sweep, serially and through Dask (LocalCluster)."""
+    import tempfile
+
+    from .sweep import draw_episodes, episode_row, run_sweep
+
+    eps = draw_episodes(n, scenario=scenario, seed=123)
+    t0 = time.perf_counter()
+    for e in eps:
+        episode_row(e)
+    serial = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_sweep(eps, tmp, workers=workers, progress=False)
+        dask = time.perf_counter() - t0
+    return {
+        "episodes": n,
+        "serial_per_min": 60 * n / serial,
+        "dask_per_min": 60 * n / dask,
+        "workers": workers,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m octarm_mj.bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="grasp runs only for N <= 10")
     ap.add_argument("--no-mujoco", action="store_true", help="analytic model only")
+    ap.add_argument(
+        "--sweep",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also time an N-episode grasp sweep, serial against Dask (2 workers)",
+    )
     a = ap.parse_args(argv)
     print(
         f"# octarm_mj benchmark, {time.strftime('%Y-%m-%d')}, {platform.processor() or platform.machine()}, "
@@ -139,15 +169,21 @@ def main(argv: list[str] | None = None) -> int:
     print("\n| analytic model / controller | median us per call |\n|---|---|")
     for name, us in analytic_table():
         print(f"| {name} | {us:.1f} |")
-    if a.no_mujoco:
-        return 0
-    print("\n| N | nv | physics step [us] | control step [us] | grasp RTF (no video) | grasp outcome |")
-    print("|---|---|---|---|---|---|")
-    for r in mujoco_table(quick=a.quick):
+    if not a.no_mujoco:
+        print("\n| N | nv | physics step [us] | control step [us] | grasp RTF (no video) | grasp outcome |")
+        print("|---|---|---|---|---|---|")
+        for r in mujoco_table(quick=a.quick):
+            print(
+                f"| {r['N']} | {r['nv']} | {r['physics_step_us (free arm)']:.0f} | "
+                f"{r['control_step_us']:.0f} | {r.get('grasp_rtf', float('nan')):.2f} | "
+                f"{r.get('grasp_outcome', 'not run (--quick)')} |",
+                flush=True,
+            )
+    if a.sweep:
+        r = sweep_throughput(a.sweep)
         print(
-            f"| {r['N']} | {r['nv']} | {r['physics_step_us (free arm)']:.0f} | {r['control_step_us']:.0f} | "
-            f"{r.get('grasp_rtf', float('nan')):.2f} | {r.get('grasp_outcome', 'not run (--quick)')} |",
-            flush=True,
+            f"\nsweep of {r['episodes']} grasp episodes: {r['serial_per_min']:.1f} episodes/min serial, "
+            f"{r['dask_per_min']:.1f} episodes/min on Dask ({r['workers']} workers, incl. cluster start)"
         )
     return 0
 
