@@ -251,31 +251,3 @@ def _material_pose_kernel(pts, phi, us, out):  # pragma: no cover - compiled
         a0 = 0.0 if j == 0 else c - 0.5 * phi[sec, j - 1]  # knot j = hinge j-1 (or base)
         a1 = c if j == n else c + 0.5 * phi[sec, j]  # knot j+1 = hinge j (or the end)
         out[a, 2] = psi0[sec] + a0 + w * (a1 - a0)
-
-
-def _material_pose_reference(model: mujoco.MjModel, data: mujoco.MjData, u) -> np.ndarray:
-    """Pure-numpy version of :func:`material_pose` (kept for the tests)."""
-    ix = arm_index(model)
-    uv, scalar = check_u(u)
-    n = ix.n_seg
-    pts = data.xpos[ix.point_body][..., :2]  # (3, N+2, 2)
-    knots = np.concatenate([[0.0], (np.arange(n) + 0.5) / n, [1.0]])  # (N+2,)
-    phi = data.qpos[ix.hinge_qpos]  # (3, N)
-    psi_sec = np.concatenate([[0.0], np.cumsum(phi.sum(axis=1))])
-    # Tangent angle at the knots relative to the section base: 0 at the base, half the
-    # hinge's turn at each hinge (its links' directions are mid-link tangents), theta at
-    # the end; linear in between (exact on constant-curvature shapes).
-    cum = np.concatenate(
-        [np.zeros((3, 1)), np.cumsum(phi, axis=1) - 0.5 * phi, phi.sum(axis=1, keepdims=True)],
-        axis=1,
-    )
-    out = np.empty((len(uv), 3))
-    for a, uu in enumerate(uv):
-        sec = min(int(np.floor(uu)), 2)
-        f = uu - sec
-        j = int(np.clip(np.searchsorted(knots, f, side="right") - 1, 0, n))
-        w = (f - knots[j]) / (knots[j + 1] - knots[j])
-        p0, p1 = pts[sec, j], pts[sec, j + 1]
-        xy = p0 + w * (p1 - p0)
-        out[a] = (xy[0], xy[1], psi_sec[sec] + np.interp(f, knots, cum[sec]))
-    return out[0] if scalar else out

@@ -47,7 +47,6 @@ __all__ = [
     "run_grasp",
     "run_tip",
     "wrap_angle_deg",
-    "arm_cylinder_contacts",
     "run_config",
 ]
 
@@ -133,20 +132,13 @@ def _arm_radius(p: ArmParams, u: float) -> float:
     return r0 + (r1 - r0) * arc / total
 
 
-def arm_cylinder_contacts(model: mujoco.MjModel, data: mujoco.MjData) -> list[tuple[int, np.ndarray, float]]:
-    """Arm-cylinder contacts: (arm geom id, world position (3,), signed distance [m]).
-
-    (See :func:`_contact_arrays` for the vectorized form used in the loop.)
+def _contact_arrays(model: mujoco.MjModel, data: mujoco.MjData):
+    """Arm-cylinder contacts: indices into data.contact, arm geom ids, positions (m, 3),
+    signed distances (m,).
 
     The arm touches the cylinder's side geom ``cylinder_grip`` (a coaxial capsule of the
     cylinder's radius; margin 0, so every reported contact carries force).
     """
-    idx, geoms, pos, dist = _contact_arrays(model, data)
-    return [(int(g), p.copy(), float(d)) for g, p, d in zip(geoms, pos, dist, strict=True)]
-
-
-def _contact_arrays(model: mujoco.MjModel, data: mujoco.MjData):
-    """Indices into data.contact, arm geom ids, positions (m, 3), distances (m,)."""
     cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
     mask = np.zeros(model.ngeom, dtype=bool)
     mask[arm_index(model).arm_geoms] = True
@@ -231,8 +223,6 @@ class GraspEvents:
         self.wrap_deg = 0.0
         self.wrap_min_during_hold = 360.0
         self.n_contacts = 0
-        self.contact_point_track: list[np.ndarray] = []
-        self.cyl_xy: list[np.ndarray] = []
         self.contact_force: list[float] = []
         self.t_done: float | None = None
         self._buf = np.zeros(6)
@@ -256,7 +246,6 @@ class GraspEvents:
         cs = self._update_contacts(data)
         self._k += 1
         center = data.xpos[self.cyl_body][:2]
-        self.cyl_xy.append(center.copy())
         if self.phase == 0:
             hit = (self.switch_at is None and len(cs) > 0) or (
                 self.switch_at is not None and t >= self.switch_at - 1e-9
@@ -264,7 +253,6 @@ class GraspEvents:
             if hit:
                 self._start_wrap(t, model, data, ctrl, cs)
         elif self.phase == 1:
-            self.contact_point_track.append(material_pose(model, data, self.contact_u))
             if self.t_wrap_end is not None and t >= self.t_wrap_end:
                 touch = touching_points(model, data)
                 self.wrap_deg = wrap_angle_deg(center, touch)
@@ -281,7 +269,6 @@ class GraspEvents:
                 self.t_hold0 = t
                 self.phase = 2
         elif self.phase == 2:
-            self.contact_point_track.append(material_pose(model, data, self.contact_u))
             self.hold_max_disp = max(self.hold_max_disp, float(np.linalg.norm(center - self.hold_ref)))
             if self._k % 10 == 0:
                 self.wrap_min_during_hold = min(
@@ -392,7 +379,6 @@ def run_grasp(
         stop=lambda: "hold test finished" if ev.phase == 3 else None,
     )
     log.extra["n_singular"] = ctrl.n_singular
-    log.extra["data"] = data
     return log, ev, xml, model
 
 
@@ -413,13 +399,25 @@ def slide_without_arm(xml: str, cyl: Cylinder, force: float, *, duration: float 
     return float(np.linalg.norm(data.xpos[b][:2] - p0))
 
 
+def contact_point_drift(log: MjLog, ev: GraspEvents) -> float:
+    """Largest distance [m] of the MuJoCo pose of u_c from its pose at contact.
+
+    Over the control steps that start in the wrap or hold phase (the log's ``x_mj`` is the
+    MuJoCo pose of the task point, which is u_c from the switch on).
+    """
+    if ev.contact_pose is None or len(log.t) < 2:
+        return float("nan")
+    prev = log.phase[:-1]
+    rows = np.nonzero((prev == 1) | (prev == 2))[0] + 1
+    if not len(rows):
+        return float("nan")
+    return float(np.max(np.linalg.norm(log.x_mj[rows, :2] - ev.contact_pose[:2], axis=1)))
+
+
 def grasp_metrics(
     log: MjLog, ev: GraspEvents, *, seed: int, segments: int, snr_db: float | None, slide_m: float
 ) -> dict[str, Any]:
-    drift = float("nan")
-    if ev.contact_point_track and ev.contact_pose is not None:
-        tr = np.array(ev.contact_point_track)
-        drift = float(np.max(np.linalg.norm(tr[:, :2] - ev.contact_pose[:2], axis=1)))
+    drift = contact_point_drift(log, ev)
     sim_t = float(log.t[-1] - log.t[0]) if len(log.t) else 0.0
     success = bool(
         log.status in ("ok", "stopped")
@@ -724,7 +722,6 @@ def run_config(
         delay_steps=delay,
         on_checkpoint=_checkpointer(out),
     )
-    log.extra.pop("data", None)
     render_s = 0.0
     if rec is not None:
         rec.close()
