@@ -132,16 +132,22 @@ def _arm_radius(p: ArmParams, u: float) -> float:
     return r0 + (r1 - r0) * arc / total
 
 
-def _contact_arrays(model: mujoco.MjModel, data: mujoco.MjData):
+def _contact_filter(model: mujoco.MjModel) -> tuple[int, np.ndarray]:
+    """Id of the cylinder's side geom and a (ngeom,) mask of the arm's collision geoms."""
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
+    mask = np.zeros(model.ngeom, dtype=bool)
+    mask[arm_index(model).arm_geoms] = True
+    return cid, mask
+
+
+def _contact_arrays(data: mujoco.MjData, filt: tuple[int, np.ndarray]):
     """Arm-cylinder contacts: indices into data.contact, arm geom ids, positions (m, 3),
     signed distances (m,).
 
     The arm touches the cylinder's side geom ``cylinder_grip`` (a coaxial capsule of the
     cylinder's radius; margin 0, so every reported contact carries force).
     """
-    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
-    mask = np.zeros(model.ngeom, dtype=bool)
-    mask[arm_index(model).arm_geoms] = True
+    cid, mask = filt  # from _contact_filter
     n = data.ncon
     if n == 0:
         return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros(0)
@@ -226,10 +232,11 @@ class GraspEvents:
         self.contact_force: list[float] = []
         self.t_done: float | None = None
         self._buf = np.zeros(6)
+        self._filter = _contact_filter(model)
         self._k = 0
 
     def _update_contacts(self, data: mujoco.MjData) -> list[np.ndarray]:
-        idx, _, pos, dist = _contact_arrays(self.model, data)
+        idx, _, pos, dist = _contact_arrays(data, self._filter)
         if len(dist):
             self.max_penetration = max(self.max_penetration, float(-dist.min()))
         f = 0.0
