@@ -26,7 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 from numba import njit
 
-from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, _elastic, _terms
+from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
 from .kinematics import point_kin, split_u
 from .params import ArmParams
 from .trajectory import ZeroSubtask
@@ -131,14 +131,7 @@ def _law(
     xv = buf[0, 3:]
     J = buf[1:4, :].copy()
     Jd = buf[4:7, :].copy()
-    M = np.empty((6, 6))
-    V = np.empty((6, 6))
-    G = np.empty(6)
-    B = np.empty(6)
-    E = np.empty(6)
-    D = np.empty(6)
-    _terms(arr, grav, q, qd, nodes, weights, True, M, V, G)
-    _elastic(arr, q, qd, B, E, D)
+    M, V, G, B, E, D = model_terms(arr, grav, q, qd, nodes, weights, True)
     Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max)
     e = x_des - x  # (7)
     ed = v_des - xv  # (8)

@@ -100,6 +100,20 @@ def _elastic(arr, q, qd, B, E, D):  # pragma: no cover - compiled
         D[3 + i] = arr[5, i] * thd * s
 
 
+@njit(cache=True)
+def model_terms(arr, grav, q, qd, nodes, weights, want_v):  # pragma: no cover - compiled
+    """M (6,6), V (6,6), G, B, E and D qd (each (6,)) of eq. (4), freshly allocated."""
+    M = np.empty((6, 6))
+    V = np.empty((6, 6))
+    G = np.empty(6)
+    B = np.empty(6)
+    E = np.empty(6)
+    D = np.empty(6)
+    _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G)
+    _elastic(arr, q, qd, B, E, D)
+    return M, V, G, B, E, D
+
+
 def _check_params(params: object) -> ArmParams:
     if not isinstance(params, ArmParams):
         raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
@@ -113,15 +127,7 @@ def dynamics_terms(
     p = _check_params(params)
     qv = check_q(q)
     qdv = check_qd(qd)
-    M = np.empty((6, 6))
-    V = np.empty((6, 6))
-    G = np.empty(6)
-    B = np.empty(6)
-    E = np.empty(6)
-    D = np.empty(6)
-    _terms(p.arrays, p.gravity_array, qv, qdv, GAUSS_NODES, GAUSS_WEIGHTS, want_v, M, V, G)
-    _elastic(p.arrays, qv, qdv, B, E, D)
-    return M, V, G, B, E, D
+    return model_terms(p.arrays, p.gravity_array, qv, qdv, GAUSS_NODES, GAUSS_WEIGHTS, want_v)
 
 
 def mass_matrix(params: ArmParams, q) -> np.ndarray:

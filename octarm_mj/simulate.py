@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from .controller import ControllerState, TaskSpaceController
-from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, _elastic, _terms
+from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
 from .kinematics import pose
 from .params import ArmParams
 from .validation import check_q, check_qd
@@ -77,14 +77,7 @@ def _awgn_kernel(x, groups, ratio, z, out):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _qdd(arr, grav, q, qd, tau, damping):  # pragma: no cover - compiled
-    M = np.empty((6, 6))
-    V = np.empty((6, 6))
-    G = np.empty(6)
-    B = np.empty(6)
-    E = np.empty(6)
-    D = np.empty(6)
-    _terms(arr, grav, q, qd, GAUSS_NODES, GAUSS_WEIGHTS, True, M, V, G)
-    _elastic(arr, q, qd, B, E, D)
+    M, V, G, B, E, D = model_terms(arr, grav, q, qd, GAUSS_NODES, GAUSS_WEIGHTS, True)
     rhs = tau - V @ qd - G - B - E
     if damping:
         rhs -= D
