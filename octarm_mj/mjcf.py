@@ -103,6 +103,14 @@ class Cylinder:
         object.__setattr__(self, "pos", (float(p[0]), float(p[1])))
 
 
+def collision_radius(params: ArmParams, arc: float) -> float:
+    """Radius [m] of the arm's collision capsules at rest arc length ``arc`` [m] from the
+    base: linear from the base radius to 0.8 times the tip section's radius."""
+    total = sum(params.rest_length)
+    r0, r1 = params.radius[0], params.radius[2] * 0.8
+    return r0 + (r1 - r0) * min(max(arc, 0.0), total) / total
+
+
 def _f(x: float) -> str:
     return f"{x:.9g}"
 
@@ -113,12 +121,7 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
     slides: list[list[str]] = [[], [], []]
     lines: list[str] = []
     depth = 0
-    r_base, r_tip = p.radius[0], p.radius[2] * 0.8
-    total = sum(p.rest_length)
-
-    def radius_at(arc: float) -> float:
-        return r_base + (r_tip - r_base) * min(max(arc / total, 0.0), 1.0)
-
+    r_base = p.radius[0]
     arc0 = 0.0
     lines.append(f'{ind}<body name="base" pos="0 0 {_f(ARM_HEIGHT)}" childclass="octarm">')
     lines.append(
@@ -154,7 +157,7 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
             hinges[i].append(hg)
             pad = ind + "  " * depth
             arc = arc0 + (n + 0.5) * l0
-            rad = radius_at(arc)
+            rad = collision_radius(p, arc)
             lines += [
                 f'{pad}<body name="{name}" pos="{_f(pos)} 0 0">',
                 f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(ks)}" damping="{_f(cs)}" '
@@ -187,7 +190,7 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
         rot_e = me * rho
         if i < 2:
             rot_e += 0.5 * p.mass[i + 1] * (1 - eps) / n_seg * p.radius[i + 1] ** 2 / 4.0
-        rad = radius_at(arc0 + L0)
+        rad = collision_radius(p, arc0 + L0)
         lines += [
             f'{pad}<body name="{ename}" pos="{_f(l0 / 2)} 0 0">',
             f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(2 * n_seg * p.axial_stiffness[i])}" '

@@ -34,7 +34,7 @@ import numpy as np
 from .controller import Gains, TaskSpaceController
 from .hardware import arm_index, estimate, material_pose, qpos_from_q
 from .kinematics import pose
-from .mjcf import DEFAULT_SEGMENTS, TIMESTEP, Cylinder, build_mjcf
+from .mjcf import DEFAULT_SEGMENTS, TIMESTEP, Cylinder, build_mjcf, collision_radius
 from .mjsim import MjLog, run_mujoco
 from .paper import Q0_OFFSET, nominal_posture
 from .params import ArmParams
@@ -125,11 +125,8 @@ def design_grasp(params: ArmParams, cfg: GraspConfig) -> tuple[np.ndarray, np.nd
 
 def _arm_radius(p: ArmParams, u: float) -> float:
     """Collision radius of the arm at material coordinate u (rest geometry, as in mjcf)."""
-    total = sum(p.rest_length)
     sec = min(int(u), 2)
-    arc = sum(p.rest_length[:sec]) + (u - sec) * p.rest_length[sec]
-    r0, r1 = p.radius[0], p.radius[2] * 0.8
-    return r0 + (r1 - r0) * arc / total
+    return collision_radius(p, sum(p.rest_length[:sec]) + (u - sec) * p.rest_length[sec])
 
 
 def _contact_filter(model: mujoco.MjModel) -> tuple[int, np.ndarray]:

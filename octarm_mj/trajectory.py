@@ -81,6 +81,17 @@ __all__ = [
 ]
 
 
+def _min_jerk(a: np.ndarray, b: np.ndarray, t: float, t0: float, T: float):
+    """Minimum-jerk move a -> b over [t0, t0 + T]: value, rate and acceleration."""
+    r = min(max((t - t0) / T, 0.0), 1.0)
+    inside = 0.0 < (t - t0) < T
+    s = 10 * r**3 - 15 * r**4 + 6 * r**5
+    sd = (30 * r**2 - 60 * r**3 + 30 * r**4) / T if inside else 0.0
+    sdd = (60 * r - 180 * r**2 + 120 * r**3) / T**2 if inside else 0.0
+    d = b - a
+    return a + s * d, sd * d, sdd * d
+
+
 @dataclass(frozen=True)
 class PaperPath:
     """The paper's eq. (25): X = 0.7494 + 0.01 sin(pi t/6), Z = 0.124 + 0.05 sin(pi t/6), psi = 0."""
@@ -129,15 +140,7 @@ class MinJerk:
             raise ValueError(f"MinJerk.duration must be > 0, got {self.duration!r}")
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        a, b = np.array(self.x_start), np.array(self.x_end)
-        T = self.duration
-        r = min(max((t - self.t0) / T, 0.0), 1.0)
-        s = 10 * r**3 - 15 * r**4 + 6 * r**5
-        inside = 0.0 < (t - self.t0) < T
-        sd = (30 * r**2 - 60 * r**3 + 30 * r**4) / T if inside else 0.0
-        sdd = (60 * r - 180 * r**2 + 120 * r**3) / T**2 if inside else 0.0
-        d = b - a
-        return a + s * d, sd * d, sdd * d
+        return _min_jerk(np.array(self.x_start), np.array(self.x_end), t, self.t0, self.duration)
 
 
 @dataclass(frozen=True)
@@ -166,15 +169,7 @@ class ConfigPath:
 
     def config(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q*(t), q*_dot, q*_ddot (each (6,))."""
-        a, b = np.asarray(self.q_a), np.asarray(self.q_b)
-        T = self.duration
-        r = min(max((t - self.t0) / T, 0.0), 1.0)
-        inside = 0.0 < (t - self.t0) < T
-        s = 10 * r**3 - 15 * r**4 + 6 * r**5
-        sd = (30 * r**2 - 60 * r**3 + 30 * r**4) / T if inside else 0.0
-        sdd = (60 * r - 180 * r**2 + 120 * r**3) / T**2 if inside else 0.0
-        d = b - a
-        return a + s * d, sd * d, sdd * d
+        return _min_jerk(np.asarray(self.q_a), np.asarray(self.q_b), t, self.t0, self.duration)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         from .kinematics import pose_jacobian
