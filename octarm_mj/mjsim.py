@@ -26,7 +26,7 @@ import numpy as np
 
 from .controller import TaskSpaceController
 from .hardware import arm_index, ctrl_from_tau, estimate, material_pose
-from .simulate import awgn
+from .simulate import awgn, save_log, warm_up
 
 __all__ = ["MjLog", "run_mujoco", "mujoco_warnings"]
 
@@ -78,10 +78,7 @@ class MjLog:
 
     def save(self, path: str, *, compressed: bool = True) -> None:
         """Write every array (plus ``time``, status and message) to an ``.npz`` file."""
-        arrays: dict[str, Any] = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
-        arrays["time"] = self.t
-        save = np.savez_compressed if compressed else np.savez
-        save(path, status=self.status, message=self.message, **arrays)
+        save_log(self, path, compressed=compressed, time=self.t)
 
 
 Hook = Callable[[float, mujoco.MjModel, mujoco.MjData, Any], int | None]
@@ -174,13 +171,7 @@ def run_mujoco(
     base_warn = {i: int(data.warning[i].number) for i in range(len(data.warning))}
     if controller is not None:
         # Compile the numba kernels (first call only) on a copy, outside the timed loop.
-        import copy
-
-        qh0, qdh0 = estimate(model, data)
-        try:
-            copy.deepcopy(controller).torque(0.0, qh0, qdh0)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-            pass  # the loop will meet the same error and report it
+        warm_up(controller, *estimate(model, data))
     wall0 = time.perf_counter()
     tau = np.zeros(6)
     every = max(int(round(checkpoint_dt / control_dt)), 1)

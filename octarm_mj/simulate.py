@@ -122,6 +122,20 @@ def rk4_step(
     )
 
 
+def warm_up(controller: Any, q: np.ndarray, qd: np.ndarray) -> None:
+    """Compile the kernels a controller uses (first call only) outside a timed loop.
+
+    The call goes to a deep copy, so the controller's own state is untouched; an error is
+    ignored here (the loop meets it again and reports it).
+    """
+    import copy
+
+    try:
+        copy.deepcopy(controller).torque(0.0, q, qd)
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+        pass
+
+
 @dataclass
 class SimLog:
     """Time series of one run (row k is time ``t[k]``, the start of control step k).
@@ -158,8 +172,15 @@ class SimLog:
 
     def save(self, path: str) -> None:
         """Write every array to an ``.npz`` file (plus status and message)."""
-        arrays: dict[str, Any] = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
-        np.savez_compressed(path, status=self.status, message=self.message, **arrays)
+        save_log(self, path)
+
+
+def save_log(log: Any, path: str, *, compressed: bool = True, **extra: np.ndarray) -> None:
+    """Every array attribute of a log, its status and message (and ``extra``) to ``.npz``."""
+    arrays: dict[str, Any] = {k: v for k, v in log.__dict__.items() if isinstance(v, np.ndarray)}
+    arrays.update(extra)
+    save = np.savez_compressed if compressed else np.savez
+    save(path, status=log.status, message=log.message, **arrays)
 
 
 _NO_STATE = ControllerState(u=3.0)  # logged for controllers without a `state`
@@ -232,12 +253,10 @@ def simulate(
         from tqdm import tqdm
 
         bar = tqdm(total=n, unit="step", mininterval=1.0, desc="simulate")
-    import copy
-
-    try:  # compile the kernels (first call only) on a copy, outside the timed loop
-        copy.deepcopy(controller).torque(0.0, q, qd)
+    warm_up(controller, q, qd)
+    try:  # compile the plant's kernel too, outside the timed loop
         _rk4(arr, grav, q, qd, np.zeros(6), h, plant_damping)
-    except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+    except np.linalg.LinAlgError:
         pass  # the loop will meet the same error and report it
     wall0 = time.perf_counter()
     last = n
