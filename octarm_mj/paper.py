@@ -33,7 +33,7 @@ from .params import ArmParams
 from .simulate import SimLog, simulate
 from .trajectory import CurlSubtask, HoldPose, PaperPath, WeightedSubtask
 
-__all__ = ["PaperScenario", "nominal_posture", "run_paper", "paper_metrics"]
+__all__ = ["PaperScenario", "nominal_posture", "run_paper", "paper_metrics", "error_stats"]
 
 Q0_OFFSET = np.array([0.0, 0.0, 0.0, 0.2, -0.2, 0.3])
 GRASP_DK3 = 8.0  # [1/m] extra tip curvature asked for in the grasping mode
@@ -134,6 +134,15 @@ def run_paper(
     return log, scen
 
 
+def error_stats(err: np.ndarray, window: np.ndarray) -> dict[str, float]:
+    """``tip_rms_error_m`` and ``tip_max_error_m`` of error norms ``err`` [m] over a boolean
+    window (NaN if the window is empty, e.g. a run that stopped early)."""
+    if not window.any():
+        return {"tip_rms_error_m": float("nan"), "tip_max_error_m": float("nan")}
+    e = err[window]
+    return {"tip_rms_error_m": float(np.sqrt(np.mean(e**2))), "tip_max_error_m": float(e.max())}
+
+
 def paper_metrics(
     log: SimLog,
     scen: PaperScenario,
@@ -168,8 +177,7 @@ def paper_metrics(
         "simulated_s": sim_t,
         "wall_s": log.wall_s,
         "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
-        "tip_rms_error_m": float(np.sqrt(np.mean(en[w] ** 2))) if w.any() else float("nan"),
-        "tip_max_error_m": float(en[w].max()) if w.any() else float("nan"),
+        **error_stats(en, w),
         "tip_error_at_switch_m": (
             float(en[k20]) if len(t) and abs(t[k20] - scen.switch_at) < 1e-6 else float("nan")
         ),

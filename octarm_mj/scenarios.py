@@ -36,7 +36,7 @@ from .hardware import arm_index, estimate, material_pose, qpos_from_q
 from .kinematics import pose
 from .mjcf import DEFAULT_SEGMENTS, TIMESTEP, Cylinder, build_mjcf, collision_radius
 from .mjsim import MjLog, run_mujoco
-from .paper import Q0_OFFSET, nominal_posture
+from .paper import Q0_OFFSET, error_stats, nominal_posture
 from .params import ArmParams
 from .trajectory import ConfigPath, CurlSubtask, HoldPose, PaperPath, WeightedSubtask
 
@@ -535,8 +535,7 @@ def tip_metrics(
         "duration_s": sim_t,
         "wall_s": log.wall_s,
         "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
-        "tip_rms_error_m": float(np.sqrt(np.mean(en[w] ** 2))) if w.any() else float("nan"),
-        "tip_max_error_m": float(en[w].max()) if w.any() else float("nan"),
+        **error_stats(en, w),
         "psi_rms_error_rad": float(np.sqrt(np.mean((log.x_d[w, 2] - log.x_mj[w, 2]) ** 2)))
         if w.any()
         else float("nan"),
