@@ -27,6 +27,7 @@ from .hardware import (  # noqa: E402
     tau_from_ctrl,
 )
 from .kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian  # noqa: E402
+from .observer import MomentumObserver, ObserverGains  # noqa: E402
 from .params import ArmParams  # noqa: E402
 from .simulate import SimLog, awgn, simulate  # noqa: E402
 from .trajectory import (  # noqa: E402
@@ -60,6 +61,8 @@ __all__ = [
     "Gains",
     "HoldPose",
     "MinJerk",
+    "MomentumObserver",
+    "ObserverGains",
     "PaperPath",
     "PostureSubtask",
     "SimLog",

@@ -19,6 +19,7 @@ import numpy as np
 from . import ArmParams, Gains, TaskSpaceController, coriolis, jacobian, mass_matrix, pose
 from .controller import _law
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
+from .observer import ObserverGains
 from .simulate import rk4_step
 from .trajectory import PaperPath, WeightedSubtask, ZeroSubtask
 
@@ -36,6 +37,16 @@ def analytic_table() -> list[tuple[str, float]]:
     ctrl_0 = TaskSpaceController(p, Gains(), PaperPath(), ZeroSubtask())
     tau = np.zeros(6)
     info = np.zeros(23)
+    obs = np.zeros(18)
+    ctrl_o = TaskSpaceController(
+        p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q), observer=ObserverGains(100.0)
+    )
+    clock = [0.0]
+
+    def observed_step() -> None:
+        clock[0] += 1e-3
+        ctrl_o.torque(clock[0], q, qd)
+
     z3 = np.zeros(3)
     kp, kv, kn = np.full(3, 100.0), np.full(3, 20.0), np.full(6, 10.0)
     rows = [
@@ -70,6 +81,7 @@ def analytic_table() -> list[tuple[str, float]]:
                     True,
                     tau,
                     info,
+                    obs,
                 )
             ),
         ),
@@ -78,6 +90,7 @@ def analytic_table() -> list[tuple[str, float]]:
             "torque() step, WeightedSubtask (scenario default)",
             _median_us(lambda: ctrl_w.torque(0.1, q, qd)),
         ),
+        ("torque() step, WeightedSubtask + momentum observer", _median_us(observed_step)),
         (
             "rk4_step of the analytic plant (4 model evaluations)",
             _median_us(lambda: rk4_step(p, q, qd, tau, 1e-3)),

@@ -56,6 +56,9 @@ class EpisodeConfig:
         actuator_delay_s: actuator delay [s] (rounded to whole control periods).
         cylinder_dx, cylinder_dy: cylinder offset from its designed place [m].
         cylinder_radius [m], cylinder_mass [kg], cylinder_friction [-].
+        observer_gain: bandwidth K_O [1/s] of the controller's momentum disturbance
+            observer (:mod:`octarm_mj.observer`; 0 = off, the paper's law). It must be
+            below 2 x control_hz.
     """
 
     scenario: str = "grasp"
@@ -78,6 +81,7 @@ class EpisodeConfig:
     cylinder_radius: float = 0.035
     cylinder_mass: float = 0.10
     cylinder_friction: float = 0.5
+    observer_gain: float = 0.0
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
@@ -103,6 +107,7 @@ class EpisodeConfig:
             "cylinder_radius": (self.cylinder_radius, False, True),
             "cylinder_mass": (self.cylinder_mass, False, True),
             "cylinder_friction": (self.cylinder_friction, False, True),
+            "observer_gain": (self.observer_gain, False, False),
         }
         for name, (v, optional, strict) in checks.items():
             if v is None and optional:
@@ -117,6 +122,11 @@ class EpisodeConfig:
         if 1000.0 % self.control_hz > 1e-9 and self.control_hz < 1000.0:
             raise ValueError(
                 f"EpisodeConfig.control_hz must divide 1000 Hz or exceed it, got {self.control_hz!r}"
+            )
+        if self.observer_gain >= 2.0 * self.control_hz:
+            raise ValueError(
+                f"EpisodeConfig.observer_gain={self.observer_gain} 1/s is unstable at "
+                f"control_hz={self.control_hz} (need observer_gain < 2 x control_hz)"
             )
         if not 0.005 <= self.cylinder_radius <= 0.06:
             raise ValueError(
@@ -140,6 +150,12 @@ class EpisodeConfig:
             bending_damping=d,
             axial_damping=d,
         )
+
+    def observer(self):
+        """The controller's :class:`~octarm_mj.observer.ObserverGains`, or None (off)."""
+        from .observer import ObserverGains
+
+        return ObserverGains(self.observer_gain) if self.observer_gain > 0 else None
 
     def with_overrides(self, **kw: Any) -> EpisodeConfig:
         """A copy with some fields replaced (None values are ignored)."""

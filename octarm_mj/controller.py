@@ -28,6 +28,7 @@ from numba import njit
 
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
 from .kinematics import point_kin, split_u
+from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
 from .trajectory import ZeroSubtask
 from .validation import check_u, check_vec
@@ -123,8 +124,13 @@ def _law(
     comp_d,
     tau,
     info,
+    obs,
 ):  # pragma: no cover - compiled
-    """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2, qdd_cmd(6)] (23,)."""
+    """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2, qdd_cmd(6)] (23,).
+
+    obs (18,): the momentum observer's inputs at this state, [M qd, V^T qd - G - B - E - D,
+    |G| + |B| + |E| + |D|] (see :mod:`octarm_mj.observer`).
+    """
     buf = np.empty((7, 6))
     point_kin(q, qd, sec, f, True, buf)
     x = buf[0, :3]
@@ -158,6 +164,12 @@ def _law(
     info[16] = lam2
     for i in range(6):
         info[17 + i] = qdd_task[i] + phiN[i]
+    pm = M @ qd
+    vt = V.T @ qd
+    for i in range(6):
+        obs[i] = pm[i]
+        obs[6 + i] = vt[i] - G[i] - B[i] - E[i] - D[i]
+        obs[12 + i] = abs(G[i]) + abs(B[i]) + abs(E[i]) + abs(D[i])
 
 
 @dataclass
@@ -197,6 +209,10 @@ class TaskSpaceController:
             qd + qdd h, t + h). With a zero-order hold of period T, h = T/2 makes the held
             torque right at mid-step, which removes the O(T) bias that the hold otherwise
             puts on the slow null-space loop (see README, "Deviations"). 0 = plain law.
+        observer: if given, a generalized-momentum disturbance observer
+            (:mod:`octarm_mj.observer`) estimates what the model gets wrong, d_hat (6,),
+            and the law applies tau_(10) - d_hat (not in the paper; README, "Deviations").
+            Needs lookahead = 0.
     """
 
     def __init__(
@@ -212,6 +228,7 @@ class TaskSpaceController:
         compensate_gravity: bool = True,
         compensate_damping: bool = True,
         lookahead: float = 0.0,
+        observer: ObserverGains | None = None,
     ) -> None:
         if not isinstance(params, ArmParams):
             raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
@@ -232,6 +249,12 @@ class TaskSpaceController:
         if not (math.isfinite(lookahead) and lookahead >= 0):
             raise ValueError(f"lookahead must be >= 0 [s], got {lookahead!r}")
         self.lookahead = float(lookahead)
+        if observer is not None and not isinstance(observer, ObserverGains):
+            raise ValueError(f"observer must be an ObserverGains or None, got {type(observer).__name__}")
+        if observer is not None and self.lookahead > 0:
+            raise ValueError("the disturbance observer needs lookahead = 0")
+        self.observer = MomentumObserver(observer) if observer is not None and observer.gain > 0 else None
+        self._obs = np.zeros(18)
         self._kp = np.asarray(gains.kp)
         self._kv = np.asarray(gains.kv)
         self._kn = np.asarray(gains.kn)
@@ -308,7 +331,13 @@ class TaskSpaceController:
             self.compensate_damping,
             self._tau,
             self._info,
+            self._obs,
         )
+        ob = self.observer
+        if ob is not None:
+            o = self._obs
+            self._tau -= ob.update(t, o[0:6], o[6:12], o[12:18])
+            ob.applied(self._tau)
         info = self._info
         self._qdd_cmd = info[17:23].copy()
         singular = info[16] > 0.0
@@ -328,3 +357,10 @@ class TaskSpaceController:
         if not np.all(np.isfinite(self._tau)):
             raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
         return self._tau.copy()
+
+    def applied(self, tau: Any) -> None:
+        """Tell the observer the generalized force the plant really applied (6,) [N, N m^2]
+        during the coming period (after actuator limits and delay); without this call it
+        assumes the torque it commanded."""
+        if self.observer is not None:
+            self.observer.applied(np.asarray(tau, float))

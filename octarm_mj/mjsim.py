@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from .controller import TaskSpaceController
-from .hardware import arm_index, ctrl_from_tau, estimate, material_pose
+from .hardware import arm_index, ctrl_from_tau, estimate, material_pose, tau_from_ctrl
 from .simulate import awgn, save_log, warm_up
 
 __all__ = ["MjLog", "run_mujoco", "mujoco_warnings"]
@@ -142,6 +142,7 @@ def run_mujoco(
     if isinstance(delay_steps, bool) or not isinstance(delay_steps, int) or delay_steps < 0:
         raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
     pending = [np.zeros(len(ix.act)) for _ in range(delay_steps)]
+    report_applied = getattr(controller, "observer", None) is not None
     n = int(round(duration / control_dt))
     rng = np.random.default_rng(seed)
     L: dict[str, Any] = {
@@ -208,6 +209,8 @@ def run_mujoco(
                         pending.append(c)
                         c = pending.pop(0)
                     data.ctrl[ix.act] = c
+                    if report_applied:
+                        controller.applied(tau_from_ctrl(qm, c))
                     st = getattr(controller, "state", None)
                     if st is not None:
                         L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N

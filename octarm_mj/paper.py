@@ -29,6 +29,7 @@ from scipy.optimize import least_squares
 
 from .controller import Gains, TaskSpaceController
 from .kinematics import pose
+from .observer import ObserverGains
 from .params import ArmParams
 from .simulate import SimLog, simulate
 from .trajectory import CurlSubtask, HoldPose, PaperPath, WeightedSubtask
@@ -105,10 +106,12 @@ def run_paper(
     dt: float = 1e-3,
     progress: bool = False,
     controller_params: ArmParams | None = None,
+    observer: ObserverGains | None = None,
 ) -> tuple[SimLog, PaperScenario]:
     """Simulate the paper's two phases; returns the log and the scenario state.
 
-    ``params`` is the plant; the controller uses ``controller_params`` (default: the same).
+    ``params`` is the plant; the controller uses ``controller_params`` (default: the same)
+    and, if given, a momentum disturbance ``observer`` (not in the paper).
     """
     p = params if params is not None else ArmParams()
     pc = controller_params if controller_params is not None else p
@@ -116,7 +119,11 @@ def run_paper(
     q_nom = nominal_posture(p, xd0)
     q0 = q_nom + Q0_OFFSET
     ctrl = TaskSpaceController(
-        pc, gains, PaperPath(), WeightedSubtask(PaperPath(), 3.0, q_nom, gain=POSTURE_GAIN)
+        pc,
+        gains,
+        PaperPath(),
+        WeightedSubtask(PaperPath(), 3.0, q_nom, gain=POSTURE_GAIN),
+        observer=observer,
     )
     scen = PaperScenario(p, switch_at=switch_at)
     log = simulate(

@@ -121,6 +121,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="cylinder mass [kg] (default 0.1)",
     )
+    ap.add_argument(
+        "--observer",
+        type=_number("--observer", minimum=0, strict=False),
+        default=None,
+        help="momentum disturbance observer bandwidth K_O [1/s] (default 0 = off, the paper's law)",
+    )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
@@ -144,6 +150,7 @@ def config_from_args(args: Any):
         "actuator_delay_s": args.delay,
         "cylinder_radius": args.cylinder_radius,
         "cylinder_mass": args.cylinder_mass,
+        "observer_gain": args.observer,
     }
     if args.gains == "paper":
         over.update(kp=150.0, kv=0.0, kn=1.0)

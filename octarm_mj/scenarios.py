@@ -36,6 +36,7 @@ from .hardware import arm_index, estimate, material_pose, qpos_from_q
 from .kinematics import pose
 from .mjcf import DEFAULT_SEGMENTS, TIMESTEP, Cylinder, build_mjcf, collision_radius
 from .mjsim import MjLog, run_mujoco
+from .observer import ObserverGains
 from .paper import Q0_OFFSET, error_stats, nominal_posture
 from .params import ArmParams
 from .trajectory import ConfigPath, CurlSubtask, HoldPose, PaperPath, WeightedSubtask
@@ -345,6 +346,7 @@ def run_grasp(
     control_dt: float = 1e-3,
     delay_steps: int = 0,
     on_checkpoint=None,
+    observer: ObserverGains | None = None,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
     """Run the grasp; returns the log, the event record, the MJCF text and the model."""
     p = params if params is not None else ArmParams()
@@ -361,6 +363,7 @@ def run_grasp(
         gains,
         traj,
         WeightedSubtask(traj, 3.0, traj, gain=c.approach_posture_gain),
+        observer=observer,
     )
     ev = GraspEvents(model, p, c, cyl, switch_at=switch_at)
     hold_s = 8 * (PUSH_S + SETTLE_S)
@@ -487,6 +490,7 @@ def run_tip(
     control_dt: float = 1e-3,
     delay_steps: int = 0,
     on_checkpoint=None,
+    observer: ObserverGains | None = None,
 ) -> tuple[MjLog, str, mujoco.MjModel]:
     """The paper's phase 1 (eq. (25)) on the MuJoCo arm."""
     p = params if params is not None else ArmParams()
@@ -501,6 +505,7 @@ def run_tip(
         gains if gains is not None else Gains(),
         PaperPath(),
         WeightedSubtask(PaperPath(), 3.0, qn, gain=TIP_POSTURE_GAIN),
+        observer=observer,
     )
     log = run_mujoco(
         model,
@@ -646,6 +651,7 @@ def run_config(
             dt=cdt,
             switch_at=switch_at or 20.0,
             progress=progress,
+            observer=cfg.observer(),
         )
         m = paper_metrics(
             log_p,
@@ -675,6 +681,7 @@ def run_config(
             control_dt=cdt,
             delay_steps=delay,
             on_checkpoint=_checkpointer(out),
+            observer=cfg.observer(),
         )
         m = tip_metrics(
             log, gains_name=_gains_name(gains), seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db
@@ -724,6 +731,7 @@ def run_config(
         control_dt=cdt,
         delay_steps=delay,
         on_checkpoint=_checkpointer(out),
+        observer=cfg.observer(),
     )
     render_s = 0.0
     if rec is not None:

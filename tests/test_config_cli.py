@@ -49,6 +49,7 @@ def configs(draw):
         actuator_delay_s=draw(st.floats(0.0, 0.05)),
         cylinder_dx=draw(st.floats(-0.1, 0.1)),
         cylinder_radius=draw(st.floats(0.01, 0.06)),
+        observer_gain=draw(st.sampled_from([0.0, 10.0, 300.0])),
     )
 
 
@@ -83,6 +84,8 @@ BAD = [
     ("model_mass_scale", (1.0, -1.0, 1.0)),
     ("model_axial_scale", (1.0, 1.0)),
     ("cylinder_dx", 0.5),
+    ("observer_gain", -1.0),
+    ("observer_gain", 2000.0),
 ]
 
 
@@ -133,6 +136,8 @@ def test_model_params_scales_per_section():
         (["--cylinder-radius", "0.3"], "cylinder_radius"),
         (["--duration", "abc"], "--duration"),
         (["--bogus"], "--bogus"),
+        (["--observer", "-3"], "--observer"),
+        (["--observer", "5000"], "observer_gain"),
         (["--config", "/nonexistent/c.toml"], "c.toml"),
     ],
 )

@@ -1,0 +1,140 @@
+"""Generalized-momentum disturbance observer (an addition to the paper's eq. (10)).
+
+Why: eq. (10) cancels the *model's* elastic terms B + E. When the plant's stiffness
+differs by dK, the closed loop keeps a spring of -dK that the task-space PD holds only
+if Kp exceeds dK/M, and that nothing holds in the null space of eq. (11) (README,
+"Robustness"). A model-based controller on real hardware needs some estimate of what
+its model gets wrong; this module gives one that needs no acceleration.
+
+With the model eq. (4), M qdd + V qd + G + B + E + D qd = tau + d, and Mdot = V + V^T
+(Property 2), the generalized momentum p = M qd obeys
+
+    p_dot = tau + d + V^T qd - G - B - E - D qd.
+
+The observer (De Luca & Mattone's residual)
+
+    r(t) = K_O ( p(t) - p(0) - int_0^t (tau + V^T qd - G - B - E - D qd + r) dt )
+
+obeys r_dot = K_O (d - r): a first-order low-pass estimate of the unmodelled
+generalized force d (6,) [N, N m^2] with time constant 1/K_O. The controller then
+applies tau = tau_(10) - d_hat, so the closed loop behaves as the nominal model the
+paper's Theorems 1-2 assume, for every disturbance slower than 1/K_O: stiffness, mass
+and damping mismatch alike.
+
+Contact is a disturbance too. Where the arm presses on an object the observer would
+integrate the controller's push without end (the object does not move, so the residual
+keeps growing with the squeeze); ``bound`` caps d_hat to a trust region around the
+model, |d_hat_j| <= bound (|B_j| + |E_j| + |D_j qd| + |G_j|) + floor_j: the model is
+believed to within a factor ``bound`` of its own conservative forces, so the squeeze
+can grow by at most that much beyond the nominal controller's.
+
+Discrete form (at the control rate, forward Euler on the integral, with the torque that
+was actually applied during the last period when the plant reports it):
+
+    I_k = I_{k-1} + T (tau_{k-1} + h_{k-1} + r_{k-1}),  r_k = K_O (p_k - p_0 - I_k),
+
+which gives r_k = (1 - K_O T) r_{k-1} + K_O T d: stable for K_O T < 2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ObserverGains", "MomentumObserver"]
+
+# Floors of the trust region [N] for lengths, [N m^2] for curvatures: the size of a
+# disturbance always believed possible even where the model's forces vanish (straight,
+# unstretched sections).
+_FLOOR = np.array([2.0, 2.0, 2.0, 0.02, 0.02, 0.02])
+
+
+@dataclass(frozen=True)
+class ObserverGains:
+    """Settings of the momentum observer.
+
+    Attributes:
+        gain: K_O [1/s], the observer's bandwidth (0 = observer off).
+        bound: trust-region factor on the model's conservative and damping forces [-]
+            (None = no cap).
+    """
+
+    gain: float = 30.0
+    bound: float | None = 0.5
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.gain) and self.gain >= 0):
+            raise ValueError(f"ObserverGains.gain must be finite and >= 0 [1/s], got {self.gain!r}")
+        if self.bound is not None and not (math.isfinite(self.bound) and self.bound >= 0):
+            raise ValueError(f"ObserverGains.bound must be >= 0 or None, got {self.bound!r}")
+
+
+class MomentumObserver:
+    """Discrete generalized-momentum observer of the unmodelled force d (6,).
+
+    The period T is the time between successive updates (the control period).
+
+    Args:
+        gains: :class:`ObserverGains`.
+    """
+
+    def __init__(self, gains: ObserverGains) -> None:
+        if not isinstance(gains, ObserverGains):
+            raise ValueError(f"gains must be an ObserverGains, got {type(gains).__name__}")
+        self.gains = gains
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past (the next update starts a new integral)."""
+        self._p0: np.ndarray | None = None
+        self._t = 0.0
+        self._integral = np.zeros(6)
+        self._h = np.zeros(6)
+        self._tau = np.zeros(6)
+        self.residual = np.zeros(6)  # r (6,) [N, N m^2], uncapped
+        self.estimate = np.zeros(6)  # d_hat (6,), capped
+        self.n_capped = 0
+
+    def update(self, t: float, p: np.ndarray, h: np.ndarray, scale: np.ndarray) -> np.ndarray:
+        """One step at time t [s]: momentum p = M qd (6,), h = V^T qd - G - B - E - D qd
+        (6,) and the trust-region scale |G| + |B| + |E| + |D qd| (6,) at the measured state.
+
+        Returns d_hat (6,) [N, N m^2].
+
+        Raises:
+            ValueError: time went backwards, or K_O T >= 2 (the discrete observer would be
+                unstable).
+        """
+        if self.gains.gain == 0.0:
+            return self.estimate
+        if self._p0 is None:
+            self._p0 = np.array(p, float)
+        else:
+            dt = t - self._t
+            if not dt >= 0:
+                raise ValueError(f"observer time went backwards: {self._t} -> {t} s")
+            if self.gains.gain * dt >= 2.0:
+                raise ValueError(
+                    f"observer gain {self.gains.gain} 1/s is unstable at period {dt} s (need K_O T < 2)"
+                )
+            self._integral += dt * (self._tau + self._h + self.residual)
+        self._t = float(t)
+        r = self.gains.gain * (p - self._p0 - self._integral)
+        self.residual = r
+        self._h = np.array(h, float)
+        b = self.gains.bound
+        if b is not None:
+            lim = b * scale + _FLOOR
+            d = np.clip(r, -lim, lim)
+            if np.any(d != r):
+                self.n_capped += 1
+        else:
+            d = r
+        self.estimate = d
+        return d
+
+    def applied(self, tau: np.ndarray) -> None:
+        """The generalized force actually applied during the coming period (6,)."""
+        self._tau = np.array(tau, float)
