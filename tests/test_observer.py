@@ -125,3 +125,22 @@ def test_observer_removes_the_stiffness_mismatch(factor):
     assert log.status == "ok"
     assert np.linalg.norm(log.e_true[-1][:2]) < 1e-3
     assert np.abs(log.q[-1] - Q0).max() < 0.1  # the null space did not run away
+
+
+@pytest.mark.parametrize("factor", [1.2, 0.8])
+def test_paper_scenario_with_stiffness_mismatch_and_observer(factor):
+    """The paper's phase 1 (eq. (25), 60 dB, 1 kHz hold) with the model's stiffness off
+    by 20 %: without the observer it diverges at 0.12 s (x1.2) or tracks 9.5 cm RMS
+    (x0.8); with K_O = 300 1/s it tracks to 0.08 / 0.13 mm RMS (measured over 5-20 s)."""
+    from octarm_mj.config import EpisodeConfig, run_episode
+
+    cfg = EpisodeConfig(
+        scenario="paper",
+        duration=20.5,
+        model_bending_scale=factor,
+        model_axial_scale=factor,
+        observer_gain=300.0,
+    )
+    m = run_episode(cfg)
+    assert m["status"] == "ok", m["message"]
+    assert m["tip_rms_error_m"] < 5e-4
