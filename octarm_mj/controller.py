@@ -253,7 +253,7 @@ class TaskSpaceController:
             raise ValueError(f"observer must be an ObserverGains or None, got {type(observer).__name__}")
         if observer is not None and self.lookahead > 0:
             raise ValueError("the disturbance observer needs lookahead = 0")
-        self.observer = MomentumObserver(observer) if observer is not None and observer.gain > 0 else None
+        self.observer = MomentumObserver(observer) if observer is not None and observer.active else None
         self._obs = np.zeros(18)
         self._kp = np.asarray(gains.kp)
         self._kv = np.asarray(gains.kv)

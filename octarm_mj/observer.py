@@ -56,19 +56,38 @@ class ObserverGains:
     """Settings of the momentum observer.
 
     Attributes:
-        gain: K_O [1/s], the observer's bandwidth (0 = observer off).
+        gain: K_O [1/s], the observer's bandwidth: one number, or 6 (one per row of q,
+            lengths first; a row with 0 is not observed). All 0 = observer off.
         bound: trust-region factor on the model's conservative and damping forces [-]
             (None = no cap).
     """
 
-    gain: float = 30.0
+    gain: float | tuple = 30.0
     bound: float | None = 0.5
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.gain) and self.gain >= 0):
+        try:
+            g = np.broadcast_to(np.asarray(self.gain, dtype=float), (6,))
+        except (TypeError, ValueError):
+            raise ValueError(f"ObserverGains.gain must be a number or 6 numbers, got {self.gain!r}") from None
+        if not (np.all(np.isfinite(g)) and np.all(g >= 0)):
             raise ValueError(f"ObserverGains.gain must be finite and >= 0 [1/s], got {self.gain!r}")
+        if np.ndim(self.gain) > 0:
+            object.__setattr__(self, "gain", tuple(float(x) for x in g))
+        else:
+            object.__setattr__(self, "gain", float(g[0]))
         if self.bound is not None and not (math.isfinite(self.bound) and self.bound >= 0):
             raise ValueError(f"ObserverGains.bound must be >= 0 or None, got {self.bound!r}")
+
+    @property
+    def gains6(self) -> np.ndarray:
+        """K_O per row (6,) [1/s]."""
+        return np.broadcast_to(np.asarray(self.gain, dtype=float), (6,)).copy()
+
+    @property
+    def active(self) -> bool:
+        """Whether any row is observed."""
+        return bool(np.any(self.gains6 > 0))
 
 
 class MomentumObserver:
@@ -84,6 +103,8 @@ class MomentumObserver:
         if not isinstance(gains, ObserverGains):
             raise ValueError(f"gains must be an ObserverGains, got {type(gains).__name__}")
         self.gains = gains
+        self._k = gains.gains6
+        self._kmax = float(self._k.max())
         self.reset()
 
     def reset(self) -> None:
@@ -107,7 +128,7 @@ class MomentumObserver:
             ValueError: time went backwards, or K_O T >= 2 (the discrete observer would be
                 unstable).
         """
-        if self.gains.gain == 0.0:
+        if self._kmax == 0.0:
             return self.estimate
         if self._p0 is None:
             self._p0 = np.array(p, float)
@@ -115,13 +136,13 @@ class MomentumObserver:
             dt = t - self._t
             if not dt >= 0:
                 raise ValueError(f"observer time went backwards: {self._t} -> {t} s")
-            if self.gains.gain * dt >= 2.0:
+            if self._kmax * dt >= 2.0:
                 raise ValueError(
-                    f"observer gain {self.gains.gain} 1/s is unstable at period {dt} s (need K_O T < 2)"
+                    f"observer gain {self._kmax} 1/s is unstable at period {dt} s (need K_O T < 2)"
                 )
             self._integral += dt * (self._tau + self._h + self.residual)
         self._t = float(t)
-        r = self.gains.gain * (p - self._p0 - self._integral)
+        r = self._k * (p - self._p0 - self._integral)
         self.residual = r
         self._h = np.array(h, float)
         b = self.gains.bound

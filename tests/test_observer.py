@@ -20,12 +20,13 @@ Q0 = np.array([0.30, 0.28, 0.26, 1.0, 1.0, 0.5])
 X_GOAL = tuple(pose(Q0, 3.0) + np.array([0.02, 0.02, 0.0]))
 
 
-def test_discrete_step_response_is_closed_form():
-    """p_dot = tau + h + d with constant d: r_k = d (1 - (1 - K_O T)^k) exactly."""
+@pytest.mark.parametrize("gain", [40.0, (100.0, 100.0, 100.0, 0.0, 5.0, 40.0)])
+def test_discrete_step_response_is_closed_form(gain):
+    """p_dot = tau + h + d with constant d: r_k = d (1 - (1 - K_O T)^k) exactly, row by row."""
     rng = np.random.default_rng(0)
     d = rng.normal(size=6)
-    ko, T = 40.0, 1e-3
-    ob = MomentumObserver(ObserverGains(ko, None))
+    ko, T = np.broadcast_to(np.asarray(gain), (6,)), 1e-3
+    ob = MomentumObserver(ObserverGains(gain, None))
     p = rng.normal(size=6)
     for k in range(200):
         tau, h = rng.normal(size=6), rng.normal(size=6)
@@ -52,7 +53,13 @@ def test_bound_caps_the_estimate_but_not_the_residual():
 
 @pytest.mark.parametrize(
     ("kwargs", "needle"),
-    [({"gain": -1.0}, "gain"), ({"gain": float("nan")}, "gain"), ({"bound": -0.1}, "bound")],
+    [
+        ({"gain": -1.0}, "gain"),
+        ({"gain": float("nan")}, "gain"),
+        ({"gain": (1.0, 2.0)}, "gain"),
+        ({"gain": (1.0,) * 5 + (-1.0,)}, "gain"),
+        ({"bound": -0.1}, "bound"),
+    ],
 )
 def test_bad_settings_name_themselves(kwargs, needle):
     with pytest.raises(ValueError, match=needle):
@@ -72,6 +79,8 @@ def test_unstable_period_and_time_reversal_are_refused():
         TaskSpaceController(P, Gains(), HoldPose(X_GOAL), observer=ObserverGains(), lookahead=5e-4)
     with pytest.raises(ValueError, match="ObserverGains"):
         TaskSpaceController(P, Gains(), HoldPose(X_GOAL), observer=30.0)  # type: ignore[arg-type]
+    off = TaskSpaceController(P, Gains(), HoldPose(X_GOAL), observer=ObserverGains((0.0,) * 6))
+    assert off.observer is None
 
 
 def _hold(model: ArmParams, observer: ObserverGains | None, duration: float = 3.0):
