@@ -28,6 +28,7 @@ from numba import njit
 
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
 from .kinematics import point_kin, split_u
+from .adaptation import AdaptationGains, StiffnessAdaptation
 from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
 from .trajectory import ZeroSubtask
@@ -213,6 +214,9 @@ class TaskSpaceController:
             (:mod:`octarm_mj.observer`) estimates what the model gets wrong, d_hat (6,),
             and the law applies tau_(10) - d_hat (not in the paper; README, "Deviations").
             Needs lookahead = 0.
+        adaptation: if given, the model's stiffness (EI and K_a per section) is identified
+            online (:mod:`octarm_mj.adaptation`) and eq. (10) uses the estimate (not in
+            the paper; README, "Deviations"). Needs lookahead = 0.
     """
 
     def __init__(
@@ -229,6 +233,7 @@ class TaskSpaceController:
         compensate_damping: bool = True,
         lookahead: float = 0.0,
         observer: ObserverGains | None = None,
+        adaptation: AdaptationGains | None = None,
     ) -> None:
         if not isinstance(params, ArmParams):
             raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
@@ -255,6 +260,11 @@ class TaskSpaceController:
             raise ValueError("the disturbance observer needs lookahead = 0")
         self.observer = MomentumObserver(observer) if observer is not None and observer.active else None
         self._obs = np.zeros(18)
+        if adaptation is not None and not isinstance(adaptation, AdaptationGains):
+            raise ValueError(f"adaptation must be an AdaptationGains or None, got {type(adaptation).__name__}")
+        if adaptation is not None and self.lookahead > 0:
+            raise ValueError("the stiffness adaptation needs lookahead = 0")
+        self.adaptation = StiffnessAdaptation(params.arrays, adaptation) if adaptation is not None else None
         self._kp = np.asarray(gains.kp)
         self._kv = np.asarray(gains.kv)
         self._kn = np.asarray(gains.kn)
@@ -308,8 +318,9 @@ class TaskSpaceController:
         xd, xd_d, xd_dd = self.trajectory(t)
         g, gd = self.subtask(t, qv, qdv)
         p = self.params
+        ad = self.adaptation
         _law(
-            p.arrays,
+            ad.arrays() if ad is not None else p.arrays,
             p.gravity_array,
             GAUSS_NODES,
             GAUSS_WEIGHTS,
@@ -338,6 +349,9 @@ class TaskSpaceController:
             o = self._obs
             self._tau -= ob.update(t, o[0:6], o[6:12], o[12:18])
             ob.applied(self._tau)
+        if ad is not None:
+            ad.update(t, qv, self._obs)
+            ad.applied(self._tau)
         info = self._info
         self._qdd_cmd = info[17:23].copy()
         singular = info[16] > 0.0
@@ -364,3 +378,10 @@ class TaskSpaceController:
         assumes the torque it commanded."""
         if self.observer is not None:
             self.observer.applied(np.asarray(tau, float))
+        if self.adaptation is not None:
+            self.adaptation.applied(np.asarray(tau, float))
+
+    @property
+    def wants_applied(self) -> bool:
+        """Whether :meth:`applied` is used (an observer or an adaptation is on)."""
+        return self.observer is not None or self.adaptation is not None

@@ -142,7 +142,7 @@ def run_mujoco(
     if isinstance(delay_steps, bool) or not isinstance(delay_steps, int) or delay_steps < 0:
         raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
     pending = [np.zeros(len(ix.act)) for _ in range(delay_steps)]
-    report_applied = getattr(controller, "observer", None) is not None
+    report_applied = bool(getattr(controller, "wants_applied", False))
     n = int(round(duration / control_dt))
     rng = np.random.default_rng(seed)
     L: dict[str, Any] = {

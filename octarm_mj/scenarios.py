@@ -36,6 +36,7 @@ from .hardware import arm_index, estimate, material_pose, qpos_from_q
 from .kinematics import pose
 from .mjcf import DEFAULT_SEGMENTS, TIMESTEP, Cylinder, build_mjcf, collision_radius
 from .mjsim import MjLog, run_mujoco
+from .adaptation import AdaptationGains
 from .observer import ObserverGains
 from .paper import Q0_OFFSET, error_stats, nominal_posture
 from .params import ArmParams
@@ -103,6 +104,7 @@ class GraspConfig:
     kp: float = 400.0
     kv: float = 20.0
     kn: float = 10.0
+    freeze_adaptation: bool = True
 
 
 def design_grasp(params: ArmParams, cfg: GraspConfig) -> tuple[np.ndarray, np.ndarray, Cylinder]:
@@ -292,6 +294,9 @@ class GraspEvents:
 
     def _start_wrap(self, t, model, data, ctrl, cs) -> None:
         qh, _ = estimate(model, data)
+        if getattr(ctrl, "adaptation", None) is not None and self.cfg.freeze_adaptation:
+            # Contact forces would read as stiffness: keep what the free approach identified.
+            ctrl.adaptation.frozen = True
         if cs:
             us = [_contact_u(model, data, p) for p in cs]
             u_c = float(np.median(us))
@@ -347,6 +352,7 @@ def run_grasp(
     delay_steps: int = 0,
     on_checkpoint=None,
     observer: ObserverGains | None = None,
+    adaptation: AdaptationGains | None = None,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
     """Run the grasp; returns the log, the event record, the MJCF text and the model."""
     p = params if params is not None else ArmParams()
@@ -364,6 +370,7 @@ def run_grasp(
         traj,
         WeightedSubtask(traj, 3.0, traj, gain=c.approach_posture_gain),
         observer=observer,
+        adaptation=adaptation,
     )
     ev = GraspEvents(model, p, c, cyl, switch_at=switch_at)
     hold_s = 8 * (PUSH_S + SETTLE_S)
@@ -491,6 +498,8 @@ def run_tip(
     delay_steps: int = 0,
     on_checkpoint=None,
     observer: ObserverGains | None = None,
+    adaptation: AdaptationGains | None = None,
+    posture_gain: float = TIP_POSTURE_GAIN,
 ) -> tuple[MjLog, str, mujoco.MjModel]:
     """The paper's phase 1 (eq. (25)) on the MuJoCo arm."""
     p = params if params is not None else ArmParams()
@@ -504,8 +513,9 @@ def run_tip(
         controller_params if controller_params is not None else p,
         gains if gains is not None else Gains(),
         PaperPath(),
-        WeightedSubtask(PaperPath(), 3.0, qn, gain=TIP_POSTURE_GAIN),
+        WeightedSubtask(PaperPath(), 3.0, qn, gain=posture_gain),
         observer=observer,
+        adaptation=adaptation,
     )
     log = run_mujoco(
         model,

@@ -1,0 +1,132 @@
+"""Online identification of the arm's stiffness (an addition to the paper's eq. (10)).
+
+Eq. (10) cancels the model's elastic forces B(q) + E(q). Both are linear in the
+stiffness parameters of each section i (``params`` module):
+
+    B_s,i = c_i s_i k_i^2,  B_k,i = c_i s_i^2 k_i,  E_s,i = K_a,i (s_i - L0_i),  c_i = EI_i/L0_i,
+
+so with relative parameters rho = (c_i / c_i^model, K_a,i / K_a,i^model) the model's
+elastic force is Y(q) rho, Y (per section, rows s_i and k_i; columns c_i, K_a,i):
+
+    Y_i = [[c^m s k^2, K_a^m (s - L0)],
+           [c^m s^2 k, 0             ]].
+
+A generalized-momentum residual r (:class:`~octarm_mj.observer.MomentumObserver`,
+computed with the current estimate, *not* fed back) estimates d = Y (rho_hat - rho) at
+low frequency. A normalized gradient law drives the estimate toward the plant's:
+
+    rho_hat_dot = -gamma Y^T W r / (eps + tr(Y^T W Y)),  rho_hat in [lo, hi],
+
+with W = diag(1/F_s^2, 1/F_k^2) making the rows dimensionless. Only the slow estimate
+reaches the torque, through the model's B + E: unlike a disturbance observer fed back
+directly, its loop gain falls off as gamma/omega at the frequencies where the
+discretized MuJoCo arm departs from the constant-curvature model (README, Robustness).
+
+The estimate starts at ``prior`` (< 1: a model believed *softer* than it is). A model
+stiffer than the plant leaves a negative spring that the null space of eq. (11) cannot
+hold (the paper's law diverges on its own model at a 1 % over-estimate); one that is
+softer leaves a positive spring, which is stable, and the law raises it from there.
+``frozen`` stops the update (e.g. in contact, where contact forces would read as
+stiffness).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .observer import MomentumObserver, ObserverGains
+
+__all__ = ["AdaptationGains", "StiffnessAdaptation"]
+
+
+@dataclass(frozen=True)
+class AdaptationGains:
+    """Settings of the stiffness identification.
+
+    Attributes:
+        rate: gamma [1/s], the convergence rate in an excited direction.
+        observer_gain: K_O [1/s] of the momentum residual it reads.
+        prior: initial relative stiffness rho_hat(0) [-] (same for all six).
+        lo, hi: bounds of rho_hat [-].
+        force_scale: (F_s [N], F_k [N m^2]) normalizing the length and curvature rows.
+        eps: regularization of the normalization [-] (a row excited at sqrt(eps) of its
+            scale adapts at half the rate).
+    """
+
+    rate: float = 5.0
+    observer_gain: float = 50.0
+    prior: float = 0.8
+    lo: float = 0.5
+    hi: float = 1.5
+    force_scale: tuple = (10.0, 0.1)
+    eps: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("rate", "observer_gain", "prior", "lo", "hi", "eps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"AdaptationGains.{name} must be a finite number >= 0, got {v!r}")
+        if not 0 < self.lo <= self.prior <= self.hi:
+            raise ValueError(
+                f"AdaptationGains needs 0 < lo <= prior <= hi, got {self.lo}, {self.prior}, {self.hi}"
+            )
+        fs = tuple(float(x) for x in self.force_scale)
+        if len(fs) != 2 or not all(math.isfinite(x) and x > 0 for x in fs):
+            raise ValueError(f"AdaptationGains.force_scale must be 2 numbers > 0, got {self.force_scale!r}")
+        object.__setattr__(self, "force_scale", fs)
+
+
+class StiffnessAdaptation:
+    """Estimate rho_hat (2, 3): rows (EI/L0, K_a) relative to the model, per section.
+
+    Args:
+        model_arrays: the controller model's packed (8, 3) arrays (``ArmParams.arrays``).
+        gains: :class:`AdaptationGains`.
+    """
+
+    def __init__(self, model_arrays: np.ndarray, gains: AdaptationGains) -> None:
+        if not isinstance(gains, AdaptationGains):
+            raise ValueError(f"gains must be an AdaptationGains, got {type(gains).__name__}")
+        self.gains = gains
+        self._base = np.array(model_arrays, float)
+        self.observer = MomentumObserver(ObserverGains(gains.observer_gain, None))
+        self.rho = np.full((2, 3), gains.prior)
+        self.frozen = False
+        self._t: float | None = None
+        self._w = np.array([1.0 / gains.force_scale[0] ** 2, 1.0 / gains.force_scale[1] ** 2])
+
+    def arrays(self) -> np.ndarray:
+        """The model's packed arrays with the current stiffness estimate (8, 3)."""
+        a = self._base.copy()
+        a[2] *= self.rho[0]
+        a[3] *= self.rho[1]
+        return a
+
+    def update(self, t: float, q: np.ndarray, obs: np.ndarray) -> None:
+        """One step with the measured q (6,) and the law's observer inputs obs (18,)
+        (momentum, h, scale), computed with :meth:`arrays`."""
+        self.observer.update(t, obs[0:6], obs[6:12], obs[12:18])
+        dt = 0.0 if self._t is None else t - self._t
+        self._t = float(t)
+        if self.frozen or dt <= 0.0:
+            return
+        r = self.observer.residual
+        g = self.gains
+        b = self._base
+        for i in range(3):
+            s, k = q[i], q[3 + i]
+            c_m, ka_m, l0 = b[2, i], b[3, i], b[4, i]
+            y = np.array([[c_m * s * k * k, ka_m * (s - l0)], [c_m * s * s * k, 0.0]])  # (2, 2)
+            ri = np.array([r[i], r[3 + i]])
+            wy = self._w[:, None] * y
+            num = y.T @ (self._w * ri)
+            den = g.eps + float(np.sum(y * wy))
+            self.rho[:, i] -= dt * g.rate * num / den
+        np.clip(self.rho, g.lo, g.hi, out=self.rho)
+
+    def applied(self, tau: np.ndarray) -> None:
+        """The generalized force applied during the coming period (6,)."""
+        self.observer.applied(tau)
