@@ -26,8 +26,8 @@ The estimate starts at ``prior`` (< 1: a model believed *softer* than it is). A 
 stiffer than the plant leaves a negative spring that the null space of eq. (11) cannot
 hold (the paper's law diverges on its own model at a 1 % over-estimate); one that is
 softer leaves a positive spring, which is stable, and the law raises it from there.
-``frozen`` stops the update (e.g. in contact, where contact forces would read as
-stiffness).
+:meth:`freeze` stops the update of chosen parameters (e.g. in contact, where contact
+forces read as stiffness).
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ class StiffnessAdaptation:
         self._base = np.array(model_arrays, float)
         self.observer = MomentumObserver(ObserverGains(gains.observer_gain, None))
         self.rho = np.full((2, 3), gains.prior)
-        self.frozen = False
+        self.frozen = np.zeros((2, 3), dtype=bool)  # (2, 3): rows (EI/L0, K_a), per section
         self._t: float | None = None
         self._w = np.array([1.0 / gains.force_scale[0] ** 2, 1.0 / gains.force_scale[1] ** 2])
 
@@ -111,7 +111,7 @@ class StiffnessAdaptation:
         self.observer.update(t, obs[0:6], obs[6:12], obs[12:18])
         dt = 0.0 if self._t is None else t - self._t
         self._t = float(t)
-        if self.frozen or dt <= 0.0:
+        if dt <= 0.0 or self.frozen.all():
             return
         r = self.observer.residual
         g = self.gains
@@ -124,8 +124,15 @@ class StiffnessAdaptation:
             wy = self._w[:, None] * y
             num = y.T @ (self._w * ri)
             den = g.eps + float(np.sum(y * wy))
-            self.rho[:, i] -= dt * g.rate * num / den
+            self.rho[:, i] -= np.where(self.frozen[:, i], 0.0, dt * g.rate * num / den)
         np.clip(self.rho, g.lo, g.hi, out=self.rho)
+
+    def freeze(self, *, keep: tuple[tuple[int, int], ...] = ()) -> None:
+        """Stop the update of every parameter except ``keep`` ((row, section) pairs; row 0
+        = EI/L0, 1 = K_a)."""
+        self.frozen[:] = True
+        for r, i in keep:
+            self.frozen[r, i] = False
 
     def applied(self, tau: np.ndarray) -> None:
         """The generalized force applied during the coming period (6,)."""

@@ -105,6 +105,7 @@ class GraspConfig:
     kv: float = 20.0
     kn: float = 10.0
     freeze_adaptation: bool = True
+    adapt_in_contact: tuple = (2,)
 
 
 def design_grasp(params: ArmParams, cfg: GraspConfig) -> tuple[np.ndarray, np.ndarray, Cylinder]:
@@ -295,8 +296,11 @@ class GraspEvents:
     def _start_wrap(self, t, model, data, ctrl, cs) -> None:
         qh, _ = estimate(model, data)
         if getattr(ctrl, "adaptation", None) is not None and self.cfg.freeze_adaptation:
-            # Contact forces would read as stiffness: keep what the free approach identified.
-            ctrl.adaptation.frozen = True
+            # Contact forces would read as stiffness: keep what the free approach identified,
+            # except the tip section's bending stiffness, which the approach (k3 ~ 0) cannot
+            # see; in contact its estimate also absorbs the cylinder's resistance to the curl
+            # (a squeeze that grows up to the estimate's upper bound).
+            ctrl.adaptation.freeze(keep=tuple((0, i) for i in self.cfg.adapt_in_contact))
         if cs:
             us = [_contact_u(model, data, p) for p in cs]
             u_c = float(np.median(us))
