@@ -47,7 +47,8 @@ class AdaptationGains:
     """Settings of the stiffness identification.
 
     Attributes:
-        rate: gamma [1/s], the convergence rate in an excited direction.
+        rate: gamma [1/s], the convergence rate in an excited direction (15: converges
+            within ~0.2 s, slow against the MuJoCo arm's fast modes, see README).
         observer_gain: K_O [1/s] of the momentum residual it reads.
         prior: initial relative stiffness rho_hat(0) [-] (same for all six).
         lo, hi: bounds of rho_hat [-].
@@ -56,7 +57,7 @@ class AdaptationGains:
             scale adapts at half the rate).
     """
 
-    rate: float = 5.0
+    rate: float = 15.0
     observer_gain: float = 50.0
     prior: float = 0.8
     lo: float = 0.5

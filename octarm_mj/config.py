@@ -59,6 +59,9 @@ class EpisodeConfig:
         observer_gain: bandwidth K_O [1/s] of the controller's momentum disturbance
             observer (:mod:`octarm_mj.observer`; 0 = off, the paper's law). It must be
             below 2 x control_hz.
+        adaptation: online stiffness identification (:mod:`octarm_mj.adaptation`): True,
+            False, or None for the scenario's default (on for grasp, off for tip; the
+            analytic paper scenario runs the paper's law only).
     """
 
     scenario: str = "grasp"
@@ -82,6 +85,7 @@ class EpisodeConfig:
     cylinder_mass: float = 0.10
     cylinder_friction: float = 0.5
     observer_gain: float = 0.0
+    adaptation: bool | None = None
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
@@ -123,6 +127,10 @@ class EpisodeConfig:
             raise ValueError(
                 f"EpisodeConfig.control_hz must divide 1000 Hz or exceed it, got {self.control_hz!r}"
             )
+        if self.adaptation is not None and not isinstance(self.adaptation, bool):
+            raise ValueError(f"EpisodeConfig.adaptation must be true, false or none, got {self.adaptation!r}")
+        if self.adaptation and self.scenario == "paper":
+            raise ValueError("EpisodeConfig.adaptation is for the MuJoCo scenarios (tip, grasp), not 'paper'")
         if self.observer_gain >= 2.0 * self.control_hz:
             raise ValueError(
                 f"EpisodeConfig.observer_gain={self.observer_gain} 1/s is unstable at "
@@ -157,6 +165,13 @@ class EpisodeConfig:
 
         return ObserverGains(self.observer_gain) if self.observer_gain > 0 else None
 
+    def adaptation_gains(self):
+        """The controller's :class:`~octarm_mj.adaptation.AdaptationGains`, or None (off)."""
+        from .adaptation import AdaptationGains
+
+        on = self.adaptation if self.adaptation is not None else self.scenario == "grasp"
+        return AdaptationGains() if on else None
+
     def with_overrides(self, **kw: Any) -> EpisodeConfig:
         """A copy with some fields replaced (None values are ignored)."""
         return replace(self, **{k: v for k, v in kw.items() if v is not None})
@@ -184,7 +199,7 @@ class EpisodeConfig:
             if bad:
                 raise ValueError(f"ArmParams has no field(s) {sorted(bad)}")
             d["plant"] = ArmParams(**{k: tuple(v) for k, v in pd.items()})
-        for k in ("duration", "kp", "kv", "kn", "snr_db"):
+        for k in ("duration", "kp", "kv", "kn", "snr_db", "adaptation"):
             if d.get(k) == "none":
                 d[k] = None
         return cls(**d)

@@ -26,9 +26,9 @@ from typing import Any, Protocol
 import numpy as np
 from numba import njit
 
+from .adaptation import AdaptationGains, StiffnessAdaptation
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
 from .kinematics import point_kin, split_u
-from .adaptation import AdaptationGains, StiffnessAdaptation
 from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
 from .trajectory import ZeroSubtask
@@ -261,7 +261,9 @@ class TaskSpaceController:
         self.observer = MomentumObserver(observer) if observer is not None and observer.active else None
         self._obs = np.zeros(18)
         if adaptation is not None and not isinstance(adaptation, AdaptationGains):
-            raise ValueError(f"adaptation must be an AdaptationGains or None, got {type(adaptation).__name__}")
+            raise ValueError(
+                f"adaptation must be an AdaptationGains or None, got {type(adaptation).__name__}"
+            )
         if adaptation is not None and self.lookahead > 0:
             raise ValueError("the stiffness adaptation needs lookahead = 0")
         self.adaptation = StiffnessAdaptation(params.arrays, adaptation) if adaptation is not None else None

@@ -127,6 +127,22 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="momentum disturbance observer bandwidth K_O [1/s] (default 0 = off, the paper's law)",
     )
+    ad = ap.add_mutually_exclusive_group()
+    ad.add_argument(
+        "--adapt",
+        dest="adapt",
+        action="store_const",
+        const=True,
+        default=None,
+        help="identify the arm's stiffness online (default for grasp)",
+    )
+    ad.add_argument(
+        "--no-adapt",
+        dest="adapt",
+        action="store_const",
+        const=False,
+        help="the paper's law as printed, no stiffness identification (default for tip)",
+    )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
@@ -151,6 +167,7 @@ def config_from_args(args: Any):
         "cylinder_radius": args.cylinder_radius,
         "cylinder_mass": args.cylinder_mass,
         "observer_gain": args.observer,
+        "adaptation": args.adapt,
     }
     if args.gains == "paper":
         over.update(kp=150.0, kv=0.0, kn=1.0)

@@ -31,12 +31,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from .adaptation import AdaptationGains
 from .controller import Gains, TaskSpaceController
 from .hardware import arm_index, estimate, material_pose, qpos_from_q
 from .kinematics import pose
 from .mjcf import DEFAULT_SEGMENTS, TIMESTEP, Cylinder, build_mjcf, collision_radius
 from .mjsim import MjLog, run_mujoco
-from .adaptation import AdaptationGains
 from .observer import ObserverGains
 from .paper import Q0_OFFSET, error_stats, nominal_posture
 from .params import ArmParams
@@ -56,7 +56,9 @@ PHASES = ("approach", "wrap", "hold test", "done")
 HOLD_FORCE_FACTOR = 1.25
 PUSH_S = 0.6  # [s] push duration per direction
 SETTLE_S = 0.3  # [s] pause between pushes
-TIP_POSTURE_GAIN = 1.0  # [1/s] null-space posture gain of the tip scenario
+TIP_POSTURE_GAIN = 1.0  # [1/s] null-space posture gain of the tip scenario (paper's law)
+TIP_ADAPTIVE_POSTURE_GAIN = 30.0  # [1/s] the same with the stiffness identification on
+GRASP_ADAPTATION = AdaptationGains()  # the grasp's default: stiffness identified online
 
 
 @dataclass(frozen=True)
@@ -76,11 +78,20 @@ class GraspConfig:
         curl_gain, curl_max_rate, curl_ramp: the curl sub-task's position gain [1/s], rate
             clip [1/(m s)] and set-point ramp [1/(m s)] (see CurlSubtask).
         hold_gain: once wrapped, posture gain [1/s] holding s1, s2, s3, k1, k2 (0 = off).
-        approach_posture_gain: gain [1/s] of the approach's configuration-path sub-task.
+        approach_posture_gain: gain [1/s] of the approach's configuration-path sub-task
+            (30: with K_N = 10 a null-space stiffness of 300 1/s^2, which holds the null
+            space while the stiffness estimate converges; 2 was enough only for an exact
+            model).
         wrap_hold_gains: gains [1/s] holding s1, s2, s3 during the wrap.
         kp, kv, kn: controller gains, the same in every phase: Kp = 400 with Kv = 20
             (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on MuJoCo, and
             the grip's stiffness grows with Kp), K_N = 10.
+        adapt_in_contact: sections whose bending-stiffness estimate keeps adapting after
+            contact (with :mod:`octarm_mj.adaptation` on); every other estimate freezes at
+            contact, where contact forces read as stiffness. Adapting the bending ones in
+            contact turns the cylinder's resistance into a larger bending feed-forward (a
+            squeeze bounded by the estimate's upper bound); freezing the axial ones keeps
+            the contact's axial loads from over-stretching the sections.
     """
 
     cylinder_radius: float = 0.035
@@ -99,13 +110,12 @@ class GraspConfig:
     curl_max_rate: float = 40.0
     curl_ramp: float = 4.0
     hold_gain: float = 10.0
-    approach_posture_gain: float = 2.0
+    approach_posture_gain: float = 30.0
     wrap_hold_gains: tuple = (3.0, 3.0, 10.0)
     kp: float = 400.0
     kv: float = 20.0
     kn: float = 10.0
-    freeze_adaptation: bool = True
-    adapt_in_contact: tuple = (2,)
+    adapt_in_contact: tuple = (0, 1, 2)
 
 
 def design_grasp(params: ArmParams, cfg: GraspConfig) -> tuple[np.ndarray, np.ndarray, Cylinder]:
@@ -295,12 +305,12 @@ class GraspEvents:
 
     def _start_wrap(self, t, model, data, ctrl, cs) -> None:
         qh, _ = estimate(model, data)
-        if getattr(ctrl, "adaptation", None) is not None and self.cfg.freeze_adaptation:
-            # Contact forces would read as stiffness: keep what the free approach identified,
-            # except the tip section's bending stiffness, which the approach (k3 ~ 0) cannot
-            # see; in contact its estimate also absorbs the cylinder's resistance to the curl
-            # (a squeeze that grows up to the estimate's upper bound).
-            ctrl.adaptation.freeze(keep=tuple((0, i) for i in self.cfg.adapt_in_contact))
+        if getattr(ctrl, "adaptation", None) is not None:
+            # Contact forces read as stiffness: the axial estimates keep what the free
+            # approach identified; the bending ones (the tip section's is not even seen
+            # before the curl, k3 ~ 0) keep adapting, absorbing the cylinder's resistance
+            # into the bending feed-forward (GraspConfig.adapt_in_contact).
+            ctrl.adaptation.freeze(keep=tuple((0, int(i)) for i in self.cfg.adapt_in_contact))
         if cs:
             us = [_contact_u(model, data, p) for p in cs]
             u_c = float(np.median(us))
@@ -356,9 +366,13 @@ def run_grasp(
     delay_steps: int = 0,
     on_checkpoint=None,
     observer: ObserverGains | None = None,
-    adaptation: AdaptationGains | None = None,
+    adaptation: AdaptationGains | None = GRASP_ADAPTATION,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
-    """Run the grasp; returns the log, the event record, the MJCF text and the model."""
+    """Run the grasp; returns the log, the event record, the MJCF text and the model.
+
+    By default the controller identifies the arm's stiffness online
+    (:mod:`octarm_mj.adaptation`); ``adaptation=None`` runs the paper's law as printed.
+    """
     p = params if params is not None else ArmParams()
     c = cfg if cfg is not None else GraspConfig()
     xml, model, cyl, q0, q_end = build_grasp_model(p, c, segments, timestep)
@@ -397,6 +411,7 @@ def run_grasp(
         stop=lambda: "hold test finished" if ev.phase == 3 else None,
     )
     log.extra["n_singular"] = ctrl.n_singular
+    _record_adaptation(log, ctrl)
     return log, ev, xml, model
 
 
@@ -503,9 +518,16 @@ def run_tip(
     on_checkpoint=None,
     observer: ObserverGains | None = None,
     adaptation: AdaptationGains | None = None,
-    posture_gain: float = TIP_POSTURE_GAIN,
+    posture_gain: float | None = None,
 ) -> tuple[MjLog, str, mujoco.MjModel]:
-    """The paper's phase 1 (eq. (25)) on the MuJoCo arm."""
+    """The paper's phase 1 (eq. (25)) on the MuJoCo arm.
+
+    ``adaptation`` turns on the online stiffness identification; ``posture_gain`` [1/s]
+    (default 1, or 30 with the identification: it needs the null space held while it
+    converges) is the gain of the null-space posture sub-task.
+    """
+    if posture_gain is None:
+        posture_gain = TIP_POSTURE_GAIN if adaptation is None else TIP_ADAPTIVE_POSTURE_GAIN
     p = params if params is not None else ArmParams()
     xml = build_mjcf(p, segments, "arm", timestep=timestep)
     model = mujoco.MjModel.from_xml_string(xml)
@@ -533,7 +555,28 @@ def run_tip(
         delay_steps=delay_steps,
         on_checkpoint=on_checkpoint,
     )
+    _record_adaptation(log, ctrl)
     return log, xml, model
+
+
+def _record_adaptation(log: MjLog, ctrl: TaskSpaceController) -> None:
+    """The final stiffness estimate (relative to the model) into ``log.extra``."""
+    ad = ctrl.adaptation
+    if ad is not None:
+        log.extra["stiffness_estimate"] = {"bending": ad.rho[0].tolist(), "axial": ad.rho[1].tolist()}
+
+
+def _adaptation_metrics(cfg: Any, log: MjLog) -> dict[str, Any]:
+    """Whether the identification ran, what it found and the truth (plant / model)."""
+    est = log.extra.get("stiffness_estimate")
+    return {
+        "adaptation": est is not None,
+        "stiffness_estimate_over_model": est,
+        "stiffness_plant_over_model": {
+            "bending": [1.0 / x for x in cfg.model_bending_scale],
+            "axial": [1.0 / x for x in cfg.model_axial_scale],
+        },
+    }
 
 
 def tip_metrics(
@@ -696,6 +739,7 @@ def run_config(
             delay_steps=delay,
             on_checkpoint=_checkpointer(out),
             observer=cfg.observer(),
+            adaptation=cfg.adaptation_gains(),
         )
         m = tip_metrics(
             log, gains_name=_gains_name(gains), seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db
@@ -708,6 +752,7 @@ def run_config(
         else:
             m["reason"] = "ok"
         m["success"] = m["reason"] == "ok"
+        m.update(_adaptation_metrics(cfg, log))
         if out:
             _write_common(out, log, xml, m)
             _mujoco_plots(out, log, "tip", None)
@@ -746,6 +791,7 @@ def run_config(
         delay_steps=delay,
         on_checkpoint=_checkpointer(out),
         observer=cfg.observer(),
+        adaptation=cfg.adaptation_gains(),
     )
     render_s = 0.0
     if rec is not None:
@@ -757,6 +803,7 @@ def run_config(
     m["realtime_factor"] = m["duration_s"] / m["wall_s"]
     m["video_s"] = render_s
     m["total_wall_s"] = time.perf_counter() - t0
+    m.update(_adaptation_metrics(cfg, log))
     if rec is not None:
         m["video"] = os.path.join(out or ".", "grasp.mp4")
     if out:
