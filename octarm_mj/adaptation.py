@@ -117,15 +117,17 @@ class StiffnessAdaptation:
         r = self.observer.residual
         g = self.gains
         b = self._base
-        for i in range(3):
-            s, k = q[i], q[3 + i]
-            c_m, ka_m, l0 = b[2, i], b[3, i], b[4, i]
-            y = np.array([[c_m * s * k * k, ka_m * (s - l0)], [c_m * s * s * k, 0.0]])  # (2, 2)
-            ri = np.array([r[i], r[3 + i]])
-            wy = self._w[:, None] * y
-            num = y.T @ (self._w * ri)
-            den = g.eps + float(np.sum(y * wy))
-            self.rho[:, i] -= np.where(self.frozen[:, i], 0.0, dt * g.rate * num / den)
+        s, k = q[:3], q[3:]
+        # Y_i entries, all sections at once (3,): rows (s_i, k_i), columns (c_i, K_a,i).
+        y_sc = b[2] * s * k * k
+        y_sa = b[3] * (s - b[4])
+        y_kc = b[2] * s * s * k
+        w_s, w_k = self._w
+        num = np.array([w_s * y_sc * r[:3] + w_k * y_kc * r[3:], w_s * y_sa * r[:3]])  # Y^T W r (2, 3)
+        den = g.eps + w_s * (y_sc * y_sc + y_sa * y_sa) + w_k * y_kc * y_kc  # tr(Y^T W Y) (3,)
+        step = (dt * g.rate) * num / den
+        step[self.frozen] = 0.0
+        self.rho -= step
         np.clip(self.rho, g.lo, g.hi, out=self.rho)
 
     def freeze(self, *, keep: tuple[tuple[int, int], ...] = ()) -> None:

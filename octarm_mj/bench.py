@@ -17,6 +17,7 @@ import timeit
 import numpy as np
 
 from . import ArmParams, Gains, TaskSpaceController, coriolis, jacobian, mass_matrix, pose
+from .adaptation import AdaptationGains
 from .controller import _law
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
 from .observer import ObserverGains
@@ -41,11 +42,18 @@ def analytic_table() -> list[tuple[str, float]]:
     ctrl_o = TaskSpaceController(
         p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q), observer=ObserverGains(100.0)
     )
-    clock = [0.0]
+    ctrl_a = TaskSpaceController(
+        p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q), adaptation=AdaptationGains()
+    )
+    clock = [0.0, 0.0]
 
     def observed_step() -> None:
         clock[0] += 1e-3
         ctrl_o.torque(clock[0], q, qd)
+
+    def adaptive_step() -> None:
+        clock[1] += 1e-3
+        ctrl_a.torque(clock[1], q, qd)
 
     z3 = np.zeros(3)
     kp, kv, kn = np.full(3, 100.0), np.full(3, 20.0), np.full(6, 10.0)
@@ -91,6 +99,7 @@ def analytic_table() -> list[tuple[str, float]]:
             _median_us(lambda: ctrl_w.torque(0.1, q, qd)),
         ),
         ("torque() step, WeightedSubtask + momentum observer", _median_us(observed_step)),
+        ("torque() step, WeightedSubtask + stiffness identification", _median_us(adaptive_step)),
         (
             "rk4_step of the analytic plant (4 model evaluations)",
             _median_us(lambda: rk4_step(p, q, qd, tau, 1e-3)),

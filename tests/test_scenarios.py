@@ -54,19 +54,41 @@ def test_tip_mass_mismatch_within_1cm(mass):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation (README): the law cancels the model's elastic forces; a model "
-    "20 % stiffer than the plant leaves a negative stiffness ~0.2 K_a/m (~1000 1/s^2 on the "
-    "axial modes) that Kp = 100 cannot hold (the analytic plant leaves its range in 0.12 s), "
-    "and a 20 % softer model leaves steady errors of several cm",
+    reason="known limitation of the paper's law (README): it cancels the model's elastic "
+    "forces; a model 20 % stiffer than the plant leaves a negative stiffness that nothing "
+    "holds in the null space (the analytic plant leaves its range in 0.12 s), and a 20 % "
+    "softer model leaves steady errors of several cm",
 )
 @pytest.mark.parametrize("stiffness", [0.8, 1.2])
-def test_tip_stiffness_mismatch_within_1cm(stiffness):
+def test_tip_stiffness_mismatch_paper_law(stiffness):
     m = run_episode(
         EpisodeConfig(
-            scenario="tip", model_bending_scale=stiffness, model_axial_scale=stiffness, duration=10.0
+            scenario="tip",
+            model_bending_scale=stiffness,
+            model_axial_scale=stiffness,
+            duration=10.0,
+            adaptation=False,
         )
     )
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
+
+
+@pytest.mark.parametrize("stiffness", [0.8, 1.2])
+def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
+    # Issue 4: +-20 % model stiffness -> tip error <= 1 cm. With the online stiffness
+    # identification: measured 0.29 / 0.23 mm RMS over 5-8 s (0.69 mm with an exact model).
+    m = run_episode(
+        EpisodeConfig(
+            scenario="tip",
+            model_bending_scale=stiffness,
+            model_axial_scale=stiffness,
+            duration=10.0,
+            adaptation=True,
+        )
+    )
+    assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
+    est = m["stiffness_estimate_over_model"]["bending"]
+    np.testing.assert_allclose(est[:2], 1.0 / stiffness, rtol=0.05)  # the bent sections
 
 
 def test_tip_on_mujoco_meets_5mm():
@@ -74,3 +96,37 @@ def test_tip_on_mujoco_meets_5mm():
     # Issue 3 target: <= 5 mm RMS over 5-20 s (measured 0.45 mm).
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.005, m
     assert np.isfinite(m["tip_max_error_m"])
+
+
+# Issue 4, section 3: the default grasp (online stiffness identification on) under model
+# mismatch, noise and other discretizations. One grasp costs ~20 s (N = 40: ~80 s).
+MISMATCH = {
+    "mass x1.2": {"model_mass_scale": 1.2},
+    "mass x0.8": {"model_mass_scale": 0.8},
+    "stiffness x1.2": {"model_bending_scale": 1.2, "model_axial_scale": 1.2},
+    "stiffness x0.8": {"model_bending_scale": 0.8, "model_axial_scale": 0.8},
+    "mass x1.2, stiffness x0.8": {
+        "model_mass_scale": 1.2,
+        "model_bending_scale": 0.8,
+        "model_axial_scale": 0.8,
+    },
+    "mass x0.8, stiffness x1.2": {
+        "model_mass_scale": 0.8,
+        "model_bending_scale": 1.2,
+        "model_axial_scale": 1.2,
+    },
+    "40 dB": {"snr_db": 40.0},
+    "N = 5": {"segments": 5},
+}
+
+
+@pytest.mark.parametrize("case", list(MISMATCH))
+def test_grasp_succeeds_under_mismatch(case):
+    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, **MISMATCH[case]))
+    assert m["reason"] == "ok", (case, m["reason"], m["wrap_angle_deg"], m["hold_test_max_displacement_m"])
+    assert m["max_penetration_m"] <= 0.002 and m["warnings"] == {}
+
+
+def test_grasp_succeeds_with_40_segments():
+    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, segments=40))
+    assert m["reason"] == "ok", (m["reason"], m["wrap_angle_deg"], m["hold_test_max_displacement_m"])
