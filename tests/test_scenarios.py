@@ -101,22 +101,22 @@ def test_tip_on_mujoco_meets_5mm():
 # Issue 4, section 3: the default grasp (online stiffness identification on) under model
 # mismatch, noise and other discretizations. One grasp costs ~20 s (N = 40: ~80 s).
 MISMATCH = {
-    "mass x1.2": {"model_mass_scale": 1.2},
-    "mass x0.8": {"model_mass_scale": 0.8},
-    "stiffness x1.2": {"model_bending_scale": 1.2, "model_axial_scale": 1.2},
-    "stiffness x0.8": {"model_bending_scale": 0.8, "model_axial_scale": 0.8},
-    "mass x1.2, stiffness x0.8": {
+    "mass_x1.2": {"model_mass_scale": 1.2},
+    "mass_x0.8": {"model_mass_scale": 0.8},
+    "stiffness_x1.2": {"model_bending_scale": 1.2, "model_axial_scale": 1.2},
+    "stiffness_x0.8": {"model_bending_scale": 0.8, "model_axial_scale": 0.8},
+    "mass_x1.2-stiffness_x0.8": {
         "model_mass_scale": 1.2,
         "model_bending_scale": 0.8,
         "model_axial_scale": 0.8,
     },
-    "mass x0.8, stiffness x1.2": {
+    "mass_x0.8-stiffness_x1.2": {
         "model_mass_scale": 0.8,
         "model_bending_scale": 1.2,
         "model_axial_scale": 1.2,
     },
-    "40 dB": {"snr_db": 40.0},
-    "N = 5": {"segments": 5},
+    "snr_40dB": {"snr_db": 40.0},
+    "segments_5": {"segments": 5},
 }
 
 
