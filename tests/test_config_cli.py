@@ -33,8 +33,11 @@ scale = st.floats(0.5, 1.5, allow_nan=False)
 
 @st.composite
 def configs(draw):
+    scenario = draw(st.sampled_from(["paper", "tip", "grasp"]))
+    adapt = [None, False] if scenario == "paper" else [None, False, True]
     return EpisodeConfig(
-        scenario=draw(st.sampled_from(["paper", "tip", "grasp"])),
+        scenario=scenario,
+        adaptation=draw(st.sampled_from(adapt)),
         seed=draw(st.integers(0, 10_000)),
         duration=draw(st.one_of(st.none(), st.floats(0.1, 100.0))),
         kp=draw(st.one_of(st.none(), pos)),
@@ -86,7 +89,18 @@ BAD = [
     ("cylinder_dx", 0.5),
     ("observer_gain", -1.0),
     ("observer_gain", 2000.0),
+    ("adaptation", "yes"),
+    ("adaptation", 1),
 ]
+
+
+def test_adaptation_default_and_paper_refusal():
+    assert EpisodeConfig(scenario="grasp").adaptation_gains() is not None  # on by default
+    assert EpisodeConfig(scenario="tip").adaptation_gains() is None  # the paper's law
+    assert EpisodeConfig(scenario="tip", adaptation=True).adaptation_gains() is not None
+    assert EpisodeConfig(scenario="grasp", adaptation=False).adaptation_gains() is None
+    with pytest.raises(ValueError, match="adaptation"):
+        EpisodeConfig(scenario="paper", adaptation=True)
 
 
 @pytest.mark.parametrize(("field", "value"), BAD)
@@ -138,6 +152,8 @@ def test_model_params_scales_per_section():
         (["--bogus"], "--bogus"),
         (["--observer", "-3"], "--observer"),
         (["--observer", "5000"], "observer_gain"),
+        (["--adapt", "--no-adapt"], "--no-adapt"),
+        (["--scenario", "paper", "--adapt"], "adaptation"),
         (["--config", "/nonexistent/c.toml"], "c.toml"),
     ],
 )
