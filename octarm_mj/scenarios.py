@@ -92,6 +92,10 @@ class GraspConfig:
             contact turns the cylinder's resistance into a larger bending feed-forward (a
             squeeze bounded by the estimate's upper bound); freezing the axial ones keeps
             the contact's axial loads from over-stretching the sections.
+        adaptive_mass_prior: with the stiffness identification on, the controller scales
+            its model's masses by this factor [-]. Masses are not identified, and a model
+            that over-estimates them scales every gain of eq. (10) up towards the limit the
+            MuJoCo arm's fast modes set; 0.85 keeps a +20 % mass error at x1.02.
     """
 
     cylinder_radius: float = 0.035
@@ -116,6 +120,7 @@ class GraspConfig:
     kv: float = 20.0
     kn: float = 10.0
     adapt_in_contact: tuple = (0, 1, 2)
+    adaptive_mass_prior: float = 0.85
 
 
 def design_grasp(params: ArmParams, cfg: GraspConfig) -> tuple[np.ndarray, np.ndarray, Cylinder]:
@@ -382,8 +387,11 @@ def run_grasp(
     mujoco.mj_forward(model, data)
     traj = ConfigPath(tuple(q0), tuple(q_end), 0.5, c.approach_s)
     gains = Gains(kp=(c.kp,) * 3, kv=(c.kv,) * 3, kn=(c.kn,) * 6)
+    model_p = controller_params if controller_params is not None else p
+    if adaptation is not None and c.adaptive_mass_prior != 1.0:
+        model_p = model_p.scaled(mass=c.adaptive_mass_prior)
     ctrl = TaskSpaceController(
-        controller_params if controller_params is not None else p,
+        model_p,
         gains,
         traj,
         WeightedSubtask(traj, 3.0, traj, gain=c.approach_posture_gain),
