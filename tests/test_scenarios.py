@@ -91,6 +91,22 @@ def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
     np.testing.assert_allclose(est[:2], 1.0 / stiffness, rtol=0.05)  # the bent sections
 
 
+@pytest.mark.parametrize(("mass", "stiffness"), [(1.2, 0.8), (0.8, 1.2)])
+def test_tip_combined_mismatch_with_identification_within_1cm(mass, stiffness):
+    # Issue 4: mass and stiffness off together; measured 0.55 / 0.32 mm RMS over 5-10 s.
+    m = run_episode(
+        EpisodeConfig(
+            scenario="tip",
+            model_mass_scale=mass,
+            model_bending_scale=stiffness,
+            model_axial_scale=stiffness,
+            duration=10.0,
+            adaptation=True,
+        )
+    )
+    assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
+
+
 def test_tip_on_mujoco_meets_5mm():
     m = run_episode(EpisodeConfig(scenario="tip"))
     # Issue 3 target: <= 5 mm RMS over 5-20 s (measured 0.45 mm).
