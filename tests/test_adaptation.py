@@ -9,25 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _hold import Q0, X_GOAL, P, hold
 
-from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController, WeightedSubtask, simulate
+from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController
 from octarm_mj.adaptation import AdaptationGains, StiffnessAdaptation
-from octarm_mj.kinematics import pose
-
-P = ArmParams()
-Q0 = np.array([0.30, 0.28, 0.26, 1.0, 1.0, 0.5])
-X_GOAL = tuple(pose(Q0, 3.0) + np.array([0.02, 0.02, 0.0]))
 
 
 def _hold(model: ArmParams, adaptation: AdaptationGains | None, duration: float = 5.0):
-    c = TaskSpaceController(
-        model,
-        Gains(),
-        HoldPose(X_GOAL),
-        WeightedSubtask(None, 3.0, Q0, gain=10.0),
-        adaptation=adaptation,
-    )
-    return simulate(P, c, Q0, duration=duration, snr_db=60.0, seed=0), c
+    return hold(model, posture_gain=10.0, duration=duration, snr_db=60.0, adaptation=adaptation)
 
 
 @pytest.mark.parametrize("factor", [1.2, 0.8])

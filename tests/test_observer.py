@@ -9,15 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _hold import Q0, X_GOAL, P, hold
 
-from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController, WeightedSubtask, simulate
+from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController
 from octarm_mj.dynamics import bending_force, extension_force
-from octarm_mj.kinematics import pose
 from octarm_mj.observer import MomentumObserver, ObserverGains
-
-P = ArmParams()
-Q0 = np.array([0.30, 0.28, 0.26, 1.0, 1.0, 0.5])
-X_GOAL = tuple(pose(Q0, 3.0) + np.array([0.02, 0.02, 0.0]))
 
 
 @pytest.mark.parametrize("gain", [40.0, (100.0, 100.0, 100.0, 0.0, 5.0, 40.0)])
@@ -84,10 +80,7 @@ def test_unstable_period_and_time_reversal_are_refused():
 
 
 def _hold(model: ArmParams, observer: ObserverGains | None, duration: float = 3.0):
-    c = TaskSpaceController(
-        model, Gains(), HoldPose(X_GOAL), WeightedSubtask(None, 3.0, Q0, gain=1.0), observer=observer
-    )
-    return simulate(P, c, Q0, duration=duration), c
+    return hold(model, posture_gain=1.0, duration=duration, observer=observer)
 
 
 def test_matched_model_sees_almost_no_disturbance():

@@ -45,10 +45,24 @@ def test_paper_gains_diverge_as_documented():
     assert m["status"] == "diverged" and 3.0 < m["simulated_s"] < 8.0
 
 
+def _tip(*, mass: float = 1.0, stiffness: float = 1.0, adaptation: bool | None = None) -> dict:
+    """A 10 s tip episode with the model's mass and (bending, axial) stiffness scaled."""
+    return run_episode(
+        EpisodeConfig(
+            scenario="tip",
+            model_mass_scale=mass,
+            model_bending_scale=stiffness,
+            model_axial_scale=stiffness,
+            duration=10.0,
+            adaptation=adaptation,
+        )
+    )
+
+
 @pytest.mark.parametrize("mass", [0.8, 1.2])
 def test_tip_mass_mismatch_within_1cm(mass):
     # Issue 4: +-20 % model mass -> tip error <= 1 cm (measured 0.37 mm at 1.2).
-    m = run_episode(EpisodeConfig(scenario="tip", model_mass_scale=mass, duration=10.0))
+    m = _tip(mass=mass)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
 
@@ -61,15 +75,7 @@ def test_tip_mass_mismatch_within_1cm(mass):
 )
 @pytest.mark.parametrize("stiffness", [0.8, 1.2])
 def test_tip_stiffness_mismatch_paper_law(stiffness):
-    m = run_episode(
-        EpisodeConfig(
-            scenario="tip",
-            model_bending_scale=stiffness,
-            model_axial_scale=stiffness,
-            duration=10.0,
-            adaptation=False,
-        )
-    )
+    m = _tip(stiffness=stiffness, adaptation=False)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
 
@@ -77,15 +83,7 @@ def test_tip_stiffness_mismatch_paper_law(stiffness):
 def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
     # Issue 4: +-20 % model stiffness -> tip error <= 1 cm. With the online stiffness
     # identification: measured 0.29 / 0.23 mm RMS over 5-8 s (0.69 mm with an exact model).
-    m = run_episode(
-        EpisodeConfig(
-            scenario="tip",
-            model_bending_scale=stiffness,
-            model_axial_scale=stiffness,
-            duration=10.0,
-            adaptation=True,
-        )
-    )
+    m = _tip(stiffness=stiffness, adaptation=True)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
     est = m["stiffness_estimate_over_model"]["bending"]
     np.testing.assert_allclose(est[:2], 1.0 / stiffness, rtol=0.05)  # the bent sections
@@ -94,16 +92,7 @@ def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
 @pytest.mark.parametrize(("mass", "stiffness"), [(1.2, 0.8), (0.8, 1.2)])
 def test_tip_combined_mismatch_with_identification_within_1cm(mass, stiffness):
     # Issue 4: mass and stiffness off together; measured 0.55 / 0.32 mm RMS over 5-10 s.
-    m = run_episode(
-        EpisodeConfig(
-            scenario="tip",
-            model_mass_scale=mass,
-            model_bending_scale=stiffness,
-            model_axial_scale=stiffness,
-            duration=10.0,
-            adaptation=True,
-        )
-    )
+    m = _tip(mass=mass, stiffness=stiffness, adaptation=True)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
 
