@@ -111,13 +111,15 @@ def analytic_table() -> list[tuple[str, float]]:
 def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]:
     import mujoco
 
+    from .config import EpisodeConfig
     from .hardware import ctrl_from_tau, estimate
-    from .scenarios import GraspConfig, build_grasp_model, run_grasp
+    from .scenarios.design import GraspTuning
+    from .scenarios.grasp import build_grasp_model, run_grasp
 
     out = []
     for n in segments:
         p = ArmParams()
-        _, model, _, q0, _ = build_grasp_model(p, GraspConfig(), n)
+        _, model, _, q0, _ = build_grasp_model(EpisodeConfig(segments=n), GraspTuning())
         data = mujoco.MjData(model)
         mujoco.mj_resetDataKeyframe(model, data, 0)
         from .hardware import qpos_from_q
@@ -136,7 +138,7 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
         row = {"N": n, "nv": model.nv, "physics_step_us (free arm)": phys, "control_step_us": cstep}
         if not quick or n <= 10:
             t0 = time.perf_counter()
-            log, ev, _, _ = run_grasp(segments=n)
+            log, ev, _, _ = run_grasp(EpisodeConfig(segments=n))
             row["grasp_sim_s"] = float(log.t[-1])
             row["grasp_wall_s"] = time.perf_counter() - t0
             row["grasp_rtf"] = row["grasp_sim_s"] / log.wall_s

@@ -5,6 +5,8 @@ controller's model as per-section scale factors on the plant's (mass, bending an
 stiffness, damping), plant segments N, sensor noise, control rate, actuator delay and the
 cylinder. ``python -m octarm_mj.run --config FILE`` runs one; command-line options
 override its fields; every run writes the configuration it used as ``config.toml``.
+Scenario names and their defaults come from the registry, :mod:`octarm_mj.scenarios`;
+:func:`octarm_mj.scenarios.run_episode` runs a configuration.
 """
 
 from __future__ import annotations
@@ -15,15 +17,15 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from .params import ArmParams
+from .scenarios import info, names
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["EpisodeConfig", "load_config", "save_config", "run_episode"]
+__all__ = ["EpisodeConfig", "load_config", "save_config"]
 
-SCENARIOS = ("paper", "tip", "grasp")
 _SCALES = ("model_mass_scale", "model_bending_scale", "model_axial_scale", "model_damping_scale")
 
 
@@ -44,8 +46,11 @@ class EpisodeConfig:
     """One episode.
 
     Attributes:
-        scenario: "paper", "tip" or "grasp". seed: noise seed.
+        scenario: a registered scenario (:func:`octarm_mj.scenarios.names`: "paper",
+            "tip", "grasp"). seed: noise seed.
         duration: simulated time [s] (None: the scenario's default).
+        switch_at: time [s] of a timed switch to the grasping mode (None: the
+            scenario's default: on contact for grasp, 20 s for paper; not for tip).
         kp, kv, kn: gains (None: the scenario's defaults) [1/s^2, 1/s, 1/s].
         plant: the true arm's parameters (an :class:`ArmParams`).
         model_*_scale: the controller's model = plant scaled per section by these
@@ -60,13 +65,16 @@ class EpisodeConfig:
             observer (:mod:`octarm_mj.observer`; 0 = off, the paper's law). It must be
             below 2 x control_hz.
         adaptation: online stiffness identification (:mod:`octarm_mj.adaptation`): True,
-            False, or None for the scenario's default (on for grasp, off for tip; the
-            analytic paper scenario runs the paper's law only).
+            False, or None for the scenario's default (the registry's: on for grasp, off
+            for tip; the analytic paper scenario runs the paper's law only).
+        grip_test: (grasp) after the hold test, ramp a push in each of 8 directions until
+            the cylinder slips 1 cm (:mod:`octarm_mj.scenarios.hold`).
     """
 
     scenario: str = "grasp"
     seed: int = 0
     duration: float | None = None
+    switch_at: float | None = None
     kp: float | None = None
     kv: float | None = None
     kn: float | None = None
@@ -86,10 +94,11 @@ class EpisodeConfig:
     cylinder_friction: float = 0.5
     observer_gain: float = 0.0
     adaptation: bool | None = None
+    grip_test: bool = True
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
-            raise ValueError(f"EpisodeConfig.scenario must be one of {SCENARIOS}, got {self.scenario!r}")
+        if self.scenario not in names():
+            raise ValueError(f"EpisodeConfig.scenario must be one of {names()}, got {self.scenario!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"EpisodeConfig.seed must be an integer >= 0, got {self.seed!r}")
         if not isinstance(self.plant, ArmParams):
@@ -100,6 +109,7 @@ class EpisodeConfig:
             raise ValueError(f"EpisodeConfig.segments must be an integer >= 1, got {self.segments!r}")
         checks = {
             "duration": (self.duration, True, True),
+            "switch_at": (self.switch_at, True, True),
             "kp": (self.kp, True, True),
             "kv": (self.kv, True, False),
             "kn": (self.kn, True, False),
@@ -127,10 +137,17 @@ class EpisodeConfig:
             raise ValueError(
                 f"EpisodeConfig.control_hz must divide 1000 Hz or exceed it, got {self.control_hz!r}"
             )
+        if not isinstance(self.grip_test, bool):
+            raise ValueError(f"EpisodeConfig.grip_test must be true or false, got {self.grip_test!r}")
         if self.adaptation is not None and not isinstance(self.adaptation, bool):
             raise ValueError(f"EpisodeConfig.adaptation must be true, false or none, got {self.adaptation!r}")
-        if self.adaptation and self.scenario == "paper":
-            raise ValueError("EpisodeConfig.adaptation is for the MuJoCo scenarios (tip, grasp), not 'paper'")
+        sc = info(self.scenario)
+        if self.adaptation and sc.adaptation is None:
+            raise ValueError(
+                f"EpisodeConfig.adaptation is for the MuJoCo scenarios (tip, grasp), not {self.scenario!r}"
+            )
+        if self.switch_at is not None and not sc.switch:
+            raise ValueError(f"EpisodeConfig.switch_at does not apply to scenario {self.scenario!r}")
         if self.observer_gain >= 2.0 * self.control_hz:
             raise ValueError(
                 f"EpisodeConfig.observer_gain={self.observer_gain} 1/s is unstable at "
@@ -169,7 +186,7 @@ class EpisodeConfig:
         """The controller's :class:`~octarm_mj.adaptation.AdaptationGains`, or None (off)."""
         from .adaptation import AdaptationGains
 
-        on = self.adaptation if self.adaptation is not None else self.scenario == "grasp"
+        on = self.adaptation if self.adaptation is not None else bool(info(self.scenario).adaptation)
         return AdaptationGains() if on else None
 
     def with_overrides(self, **kw: Any) -> EpisodeConfig:
@@ -199,7 +216,7 @@ class EpisodeConfig:
             if bad:
                 raise ValueError(f"ArmParams has no field(s) {sorted(bad)}")
             d["plant"] = ArmParams(**{k: tuple(v) for k, v in pd.items()})
-        for k in ("duration", "kp", "kv", "kn", "snr_db", "adaptation"):
+        for k in ("duration", "switch_at", "kp", "kv", "kn", "snr_db", "adaptation"):
             if d.get(k) == "none":
                 d[k] = None
         return cls(**d)
@@ -243,22 +260,3 @@ def load_config(path: str) -> EpisodeConfig:
         return EpisodeConfig.from_dict(d)
     except TypeError as exc:
         raise ValueError(f"config {path!r}: {exc}") from None
-
-
-def run_episode(
-    cfg: EpisodeConfig | dict[str, Any],
-    *,
-    out: str | None = None,
-    video: bool = False,
-    progress: bool = False,
-) -> dict[str, Any]:
-    """Run one episode; returns its metrics (and writes outputs to ``out`` if given).
-
-    Never raises for a failed or diverged episode: the metrics say why
-    (``reason``: ok, no contact, slipped, wrap below 180 deg, diverged, interrupted).
-    """
-    if isinstance(cfg, dict):
-        cfg = EpisodeConfig.from_dict(cfg)
-    from . import scenarios
-
-    return scenarios.run_config(cfg, out=out, video=video, progress=progress)

@@ -11,15 +11,16 @@ from __future__ import annotations
 import argparse
 import math
 
-from .controller import Gains
-from .paper import paper_metrics, run_paper
+from .config import EpisodeConfig
+from .scenarios.base import run_episode
 
+# name -> (Kp [1/s^2], Kv [1/s], K_N [1/s])
 GAIN_SETS = {
-    "paper: Kp=150, Kv=0, K_N=1": Gains.paper(),
-    "Kp=150, Kv=0, K_N=10": Gains(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(10.0,) * 6),
-    "Kp=150, Kv=2sqrt(Kp)=24.5, K_N=1": Gains(kp=(150.0,) * 3, kv=(2 * math.sqrt(150),) * 3, kn=(1.0,) * 6),
-    "Kp=150, Kv=24.5, K_N=10": Gains(kp=(150.0,) * 3, kv=(2 * math.sqrt(150),) * 3, kn=(10.0,) * 6),
-    "default: Kp=100, Kv=20, K_N=10": Gains(),
+    "paper: Kp=150, Kv=0, K_N=1": (150.0, 0.0, 1.0),
+    "Kp=150, Kv=0, K_N=10": (150.0, 0.0, 10.0),
+    "Kp=150, Kv=2sqrt(Kp)=24.5, K_N=1": (150.0, 2 * math.sqrt(150), 1.0),
+    "Kp=150, Kv=24.5, K_N=10": (150.0, 2 * math.sqrt(150), 10.0),
+    "default: Kp=100, Kv=20, K_N=10": (100.0, 20.0, 10.0),
 }
 
 
@@ -36,9 +37,8 @@ def main(argv: list[str] | None = None) -> int:
         "error at 20 s [mm] | peak abs(tau) | grasp-point drift 20-40 s [mm] |"
     )
     print("|---|---|---|---|---|---|---|")
-    for name, g in GAIN_SETS.items():
-        log, scen = run_paper(gains=g, seed=0, snr_db=60.0)
-        m = paper_metrics(log, scen, gains_name=name, gains=g, seed=0, snr_db=60.0, duration=40.0)
+    for name, (kp, kv, kn) in GAIN_SETS.items():
+        m = run_episode(EpisodeConfig(scenario="paper", kp=kp, kv=kv, kn=kn, seed=0, snr_db=60.0))
         outcome = "ok" if m["status"] == "ok" else f"diverged at {m['simulated_s']:.1f} s"
         print(
             f"| {name} | {outcome} | {_mm(m['tip_rms_error_m'])} | {_mm(m['tip_max_error_m'])} | "
@@ -46,13 +46,10 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
     if a.mujoco:
-        from .scenarios import run_tip, tip_metrics
-
         print("\n| gains | outcome (MuJoCo `tip`, 20 s, N=10) | tip RMS 5-20 s [mm] | tip max [mm] |")
         print("|---|---|---|---|")
-        for name, g in GAIN_SETS.items():
-            mlog, _, _ = run_tip(gains=g)
-            m = tip_metrics(mlog, gains_name=name, seed=0, segments=10, snr_db=60.0)
+        for name, (kp, kv, kn) in GAIN_SETS.items():
+            m = run_episode(EpisodeConfig(scenario="tip", kp=kp, kv=kv, kn=kn, seed=0, snr_db=60.0))
             outcome = "ok" if m["status"] == "ok" else f"diverged at {m['duration_s']:.1f} s"
             print(
                 f"| {name} | {outcome} | {_mm(m['tip_rms_error_m'])} | {_mm(m['tip_max_error_m'])} |",

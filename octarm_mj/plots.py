@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 
 from .kinematics import backbone  # noqa: E402
 
-__all__ = ["paper_figures", "arm_shapes", "time_series"]
+__all__ = ["paper_figures", "arm_shapes", "time_series", "mujoco_figures"]
 
 _TASK = ("X [m]", "Z [m]", "psi [rad]")
 
@@ -167,4 +167,59 @@ def paper_figures(out: str, log, *, t_switch: float) -> list[str]:
             t_switch=t_switch,
         ),
     ]
+    return files
+
+
+def mujoco_figures(
+    out: str,
+    log,
+    name: str,
+    t_switch: float | None,
+    contact_force: Sequence[float] | None = None,
+) -> list[str]:
+    """Task errors (MuJoCo pose), configuration, actuator inputs and, if given, the
+    arm-cylinder contact force of a MuJoCo run, as ``out/{name}_*.png``."""
+    t = log.t
+    files = [
+        time_series(
+            os.path.join(out, f"{name}_errors.png"),
+            t,
+            [
+                ("e_X, e_Z [m]", log.x_d[:, :2] - log.x_mj[:, :2], ["e_X", "e_Z"]),
+                ("e_psi [rad]", (log.x_d[:, 2] - log.x_mj[:, 2])[:, None], ["e_psi"]),
+            ],
+            title=f"{name}: task errors of the task point (MuJoCo pose)",
+            t_switch=t_switch,
+        ),
+        time_series(
+            os.path.join(out, f"{name}_configuration.png"),
+            t,
+            [
+                ("s [m]", log.q_hat[:, :3], ["s1", "s2", "s3"]),
+                ("k [1/m]", log.q_hat[:, 3:], ["k1", "k2", "k3"]),
+            ],
+            title=f"{name}: section lengths and curvatures (estimator)",
+            t_switch=t_switch,
+        ),
+        time_series(
+            os.path.join(out, f"{name}_inputs.png"),
+            t,
+            [
+                ("f [N]", log.ctrl[:, :3], ["f1", "f2", "f3"]),
+                ("m [N m]", log.ctrl[:, 3:6], ["m1", "m2", "m3"]),
+            ],
+            title=f"{name}: actuator inputs",
+            t_switch=t_switch,
+        ),
+    ]
+    if contact_force is not None and len(contact_force) == len(t):
+        files.append(
+            time_series(
+                os.path.join(out, f"{name}_contact_force.png"),
+                t,
+                [("normal force [N]", np.asarray(contact_force)[:, None], ["arm-cylinder"])],
+                title=f"{name}: arm-cylinder contact force",
+                t_switch=t_switch,
+            )
+        )
     return files

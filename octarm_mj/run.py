@@ -1,6 +1,6 @@
-"""Command line: ``python -m octarm_mj.run --scenario {paper,tip,grasp} [options]``.
+"""Command line: ``python -m octarm_mj.run --scenario NAME [options]``.
 
-Scenarios:
+Scenarios (the registry, octarm_mj.scenarios):
     paper  the paper's Section V on the analytic model (Figures 3-8), 40 s.
     tip    the paper's phase 1 (eq. (25), 20 s) on the MuJoCo plant.
     grasp  (default) the MuJoCo arm approaches a cylinder, senses contact, wraps and holds
@@ -22,9 +22,9 @@ import os
 import sys
 from typing import Any, NoReturn
 
-__all__ = ["main", "build_parser"]
+from .scenarios import names
 
-SCENARIOS = ("paper", "tip", "grasp")
+__all__ = ["main", "build_parser"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=doc.split("\n\n", 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("--scenario", choices=SCENARIOS, default=None, help="what to run (default grasp)")
+    ap.add_argument("--scenario", choices=names(), default=None, help="what to run (default grasp)")
     ap.add_argument("--config", default=None, help="episode configuration (TOML)")
     ap.add_argument(
         "--gains",
@@ -143,6 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
         const=False,
         help="the paper's law as printed, no stiffness identification (default for tip)",
     )
+    ap.add_argument(
+        "--no-grip-test", action="store_true", help="grasp: skip the grip test after the hold test"
+    )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
@@ -157,6 +160,7 @@ def config_from_args(args: Any):
         "scenario": args.scenario,
         "seed": args.seed,
         "duration": args.duration,
+        "switch_at": args.switch_at,
         "kp": args.kp,
         "kv": args.kv,
         "kn": args.kn,
@@ -172,11 +176,29 @@ def config_from_args(args: Any):
     if args.gains == "paper":
         over.update(kp=150.0, kv=0.0, kn=1.0)
     cfg = cfg.with_overrides(**over)
+    if args.no_grip_test:
+        from dataclasses import replace
+
+        cfg = replace(cfg, grip_test=False)
     if args.no_noise:
         from dataclasses import replace
 
         cfg = replace(cfg, snr_db=None)
     return cfg
+
+
+def summary_lines(m: dict[str, Any], out: str) -> list[str]:
+    """The lines printed after a run: outcome, the scenario's own lines, speed and outputs."""
+    from .scenarios import get
+
+    msg = f": {m['message']}" if m.get("message") else ""
+    head = "succeeded" if m.get("success") else f"failed: {m.get('reason', m['status'])}"
+    lines = [f"{m['scenario']}: {head} (run {m['status']}{msg})"]
+    lines += get(m["scenario"]).summary_lines(m, out)
+    rtf = m.get("realtime_factor")
+    speed = f"{rtf:.1f}x real time (without video); " if isinstance(rtf, float) and math.isfinite(rtf) else ""
+    lines.append(f"  {speed}outputs in {out}")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -186,13 +208,13 @@ def main(argv: list[str] | None = None) -> int:
         cfg = config_from_args(args)
     except ValueError as exc:
         ap.error(str(exc))
-    from .scenarios import run_config, summary_lines
+    from .scenarios.base import run_episode
 
     out = args.out or os.path.join("renders", cfg.scenario)
-    m = run_config(cfg, out=out, video=not args.no_video, progress=not args.quiet, switch_at=args.switch_at)
+    m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
     for line in summary_lines(m, out):
         print(line)
-    return 0 if m.get("reason") == "ok" else 1
+    return 0 if m.get("success") else 1
 
 
 if __name__ == "__main__":

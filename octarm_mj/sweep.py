@@ -3,19 +3,24 @@
 Episodes are drawn by a Latin hypercube (scipy.stats.qmc, seeded) over the ranges in
 ``RANGES``: the controller's model against the plant, per section, mass, bending
 stiffness and axial stiffness each scaled by a factor in [0.8, 1.2], and the sensor SNR
-in [40, 60] dB; episode i uses noise seed i. They run in parallel on Dask distributed (a
+in [40, 60] dB; episode i of design seed d uses noise seed i + 1 000 000 d. They run in
+parallel on Dask distributed (a
 ``LocalCluster`` with one single-threaded worker process per core by default, or
 ``--scheduler ADDRESS``). One row per episode is appended to ``results.csv`` as soon as it
 finishes, so an interrupted sweep keeps every finished row and ``--resume`` runs only the
 missing ones. At the end: ``summary.md`` / ``summary.json`` (success rate with a 95 %
-Wilson interval, outcomes against each knob) and ``summary.png``.
+Wilson interval, how many episodes failed each success criterion, the distribution of
+each metric over the episodes where it is defined, outcomes against each knob) and
+``summary.png``.
+
+Evaluation protocol (docs/robustness.md): design seed 0 is the tuning set, on which the
+controller's choices were made; a rate is reported on a held-out design seed.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 import sys
 import time
@@ -23,7 +28,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RANGES", "draw_episodes", "episode_row", "run_sweep", "summarize", "main"]
+from .sweep_summary import summarize, wilson_interval
+
+__all__ = ["RANGES", "draw_episodes", "episode_row", "run_sweep", "summarize", "wilson_interval", "main"]
+
+NOISE_SEED_STRIDE = 1_000_000  # noise seed of episode i in design d: i + NOISE_SEED_STRIDE * d
 
 # knob -> (low, high); the *_s{i} knobs are per-section scale factors of the model.
 RANGES: dict[str, tuple[float, float]] = {
@@ -38,8 +47,13 @@ FIELDS = [
     "success",
     "reason",
     "status",
+    "ran_to_end",
+    "failed_criteria",
     "wrap_angle_deg",
+    "wrap_inner_gap_deg",
+    "wrap_touch_deg",
     "hold_test_max_displacement_m",
+    "grip_min_net_force_N",
     "contact_u",
     "contact_time_s",
     "tip_rms_error_m",
@@ -71,7 +85,7 @@ def draw_episodes(
                 "knobs": k,
                 "config": {
                     "scenario": scenario,
-                    "seed": i,
+                    "seed": i + NOISE_SEED_STRIDE * seed,
                     "segments": segments,
                     "snr_db": k["snr_db"],
                     "duration": duration,
@@ -88,7 +102,7 @@ def episode_row(ep: dict[str, Any]) -> dict[str, Any]:
     """Run one drawn episode and return its results row (never raises)."""
     import octarm_mj  # noqa: F401  (sets MUJOCO_GL before mujoco in a fresh worker)
 
-    from .config import run_episode
+    from .scenarios.base import run_episode
 
     t0 = time.perf_counter()
     try:
@@ -98,6 +112,9 @@ def episode_row(ep: dict[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"episode": ep["episode"], **ep["knobs"]}
     if "success" not in m:
         m["success"] = m.get("reason") == "ok"
+    crit = m.get("criteria") or {}
+    failed = [k for k, c in crit.items() if not c.get("passed")]
+    m["failed_criteria"] = ";".join(failed) if m.get("ran_to_end") else ""
     for k in FIELDS:
         if k not in row:
             row[k] = m.get(k, "")
@@ -170,119 +187,12 @@ def run_sweep(
     return path
 
 
-def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (c - h, c + h)
-
-
-def summarize(path: str, out: str) -> dict[str, Any]:
-    """Success rate and outcomes against each knob -> summary.md, summary.json, summary.png."""
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    n = len(rows)
-    ok = [r["success"] in ("True", "true", "1") for r in rows]
-    k = int(sum(ok))
-    lo, hi = _wilson(k, n)
-    reasons: dict[str, int] = {}
-    for r in rows:
-        reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
-
-    def num(r: dict[str, str], key: str) -> float:
-        try:
-            return float(r[key])
-        except (KeyError, ValueError):
-            return float("nan")
-
-    def med(vals: list[float]) -> float:
-        v = np.asarray(vals, float)
-        v = v[np.isfinite(v)]
-        return float(np.median(v)) if len(v) else float("nan")
-
-    per_knob: dict[str, list[dict[str, Any]]] = {}
-    for knob, (a, b) in RANGES.items():
-        edges = np.linspace(a, b, 4)
-        bins: list[dict[str, Any]] = []
-        for j in range(3):
-            sel = [i for i, r in enumerate(rows) if edges[j] <= num(r, knob) <= edges[j + 1]]
-            bins.append(
-                {
-                    "range": [float(edges[j]), float(edges[j + 1])],
-                    "n": len(sel),
-                    "success_rate": float(np.mean([ok[i] for i in sel])) if sel else float("nan"),
-                    "median_hold_mm": float(
-                        np.nanmedian([1e3 * num(rows[i], "hold_test_max_displacement_m") for i in sel])
-                    )
-                    if sel
-                    else float("nan"),
-                    "median_wrap_deg": float(np.nanmedian([num(rows[i], "wrap_angle_deg") for i in sel]))
-                    if sel
-                    else float("nan"),
-                }
-            )
-        per_knob[knob] = bins
-    summary = {
-        "episodes": n,
-        "successes": k,
-        "success_rate": k / n if n else float("nan"),
-        "wilson95": [lo, hi],
-        "reasons": reasons,
-        "per_knob": per_knob,
-        "ranges": {kk: list(v) for kk, v in RANGES.items()},
-    }
-    with open(os.path.join(out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2)
-    lines = [
-        f"# Sweep summary ({n} episodes)",
-        "",
-        f"Success rate: {k}/{n} = {100 * k / max(n, 1):.1f} % (95 % Wilson interval "
-        f"{100 * lo:.1f}-{100 * hi:.1f} %)",
-        "",
-        "Outcomes: " + ", ".join(f"{a}: {b}" for a, b in reasons.items()),
-        "",
-        "| knob | range | n | success | median hold [mm] | median wrap [deg] |",
-        "|---|---|---|---|---|---|",
-    ]
-    for knob, bins in per_knob.items():
-        for bn in bins:
-            rng = f"{bn['range'][0]:.3g}-{bn['range'][1]:.3g}"
-            sr, mh, mw = 100 * bn["success_rate"], bn["median_hold_mm"], bn["median_wrap_deg"]
-            lines.append(f"| {knob} | {rng} | {bn['n']} | {sr:.0f} % | {mh:.2f} | {mw:.0f} |")
-    with open(os.path.join(out, "summary.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        knobs = list(RANGES)
-        fig, axes = plt.subplots(2, len(knobs), figsize=(2.2 * len(knobs), 4.5), squeeze=False)
-        for j, knob in enumerate(knobs):
-            xs = [num(r, knob) for r in rows]
-            col = ["tab:green" if o else "tab:red" for o in ok]
-            axes[0, j].scatter(xs, [1e3 * num(r, "hold_test_max_displacement_m") for r in rows], c=col, s=6)
-            axes[1, j].scatter(xs, [num(r, "wrap_angle_deg") for r in rows], c=col, s=6)
-            axes[1, j].set_xlabel(knob, fontsize=7)
-        axes[0, 0].set_ylabel("hold displacement [mm]")
-        axes[1, 0].set_ylabel("wrap [deg]")
-        fig.tight_layout()
-        fig.savefig(os.path.join(out, "summary.png"), dpi=90)
-        plt.close(fig)
-    except Exception:  # noqa: BLE001 - the tables matter more than the picture
-        pass
-    return summary
-
-
 def main(argv: list[str] | None = None) -> int:
     from .run import _number, _Parser
+    from .scenarios import names
 
     ap = _Parser(prog="python -m octarm_mj.sweep", description=(__doc__ or "").split("\n\n")[0])
-    ap.add_argument("--scenario", choices=("grasp", "tip"), default="grasp")
+    ap.add_argument("--scenario", choices=names(), default="grasp", help="scenario (default grasp)")
     ap.add_argument(
         "--samples", type=_number("--samples", integer=True, minimum=1, strict=False), default=200
     )
@@ -311,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out or os.path.join("renders", f"sweep_{a.scenario}")
     eps = draw_episodes(a.samples, scenario=a.scenario, seed=a.seed, segments=a.segments, duration=a.duration)
     path = run_sweep(eps, out, scheduler=a.scheduler, workers=a.workers, resume=a.resume)
-    s = summarize(path, out)
+    s = summarize(path, out, ranges=RANGES, design_seed=a.seed)
     print(
         f"{s['successes']}/{s['episodes']} succeeded ({100 * s['success_rate']:.1f} %, 95 % CI "
         f"{100 * s['wilson95'][0]:.1f}-{100 * s['wilson95'][1]:.1f} %); {out}/summary.md"

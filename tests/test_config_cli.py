@@ -16,9 +16,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.config import EpisodeConfig, load_config, run_episode, save_config
+from octarm_mj.config import EpisodeConfig, load_config, save_config
 from octarm_mj.params import ArmParams
 from octarm_mj.run import main as run_main
+from octarm_mj.scenarios import run_episode
 
 SETTINGS = settings(
     max_examples=40,
@@ -40,6 +41,7 @@ def configs(draw):
         adaptation=draw(st.sampled_from(adapt)),
         seed=draw(st.integers(0, 10_000)),
         duration=draw(st.one_of(st.none(), st.floats(0.1, 100.0))),
+        switch_at=None if scenario == "tip" else draw(st.one_of(st.none(), st.floats(0.1, 30.0))),
         kp=draw(st.one_of(st.none(), pos)),
         kv=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
         kn=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
@@ -71,6 +73,8 @@ BAD = [
     ("seed", 1.5),
     ("duration", 0.0),
     ("duration", math.nan),
+    ("switch_at", 0.0),
+    ("switch_at", math.inf),
     ("kp", -1.0),
     ("kv", -0.1),
     ("segments", 0),
@@ -92,6 +96,13 @@ BAD = [
     ("adaptation", "yes"),
     ("adaptation", 1),
 ]
+
+
+def test_switch_at_applies_only_where_the_scenario_switches():
+    assert EpisodeConfig(scenario="grasp", switch_at=1.0).switch_at == 1.0
+    assert EpisodeConfig(scenario="paper", switch_at=12.0).switch_at == 12.0
+    with pytest.raises(ValueError, match="switch_at"):
+        EpisodeConfig(scenario="tip", switch_at=1.0)
 
 
 def test_adaptation_default_and_paper_refusal():
@@ -261,21 +272,21 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
     # crash would be) leaves log.npz with the first second and a "running" metrics.json.
     import json
 
-    import octarm_mj.scenarios as S
+    from octarm_mj.scenarios.events import GraspEvents
 
-    orig = S.GraspEvents.__call__
+    orig = GraspEvents.__call__
 
     def boom(self, t, *a):
         if t >= 1.5:
             raise RuntimeError("simulated crash")
         return orig(self, t, *a)
 
-    S.GraspEvents.__call__ = boom
+    GraspEvents.__call__ = boom
     try:
         with pytest.raises(RuntimeError, match="simulated crash"):
             run_episode(EpisodeConfig(scenario="grasp", duration=3.0), out=str(tmp_path))
     finally:
-        S.GraspEvents.__call__ = orig
+        GraspEvents.__call__ = orig
     d = np.load(tmp_path / "log.npz")
     assert 0.99 <= float(d["time"][-1]) <= 1.5 and str(d["status"]) == "running"
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "running"
@@ -284,9 +295,9 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
 def test_switch_at_gives_the_papers_timed_switch():
     # --switch-at: the grasping mode starts at the given time (before any contact here),
     # at the planned material coordinate, and the task point holds its pose from then on.
-    from octarm_mj.scenarios import run_grasp
+    from octarm_mj.scenarios.grasp import run_grasp
 
-    log, ev, _, _ = run_grasp(switch_at=1.0, duration=1.5, snr_db=None)
+    log, ev, _, _ = run_grasp(EpisodeConfig(switch_at=1.0, duration=1.5, snr_db=None))
     assert ev.contact_time == pytest.approx(1.0, abs=1e-3)
     assert ev.contact_u == pytest.approx(2.1)
     k = np.searchsorted(log.t, 1.0 - 1e-9)  # first row at t >= 1.0

@@ -1,4 +1,7 @@
-"""End-to-end scenario checks against the issues' targets (seeded, 60 dB unless stated).
+"""End-to-end scenario checks against the targets the README states (seeded, 60 dB unless
+stated): a grasp wraps >= 180 deg, the hold test moves the cylinder <= 10 mm, the arm
+penetrates it <= 2 mm; the tip tracks eq. (25) within 5 mm nominally and 1 cm under
++-20 % model mismatch.
 
 These are the slowest tests of the suite (one MuJoCo grasp ~15-25 s, a tip run ~4 s).
 """
@@ -9,7 +12,8 @@ import numpy as np
 import pytest
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.config import EpisodeConfig, run_episode
+from octarm_mj.config import EpisodeConfig
+from octarm_mj.scenarios import run_episode
 
 
 @pytest.fixture(scope="module")
@@ -19,23 +23,28 @@ def grasp_metrics():
 
 def test_default_grasp_meets_its_targets(grasp_metrics):
     m = grasp_metrics
-    assert m["reason"] == "ok", m
+    assert m["reason"] == "ok" and m["success"] is True, m
+    assert all(c["passed"] for c in m["criteria"].values()), m["criteria"]
     assert m["contact_time_s"] is not None and 2.0 <= m["contact_u"] <= 2.3
-    assert m["wrap_angle_deg"] >= 180.0  # issue 3: a planar grasp needs > 180 deg
+    assert m["wrap_angle_deg"] >= 180.0  # a planar grasp of a free object needs > 180 deg
     assert m["wrap_angle_min_during_hold_deg"] >= 180.0
-    assert m["hold_test_max_displacement_m"] <= 0.01  # issue 3: <= 1 cm
-    assert m["hold_test_force_N"] > m["table_friction_limit_N"]
+    # the geometric wrap (touching within 1 mm) includes gaps that carry no force
+    assert m["wrap_touch_deg"] >= m["wrap_angle_deg"]
+    assert m["hold_test_max_displacement_m"] <= 0.01  # the grip holds within 1 cm
+    assert m["hold_test_arm_force_N"] == pytest.approx(0.25 * m["table_friction_limit_N"])
     assert m["slide_without_arm_m"] > 0.05  # the same push slides a free cylinder away
-    assert m["max_penetration_m"] <= 0.002  # issue 3: <= 2 mm
+    assert m["max_penetration_m"] <= 0.002  # the arm penetrates the cylinder <= 2 mm
     assert m["warnings"] == {}
 
 
 def test_paper_default_gains_track_and_hold():
-    m = run_episode(EpisodeConfig(scenario="paper", duration=26.0))
-    assert m["status"] == "ok"
-    # Measured 0.43 mm RMS / 1.3 mm max over 5-20 s; bounds with ~2x margin.
+    # README results: tip RMS 0.43 mm / max 1.3 mm over 5-20 s, grasp-point drift 0.67 mm
+    # over 20-40 s (seed 0, 60 dB); asserted with ~2x margin (noise realisations and
+    # floating-point differences across machines move them by a few percent).
+    m = run_episode(EpisodeConfig(scenario="paper"))
+    assert m["status"] == "ok" and m["success"] is True
     assert m["tip_rms_error_m"] < 1e-3 and m["tip_max_error_m"] < 3e-3
-    assert m["grasp_point_drift_m"] < 2e-3  # measured 0.67 mm over 20-40 s
+    assert m["grasp_point_drift_m"] < 2e-3
     assert m["k3_final"] > m["k3_at_switch"] + 3.0  # the free part curls
 
 
@@ -61,7 +70,7 @@ def _tip(*, mass: float = 1.0, stiffness: float = 1.0, adaptation: bool | None =
 
 @pytest.mark.parametrize("mass", [0.8, 1.2])
 def test_tip_mass_mismatch_within_1cm(mass):
-    # Issue 4: +-20 % model mass -> tip error <= 1 cm (measured 0.37 mm at 1.2).
+    # +-20 % model mass -> tip RMS error <= 1 cm (measured 0.37 mm at 1.2).
     m = _tip(mass=mass)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
@@ -81,7 +90,7 @@ def test_tip_stiffness_mismatch_paper_law(stiffness):
 
 @pytest.mark.parametrize("stiffness", [0.8, 1.2])
 def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
-    # Issue 4: +-20 % model stiffness -> tip error <= 1 cm. With the online stiffness
+    # +-20 % model stiffness -> tip RMS error <= 1 cm. With the online stiffness
     # identification: measured 0.29 / 0.23 mm RMS over 5-8 s (0.69 mm with an exact model).
     m = _tip(stiffness=stiffness, adaptation=True)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
@@ -91,20 +100,20 @@ def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
 
 @pytest.mark.parametrize(("mass", "stiffness"), [(1.2, 0.8), (0.8, 1.2)])
 def test_tip_combined_mismatch_with_identification_within_1cm(mass, stiffness):
-    # Issue 4: mass and stiffness off together; measured 0.55 / 0.32 mm RMS over 5-10 s.
+    # Mass and stiffness off together; measured 0.55 / 0.32 mm RMS over 5-10 s.
     m = _tip(mass=mass, stiffness=stiffness, adaptation=True)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
 
 def test_tip_on_mujoco_meets_5mm():
     m = run_episode(EpisodeConfig(scenario="tip"))
-    # Issue 3 target: <= 5 mm RMS over 5-20 s (measured 0.45 mm).
+    # Nominal model: <= 5 mm RMS over 5-20 s (measured 0.45 mm).
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.005, m
     assert np.isfinite(m["tip_max_error_m"])
 
 
-# Issue 4, section 3: the default grasp (online stiffness identification on) under model
-# mismatch, noise and other discretizations. One grasp costs ~20 s (N = 40: ~80 s).
+# The default grasp (online stiffness identification on) under model mismatch, noise and
+# other discretizations. One grasp costs ~10-20 s (N = 40: ~70 s).
 MISMATCH = {
     "mass_x1.2": {"model_mass_scale": 1.2},
     "mass_x0.8": {"model_mass_scale": 0.8},
@@ -115,34 +124,32 @@ MISMATCH = {
         "model_bending_scale": 0.8,
         "model_axial_scale": 0.8,
     },
-    "mass_x0.8-stiffness_x1.2": {
-        "model_mass_scale": 0.8,
-        "model_bending_scale": 1.2,
-        "model_axial_scale": 1.2,
-    },
     "snr_40dB": {"snr_db": 40.0},
     "segments_5": {"segments": 5},
 }
 
 
-# With the stiffness identification the grasp's controller takes its masses as 0.85 x its
-# model's (GraspConfig.adaptive_mass_prior): a model 20 % light becomes 0.68 x the plant.
-# "mass x0.8, stiffness x1.2" then grasps (wrap 297 deg) but the hold test moves the
-# cylinder 10.4 mm, just over the 10 mm criterion: asserted here as a firm wrap and a
-# hold within 15 mm, the documented margin (README, Robustness).
-MARGINAL = {"mass_x0.8-stiffness_x1.2": 0.015}
-
-
 @pytest.mark.parametrize("case", list(MISMATCH))
 def test_grasp_succeeds_under_mismatch(case):
     m = run_episode(EpisodeConfig(scenario="grasp", seed=0, **MISMATCH[case]))
-    detail = (case, m["reason"], m["wrap_angle_deg"], m["hold_test_max_displacement_m"])
-    if case in MARGINAL:
-        assert m["reason"] in ("ok", "slipped"), detail
-        assert m["wrap_angle_deg"] >= 180.0 and m["hold_test_max_displacement_m"] <= MARGINAL[case], detail
-    else:
-        assert m["reason"] == "ok", detail
-    assert m["max_penetration_m"] <= 0.002 and m["warnings"] == {}
+    assert m["reason"] == "ok", (case, m["reason"], m["criteria"])
+    assert m["warnings"] == {}
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known failure (README, limitations): with the identification the grasp's "
+    "controller takes its masses as 0.85 x its model's, so a model 20 % light is 0.68 x the "
+    "plant; with a model 20 % stiff on top the wrap holds (~297 deg) but the hold test moves "
+    "the cylinder 10.4 mm, over the 10 mm criterion",
+)
+def test_grasp_light_and_stiff_model():
+    m = run_episode(
+        EpisodeConfig(
+            scenario="grasp", seed=0, model_mass_scale=0.8, model_bending_scale=1.2, model_axial_scale=1.2
+        )
+    )
+    assert m["reason"] == "ok", (m["reason"], m["criteria"])
 
 
 def test_grasp_succeeds_with_40_segments():

@@ -19,7 +19,6 @@ distal half is realised while the contact point holds (the paper's Figures 4, 7 
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -27,14 +26,16 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
-from .controller import Gains, TaskSpaceController
-from .kinematics import pose
-from .observer import ObserverGains
-from .params import ArmParams
-from .simulate import SimLog, simulate
-from .trajectory import CurlSubtask, HoldPose, PaperPath, WeightedSubtask
+from ..config import EpisodeConfig
+from ..controller import Gains, TaskSpaceController
+from ..kinematics import pose
+from ..params import ArmParams
+from ..simulate import SimLog, simulate
+from ..trajectory import CurlSubtask, HoldPose, PaperPath, WeightedSubtask
+from .base import ScenarioResult, duration_of, gains_name, gains_of, timing
+from .metrics import TIP_WINDOW_S, error_stats, judge
 
-__all__ = ["PaperScenario", "nominal_posture", "run_paper", "paper_metrics", "error_stats"]
+__all__ = ["PaperScenario", "nominal_posture", "run_paper", "paper_metrics", "run", "summary_lines"]
 
 Q0_OFFSET = np.array([0.0, 0.0, 0.0, 0.2, -0.2, 0.3])
 GRASP_DK3 = 8.0  # [1/m] extra tip curvature asked for in the grasping mode
@@ -42,6 +43,8 @@ GRASP_GAIN = 1.0  # K_g [1/s] of the curl rate
 GRASP_RATE = 2.0  # clip on the curl rate [1/(m s)]
 HOLD_GAIN = (2.0, 2.0, 2.0, 0.0, 0.0, 0.0)  # [1/s] keep the section lengths (Fig. 8)
 POSTURE_GAIN = 1.0  # [1/s] phase-1 null-space drift toward q_nom
+SWITCH_AT = 20.0  # [s] the paper's switch to the grasping mode
+DEFAULT_GAINS = Gains()  # Kp = 100, Kv = 20, K_N = 10 (the paper's gains diverge: docs/controller.md)
 
 
 def nominal_posture(params: ArmParams, x: np.ndarray, *, u: float = 3.0) -> np.ndarray:
@@ -95,45 +98,34 @@ class PaperScenario:
         )
 
 
-def run_paper(
-    *,
-    gains: Gains,
-    params: ArmParams | None = None,
-    seed: int = 0,
-    snr_db: float | None = 60.0,
-    duration: float = 40.0,
-    switch_at: float = 20.0,
-    dt: float = 1e-3,
-    progress: bool = False,
-    controller_params: ArmParams | None = None,
-    observer: ObserverGains | None = None,
-) -> tuple[SimLog, PaperScenario]:
-    """Simulate the paper's two phases; returns the log and the scenario state.
+def run_paper(cfg: EpisodeConfig, *, progress: bool = False) -> tuple[SimLog, PaperScenario]:
+    """Simulate the paper's two phases for ``cfg``; returns the log and the scenario state.
 
-    ``params`` is the plant; the controller uses ``controller_params`` (default: the same)
-    and, if given, a momentum disturbance ``observer`` (not in the paper).
+    ``cfg.plant`` is the plant; the controller uses ``cfg.model_params()`` and, if
+    ``cfg.observer_gain`` > 0, a momentum disturbance observer (not in the paper).
     """
-    p = params if params is not None else ArmParams()
-    pc = controller_params if controller_params is not None else p
+    p = cfg.plant
     xd0 = PaperPath()(0.0)[0]
     q_nom = nominal_posture(p, xd0)
     q0 = q_nom + Q0_OFFSET
     ctrl = TaskSpaceController(
-        pc,
-        gains,
+        cfg.model_params(),
+        gains_of(cfg, DEFAULT_GAINS),
         PaperPath(),
         WeightedSubtask(PaperPath(), 3.0, q_nom, gain=POSTURE_GAIN),
-        observer=observer,
+        observer=cfg.observer(),
     )
-    scen = PaperScenario(p, switch_at=switch_at)
+    scen = PaperScenario(p, switch_at=cfg.switch_at if cfg.switch_at is not None else SWITCH_AT)
+    duration = duration_of(cfg)
+    assert duration is not None
     log = simulate(
         p,
         ctrl,
         q0,
         duration=duration,
-        dt=dt,
-        snr_db=snr_db,
-        seed=seed,
+        dt=timing(cfg).control_dt,
+        snr_db=cfg.snr_db,
+        seed=cfg.seed,
         on_step=scen,
         progress=progress,
     )
@@ -141,61 +133,68 @@ def run_paper(
     return log, scen
 
 
-def error_stats(err: np.ndarray, window: np.ndarray) -> dict[str, float]:
-    """``tip_rms_error_m`` and ``tip_max_error_m`` of error norms ``err`` [m] over a boolean
-    window (NaN if the window is empty, e.g. a run that stopped early)."""
-    if not window.any():
-        return {"tip_rms_error_m": float("nan"), "tip_max_error_m": float("nan")}
-    e = err[window]
-    return {"tip_rms_error_m": float(np.sqrt(np.mean(e**2))), "tip_max_error_m": float(e.max())}
+def run(cfg: EpisodeConfig, *, out: str | None = None, video: bool = False, progress: bool = False):
+    """The registry's entry: simulate ``cfg`` and measure it (``out`` and ``video`` unused)."""
+    log, scen = run_paper(cfg, progress=progress)
+    gains = gains_of(cfg, DEFAULT_GAINS)
+    m = paper_metrics(log, scen, gains=gains, seed=cfg.seed, snr_db=cfg.snr_db, duration=duration_of(cfg))
+    return ScenarioResult(m, log, figures=lambda o: figures(o, log, scen))
 
 
 def paper_metrics(
     log: SimLog,
     scen: PaperScenario,
     *,
-    gains_name: str,
     gains: Gains,
     seed: int,
     snr_db: float | None,
-    duration: float,
+    duration: float | None,
 ) -> dict[str, Any]:
-    """The metrics of issue 2, section 7 (true positions, not the noisy estimates)."""
+    """Tracking, grasping-mode and input metrics, of the true positions (not the noisy
+    estimates): tip RMS / max error over 5 s to the switch, the error at the switch, the
+    drift of the u = 2.5 point after it, the curl of k3, limit margins, peak inputs.
+
+    ``success``: the run stayed finite and in range (status "ok") and every metric it
+    reports is finite; otherwise ``reason`` names what failed.
+    """
     t = log.t
-    w = (t >= 5.0) & (t <= scen.switch_at)
+    w = (t >= TIP_WINDOW_S) & (t <= scen.switch_at)
     en = np.linalg.norm(log.e_true[:, :2], axis=1)
     k20 = int(np.argmin(np.abs(t - scen.switch_at)))
-    drift = float("nan")
-    if scen.switched and t[-1] > scen.switch_at:
-        p2 = t >= scen.switch_at
-        drift = float(np.max(np.linalg.norm(log.x_mid[p2, :2] - log.x_mid[k20, :2], axis=1)))
+    # Metrics of the grasping mode exist only for a run planned past the switch (None
+    # otherwise); a planned one that stopped early (diverged) fails on its status.
+    planned_switch = duration is None or duration > scen.switch_at
+    drift: float | None = None
+    if planned_switch:
+        drift = float("nan")
+        if scen.switched and t[-1] > scen.switch_at:
+            p2 = t >= scen.switch_at
+            drift = float(np.max(np.linalg.norm(log.x_mid[p2, :2] - log.x_mid[k20, :2], axis=1)))
+    at_switch = len(t) > 0 and abs(t[k20] - scen.switch_at) < 1e-6
     sim_t = float(t[-1]) if len(t) else 0.0
-    return {
+    m: dict[str, Any] = {
         "scenario": "paper",
         "status": log.status,
         "message": log.message,
-        "gains": gains_name,
+        "gains": gains_name(gains),
         "kp": list(gains.kp),
         "kv": list(gains.kv),
         "kn": list(gains.kn),
         "seed": seed,
         "snr_db": snr_db,
         "duration_s": duration,
+        "switch_at_s": scen.switch_at,
         "simulated_s": sim_t,
         "wall_s": log.wall_s,
         "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
         **error_stats(en, w),
-        "tip_error_at_switch_m": (
-            float(en[k20]) if len(t) and abs(t[k20] - scen.switch_at) < 1e-6 else float("nan")
-        ),
+        "tip_error_at_switch_m": float(en[k20]) if at_switch else None,
         "psi_rms_error_rad": float(np.sqrt(np.mean(log.e_true[w, 2] ** 2))) if w.any() else float("nan"),
         "grasp_point_drift_m": drift,
-        "k3_at_switch": float(log.q[k20, 5]) if scen.switched else float("nan"),
+        "k3_at_switch": float(log.q[k20, 5]) if scen.switched else None,
         "k3_final": float(log.q[-1, 5]),
         "lengths_change_after_switch_m": (
-            float(np.max(np.abs(log.q[t >= scen.switch_at, :3] - log.q[k20, :3])))
-            if scen.switched
-            else float("nan")
+            float(np.max(np.abs(log.q[t >= scen.switch_at, :3] - log.q[k20, :3]))) if scen.switched else None
         ),
         "e_N_final": float(np.linalg.norm(log.e_N[-1])),
         "peak_tau": float(np.max(np.abs(log.tau))),
@@ -203,6 +202,17 @@ def paper_metrics(
         "n_singular_steps": int(log.singular.sum()),
         "min_limit_margin": _limit_margin(log.q, scen.params),
     }
+    keys = ("tip_rms_error_m", "tip_max_error_m", "psi_rms_error_rad", "grasp_point_drift_m", "k3_final")
+    judge(
+        m,
+        ended=log.status == "ok" and bool(w.any()),
+        end_reason=(
+            log.status if log.status != "ok" else f"run shorter than the {TIP_WINDOW_S:g} s error window"
+        ),
+        required={k: m[k] for k in keys if m[k] is not None},
+        criteria=[],
+    )
+    return m
 
 
 def _limit_margin(q: np.ndarray, p: ArmParams) -> dict[str, float]:
@@ -213,27 +223,32 @@ def _limit_margin(q: np.ndarray, p: ArmParams) -> dict[str, float]:
     return {"length_m": float(ms.min()), "curvature_1_per_m": float(mk.min())}
 
 
-def write_outputs(out: str, log: SimLog, scen: PaperScenario, metrics: dict[str, Any]) -> list[str]:
-    """metrics.json, log.npz and the figures into ``out``."""
-    from . import plots
+def figures(out: str, log: SimLog, scen: PaperScenario) -> list[str]:
+    """The paper's Figures 3-8 and backbone snapshots into ``out``."""
+    from .. import plots
 
-    os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "metrics.json"), "w") as f:
-        json.dump(metrics, f, indent=2)
-    log.save(os.path.join(out, "log.npz"))
-    files = []
-    if len(log.t) > 2:
-        files = plots.paper_figures(out, log, t_switch=scen.switch_at)
-        t_end = float(log.t[-1])
-        times = [0.0, 5.0, 12.0, min(20.0, t_end), 25.0, 30.0, 40.0]
-        files.append(
-            plots.arm_shapes(
-                os.path.join(out, "arm_shapes.png"),
-                log.q,
-                log.t,
-                times=[x for x in times if x <= t_end + 1e-9],
-                target=np.array([PaperPath()(tt)[0] for tt in np.linspace(0.0, 12.0, 100)]),
-                title="paper scenario: backbone snapshots",
-            )
+    files = plots.paper_figures(out, log, t_switch=scen.switch_at)
+    t_end = float(log.t[-1])
+    times = [0.0, 5.0, 12.0, min(20.0, t_end), 25.0, 30.0, 40.0]
+    files.append(
+        plots.arm_shapes(
+            os.path.join(out, "arm_shapes.png"),
+            log.q,
+            log.t,
+            times=[x for x in times if x <= t_end + 1e-9],
+            target=np.array([PaperPath()(tt)[0] for tt in np.linspace(0.0, 12.0, 100)]),
+            title="paper scenario: backbone snapshots",
         )
+    )
     return files
+
+
+def summary_lines(m: dict[str, Any], out: str) -> list[str]:
+    """What the command line prints after a paper run."""
+    from .metrics import fmt_mm
+
+    return [
+        f"  tip RMS error 5-{m['switch_at_s']:g} s: {fmt_mm(m['tip_rms_error_m'], 3)}, "
+        f"max {fmt_mm(m['tip_max_error_m'], 3)}",
+        f"  grasp-point drift after the switch: {fmt_mm(m['grasp_point_drift_m'], 3)}",
+    ]

@@ -1,0 +1,142 @@
+"""What every scenario shares: its result, the output files, checkpoints and timing.
+
+A scenario module exposes ``run(cfg, *, out=None, video=False, progress=False)``, which
+simulates one :class:`~octarm_mj.config.EpisodeConfig` and returns a
+:class:`ScenarioResult`, and ``summary_lines(metrics, out)``, the lines the command line
+prints. :func:`run_episode` runs any registered scenario by its configuration's name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..config import EpisodeConfig, save_config
+from ..controller import Gains
+from ..mjcf import TIMESTEP
+from . import get, info
+
+__all__ = [
+    "ScenarioResult",
+    "Timing",
+    "checkpointer",
+    "gains_of",
+    "gains_name",
+    "run_episode",
+    "timing",
+    "write_metrics",
+]
+
+
+@dataclass
+class ScenarioResult:
+    """One finished episode.
+
+    Attributes:
+        metrics: everything measured (JSON-serializable; ``status``, ``reason`` and
+            ``success`` always present).
+        log: the time series (:class:`~octarm_mj.simulate.SimLog` or
+            :class:`~octarm_mj.mjsim.MjLog`).
+        model_xml: the exact MJCF of a MuJoCo run (None on the analytic plant).
+        figures: ``f(out) -> [paths]`` writing the scenario's figures.
+    """
+
+    metrics: dict[str, Any]
+    log: Any
+    model_xml: str | None = None
+    figures: Callable[[str], list[str]] | None = field(default=None, repr=False)
+
+    def write(self, out: str) -> list[str]:
+        """metrics.json, log.npz, model.xml (MuJoCo) and the figures into ``out``."""
+        os.makedirs(out, exist_ok=True)
+        files = [write_metrics(out, self.metrics)]
+        path = os.path.join(out, "log.npz")
+        self.log.save(path)
+        files.append(path)
+        if self.model_xml is not None:
+            path = os.path.join(out, "model.xml")
+            with open(path, "w") as f:
+                f.write(self.model_xml)
+            files.append(path)
+        if self.figures is not None and len(self.log.t) > 2:
+            files += self.figures(out)
+        return files
+
+
+def write_metrics(out: str, metrics: dict[str, Any]) -> str:
+    """``out/metrics.json`` (non-finite floats as JSON ``NaN``); returns its path."""
+    path = os.path.join(out, "metrics.json")
+    with open(path, "w") as f:
+        json.dump(metrics, f, indent=2, default=float)
+    return path
+
+
+@dataclass(frozen=True)
+class Timing:
+    """control_dt [s], MuJoCo timestep [s] (min(1 ms, control period)), delay [steps]."""
+
+    control_dt: float
+    timestep: float
+    delay_steps: int
+
+
+def timing(cfg: EpisodeConfig) -> Timing:
+    cdt = 1.0 / cfg.control_hz
+    return Timing(cdt, min(TIMESTEP, cdt), int(round(cfg.actuator_delay_s / cdt)))
+
+
+def gains_of(cfg: EpisodeConfig, default: Gains) -> Gains:
+    """The configuration's gains, each unset one taken from the scenario's ``default``."""
+    kp = cfg.kp if cfg.kp is not None else default.kp[0]
+    kv = cfg.kv if cfg.kv is not None else default.kv[0]
+    kn = cfg.kn if cfg.kn is not None else default.kn[0]
+    return Gains(kp=(kp,) * 3, kv=(kv,) * 3, kn=(kn,) * 6)
+
+
+def gains_name(g: Gains) -> str:
+    return f"Kp={g.kp[0]:g}, Kv={g.kv[0]:g}, K_N={g.kn[0]:g}"
+
+
+def checkpointer(out: str | None) -> Callable[[Any], None] | None:
+    """Write the log so far (uncompressed, fast) and a "running" metrics.json to ``out``."""
+    if not out:
+        return None
+
+    def write(log: Any) -> None:
+        log.save(os.path.join(out, "log.npz"), compressed=False)
+        with open(os.path.join(out, "metrics.json"), "w") as f:
+            json.dump({"status": "running", "simulated_s": float(log.t[-1]) if len(log.t) else 0.0}, f)
+
+    return write
+
+
+def duration_of(cfg: EpisodeConfig) -> float | None:
+    """The configuration's simulated time [s], or the scenario's default."""
+    return cfg.duration if cfg.duration is not None else info(cfg.scenario).default_duration
+
+
+def run_episode(
+    cfg: EpisodeConfig | dict[str, Any],
+    *,
+    out: str | None = None,
+    video: bool = False,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run one episode; returns its metrics (and writes its outputs to ``out`` if given).
+
+    ``out`` receives ``config.toml`` (the configuration, for a replay) before the run and
+    the scenario's outputs after it. Never raises for a failed or diverged episode: the
+    metrics say why (``reason``).
+    """
+    if isinstance(cfg, dict):
+        cfg = EpisodeConfig.from_dict(cfg)
+    if out:
+        os.makedirs(out, exist_ok=True)
+        save_config(cfg, os.path.join(out, "config.toml"))
+    res = get(cfg.scenario).run(cfg, out=out, video=video, progress=progress)
+    if out:
+        res.write(out)
+    return res.metrics

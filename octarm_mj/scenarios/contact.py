@@ -1,0 +1,135 @@
+"""Arm-cylinder contact geometry on MuJoCo: which contacts, where, and how far they wrap.
+
+The arm touches the cylinder's side geom ``cylinder_grip`` (a coaxial capsule of the
+cylinder's radius, margin 0, so every contact MuJoCo reports is active). Two measures of
+the wrap are used:
+
+* :func:`wrap_angle_deg` of the points where contacts carried normal force (the grasp's
+  criterion; MuJoCo's contacts flicker between steps under a squeeze, so the points are
+  collected over a short window, :class:`ContactWindow`);
+* the same angle of the geometric touching points (:func:`touching_points`: arm geoms
+  within 1 mm of the cylinder), reported alongside.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import mujoco
+import numpy as np
+
+from ..hardware import arm_index, material_pose
+
+__all__ = [
+    "ContactFilter",
+    "ContactWindow",
+    "contact_arrays",
+    "contact_u",
+    "touching_points",
+    "wrap_angle_deg",
+    "wrap_gaps_deg",
+]
+
+TOUCH_TOL = 1e-3  # [m] an arm geom within this distance of the cylinder touches it
+FORCE_MIN = 1e-3  # [N] a contact carries force above this normal force
+
+
+class ContactFilter:
+    """The cylinder's side geom id and a (ngeom,) mask of the arm's collision geoms."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.cylinder = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
+        self.arm = np.zeros(model.ngeom, dtype=bool)
+        self.arm[arm_index(model).arm_geoms] = True
+
+
+def contact_arrays(
+    data: mujoco.MjData, filt: ContactFilter
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Arm-cylinder contacts of ``data``: indices into data.contact (m,), arm geom ids (m,),
+    positions (m, 3) [m] and signed distances (m,) [m] (negative = penetration)."""
+    n = data.ncon
+    if n == 0:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros(0)
+    g = data.contact.geom[:n]
+    cid, mask = filt.cylinder, filt.arm
+    sel = ((g[:, 0] == cid) & mask[g[:, 1]]) | ((g[:, 1] == cid) & mask[g[:, 0]])
+    idx = np.nonzero(sel)[0]
+    other = np.where(g[idx, 0] == cid, g[idx, 1], g[idx, 0])
+    return idx, other, data.contact.pos[:n][idx].copy(), data.contact.dist[:n][idx].copy()
+
+
+def normal_forces(model: mujoco.MjModel, data: mujoco.MjData, idx: np.ndarray) -> np.ndarray:
+    """Normal force [N] (>= 0) of each contact in ``idx``."""
+    buf = np.zeros(6)
+    f = np.zeros(len(idx))
+    for j, i in enumerate(idx):
+        mujoco.mj_contactForce(model, data, int(i), buf)
+        f[j] = abs(buf[0])
+    return f
+
+
+class ContactWindow:
+    """The force-carrying contact points of the last ``steps`` control steps."""
+
+    def __init__(self, steps: int = 20) -> None:
+        self._pts: deque[np.ndarray] = deque(maxlen=steps)
+
+    def add(self, pos: np.ndarray, force: np.ndarray) -> None:
+        """One step's contact positions (m, 3) and normal forces (m,)."""
+        self._pts.append(pos[force > FORCE_MIN, :2])
+
+    def points(self) -> np.ndarray:
+        """(k, 2) in-plane points [m]."""
+        return np.concatenate(list(self._pts)) if self._pts else np.zeros((0, 2))
+
+
+def touching_points(model: mujoco.MjModel, data: mujoco.MjData, tol: float = TOUCH_TOL) -> np.ndarray:
+    """(k, 2) points of the cylinder nearest to each arm geom within ``tol`` [m] of it.
+
+    Geometric (``mj_geomDistance``): a point counts whether or not it carries force.
+    """
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
+    ft = np.zeros(6)
+    out = []
+    for g in arm_index(model).arm_geoms:
+        dist = mujoco.mj_geomDistance(model, data, int(g), cid, 0.01, ft)
+        if dist <= tol:
+            out.append(ft[3:5].copy())
+    return np.array(out).reshape(-1, 2)
+
+
+def wrap_gaps_deg(center: np.ndarray, points: np.ndarray) -> tuple[float, float]:
+    """Wrap angle and the largest contact-free gap inside it [deg].
+
+    The points' bearings around ``center`` split the circle into gaps; the wrap is 360
+    minus the largest gap (the open side), and the inner gap is the largest of the
+    others. Fewer than 2 distinct points: (0, 0). (In the plane, a free object is held
+    only if the wrap exceeds 180 deg.)
+    """
+    p = np.asarray(points, float).reshape(-1, 2)
+    if len(p) < 2:
+        return 0.0, 0.0
+    ang = np.sort(np.arctan2(p[:, 1] - center[1], p[:, 0] - center[0]))
+    gaps = np.degrees(np.diff(np.concatenate([ang, [ang[0] + 2 * math.pi]])))
+    j = int(np.argmax(gaps))
+    inner = np.delete(gaps, j)
+    return float(360.0 - gaps[j]), float(inner.max()) if len(inner) else 0.0
+
+
+def wrap_angle_deg(center: np.ndarray, points: np.ndarray) -> float:
+    """360 minus the largest angular gap between the points around ``center`` [deg]."""
+    return wrap_gaps_deg(center, points)[0]
+
+
+def contact_u(model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray) -> float:
+    """Material coordinate u in [0, 3] of the backbone point nearest to a world position."""
+    us = np.linspace(0.0, 3.0, 601)
+    pts = material_pose(model, data, us)
+    d = np.hypot(pts[:, 0] - pos[0], pts[:, 1] - pos[1])
+    j = int(np.argmin(d))
+    lo, hi = us[max(j - 1, 0)], us[min(j + 1, 600)]
+    fine = np.linspace(lo, hi, 41)
+    pf = material_pose(model, data, fine)
+    return float(fine[int(np.argmin(np.hypot(pf[:, 0] - pos[0], pf[:, 1] - pos[1])))])

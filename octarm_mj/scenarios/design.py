@@ -1,0 +1,109 @@
+"""The grasp's design: its tuning constants, the cylinder's placement, the approach.
+
+The cylinder itself (radius, mass, friction, offset) and the gains are fields of the
+episode (:class:`~octarm_mj.config.EpisodeConfig`); :class:`GraspTuning` holds what the
+grasp strategy fixes: the touching configuration it plans around, the approach, the
+wrap's curl and the contact-time adaptation choices.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import EpisodeConfig
+from ..controller import Gains
+from ..kinematics import pose
+from ..mjcf import Cylinder, collision_radius
+from ..params import ArmParams
+
+__all__ = ["GRASP_GAINS", "GraspTuning", "arm_radius", "design_grasp"]
+
+# Kp = 400 with Kv = 20 (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on
+# MuJoCo, and the grip's stiffness grows with Kp), K_N = 10; the same in every phase.
+GRASP_GAINS = Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6)
+
+
+@dataclass(frozen=True)
+class GraspTuning:
+    """Design constants of the grasp strategy (not episode inputs).
+
+    Attributes:
+        u_touch: material coordinate planned to touch first.
+        q_touch: (6,) configuration at which u_touch touches the cylinder.
+        swing: curvature offset of the start configuration (clear of the cylinder) [1/m].
+        approach_s: duration of the approach path [s]. overshoot: extra swing past the
+            touching configuration (guarantees contact) [1/m].
+        wrap_s: time allowed for the wrap before the hold test [s].
+        squeeze: target k3 as a multiple of the cylinder-hugging curvature.
+        curl_gain, curl_max_rate, curl_ramp: the curl sub-task's position gain [1/s], rate
+            clip [1/(m s)] and set-point ramp [1/(m s)] (see CurlSubtask).
+        u_range: the contact's material coordinate is clipped to this range before it
+            becomes the task point (the proximal tip section: the curl of k3 must have a
+            free distal part to wrap with).
+        hold_gain: once wrapped, posture gain [1/s] holding s1, s2, s3, k1, k2 (0 = off).
+        approach_posture_gain: gain [1/s] of the approach's configuration-path sub-task
+            (with K_N = 10 a null-space stiffness of 300 1/s^2, which holds the null space
+            while the stiffness estimate converges).
+        wrap_hold_gains: gains [1/s] holding s1, s2, s3 during the wrap.
+        adapt_in_contact: sections whose bending-stiffness estimate keeps adapting after
+            contact (with :mod:`octarm_mj.adaptation` on); every other estimate freezes at
+            contact, where contact forces read as stiffness. Adapting the bending ones in
+            contact turns the cylinder's resistance into a larger bending feed-forward (a
+            squeeze bounded by the estimate's upper bound); freezing the axial ones keeps
+            the contact's axial loads from over-stretching the sections.
+        adaptive_mass_prior: with the stiffness identification on, the controller scales
+            its model's masses by this factor [-]. Masses are not identified, and a model
+            that over-estimates them scales every gain of eq. (10) up towards the limit the
+            MuJoCo arm's fast modes set; 0.85 keeps a +20 % mass error at x1.02.
+    """
+
+    u_touch: float = 2.1
+    q_touch: tuple = (0.30, 0.28, 0.26, 1.2, 1.0, 0.0)
+    swing: tuple = (-0.7, 0.0, 0.0)
+    approach_s: float = 3.0
+    overshoot: float = 0.25
+    wrap_s: float = 6.0
+    squeeze: float = 1.15
+    curl_gain: float = 20.0
+    curl_max_rate: float = 40.0
+    curl_ramp: float = 4.0
+    u_range: tuple = (2.02, 2.6)
+    hold_gain: float = 10.0
+    approach_posture_gain: float = 30.0
+    wrap_hold_gains: tuple = (3.0, 3.0, 10.0)
+    adapt_in_contact: tuple = (0, 1, 2)
+    adaptive_mass_prior: float = 0.85
+
+
+def design_grasp(
+    params: ArmParams, cfg: EpisodeConfig, tuning: GraspTuning
+) -> tuple[np.ndarray, np.ndarray, Cylinder]:
+    """Start configuration (6,), end of the approach path (6,) and the cylinder.
+
+    The cylinder (``cfg.cylinder_*``) is placed so that it touches the backbone at
+    ``u_touch`` of ``q_touch`` on the +Z (left, positive-curvature) side, 2 mm clear:
+    centre = p(u) + (R + r_arm(u) + 0.002) n, n the left normal, then shifted by
+    (``cylinder_dx``, ``cylinder_dy``) [m].
+    """
+    qt = np.array(tuning.q_touch, float)
+    x = pose(qt, tuning.u_touch)
+    n = np.array([-math.sin(x[2]), math.cos(x[2])])
+    r_arm = arm_radius(params, tuning.u_touch)
+    c = x[:2] + (cfg.cylinder_radius + r_arm + 0.002) * n + np.array([cfg.cylinder_dx, cfg.cylinder_dy])
+    cyl = Cylinder(
+        pos=tuple(c), radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.cylinder_friction
+    )
+    q0 = qt.copy()
+    q0[3:] += np.asarray(tuning.swing)
+    q_end = qt.copy()
+    q_end[3] += tuning.overshoot
+    return q0, q_end, cyl
+
+
+def arm_radius(p: ArmParams, u: float) -> float:
+    """Collision radius [m] of the arm at material coordinate u (rest geometry, as in mjcf)."""
+    sec = min(int(u), 2)
+    return collision_radius(p, sum(p.rest_length[:sec]) + (u - sec) * p.rest_length[sec])

@@ -1,0 +1,191 @@
+"""The grasp's state machine, run before every control step (``on_step`` of run_mujoco).
+
+Phases: 0 approach, 1 wrap, 2 hold test, 3 grip test, 4 done.
+
+* approach -> wrap: on the first arm-cylinder contact MuJoCo reports (or at
+  ``switch_at``, the paper's timed switch). The task point moves to u_c, the material
+  coordinate of the backbone point nearest to the contacts (median over them, clipped to
+  ``GraspTuning.u_range``), and holds its pose at contact; the null-space sub-task
+  becomes :class:`~octarm_mj.trajectory.CurlSubtask` (k3 toward a squeeze of the
+  cylinder; s1, s2, s3 held); the adaptation's estimates freeze except the bending ones
+  of ``GraspTuning.adapt_in_contact``.
+* wrap -> hold test: ``wrap_s`` after contact. The wrap angle is measured; the posture
+  the curl does not drive is held from then on.
+* hold test -> grip test: after the 8 pushes of :mod:`octarm_mj.scenarios.hold`.
+* grip test -> done: after the 8 force ramps (or at once, with ``grip_test=False``).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ..controller import TaskSpaceController
+from ..hardware import estimate
+from ..kinematics import pose
+from ..mjcf import Cylinder
+from ..params import ArmParams
+from ..trajectory import CurlSubtask, HoldPose
+from .contact import (
+    ContactFilter,
+    ContactWindow,
+    contact_arrays,
+    contact_u,
+    normal_forces,
+    touching_points,
+    wrap_gaps_deg,
+)
+from .design import GraspTuning, arm_radius
+from .hold import G, GripTest, hold_force, push
+
+__all__ = ["APPROACH", "DONE", "GRIP", "HOLD", "PHASES", "WRAP", "GraspEvents"]
+
+PHASES = ("approach", "wrap", "hold test", "grip test", "done")
+APPROACH, WRAP, HOLD, GRIP, DONE = range(5)
+
+
+class GraspEvents:
+    """The ``on_step`` hook of the grasp: contact event, wrap, hold test, bookkeeping.
+
+    Attributes (read after the run): phase; contact_time [s], contact_u, contact_pose (3,);
+    wrap_deg and wrap_inner_gap_deg (force-carrying contacts at the end of the wrap),
+    wrap_touch_deg (geometric touching points, 1 mm); wrap_min_during_hold_deg;
+    hold_max_disp [m]; max_penetration [m]; n_contacts; contact_force (per step) [N];
+    force (the hold test's push) [N].
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        params: ArmParams,
+        tuning: GraspTuning,
+        cyl: Cylinder,
+        *,
+        switch_at: float | None = None,
+        grip_test: bool = True,
+    ) -> None:
+        self.model, self.params, self.tuning, self.cyl = model, params, tuning, cyl
+        self.switch_at = switch_at
+        self.grip_test = grip_test
+        self.grip = GripTest(cyl.friction * cyl.mass * G)
+        self.t_hold_end: float | None = None
+        self.phase = APPROACH
+        self.contact_time: float | None = None
+        self.contact_u: float | None = None
+        self.contact_pose: np.ndarray | None = None
+        self.t_wrap_end: float | None = None
+        self.t_hold0 = 0.0
+        self.cyl_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cylinder")
+        self.hold_ref: np.ndarray | None = None
+        self.hold_max_disp = 0.0
+        self.force = hold_force(cyl)
+        self.max_penetration = 0.0
+        self.wrap_deg = 0.0
+        self.wrap_inner_gap_deg = 0.0
+        self.wrap_touch_deg = 0.0
+        self.wrap_min_during_hold = 360.0
+        self.n_contacts = 0
+        self.contact_force: list[float] = []
+        self.t_done: float | None = None
+        self._filter = ContactFilter(model)
+        self._window = ContactWindow()
+        self._k = 0
+
+    def _update_contacts(self, data: mujoco.MjData) -> np.ndarray:
+        idx, _, pos, dist = contact_arrays(data, self._filter)
+        if len(dist):
+            self.max_penetration = max(self.max_penetration, float(-dist.min()))
+        f = normal_forces(self.model, data, idx)
+        self._window.add(pos, f)
+        self.contact_force.append(float(f.sum()))
+        return pos
+
+    def __call__(
+        self, t: float, model: mujoco.MjModel, data: mujoco.MjData, ctrl: TaskSpaceController
+    ) -> int:
+        cs = self._update_contacts(data)
+        self._k += 1
+        center = data.xpos[self.cyl_body][:2]
+        if self.phase == APPROACH:
+            hit = (self.switch_at is None and len(cs) > 0) or (
+                self.switch_at is not None and t >= self.switch_at - 1e-9
+            )
+            if hit:
+                self._start_wrap(t, model, data, ctrl, cs)
+        elif self.phase == WRAP:
+            if self.t_wrap_end is not None and t >= self.t_wrap_end:
+                self._end_wrap(t, model, data, ctrl, center)
+        elif self.phase == HOLD:
+            self.hold_max_disp = max(self.hold_max_disp, float(np.linalg.norm(center - self.hold_ref)))
+            if self._k % 10 == 0:
+                w, _ = wrap_gaps_deg(center, self._window.points())
+                self.wrap_min_during_hold = min(self.wrap_min_during_hold, w)
+            data.xfrc_applied[self.cyl_body] = 0.0
+            f = push(t - self.t_hold0, self.force)
+            if f is None:
+                self.t_hold_end = t
+                self.phase = GRIP if self.grip_test else DONE
+                self.t_done = None if self.grip_test else t
+            else:
+                data.xfrc_applied[self.cyl_body, :2] = f
+        elif self.phase == GRIP:
+            data.xfrc_applied[self.cyl_body] = 0.0
+            data.xfrc_applied[self.cyl_body, :2] = self.grip.step(t, center)
+            if self.grip.done:
+                self.phase = DONE
+                self.t_done = t
+        return self.phase
+
+    def _end_wrap(self, t, model, data, ctrl, center) -> None:
+        touch = touching_points(model, data)
+        self.wrap_touch_deg = wrap_gaps_deg(center, touch)[0]
+        self.wrap_deg, self.wrap_inner_gap_deg = wrap_gaps_deg(center, self._window.points())
+        self.n_contacts = len(touch)
+        # The wrap is done: hold the configuration the curl does not drive (s1, s2, s3,
+        # k1, k2) where it is; the curl keeps squeezing along k3.
+        sub = ctrl.subtask
+        if isinstance(sub, CurlSubtask) and self.tuning.hold_gain > 0:
+            qh, _ = estimate(model, data)
+            sub.q_hold = qh.copy()
+            hg = self.tuning.hold_gain
+            sub.hold_gain = np.array([hg, hg, hg, hg, hg, 0.0])
+        self.hold_ref = center.copy()
+        self.t_hold0 = t
+        self.phase = HOLD
+
+    def _start_wrap(self, t, model, data, ctrl, cs) -> None:
+        qh, _ = estimate(model, data)
+        tn = self.tuning
+        if getattr(ctrl, "adaptation", None) is not None:
+            # Contact forces read as stiffness: the axial estimates keep what the free
+            # approach identified; the bending ones (the tip section's is not even seen
+            # before the curl, k3 ~ 0) keep adapting, absorbing the cylinder's resistance
+            # into the bending feed-forward (GraspTuning.adapt_in_contact).
+            ctrl.adaptation.freeze(keep=tuple((0, int(i)) for i in tn.adapt_in_contact))
+        if len(cs):
+            u_c = float(np.median([contact_u(model, data, p) for p in cs]))
+        else:
+            u_c = tn.u_touch
+        u_c = float(np.clip(u_c, *tn.u_range))
+        self.contact_time, self.contact_u = t, u_c
+        ctrl.set_task_point(u_c)
+        self.contact_pose = pose(qh, u_c)
+        ctrl.trajectory = HoldPose(tuple(self.contact_pose))
+        # The hug's backbone radius, with the arm's radius half-way out along the section.
+        r = self.cyl.radius + arm_radius(self.params, 2.0 + 0.5 * (u_c - 2.0 + 1.0))
+        k_target = min(tn.squeeze / r, 0.97 * self.params.max_curvature[2])
+        drive = np.zeros(6)
+        drive[5] = 1.0
+        ctrl.subtask = CurlSubtask(
+            u_c,
+            drive,
+            k_target,
+            gain=tn.curl_gain,
+            max_rate=tn.curl_max_rate,
+            ramp=tn.curl_ramp,
+            fixed=(2,),
+            weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+            hold=(tuple(qh), tuple(tn.wrap_hold_gains) + (0.0, 0.0, 0.0)),
+        )
+        self.t_wrap_end = t + tn.wrap_s
+        self.phase = WRAP

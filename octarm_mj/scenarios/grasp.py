@@ -1,0 +1,183 @@
+"""Scenario ``grasp`` (the main job): approach a cylinder, wrap it on contact, hold it.
+
+1. *Approach* (phase 0): the arm starts clear of the cylinder, swung to the right of it;
+   under tip control (u = 3) it follows a minimum-jerk path in configuration space
+   (tracked as its tip image) toward, and a little past, the configuration at which the
+   proximal part of the tip section (u ~ 2.1) touches the cylinder
+   (:mod:`octarm_mj.scenarios.design`).
+2. *Contact* (event): the first arm-cylinder contact MuJoCo reports ends the approach
+   (``switch_at`` replaces the event by the paper's timed switch).
+3. *Wrap* (phase 1, the paper's grasping mode, structure and gains unchanged): the task
+   point moves to u_c and holds its pose; the null-space sub-task curls k3
+   (:mod:`octarm_mj.scenarios.events`).
+4. *Hold test* (phase 2): pushes on the cylinder in 8 directions
+   (:mod:`octarm_mj.scenarios.hold`); then the same push with the arm's collisions off.
+5. *Grip test* (phase 3, ``cfg.grip_test``): a ramped push in each of 8 directions
+   until the cylinder slips 1 cm: the grip's strength beyond the table's friction.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+import mujoco
+
+from ..config import EpisodeConfig
+from ..controller import TaskSpaceController
+from ..hardware import qpos_from_q
+from ..mjcf import Cylinder, build_mjcf
+from ..mjsim import MjLog, run_mujoco
+from ..trajectory import ConfigPath, WeightedSubtask
+from .base import ScenarioResult, checkpointer, gains_of, timing
+from .design import GRASP_GAINS, GraspTuning, design_grasp
+from .events import DONE, PHASES, GraspEvents
+from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duration, slide_without_arm
+from .metrics import adaptation_metrics, fmt_mm, grasp_metrics
+from .tip import record_adaptation
+
+__all__ = ["build_grasp_model", "run", "run_grasp", "summary_lines"]
+
+SNAPSHOTS = (0.0, 2.5, 5.0, 8.0, 12.0)  # [s] video frames also written as PNG
+
+
+def build_grasp_model(
+    cfg: EpisodeConfig, tuning: GraspTuning
+) -> tuple[str, mujoco.MjModel, Cylinder, Any, Any]:
+    """MJCF text, compiled model, cylinder, start configuration and approach end of ``cfg``."""
+    q0, q_end, cyl = design_grasp(cfg.plant, cfg, tuning)
+    xml = build_mjcf(cfg.plant, cfg.segments, "grasp", cylinder=cyl, timestep=timing(cfg).timestep)
+    return xml, mujoco.MjModel.from_xml_string(xml), cyl, q0, q_end
+
+
+def default_duration(tuning: GraspTuning, *, grip_test: bool = True) -> float:
+    """Simulated time [s] that covers approach, wrap, hold test (and grip test) with margin."""
+    grip = N_PUSHES * (GRIP_MAX_NET / RAMP_RATE + GRIP_SETTLE_S + 0.01) if grip_test else 0.0
+    return tuning.approach_s + 0.5 + tuning.wrap_s + hold_duration() + grip + 1.0
+
+
+def run_grasp(
+    cfg: EpisodeConfig | None = None,
+    *,
+    tuning: GraspTuning | None = None,
+    progress: bool = False,
+    on_frame: Any = None,
+    frame_dt: float | None = None,
+    on_checkpoint: Any = None,
+) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
+    """Run the grasp of ``cfg`` (default: ``EpisodeConfig()``); returns the log, the event
+    record, the MJCF text and the model.
+
+    With ``cfg.adaptation`` unset the controller identifies the arm's stiffness online
+    (:mod:`octarm_mj.adaptation`) and takes its masses as ``tuning.adaptive_mass_prior``
+    x its model's; ``adaptation=False`` runs the paper's law as printed.
+    """
+    cfg = cfg if cfg is not None else EpisodeConfig()
+    tn = tuning if tuning is not None else GraspTuning()
+    tm = timing(cfg)
+    xml, model, cyl, q0, q_end = build_grasp_model(cfg, tn)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    data.qpos[:] = qpos_from_q(model, q0, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    traj = ConfigPath(tuple(q0), tuple(q_end), 0.5, tn.approach_s)
+    adaptation = cfg.adaptation_gains()
+    model_p = cfg.model_params()
+    if adaptation is not None and tn.adaptive_mass_prior != 1.0:
+        model_p = model_p.scaled(mass=tn.adaptive_mass_prior)
+    ctrl = TaskSpaceController(
+        model_p,
+        gains_of(cfg, GRASP_GAINS),
+        traj,
+        WeightedSubtask(traj, 3.0, traj, gain=tn.approach_posture_gain),
+        observer=cfg.observer(),
+        adaptation=adaptation,
+    )
+    ev = GraspEvents(model, cfg.plant, tn, cyl, switch_at=cfg.switch_at, grip_test=cfg.grip_test)
+    log = run_mujoco(
+        model,
+        data,
+        ctrl,
+        duration=cfg.duration if cfg.duration is not None else default_duration(tn, grip_test=cfg.grip_test),
+        control_dt=tm.control_dt,
+        delay_steps=tm.delay_steps,
+        on_checkpoint=on_checkpoint,
+        snr_db=cfg.snr_db,
+        seed=cfg.seed,
+        on_step=ev,
+        on_frame=on_frame,
+        frame_dt=frame_dt,
+        progress=progress,
+        stop=lambda: "tests finished" if ev.phase == DONE else None,
+    )
+    log.extra["n_singular"] = ctrl.n_singular
+    record_adaptation(log, ctrl)
+    return log, ev, xml, model
+
+
+def run(
+    cfg: EpisodeConfig, *, out: str | None = None, video: bool = False, progress: bool = False
+) -> ScenarioResult:
+    """The registry's entry: the grasp of ``cfg``, its slide-without-arm check, its metrics;
+    with ``video`` and ``out``, ``out/grasp.mp4`` and PNG snapshots."""
+    t0 = time.perf_counter()
+    rec = None
+    if video and out:
+        from ..video import VideoRecorder
+
+        rec = VideoRecorder(os.path.join(out, "grasp.mp4"), snapshots=SNAPSHOTS)
+    log, ev, xml, _ = run_grasp(
+        cfg,
+        progress=progress,
+        on_frame=None if rec is None else rec.frame_hook(PHASES),
+        frame_dt=None if rec is None else 1.0 / rec.fps,
+        on_checkpoint=checkpointer(out),
+    )
+    render_s = 0.0
+    if rec is not None:
+        rec.close()
+        render_s = rec.render_s
+    slide = slide_without_arm(xml, ev.force)
+    m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
+    m["wall_s"] = max(log.wall_s - render_s, 1e-9)
+    m["realtime_factor"] = m["duration_s"] / m["wall_s"]
+    m["video_s"] = render_s
+    m["total_wall_s"] = time.perf_counter() - t0
+    m.update(adaptation_metrics(cfg, log))
+    if rec is not None:
+        m["video"] = os.path.join(out or ".", "grasp.mp4")
+
+    def figures(o: str) -> list[str]:
+        from ..plots import mujoco_figures
+
+        return mujoco_figures(o, log, "grasp", ev.contact_time, ev.contact_force)
+
+    return ScenarioResult(m, log, model_xml=xml, figures=figures)
+
+
+def summary_lines(m: dict[str, Any], out: str) -> list[str]:
+    """What the command line prints after a grasp."""
+    if m.get("contact_time_s") is None:
+        return ["  no contact with the cylinder"]
+    lines = [f"  contact at t = {m['contact_time_s']:.3f} s, u_c = {m['contact_u']:.3f}"]
+    if m.get("wrap_angle_deg") is not None:
+        lines.append(
+            f"  wrap {m['wrap_angle_deg']:.0f} deg (largest gap inside it "
+            f"{m['wrap_inner_gap_deg']:.0f} deg); "
+            f"penetration {fmt_mm(m['max_penetration_m'])}"
+        )
+    if m.get("hold_test_max_displacement_m") is not None:
+        lines.append(
+            f"  hold test: moved {fmt_mm(m['hold_test_max_displacement_m'])} under "
+            f"{m['hold_test_force_N']:.2f} N ({m['hold_test_arm_force_N']:.2f} N beyond the table's "
+            f"friction; without the arm it slides {fmt_mm(m['slide_without_arm_m'], 0)})"
+        )
+    if m.get("grip_net_force_N") is not None:
+        g = m["grip_net_force_N"]
+        ge = ">= " if all(m["grip_capped"]) else ""
+        lines.append(
+            f"  grip test: holds {ge}{m['grip_min_net_force_N']:.2f} N beyond friction in every direction "
+            f"(per direction {', '.join(f'{x:.2f}' for x in g)} N)"
+        )
+    return lines

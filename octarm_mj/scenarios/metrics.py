@@ -1,0 +1,274 @@
+"""Metrics of the MuJoCo scenarios and the success logic every scenario shares.
+
+:func:`judge` turns measured values into ``success`` and ``reason``: a run succeeds only
+if it ended as planned (status "ok" or "stopped" by its own schedule), every metric it
+needs is finite, and every criterion passes. Each criterion is reported separately in
+``metrics["criteria"]`` (value, limit, passed), so a table can say which one failed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from ..mjsim import MjLog
+from .events import DONE, HOLD, GraspEvents
+from .hold import G
+
+__all__ = [
+    "Criterion",
+    "adaptation_metrics",
+    "contact_point_drift",
+    "error_stats",
+    "fmt_mm",
+    "grasp_metrics",
+    "judge",
+    "tip_metrics",
+    "TIP_TARGET_M",
+    "TIP_WINDOW_S",
+]
+
+TIP_WINDOW_S = 5.0  # [s] tip errors are measured from this time on (transient excluded)
+TIP_TARGET_M = 0.01  # [m] the tip's RMS error target under model mismatch
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+class Criterion:
+    """A success criterion: ``value <= limit`` (``at_most``) or ``value >= limit``.
+
+    ``reason`` is what the run's ``reason`` says when this criterion is the first to fail.
+    """
+
+    def __init__(self, name: str, value: Any, limit: float, *, at_most: bool, reason: str) -> None:
+        self.name, self.value, self.limit, self.at_most, self.reason = name, value, limit, at_most, reason
+
+    @property
+    def passed(self) -> bool:
+        if not _finite(self.value):
+            return False
+        return bool(self.value <= self.limit) if self.at_most else bool(self.value >= self.limit)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "value": self.value if _finite(self.value) else None,
+            "limit": self.limit,
+            "at_most": self.at_most,
+            "passed": self.passed,
+        }
+
+
+def judge(
+    m: dict[str, Any],
+    *,
+    ended: bool,
+    end_reason: str,
+    required: dict[str, Any],
+    criteria: list[Criterion],
+) -> None:
+    """Set ``m["success"]``, ``m["reason"]``, ``m["ran_to_end"]`` and ``m["criteria"]`` in place.
+
+    Args:
+        ended: the run ended as planned. end_reason: the reason if it did not.
+        required: metrics that must be finite (name -> value); the first that is not
+            gives the reason "non-finite NAME".
+        criteria: checked in order; the first failure gives its ``reason``.
+    """
+    m["criteria"] = {c.name: c.as_dict() for c in criteria}
+    m["ran_to_end"] = bool(ended)
+    if not ended:
+        reason = end_reason
+    else:
+        bad = [k for k, v in required.items() if not _finite(v)]
+        failed = [c for c in criteria if not c.passed]
+        reason = f"non-finite {bad[0]}" if bad else failed[0].reason if failed else "ok"
+    m["reason"] = reason
+    m["success"] = reason == "ok"
+
+
+def error_stats(err: np.ndarray, window: np.ndarray) -> dict[str, float]:
+    """``tip_rms_error_m`` and ``tip_max_error_m`` of error norms ``err`` [m] over a boolean
+    window (NaN if the window is empty, e.g. a run that stopped early)."""
+    if not window.any():
+        return {"tip_rms_error_m": float("nan"), "tip_max_error_m": float("nan")}
+    e = err[window]
+    return {"tip_rms_error_m": float(np.sqrt(np.mean(e**2))), "tip_max_error_m": float(e.max())}
+
+
+def fmt_mm(x: Any, digits: int = 2) -> str:
+    """A length [m] in mm for the terminal, or "n/a"."""
+    return f"{1e3 * x:.{digits}f} mm" if _finite(x) else "n/a"
+
+
+def tip_metrics(log: MjLog, *, gains_name: str, seed: int, segments: int, snr_db: float | None) -> dict:
+    """Tip tracking on MuJoCo (the MuJoCo pose of the tip against eq. (25)) from 5 s on.
+
+    Success: the run did not diverge, it lasted past the 5 s window's start, and the tip
+    RMS error is within 1 cm.
+    """
+    t = log.t
+    w = t >= TIP_WINDOW_S
+    en = np.linalg.norm(log.x_d[:, :2] - log.x_mj[:, :2], axis=1)
+    sim_t = float(t[-1]) if len(t) else 0.0
+    m: dict[str, Any] = {
+        "scenario": "tip",
+        "status": log.status,
+        "message": log.message,
+        "gains": gains_name,
+        "seed": seed,
+        "segments": segments,
+        "snr_db": snr_db,
+        "duration_s": sim_t,
+        "wall_s": log.wall_s,
+        "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
+        **error_stats(en, w),
+        "psi_rms_error_rad": float(np.sqrt(np.mean((log.x_d[w, 2] - log.x_mj[w, 2]) ** 2)))
+        if w.any()
+        else float("nan"),
+        "peak_ctrl": np.nanmax(np.abs(log.ctrl), axis=0).tolist() if len(t) else [],
+        "warnings": log.warnings,
+    }
+    ended = log.status == "ok" and bool(w.any())
+    end_reason = log.status if log.status != "ok" else f"run shorter than the {TIP_WINDOW_S:g} s error window"
+    judge(
+        m,
+        ended=ended,
+        end_reason=end_reason,
+        required={k: m[k] for k in ("tip_rms_error_m", "tip_max_error_m", "psi_rms_error_rad")},
+        criteria=[
+            Criterion(
+                "tip_rms_error_m",
+                m["tip_rms_error_m"],
+                TIP_TARGET_M,
+                at_most=True,
+                reason="tracking error above 1 cm",
+            )
+        ],
+    )
+    return m
+
+
+def contact_point_drift(log: MjLog, contact_pose: np.ndarray | None) -> float:
+    """Largest distance [m] of the MuJoCo pose of u_c from its pose at contact.
+
+    Over the control steps that start in the wrap or hold phase (the log's ``x_mj`` is the
+    MuJoCo pose of the task point, which is u_c from the switch on); NaN without contact.
+    """
+    if contact_pose is None or len(log.t) < 2:
+        return float("nan")
+    prev = log.phase[:-1]
+    rows = np.nonzero((prev == 1) | (prev == 2))[0] + 1
+    if not len(rows):
+        return float("nan")
+    return float(np.max(np.linalg.norm(log.x_mj[rows, :2] - contact_pose[:2], axis=1)))
+
+
+def adaptation_metrics(cfg: Any, log: Any) -> dict[str, Any]:
+    """Whether the identification ran, what it found and the truth (plant / model)."""
+    est = log.extra.get("stiffness_estimate")
+    return {
+        "adaptation": est is not None,
+        "stiffness_estimate_over_model": est,
+        "stiffness_plant_over_model": {
+            "bending": [1.0 / x for x in cfg.model_bending_scale],
+            "axial": [1.0 / x for x in cfg.model_axial_scale],
+        },
+    }
+
+
+WRAP_MIN_DEG = 180.0  # a planar grasp of a free object needs a wrap above 180 deg
+HOLD_MAX_M = 0.01  # [m] the cylinder may move at most this much in the hold test
+PENETRATION_MAX_M = 0.002  # [m] deepest arm-cylinder penetration allowed
+
+
+def grasp_metrics(
+    log: MjLog, ev: GraspEvents, *, seed: int, segments: int, snr_db: float | None, slide_m: float
+) -> dict[str, Any]:
+    """The grasp's measures and its success.
+
+    Success: the run reached the end of the hold test without diverging, and
+    ``wrap_angle_deg`` (force-carrying contacts) >= 180, ``hold_test_max_displacement_m``
+    <= 10 mm and ``max_penetration_m`` <= 2 mm; each criterion is in ``criteria``.
+    """
+    drift = contact_point_drift(log, ev.contact_pose)
+    sim_t = float(log.t[-1] - log.t[0]) if len(log.t) else 0.0
+    friction_limit = ev.cyl.friction * ev.cyl.mass * G
+    held = ev.phase >= HOLD
+    gripped = ev.grip_test and ev.phase == DONE
+    grip = ev.grip.grip_net_N
+    m: dict[str, Any] = {
+        "scenario": "grasp",
+        "status": log.status,
+        "message": log.message,
+        "seed": seed,
+        "segments": segments,
+        "snr_db": snr_db,
+        "duration_s": sim_t,
+        "wall_s": log.wall_s,
+        "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
+        "contact_time_s": ev.contact_time,
+        "contact_u": ev.contact_u,
+        "wrap_angle_deg": ev.wrap_deg if held else None,
+        "wrap_inner_gap_deg": ev.wrap_inner_gap_deg if held else None,
+        "wrap_touch_deg": ev.wrap_touch_deg if held else None,
+        "wrap_angle_min_during_hold_deg": ev.wrap_min_during_hold if ev.phase > HOLD else None,
+        "contact_point_drift_m": drift if ev.contact_time is not None else None,
+        "hold_test_force_N": ev.force,
+        "table_friction_limit_N": friction_limit,
+        "hold_test_arm_force_N": ev.force - friction_limit,
+        "hold_test_max_displacement_m": ev.hold_max_disp if held else None,
+        "slide_without_arm_m": slide_m,
+        "grip_net_force_N": grip.tolist() if gripped else None,
+        "grip_min_net_force_N": float(grip.min()) if gripped else None,
+        "grip_capped": ev.grip.capped.tolist() if gripped else None,
+        "n_contacts": ev.n_contacts,
+        "max_penetration_m": ev.max_penetration,
+        "warnings": log.warnings,
+        "n_singular_steps": int(log.singular.sum()),
+        "cylinder": asdict(ev.cyl),
+    }
+    ended = log.status in ("ok", "stopped") and ev.phase == DONE
+    end_reason = (
+        log.status
+        if log.status not in ("ok", "stopped")
+        else "no contact"
+        if ev.contact_time is None
+        else "run ended before the hold test finished"
+        if ev.phase <= HOLD
+        else "run ended before the grip test finished"
+    )
+    judge(
+        m,
+        ended=ended,
+        end_reason=end_reason,
+        required={"contact_point_drift_m": drift, "slide_without_arm_m": slide_m},
+        criteria=[
+            Criterion(
+                "wrap_angle_deg",
+                m["wrap_angle_deg"],
+                WRAP_MIN_DEG,
+                at_most=False,
+                reason="wrap below 180 deg",
+            ),
+            Criterion(
+                "hold_test_max_displacement_m",
+                m["hold_test_max_displacement_m"],
+                HOLD_MAX_M,
+                at_most=True,
+                reason="slipped",
+            ),
+            Criterion(
+                "max_penetration_m",
+                m["max_penetration_m"],
+                PENETRATION_MAX_M,
+                at_most=True,
+                reason="penetration above 2 mm",
+            ),
+        ],
+    )
+    return m
