@@ -30,16 +30,8 @@ from .kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian  #
 from .observer import MomentumObserver, ObserverGains  # noqa: E402
 from .params import ArmParams  # noqa: E402
 from .simulate import SimLog, awgn, simulate  # noqa: E402
-from .trajectory import (  # noqa: E402
-    CurlSubtask,
-    HoldPose,
-    MinJerk,
-    PaperPath,
-    PostureSubtask,
-    TimeSubtask,
-    WeightedSubtask,
-    ZeroSubtask,
-)
+from .subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask  # noqa: E402
+from .trajectory import ConfigPath, HoldPose, MinJerk, PaperPath  # noqa: E402
 
 _LAZY = {"build_mjcf": "mjcf", "Cylinder": "mjcf"}
 
@@ -57,6 +49,7 @@ def __getattr__(name: str):
 __all__ = [
     "ArmParams",
     "Cylinder",
+    "ConfigPath",
     "CurlSubtask",
     "Gains",
     "HoldPose",

@@ -22,7 +22,8 @@ from .controller import _law
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
 from .observer import ObserverGains
 from .simulate import rk4_step
-from .trajectory import PaperPath, WeightedSubtask, ZeroSubtask
+from .subtasks import WeightedSubtask, ZeroSubtask
+from .trajectory import PaperPath
 
 
 def _median_us(fn, number: int = 2000, repeat: int = 7) -> float:

@@ -31,7 +31,7 @@ from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
 from .kinematics import point_kin, split_u
 from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
-from .trajectory import ZeroSubtask
+from .subtasks import ZeroSubtask
 from .validation import check_u, check_vec
 
 __all__ = ["Gains", "TaskSpaceController", "ControllerState", "pinv_terms"]

@@ -1,7 +1,8 @@
 """The summary of a sweep's ``results.csv``: rate, criteria, metric distributions, knobs.
 
-Robust to any row the file holds: a missing or malformed field counts as not measured,
-a row without a readable ``success`` as a failure.
+Robust to any row the file holds: a torn row (fewer or more fields than the header) is
+skipped, a missing or malformed value counts as not measured, a row without a readable
+``success`` as a failure.
 """
 
 from __future__ import annotations
@@ -76,7 +77,12 @@ def summarize(
     outcomes against each knob of ``ranges`` (thirds of its range).
     """
     with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if str(r.get("episode", "")).strip().isdigit()]
+        # A row with fewer or more fields than the header (a torn write) is skipped.
+        rows = [
+            r
+            for r in csv.DictReader(f)
+            if None not in r and None not in r.values() and str(r.get("episode", "")).strip().isdigit()
+        ]
     n = len(rows)
     ok = [_success(r) for r in rows]
     k = int(sum(ok))

@@ -1,7 +1,9 @@
 """The hold task shared by the observer and adaptation tests (analytic plant).
 
 The true arm ``P`` starts at rest at ``Q0`` (all sections bent) and the controller holds
-the tip at ``X_GOAL``, 2.8 cm away, with a posture sub-task toward ``Q0``.
+the tip at ``X_GOAL``, 2.8 cm away, with a posture sub-task toward ``Q0``. The README's
+Robustness figures on the analytic plant are measured on this task (default gains, unit
+posture gain, 60 dB, 5 s; tests/test_observer.py).
 """
 
 from __future__ import annotations

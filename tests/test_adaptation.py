@@ -22,14 +22,19 @@ def _hold(model: ArmParams, adaptation: AdaptationGains | None, duration: float 
 @pytest.mark.parametrize("factor", [1.2, 0.8])
 def test_estimate_converges_to_the_plant(factor):
     """Model stiffness x factor: the bending estimates converge to 1/factor (the plant
-    relative to the model), the goal is held, and the paper's law on the same task fails."""
+    relative to the model), the goal is held, and the paper's law on the same task fails.
+
+    Backs the README (Robustness, "What it identifies"): on the analytic plant the bending
+    estimates converge to within 0.05 % of the plant's.
+    """
     model = P.scaled(bending_stiffness=factor, axial_stiffness=factor)
     log, c = _hold(model, AdaptationGains())
     assert log.status == "ok", log.message
     rho = c.adaptation.rho  # type: ignore[union-attr]
     # All three sections are bent (k = 1, 1, 0.5 1/m): their bending is excited. Measured
-    # within 0.05 % at 60 dB; asserted 0.5 %.
-    np.testing.assert_allclose(rho[0], 1.0 / factor, rtol=5e-3)
+    # max |rho factor - 1| = 0.047 % (x0.8, section 1; 0.012 % at x1.2) after 5 s at 60 dB,
+    # seed 0; asserted at the README's 0.05 % (a thin margin: the run is deterministic).
+    np.testing.assert_allclose(rho[0], 1.0 / factor, rtol=5e-4)
     # The lengths stay near rest (axial barely excited): the estimate stays in bounds.
     assert np.all((rho[1] >= 0.5) & (rho[1] <= 1.5))
     e = np.linalg.norm(log.e_true[:, :2], axis=1)
@@ -37,6 +42,14 @@ def test_estimate_converges_to_the_plant(factor):
     plain, _ = _hold(model, None)
     # The paper's law: x1.2 diverges, x0.8 ends 8.4 mm off.
     assert plain.status == "diverged" or np.linalg.norm(plain.e_true[-1][:2]) > 5e-3
+
+
+def test_readme_defaults():
+    """README (Robustness, "The remedy adopted"): gamma = 15 1/s, rho_hat in [0.5, 1.5],
+    the conservative start rho_hat(0) = 0.8; and the estimate starts there."""
+    g = AdaptationGains()
+    assert (g.rate, g.lo, g.hi, g.prior) == (15.0, 0.5, 1.5, 0.8)
+    np.testing.assert_array_equal(StiffnessAdaptation(P.arrays, g).rho, np.full((2, 3), 0.8))
 
 
 def test_freeze_keeps_only_the_chosen_parameters():

@@ -25,14 +25,8 @@ from octarm_mj.dynamics import dynamics_terms, forward_dynamics
 from octarm_mj.kinematics import jacobian, jacobian_dot, pose, pose_jacobian
 from octarm_mj.params import ArmParams
 from octarm_mj.simulate import simulate
-from octarm_mj.trajectory import (
-    CurlSubtask,
-    HoldPose,
-    PaperPath,
-    TimeSubtask,
-    WeightedSubtask,
-    ZeroSubtask,
-)
+from octarm_mj.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
+from octarm_mj.trajectory import HoldPose, PaperPath
 
 P = ArmParams()  # the paper's set-up: no gravity in the plane of motion
 PG = ArmParams(gravity=(0.0, -9.81))  # arm in a vertical plane
@@ -338,6 +332,7 @@ def test_mismatched_damping_breaks_the_task_loop():
 
 # =========================================================================== gains
 def test_gains_paper_and_critically_damped():
+    """The paper's eq. (26) and the README's default gains (Deviations, 2)."""
     g = Gains.paper()  # eq. (26)
     assert g.kp == (150.0,) * 3 and g.kv == (0.0,) * 3 and g.kn == (1.0,) * 6
     for kp in (1.0, 150.0, 400.0):
@@ -345,6 +340,12 @@ def test_gains_paper_and_critically_damped():
         assert c.kp == (kp,) * 3
         assert c.kv == pytest.approx((2 * math.sqrt(kp),) * 3, rel=1e-15)
     assert Gains.critically_damped(150.0, kn=3.0).kn == (3.0,) * 6
+    # README (Deviations, 2): the defaults are Kp = 100, Kv = 2 sqrt(Kp) = 20, K_N = 10; the
+    # gains table's "Kv = 2sqrt(Kp) = 24.5" for Kp = 150.
+    d = Gains()
+    assert d.kp == (100.0,) * 3 and d.kv == (20.0,) * 3 and d.kn == (10.0,) * 6
+    assert d == Gains.critically_damped(100.0, kn=10.0)
+    assert round(Gains.critically_damped(150.0).kv[0], 1) == 24.5
     # scalars broadcast, tuples are stored as floats
     b = Gains(kp=100, kv=5, kn=2)
     assert b.kp == (100.0,) * 3 and b.kv == (5.0,) * 3 and b.kn == (2.0,) * 6
@@ -437,7 +438,11 @@ def test_theorem1_error_follows_linear_ode(name):
 
 def test_theorem1_undamped_energy_is_conserved_damped_decays():
     """Kv = 0 (the paper's eq. (26)): (e'^2 + Kp e^2)/2 is an invariant of eq. (16) per
-    component; with Kv > 0 it decays as ~exp(-Kv t)."""
+    component; with Kv > 0 it decays as ~exp(-Kv t).
+
+    Backs the README (Results, "With Kv = 0 ..."): in continuous time the error energy
+    with Kv = 0 is constant to 4.5e-9 over 2 s.
+    """
     out = {}
     for name in ("undamped_path_weighted", "underdamped_path_weighted"):
         gains, traj, _ = THEOREM1_CASES[name]
@@ -446,9 +451,13 @@ def test_theorem1_undamped_energy_is_conserved_damped_decays():
         ed = _error_rate(log, traj)
         en = 0.5 * (ed**2 + np.asarray(gains.kp) * log.e**2)
         out[name] = en / en[0]
-    # RK4 energy drift of an undamped oscillator at w dt ~ 0.014 over 2 s is ~1e-8
-    # (measured 6e-9); 1e-3 ("a few %" in spirit) is a loose bound that still excludes decay.
-    assert np.abs(out["undamped_path_weighted"] - 1.0).max() < 1e-3
+    # Only the integrator changes the invariant: RK4's global error, O(dt^4) (measured
+    # max |E(t)/E(0) - 1| = 7.2e-8, 4.5e-9, 2.9e-10 at dt = 2, 1, 0.5 ms: a factor 15.5-15.8
+    # per halving). At the test's dt = 1 ms: 4.54e-9 (X component; 4.9e-10 for Z and psi),
+    # the README's 4.5e-9. Asserted < 5e-9, the README's figure to its last printed digit
+    # (10 % over the measured; a decay, or any drift of the law, is orders of magnitude more).
+    drift = np.abs(out["undamped_path_weighted"] - 1.0).max()
+    assert drift < 5e-9, drift
     # Kv > 0: dE/dt = -Kv e'^2 and e'^2 averages to E over a cycle, so E ~ exp(-Kv t)
     # (measured 6.5e-5, 3.0e-3, 1.8e-2 vs exp(-Kv 2 s) = 4.5e-5, 2.5e-3, 1.8e-2); the factor 2
     # covers the ripple of an underdamped oscillator (damping ratio <= 0.2).
@@ -498,7 +507,11 @@ def _theorem2_run(u, kn, sub_name, duration):
 )
 def test_theorem2_null_space_error_decays_at_rate_kn(u, kn, sub_name):
     """Eq. (24) with K_N = kn I: d/dt |e_N|^2/2 = -kn |e_N|^2 (e_N^T J+ = 0), so
-    |e_N(t)| = |e_N(0)| exp(-kn t) exactly."""
+    |e_N(t)| = |e_N(0)| exp(-kn t) exactly.
+
+    Backs the README (Deviations, 1): |e_N| decays exactly as e^(-K_N t), "rate
+    -1.0000000000 and -5.0000000000 measured".
+    """
     log = _theorem2_run(u, kn, sub_name, duration=1.0)
     assert log.status == "ok", log.message
     assert not log.singular.any()
@@ -506,10 +519,17 @@ def test_theorem2_null_space_error_decays_at_rate_kn(u, kn, sub_name):
     n = np.linalg.norm(log.e_N, axis=1)
     assert n[0] > 0.3  # a real initial sub-task error
     pred = n[0] * np.exp(-kn * log.t)
-    # 1e-6 relative: RK4 at dt = 1 ms on the 12-state closed loop (measured <= 1.3e-9).
-    assert np.abs(n / pred - 1.0).max() < 1e-6
+    # Only RK4's error at dt = 1 ms on the 12-state closed loop separates |e_N| from the
+    # exponential: measured max |n / pred - 1| = 2.5e-11 over the five cases; asserted
+    # 2.5e-10 (10x the measured).
+    ratio = np.abs(n / pred - 1.0).max()
+    assert ratio < 2.5e-10, ratio
+    # README (Deviations, 1): "rate -1.0000000000 and -5.0000000000 measured", i.e. the
+    # fitted rate equals -K_N to its 10th decimal (|error| < 5e-11). Measured |slope + K_N|
+    # <= 2.6e-11 (the worst, u = 2.5, K_N = 5, curl; 2e-12 for u = 3, K_N = 1): asserted at
+    # the README's printed precision, a 2x margin (10x would not back 10 decimals).
     slope = np.polyfit(log.t, np.log(n), 1)[0]
-    assert slope == pytest.approx(-kn, rel=1e-6)  # same error budget
+    assert abs(slope + kn) < 5e-11, slope
 
 
 def test_theorem2_diagonal_kn_bounds_the_rate():

@@ -141,19 +141,28 @@ def test_mass_matrix_quadrature_converged_at_max_curvature(signs):
     M = mass_matrix(P0, q)
     Mref = ref_mass_matrix(P0, q, 60)
     Mref2 = ref_mass_matrix(P0, q, 90)
-    # the 60-node reference itself is converged (vs 90 nodes) to round-off
+    # the 60-node reference itself is converged (vs 90 nodes) to round-off (measured 1e-14)
     assert np.max(np.abs(norm_mat(Mref - Mref2, Mref))) < 1e-13
-    # module docstring: N_GAUSS-node rule converged to 1e-9 relative up to the limits
-    assert np.max(np.abs(norm_mat(M - Mref, Mref))) < 1e-9, N_GAUSS
+    # The dynamics module's docstring promises 1e-9 relative up to the limits; measured
+    # 2.0e-13 normalized (2.2e-14 relative to the largest entry; the README's 2e-15 is for
+    # in-range configurations, next test): asserted 1e-12, 5x the measured.
+    err = np.max(np.abs(norm_mat(M - Mref, Mref)))
+    assert err < 1e-12, (N_GAUSS, err)
 
 
 def test_mass_matrix_quadrature_converged_random():
+    """README (Model and parameters): 10 Gauss-Legendre nodes per section, "M converged to
+    2e-15 relative": max |M - M_ref| / max |M_ref| against the 60-node reference."""
     rng = np.random.default_rng(7201)
     for _ in range(5):
         q = random_q(rng)
         M, Mref = mass_matrix(P0, q), ref_mass_matrix(P0, q)
-        # see test above: 1e-9 relative is the documented accuracy
-        assert np.max(np.abs(norm_mat(M - Mref, Mref))) < 1e-9
+        # Measured 0.6e-15 to 1.55e-15 relative to the largest entry (a few ulps: the
+        # 10-node rule is converged to round-off here), asserted at the README's 2e-15; and
+        # entrywise after the unit-free normalization (measured <= 8.4e-15): 2e-14.
+        rel = np.max(np.abs(M - Mref)) / np.max(np.abs(Mref))
+        assert rel < 2e-15, rel
+        assert np.max(np.abs(norm_mat(M - Mref, Mref))) < 2e-14
 
 
 def test_mass_matrix_independent_of_gravity_and_scales_with_mass():
@@ -400,10 +409,11 @@ def energy_scale(p, q, qd):
 
 
 def test_energy_conserved_without_damping():
-    # 10 s of the unforced undamped model (issue 2), RK4 at dt = 2e-4 s with the package's
-    # compiled step (octarm_mj.simulate.rk4_step; the pure-Python RK4 of this file over
-    # forward_dynamics would take ~35 s): ~130 periods of the fastest mode (~84 rad/s), ~5
-    # of the slowest (~3 rad/s). Energy sampled every 10 steps (2 ms).
+    # Required: the unforced undamped model conserves its energy to 1e-6 (relative) over
+    # 10 s. RK4 at dt = 2e-4 s with the package's compiled step (octarm_mj.simulate.rk4_step;
+    # the pure-Python RK4 of this file over forward_dynamics would take ~35 s): ~130 periods
+    # of the fastest mode (~84 rad/s), ~5 of the slowest (~3 rad/s). Energy sampled every
+    # 10 steps (2 ms).
     from octarm_mj.simulate import rk4_step
 
     rng = np.random.default_rng(11001)
@@ -421,7 +431,7 @@ def test_energy_conserved_without_damping():
     scale = energy_scale(PG, q0, qd0)
     assert scale > 1.0  # a real deflection, several J
     # RK4 at omega dt <= 0.017: energy error ~ (omega dt)^6 per step, ~1e-9 overall
-    # (observed); 1e-6 relative drift is the requested bound. Relative to energy_scale,
+    # (observed); 1e-6 relative drift is the required bound. Relative to energy_scale,
     # not to E(0), which with gravity can be close to zero (here ~ -0.3 J).
     drift = np.max(np.abs(es - es[0])) / scale
     assert drift < 1e-6, drift

@@ -6,6 +6,7 @@ generator writes today; plus the generator's input checks and the arm's collisio
 from __future__ import annotations
 
 import filecmp
+import math
 from pathlib import Path
 
 import numpy as np
@@ -155,3 +156,37 @@ def test_arm_geoms_do_not_collide_with_each_other(n):
     arm_set = set(arm)
     pairs = [(c.geom1, c.geom2) for c in data.contact[: data.ncon]]
     assert not [pr for pr in pairs if pr[0] in arm_set and pr[1] in arm_set], pairs
+
+
+def test_readme_actuator_limits_and_world_placement():
+    """README: the motors' ranges (Model and parameters: "moment m, up to 10 / 6 / 4 N m",
+    "force f, up to 200 / 150 / 100 N") and the MuJoCo world (Conventions: paper X = world
+    +x, paper Z = world +y, psi = yaw about world +z; base at (0, 0, 0.10) m, table top at
+    z = 0.05 m), exactly as written."""
+    p = ArmParams()
+    model = mujoco.MjModel.from_xml_string(build_mjcf(p, 3, "grasp"))
+    data = mujoco.MjData(model)
+    ix = arm_index(model)
+    names = [model.actuator(i).name for i in ix.act]
+    assert names == ["force1", "force2", "force3", "moment1", "moment2", "moment3"]
+    limits = np.array([200.0, 150.0, 100.0, 10.0, 6.0, 4.0])
+    np.testing.assert_array_equal(model.actuator_ctrlrange[ix.act], np.c_[-limits, limits])
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
+    mujoco.mj_forward(model, data)
+    body = {b: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("base", "tip")}
+    table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table")
+    # positions are sums of the MJCF's 9-digit numbers: a few ulps
+    np.testing.assert_allclose(data.xpos[body["base"]], [0.0, 0.0, 0.10], atol=1e-12)
+    assert data.geom_xpos[table][2] + model.geom_size[table][2] == pytest.approx(0.05, abs=1e-12)
+    # Straight at rest: the tip is sum(L0) = 0.84 m along world +x.
+    assert sum(p.rest_length) == pytest.approx(0.84, abs=1e-12)
+    np.testing.assert_allclose(data.xpos[body["tip"]], [0.84, 0.0, 0.10], atol=1e-12)
+    # Bent toward +Z (positive curvature): the tip moves to world +y in the z = 0.10 plane,
+    # its yaw is psi = sum s_i k_i (the hinges turn exactly theta_i in total).
+    q = np.array([0.30, 0.28, 0.26, 1.0, 1.0, 0.5])
+    data.qpos[:] = qpos_from_q(model, q, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    tip, rot = data.xpos[body["tip"]], data.xmat[body["tip"]].reshape(3, 3)
+    assert tip[1] > 0.1 and tip[2] == pytest.approx(0.10, abs=1e-12)
+    assert math.atan2(rot[1, 0], rot[0, 0]) == pytest.approx(q[:3] @ q[3:], abs=1e-12)
+    np.testing.assert_allclose(rot[2], [0.0, 0.0, 1.0], atol=1e-12)

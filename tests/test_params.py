@@ -208,3 +208,23 @@ def test_frozen():
         del p.radius  # type: ignore[misc]
     assert p == ArmParams()
     assert hash(p) == hash(ArmParams())
+
+
+def test_readme_defaults():
+    """README (Model and parameters): every default of ArmParams as the README states it:
+    a trunk of 0.84 m tapering from 45 to 25 mm radius, masses 0.90 / 0.60 / 0.35 kg,
+    EI = 0.60 / 0.30 / 0.12 N m^2, axial stiffness 600 / 450 / 300 N/m, bending damping
+    0.20 / 0.10 / 0.04 N m s, axial damping 20 / 14 / 8 N s/m, lengths within [0.22, 0.40],
+    [0.21, 0.38], [0.20, 0.36] m, |k| up to 8 / 12 / 20 1/m; no gravity in the plane."""
+    p = ArmParams()
+    assert sum(p.rest_length) == pytest.approx(0.84, abs=1e-12)
+    assert p.radius[0] == 0.045 and p.radius[-1] == 0.025
+    assert list(p.radius) == sorted(p.radius, reverse=True)  # tapers to the tip
+    assert p.mass == (0.90, 0.60, 0.35)
+    assert p.bending_stiffness == (0.60, 0.30, 0.12)
+    assert p.axial_stiffness == (600.0, 450.0, 300.0)
+    assert p.bending_damping == (0.20, 0.10, 0.04)
+    assert p.axial_damping == (20.0, 14.0, 8.0)
+    assert list(zip(p.min_length, p.max_length, strict=True)) == [(0.22, 0.40), (0.21, 0.38), (0.20, 0.36)]
+    assert p.max_curvature == (8.0, 12.0, 20.0)
+    assert p.gravity == (0.0, 0.0)

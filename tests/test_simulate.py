@@ -12,7 +12,8 @@ from octarm_mj.controller import Gains, TaskSpaceController
 from octarm_mj.kinematics import pose
 from octarm_mj.params import ArmParams
 from octarm_mj.simulate import SimLog, awgn, rk4_step, simulate
-from octarm_mj.trajectory import HoldPose, PaperPath, WeightedSubtask
+from octarm_mj.subtasks import WeightedSubtask
+from octarm_mj.trajectory import HoldPose, PaperPath
 
 P = ArmParams()
 # A regular in-range posture reaching the paper's x_d(0) with the tip (rounded

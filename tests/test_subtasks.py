@@ -1,4 +1,5 @@
-"""Tests of octarm_mj.trajectory: desired paths x_d(t) and null-space sub-tasks g(t, q, qd).
+"""Tests of octarm_mj.trajectory and octarm_mj.subtasks: desired paths x_d(t) and null-space
+sub-tasks g(t, q, qd).
 
 Derivatives are checked by central finite differences. A sub-task's ``g_dot`` must be the
 *total* time derivative of g along the motion, so g is differenced along
@@ -16,19 +17,15 @@ from scipy.linalg import null_space
 
 from octarm_mj.kinematics import jacobian, jacobian_dot
 from octarm_mj.params import ArmParams
-from octarm_mj.trajectory import (
-    CurlSubtask,
-    HoldPose,
-    MinJerk,
-    PaperPath,
-    PostureSubtask,
-    TimeSubtask,
-    WeightedSubtask,
-    ZeroSubtask,
-)
+from octarm_mj.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
+from octarm_mj.trajectory import HoldPose, MinJerk, PaperPath
 
 P = ArmParams()
 LO, HI = P.q_lower(), P.q_upper()
+# The default metric of WeightedSubtask and CurlSubtask, README (Deviations, 5): "lengths
+# weighted 100x". test_weighted_subtask_resolves_task_velocity builds the sub-task with
+# its default weights and checks W-orthogonality in this metric, so it fails if the
+# default changes.
 W_DEFAULT = np.array([100.0, 100.0, 100.0, 1.0, 1.0, 1.0])
 
 

@@ -6,7 +6,7 @@ Phases: 0 approach, 1 wrap, 2 hold test, 3 grip test, 4 done.
   ``switch_at``, the paper's timed switch). The task point moves to u_c, the material
   coordinate of the backbone point nearest to the contacts (median over them, clipped to
   ``GraspTuning.u_range``), and holds its pose at contact; the null-space sub-task
-  becomes :class:`~octarm_mj.trajectory.CurlSubtask` (k3 toward a squeeze of the
+  becomes :class:`~octarm_mj.subtasks.CurlSubtask` (k3 toward a squeeze of the
   cylinder; s1, s2, s3 held); the adaptation's estimates freeze except the bending ones
   of ``GraspTuning.adapt_in_contact``.
 * wrap -> hold test: ``wrap_s`` after contact. The wrap angle is measured; the posture
@@ -25,7 +25,8 @@ from ..hardware import estimate
 from ..kinematics import pose
 from ..mjcf import Cylinder
 from ..params import ArmParams
-from ..trajectory import CurlSubtask, HoldPose
+from ..subtasks import CurlSubtask
+from ..trajectory import HoldPose
 from .contact import (
     ContactFilter,
     ContactWindow,

@@ -29,7 +29,8 @@ from ..controller import TaskSpaceController
 from ..hardware import qpos_from_q
 from ..mjcf import Cylinder, build_mjcf
 from ..mjsim import MjLog, run_mujoco
-from ..trajectory import ConfigPath, WeightedSubtask
+from ..subtasks import WeightedSubtask
+from ..trajectory import ConfigPath
 from .base import ScenarioResult, checkpointer, gains_of, timing
 from .design import GRASP_GAINS, GraspTuning, design_grasp
 from .events import DONE, PHASES, GraspEvents

@@ -3,7 +3,7 @@
 Phase 1 (0 - 20 s): the tip (u = 3) tracks eq. (25). The arm starts at rest, off the path
 (the configuration that reaches x_d(0) with curvatures offset by ``Q0_OFFSET``: an initial
 tip error of about 2.5 cm and 0.08 rad). The null-space sub-task is
-:class:`~octarm_mj.trajectory.WeightedSubtask`: a unit-consistent (lengths weighted 100x)
+:class:`~octarm_mj.subtasks.WeightedSubtask`: a unit-consistent (lengths weighted 100x)
 redundancy resolution of x_d's velocity plus a posture drift (K = 1/s) toward q_nom, the
 least-squares inverse kinematics solution of x_d(0). With the paper's plain J+ and a
 Euclidean posture term the lengths swing by +-17 cm and leave their limits (measured).
@@ -31,7 +31,8 @@ from ..controller import Gains, TaskSpaceController
 from ..kinematics import pose
 from ..params import ArmParams
 from ..simulate import SimLog, simulate
-from ..trajectory import CurlSubtask, HoldPose, PaperPath, WeightedSubtask
+from ..subtasks import CurlSubtask, WeightedSubtask
+from ..trajectory import HoldPose, PaperPath
 from .base import ScenarioResult, duration_of, gains_name, gains_of, timing
 from .metrics import TIP_WINDOW_S, error_stats, judge
 

@@ -16,7 +16,8 @@ from ..controller import Gains, TaskSpaceController
 from ..hardware import qpos_from_q
 from ..mjcf import build_mjcf
 from ..mjsim import MjLog, run_mujoco
-from ..trajectory import PaperPath, WeightedSubtask
+from ..subtasks import WeightedSubtask
+from ..trajectory import PaperPath
 from .base import ScenarioResult, checkpointer, duration_of, gains_name, gains_of, timing
 from .metrics import adaptation_metrics, fmt_mm, tip_metrics
 from .paper import Q0_OFFSET, nominal_posture

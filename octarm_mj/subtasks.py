@@ -1,0 +1,326 @@
+"""Null-space sub-task signals g(t) of eq. (9).
+
+A sub-task is any callable ``sub(t, q, qd) -> (g, g_dot)``, each (6,), the desired
+configuration velocity of eq. (9) [m/s, 1/(m s)] and its total time derivative along
+the motion. Desired task-space paths are in :mod:`octarm_mj.trajectory`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from .kinematics import point_kin, split_u
+from .trajectory import ConfigPath
+from .validation import check_vec
+
+
+@njit(cache=True)
+def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover - compiled
+    """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6)."""
+    buf = np.empty((7, 6))
+    point_kin(q, qd, sec, f, True, buf)
+    J = buf[1:4, :].copy()
+    Jd = buf[4:7, :].copy()
+    JW = J * winv
+    JdW = Jd * winv
+    S = JW @ J.T.copy()
+    Sd = JdW @ J.T.copy() + JW @ Jd.T.copy()
+    Si = np.linalg.inv(S)
+    Jw = JW.T.copy() @ Si
+    Jwd = JdW.T.copy() @ Si - Jw @ (Sd @ Si)
+    out[0] = Jw @ v + y - Jw @ (J @ y)
+    out[1] = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
+
+
+@njit(cache=True)
+def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - compiled
+    """Null-space direction n and its rate of CurlSubtask into out (2, 6)."""
+    buf = np.empty((7, 6))
+    point_kin(q, qd, sec, f, True, buf)
+    nf = free.shape[0]
+    A = np.empty((3, nf))
+    Ad = np.empty((3, nf))
+    for r in range(3):
+        for c in range(nf):
+            A[r, c] = buf[1 + r, free[c]]
+            Ad[r, c] = buf[4 + r, free[c]]
+    J = buf[1:4, :].copy()
+    Jd = buf[4:7, :].copy()
+    b = -(J @ d)
+    bd = -(Jd @ d)
+    AW = A * winv_f
+    AdW = Ad * winv_f
+    S = AW @ A.T.copy()
+    Sd = AdW @ A.T.copy() + AW @ Ad.T.copy()
+    Si = np.linalg.inv(S)
+    lam = Si @ b
+    lamd = Si @ (bd - Sd @ lam)
+    y = AW.T.copy() @ lam
+    yd = AdW.T.copy() @ lam + AW.T.copy() @ lamd
+    for i in range(6):
+        out[0, i] = d[i]
+        out[1, i] = 0.0
+    for c in range(nf):
+        out[0, free[c]] += y[c]
+        out[1, free[c]] = yd[c]
+
+
+__all__ = ["ZeroSubtask", "PostureSubtask", "TimeSubtask", "CurlSubtask", "WeightedSubtask"]
+
+
+@dataclass(frozen=True)
+class ZeroSubtask:
+    """g = 0: the null-space velocity is damped to zero (no self-motion)."""
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(6), np.zeros(6)
+
+
+@dataclass(frozen=True)
+class PostureSubtask:
+    """g = K_g (q* - q), each component clipped to +-max_rate: drift toward a posture.
+
+    Used for joint-limit avoidance while tracking (q* = a mid-range posture) and, in the
+    grasping mode, to bend the free part of the arm (q* with a larger tip curvature and the
+    lengths held). g_dot is the exact time derivative along the motion, -K_g qd where the
+    clip is inactive and 0 where it saturates.
+
+    Attributes:
+        q_target: (6,) target posture [m, 1/m].
+        gain: (6,) K_g [1/s].
+        max_rate: (6,) clip on |g| [m/s, 1/(m s)].
+    """
+
+    q_target: tuple
+    gain: tuple
+    max_rate: tuple = field(default=(np.inf,) * 6)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q_target", tuple(check_vec(self.q_target, 6, "q_target")))
+        g = np.broadcast_to(np.asarray(self.gain, float), (6,))
+        r = np.broadcast_to(np.asarray(self.max_rate, float), (6,))
+        if np.any(~np.isfinite(g)) or np.any(g < 0):
+            raise ValueError(f"PostureSubtask.gain must be finite and >= 0, got {self.gain!r}")
+        if np.any(np.isnan(r)) or np.any(r <= 0):
+            raise ValueError(f"PostureSubtask.max_rate must be > 0, got {self.max_rate!r}")
+        object.__setattr__(self, "gain", tuple(g.tolist()))
+        object.__setattr__(self, "max_rate", tuple(r.tolist()))
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = np.asarray(self.gain)
+        lim = np.asarray(self.max_rate)
+        raw = k * (np.asarray(self.q_target) - q)
+        g = np.clip(raw, -lim, lim)
+        gd = np.where(np.abs(raw) < lim, -k * qd, 0.0)
+        return g, gd
+
+
+class TimeSubtask:
+    """g given as explicit functions of time: ``g(t)`` and ``g_dot(t)``, each (6,)."""
+
+    def __init__(self, g, g_dot) -> None:
+        self._g, self._gd = g, g_dot
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self._g(t), float), np.asarray(self._gd(t), float)
+
+
+class CurlSubtask:
+    """Grasping-mode sub-task: curl the arm about a held task point, inside the null space.
+
+    g = r(q) n(q), where n is the null-space direction of the task Jacobian J(q, u) (3, 6)
+    that moves the *driven* coordinates at unit rate (``drive``, e.g. k3), keeps the
+    ``fixed`` coordinates still (e.g. the tip section's length) and moves the remaining
+    ones by the weighted minimum-norm amount that keeps the task point's pose:
+    J_F y = -J d, y = W^-1 J_F^T (J_F W^-1 J_F^T)^-1 (-J d), n = d + y. Because J n = 0,
+    P g = g, so Theorem 2 gives qd's null-space part -> g exactly. The rate
+    r = clip(K (c* - c), +-r_max) drives the first driven coordinate c to c*. g_dot is the
+    exact derivative along the motion (from J and Jdot). Where the curl is blocked (by
+    the object), qd cannot follow g and the null-space loop of eq. (11) presses with
+    M P K_N (g - qd): the grasp's squeeze grows with K r_max.
+
+    Args:
+        u: material coordinate of the held point (the controller's task point).
+        drive: (6,) direction of the driven coordinates (e.g. unit k3).
+        target: c* [units of the first driven coordinate].
+        gain: K [1/s]. max_rate: r_max.
+        fixed: indices held still (besides the driven ones).
+        weights: (6,) metric W on the free coordinates (large = move less).
+        ramp: if given, the set point c*(t) moves from the value at the first call to
+            ``target`` at this rate [units of c per s], and r = c*_dot + K (c* - c) (a
+            stiff position loop on a smooth set point); else c* = target.
+        hold: optional (q_hold (6,), gain (6,) [1/s]): an added posture term
+            Lambda (q_hold - q) (e.g. on the section lengths) that keeps the coordinates
+            the curl does not drive from drifting; it is projected by P like any g.
+    """
+
+    def __init__(
+        self,
+        u: float,
+        drive,
+        target: float,
+        *,
+        gain: float = 1.0,
+        max_rate: float = 2.0,
+        fixed: tuple[int, ...] = (),
+        weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+        hold: tuple | None = None,
+        ramp: float | None = None,
+    ) -> None:
+        from .validation import check_u
+
+        check_u(u)
+        self.u = float(u)
+        self.drive = check_vec(drive, 6, "drive")
+        if not np.any(self.drive != 0):
+            raise ValueError("CurlSubtask.drive must not be all zero")
+        self.lead = int(np.argmax(np.abs(self.drive)))
+        self.target = float(target)
+        if not (gain > 0 and max_rate > 0):
+            raise ValueError(f"CurlSubtask gain and max_rate must be > 0, got {gain}, {max_rate}")
+        self.gain, self.max_rate = float(gain), float(max_rate)
+        w = check_vec(weights, 6, "weights")
+        if np.any(w <= 0):
+            raise ValueError(f"CurlSubtask.weights must be > 0, got {w.tolist()}")
+        self.free = np.array([i for i in range(6) if self.drive[i] == 0 and i not in fixed], dtype=np.int64)
+        if len(self.free) < 3:
+            raise ValueError(f"CurlSubtask needs >= 3 free coordinates, got {self.free.tolist()}")
+        self.winv = 1.0 / w[self.free]
+        self._sec, self._f = split_u(self.u)
+        if ramp is not None and not (np.isfinite(ramp) and ramp > 0):
+            raise ValueError(f"CurlSubtask.ramp must be > 0, got {ramp!r}")
+        self.ramp = None if ramp is None else float(ramp)
+        self._t0: float | None = None
+        self._c0 = 0.0
+        self.q_hold = np.zeros(6)
+        self.hold_gain = np.zeros(6)
+        if hold is not None:
+            self.q_hold = check_vec(hold[0], 6, "hold q")
+            self.hold_gain = np.broadcast_to(np.asarray(hold[1], float), (6,)).copy()
+            if np.any(~np.isfinite(self.hold_gain)) or np.any(self.hold_gain < 0):
+                raise ValueError(f"CurlSubtask hold gain must be >= 0, got {hold[1]!r}")
+
+    def direction(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit-rate null-space direction n (6,) and its time derivative (6,)."""
+        out = np.empty((2, 6))
+        _curl_kernel(
+            np.asarray(q, float),
+            np.asarray(qd, float),
+            self._sec,
+            self._f,
+            self.drive,
+            self.free,
+            self.winv,
+            out,
+        )
+        return out[0], out[1]
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, nd = self.direction(q, qd)
+        dl = self.drive[self.lead]
+        c = q[self.lead] / dl  # progress along the drive, in units of the lead coordinate
+        cd = qd[self.lead] / dl
+        if self.ramp is None:
+            cs, csd = self.target / dl, 0.0
+        else:
+            if self._t0 is None:
+                self._t0, self._c0 = float(t), float(c)
+            c_end = self.target / dl
+            span = c_end - self._c0
+            tau = abs(span) / self.ramp
+            if tau <= 0 or t - self._t0 >= tau:
+                cs, csd = c_end, 0.0
+            else:
+                cs = self._c0 + span * (t - self._t0) / tau
+                csd = span / tau
+        raw = csd + self.gain * (cs - c)
+        r = float(np.clip(raw, -self.max_rate, self.max_rate))
+        rd = self.gain * (csd - cd) if abs(raw) < self.max_rate else 0.0
+        lam = self.hold_gain
+        return r * n + lam * (self.q_hold - q), rd * n + r * nd - lam * qd
+
+
+class WeightedSubtask:
+    """Unit-consistent redundancy resolution as a sub-task.
+
+        g = J_W^# xdot_d + (I - J_W^# J) K (q* - q),   J_W^# = W^-1 J^T (J W^-1 J^T)^-1
+
+    The paper's J+ (eq. (27)) and its projector P = I - J+ J are Euclidean in q, which
+    mixes metres and 1/m: on the OctArm, J+ moves the tip mostly by shifting length between
+    sections, and a posture term K (q* - q) projected by P trades length deviations for
+    curvature ones (it can even push the lengths away from q*). With this g, both parts of
+    g lie where eq. (11) passes them unchanged (J J_W^# = I, so P J_W^# v = J_W^# v - J+ v;
+    and I - J_W^# J maps into the null space of J), and the closed loop with e_N -> 0 moves
+    as qd = J_W^# xdot_d + P_W K (q* - q), P_W = I - J_W^# J: the W-weighted resolution,
+    with the W-norm of q - q* non-increasing through the null space. g_dot is exact along
+    the motion (from J and Jdot).
+
+    With a moving target q*(t) (a :class:`ConfigPath`), the posture term becomes
+    P_W (q*_dot + K (q* - q)); when x_d(t) is the image of q*(t) (J q*_dot = xdot_d),
+    g = q*_dot + P_W K (q* - q): the arm follows the configuration path itself.
+
+    Args:
+        trajectory: x_d(t) -> (x_d, xd_dot, xd_ddot) (the controller's), or None for
+            a pure posture term.
+        u: task point (material coordinate).
+        q_target: q* (6,), or a :class:`ConfigPath`. gain: K [1/s] (scalar or (6,)).
+        weights: (6,) W (large = move less); default lengths 100, curvatures 1
+            (a 1 cm length change costs as much as a 0.1 1/m curvature change).
+    """
+
+    def __init__(
+        self,
+        trajectory,
+        u: float,
+        q_target,
+        *,
+        gain=1.0,
+        weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+    ) -> None:
+        from .validation import check_u
+
+        check_u(u)
+        self.trajectory = trajectory
+        self.u = float(u)
+        self.path = q_target if isinstance(q_target, ConfigPath) else None
+        self.q_target = np.asarray(self.path.q_b, float) if self.path else check_vec(q_target, 6, "q_target")
+        self.gain = np.broadcast_to(np.asarray(gain, float), (6,)).copy()
+        if np.any(~np.isfinite(self.gain)) or np.any(self.gain < 0):
+            raise ValueError(f"WeightedSubtask.gain must be >= 0, got {gain!r}")
+        w = check_vec(weights, 6, "weights")
+        if np.any(w <= 0):
+            raise ValueError(f"WeightedSubtask.weights must be > 0, got {w.tolist()}")
+        self.winv = 1.0 / w
+        self._sec, self._f = split_u(self.u)
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.trajectory is not None:
+            _, v, a = self.trajectory(t)
+        else:
+            v, a = np.zeros(3), np.zeros(3)
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        if self.path is not None:
+            qs, qsd, qsdd = self.path.config(t)
+            y = qsd + self.gain * (qs - q)
+            yd = qsdd + self.gain * (qsd - qd)
+        else:
+            y = self.gain * (self.q_target - q)
+            yd = -self.gain * qd
+        out = np.empty((2, 6))
+        _weighted_kernel(
+            q,
+            qd,
+            self._sec,
+            self._f,
+            np.asarray(v, float),
+            np.asarray(a, float),
+            self.winv,
+            y,
+            yd,
+            out,
+        )
+        return out[0], out[1]
