@@ -30,5 +30,9 @@
             solref="0.004 1" solimp="0.95 0.99 0.0005" rgba="0.2 0.45 0.8 0.3"/>
       <site name="cylinder_site" size="0.005"/>
     </body>
+    <!-- The table's extension toward -y (placements down to y = -0.6 m); a second box after
+         everything else, so the first box and every geom id before it stay as they are. -->
+    <geom name="table_ext" type="box" size="0.6 0.1 0.025" pos="0.45 -0.5 0.025"
+          material="table" contype="1" conaffinity="1" friction="0.5 0.005 0.0001"/>
   </worldbody>
 </mujoco>

@@ -59,7 +59,12 @@ class EpisodeConfig:
         snr_db: sensor SNR [dB] (> 0) or None for no noise.
         control_hz: control rate [Hz] (the MuJoCo timestep is min(1 ms, its period)).
         actuator_delay_s: actuator delay [s] (rounded to whole control periods).
-        cylinder_dx, cylinder_dy: cylinder offset from its designed place [m].
+        object_x, object_y: the cylinder's centre on the table [m] (world frame = paper
+            X, Z; both or neither). Given, the grasp is planned for it
+            (:mod:`octarm_mj.planner`); None: the demonstration placement, designed around
+            one touching configuration (:mod:`octarm_mj.scenarios.design`).
+        cylinder_dx, cylinder_dy: the cylinder's true offset [m] from where the grasp is
+            planned or designed (a perception error).
         cylinder_radius [m], cylinder_mass [kg], cylinder_friction [-].
         observer_gain: bandwidth K_O [1/s] of the controller's momentum disturbance
             observer (:mod:`octarm_mj.observer`; 0 = off, the paper's law). It must be
@@ -87,6 +92,8 @@ class EpisodeConfig:
     snr_db: float | None = 60.0
     control_hz: float = 1000.0
     actuator_delay_s: float = 0.0
+    object_x: float | None = None
+    object_y: float | None = None
     cylinder_dx: float = 0.0
     cylinder_dy: float = 0.0
     cylinder_radius: float = 0.035
@@ -116,6 +123,8 @@ class EpisodeConfig:
             "snr_db": (self.snr_db, True, True),
             "control_hz": (self.control_hz, False, True),
             "actuator_delay_s": (self.actuator_delay_s, False, False),
+            "object_x": (self.object_x, True, None),
+            "object_y": (self.object_y, True, None),
             "cylinder_dx": (self.cylinder_dx, False, None),
             "cylinder_dy": (self.cylinder_dy, False, None),
             "cylinder_radius": (self.cylinder_radius, False, True),
@@ -158,6 +167,25 @@ class EpisodeConfig:
                 f"EpisodeConfig.cylinder_radius={self.cylinder_radius} m is outside [0.005, 0.06] m "
                 "(the tip section cannot wrap a larger one within its curvature limit)"
             )
+        if (self.object_x is None) != (self.object_y is None):
+            raise ValueError("EpisodeConfig.object_x and object_y must be given together")
+        if self.object_x is not None and self.object_y is not None:
+            if self.scenario != "grasp":
+                raise ValueError(
+                    f"EpisodeConfig.object_x, object_y do not apply to scenario {self.scenario!r}"
+                )
+            from .planner import GraspObject
+
+            try:
+                GraspObject(
+                    self.object_x,
+                    self.object_y,
+                    self.cylinder_radius,
+                    self.cylinder_mass,
+                    self.cylinder_friction,
+                )
+            except ValueError as exc:
+                raise ValueError(f"EpisodeConfig: {exc}") from None
         if math.hypot(self.cylinder_dx, self.cylinder_dy) > 0.2:
             raise ValueError(
                 f"EpisodeConfig.cylinder_dx, cylinder_dy = ({self.cylinder_dx}, {self.cylinder_dy}) m "
@@ -216,7 +244,7 @@ class EpisodeConfig:
             if bad:
                 raise ValueError(f"ArmParams has no field(s) {sorted(bad)}")
             d["plant"] = ArmParams(**{k: tuple(v) for k, v in pd.items()})
-        for k in ("duration", "switch_at", "kp", "kv", "kn", "snr_db", "adaptation"):
+        for k in ("duration", "switch_at", "kp", "kv", "kn", "snr_db", "adaptation", "object_x", "object_y"):
             if d.get(k) == "none":
                 d[k] = None
         return cls(**d)

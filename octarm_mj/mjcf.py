@@ -4,33 +4,16 @@ World axes: the paper's X is world +x, the paper's Z is world +y, psi is the yaw
 world +z; the arm's base is at ``BASE`` = (0, 0, ARM_HEIGHT) pointing along +x, so the arm
 moves in a horizontal plane and gravity (-z) is orthogonal to it, as in the paper's set-up.
 
-Discretization of section i (N segments of rest length l0 = L0_i / N): N hinge points at
-the material coordinates f = (n + 1/2) / N, n = 0..N-1, joined by straight links: a half
-link (base to first hinge), N - 1 full links, a half link (last hinge to section end).
-Body ``s{i}_j{n}`` sits at hinge n and has two joints: a slide along the incoming link
-(its extension) and a hinge about z (the bend at that point). Body ``s{i}_end`` (the next
-section's base; ``tip`` for the last one) has a slide only. On a constant-curvature shape
-(s, k) every hinge turns theta/N (theta = s k) and every link is stretched by the same
-fraction (s - L0)/L0; the hinge points then lie exactly on the arc's chords... more
-precisely, the tangent is piecewise constant and equal to the arc's tangent at each link's
-mid-arc, so positions converge as O(1/N^2).
-
-Elasticity (identical energies on constant-curvature shapes, with delta = s - L0):
-    * bending: U_b = EI/(2 L0) theta^2. N hinges, each phi = theta/N with stiffness c_h:
-      N c_h phi^2 / 2 = c_h theta^2 / (2N)  =>  c_h = N EI / L0.
-    * extension: U_e = K_a/2 delta^2. Full links stretch delta/N, half links delta/(2N);
-      stiffness N K_a (full) and 2N K_a (half) give (N-1) N K_a (delta/N)^2/2 +
-      2 (2N K_a) (delta/2N)^2/2 = K_a delta^2/2 (springs in series: total compliance 1/K_a).
-    * damping (Rayleigh b/2 thetadot^2 + a/2 sdot^2), by the same argument: hinge N b,
-      full slide N a, half slide 2N a.
-Mass: section mass m_i spread as in the analytic model (uniform in the material
-coordinate): m_i (1 - eps) / N at each hinge point (the midpoint rule, O(1/N^2)) and
-eps m_i at the section's end body (MuJoCo needs a mass on every moving body);
-eps = EPS_END / N^2 keeps the discretization error O(1/N^2). Rotational inertia about z:
-(r^2/4) per unit mass, as the analytic model's cross-sections; a hinge point's share is
-split half-and-half between the bodies of its incoming and outgoing links (the
-cross-section's tangent is their mean), which keeps the rotational energy O(1/N^2) too
-(putting it all on the outgoing link would make it O(1/N)).
+Discretization of section i (derivation and convergence in docs/model.md): N hinge
+points at material fractions (n + 1/2)/N joined by straight links (a half link, N - 1
+full links, a half link). Body ``s{i}_j{n}`` sits at hinge n with a slide along its
+incoming link and a hinge about z; ``s{i}_end`` (``tip`` for the last) has a slide only.
+Spring and damper constants store exactly the analytic energies on constant-curvature
+shapes: hinge N EI / L0, full slide N K_a, half slide 2N K_a (dampers alike: N b, N a,
+2N a). Mass: m_i (1 - eps)/N at each hinge point (the midpoint rule) and eps m_i at the
+section's end body, eps = EPS_END / N^2; rotational inertia (r^2/4 per unit mass) split
+half-and-half between the links at each hinge. Positions, energies and inertia then
+converge to the analytic model as O(1/N^2).
 
 Actuation: a section's chambers apply a uniform bending moment m_i and axial force f_i.
 Fixed tendon ``bend{i}`` sums the section's hinge angles (length = theta_i) and ``ext{i}``
@@ -50,13 +33,12 @@ Run ``python -m octarm_mj.mjcf`` to (re)write ``models/octarm.xml`` and
 from __future__ import annotations
 
 import argparse
-import math
 import os
-from dataclasses import dataclass
 
 import numpy as np
 
 from .params import ArmParams
+from .scene import _SCENE_ASSETS, ARM_HEIGHT, TABLE_TOP, Cylinder, _f, _scene_body  # noqa: F401
 
 __all__ = [
     "DEFAULT_SEGMENTS",
@@ -69,38 +51,10 @@ __all__ = [
 ]
 
 DEFAULT_SEGMENTS = 10
-ARM_HEIGHT = 0.10  # [m] height of the arm's plane above the floor (table top at 0.05)
-TABLE_TOP = 0.05  # [m]
 EPS_END = 0.5  # end-body mass fraction times N^2
 FORCE_LIMIT = (200.0, 150.0, 100.0)  # [N] axial force capacity per section (assumed)
 MOMENT_LIMIT = (10.0, 6.0, 4.0)  # [N m] bending moment capacity per section (assumed)
 TIMESTEP = 1e-3  # [s] default physics step
-
-
-@dataclass(frozen=True)
-class Cylinder:
-    """The object to grasp: a free cylinder standing on the table.
-
-    Attributes:
-        pos: (x, y) of its axis in world coordinates = paper (X, Z) [m].
-        radius: [m]. height: [m]. mass: [kg]. friction: sliding friction with the table.
-    """
-
-    pos: tuple = (0.58, 0.20)
-    radius: float = 0.04
-    height: float = 0.12
-    mass: float = 0.2
-    friction: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("radius", "height", "mass", "friction"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"Cylinder.{name} must be > 0, got {v!r}")
-        p = np.asarray(self.pos, dtype=float)
-        if p.shape != (2,) or not np.all(np.isfinite(p)):
-            raise ValueError(f"Cylinder.pos must be 2 finite numbers, got {self.pos!r}")
-        object.__setattr__(self, "pos", (float(p[0]), float(p[1])))
 
 
 def collision_radius(params: ArmParams, arc: float) -> float:
@@ -109,10 +63,6 @@ def collision_radius(params: ArmParams, arc: float) -> float:
     total = sum(params.rest_length)
     r0, r1 = params.radius[0], params.radius[2] * 0.8
     return r0 + (r1 - r0) * min(max(arc, 0.0), total) / total
-
-
-def _f(x: float) -> str:
-    return f"{x:.9g}"
 
 
 def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]], list[list[str]]]:
@@ -267,41 +217,6 @@ def _arm_parts(p: ArmParams, n_seg: int, timestep: float) -> dict[str, str]:
         "actuator": "  <actuator>\n" + "\n".join(acts) + "\n  </actuator>",
         "sensor": "  <sensor>\n" + "\n".join(sensors) + "\n  </sensor>",
     }
-
-
-def _scene_body(cyl: Cylinder) -> str:
-    cx, cy = cyl.pos
-    hz = cyl.height / 2
-    return f"""    <light name="key" pos="0.4 -0.6 1.6" dir="0 0.4 -1" diffuse="0.8 0.8 0.8" castshadow="true"/>
-    <light name="fill" pos="0.4 0.8 1.2" dir="0 -0.4 -1" diffuse="0.3 0.3 0.3" castshadow="false"/>
-    <geom name="floor" type="plane" size="2 2 0.05" material="grid" contype="1" conaffinity="1" pos="0 0 -0.7"/>
-    <geom name="table" type="box" size="0.6 0.5 0.025" pos="0.45 0.1 {_f(TABLE_TOP - 0.025)}"
-          material="table" contype="1" conaffinity="1" friction="{_f(cyl.friction)} 0.005 0.0001"/>
-    <camera name="top" pos="0.42 0.12 1.25" xyaxes="1 0 0 0 1 0" fovy="50"/>
-    <camera name="oblique" pos="0.45 -0.75 0.85" xyaxes="1 0 0 0 0.72 0.69" fovy="45"/>
-    <body name="cylinder" pos="{_f(cx)} {_f(cy)} {_f(TABLE_TOP + hz)}">
-      <freejoint name="cylinder_free"/>
-      <geom name="cylinder_geom" type="cylinder" size="{_f(cyl.radius)} {_f(hz)}" mass="{_f(cyl.mass)}"
-            contype="1" conaffinity="1" friction="{_f(cyl.friction)} 0.005 0.0001" material="object"/>
-      <!-- The arm touches the cylinder's side through a coaxial capsule of the same radius
-           (an analytic capsule-capsule contact: one contact per arm segment, fast). -->
-      <geom name="cylinder_grip" type="capsule" size="{_f(cyl.radius)} {_f(max(hz - cyl.radius, 1e-3))}"
-            mass="0" contype="0" conaffinity="2" group="3" friction="0.8 0.01 0.001"
-            solref="0.004 1" solimp="0.95 0.99 0.0005" rgba="0.2 0.45 0.8 0.3"/>
-      <site name="cylinder_site" size="0.005"/>
-    </body>"""
-
-
-_SCENE_ASSETS = """  <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="4 4" reflectance="0.1"/>
-    <material name="table" rgba="0.55 0.5 0.45 1"/>
-    <material name="object" rgba="0.2 0.45 0.8 1"/>
-  </asset>
-  <visual>
-    <global offwidth="1280" offheight="960"/>
-    <quality shadowsize="2048"/>
-  </visual>"""
 
 
 def _home_key(p: ArmParams, n_seg: int, cyl: Cylinder | None) -> str:

@@ -22,7 +22,7 @@ import os
 import sys
 from typing import Any, NoReturn
 
-from .scenarios import names
+from .scenarios import get, names
 
 __all__ = ["main", "build_parser"]
 
@@ -48,6 +48,20 @@ def _number(name: str, *, integer: bool = False, minimum: float | None = None, s
             rel = ">" if strict else ">="
             raise argparse.ArgumentTypeError(f"{name} must be {rel} {minimum:g}, got {text!r}")
         return v
+
+    return conv
+
+
+def _triple_arg(name: str):
+    def conv(text: str) -> tuple[float, float, float]:
+        parts = text.split(",")
+        try:
+            v = tuple(float(x) for x in parts)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be X,Y,R in metres, got {text!r}") from None
+        if len(v) != 3 or not all(math.isfinite(x) for x in v):
+            raise argparse.ArgumentTypeError(f"{name} must be 3 finite numbers X,Y,R, got {text!r}")
+        return v  # type: ignore[return-value]
 
     return conv
 
@@ -116,6 +130,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="cylinder radius [m] (default 0.035)",
     )
     ap.add_argument(
+        "--object",
+        type=_triple_arg("--object"),
+        default=None,
+        metavar="X,Y,R",
+        help="grasp: plan for a cylinder at (X, Y) [m] of radius R [m] "
+        "(default: the demonstration placement)",
+    )
+    ap.add_argument(
+        "--cylinder-friction",
+        type=_number("--cylinder-friction", minimum=0),
+        default=None,
+        help="cylinder-table friction coefficient (default 0.5)",
+    )
+    ap.add_argument(
         "--cylinder-mass",
         type=_number("--cylinder-mass", minimum=0),
         default=None,
@@ -170,9 +198,12 @@ def config_from_args(args: Any):
         "actuator_delay_s": args.delay,
         "cylinder_radius": args.cylinder_radius,
         "cylinder_mass": args.cylinder_mass,
+        "cylinder_friction": args.cylinder_friction,
         "observer_gain": args.observer,
         "adaptation": args.adapt,
     }
+    if args.object is not None:
+        over.update(object_x=args.object[0], object_y=args.object[1], cylinder_radius=args.object[2])
     if args.gains == "paper":
         over.update(kp=150.0, kv=0.0, kn=1.0)
     cfg = cfg.with_overrides(**over)
@@ -206,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         cfg = config_from_args(args)
+        check = getattr(get(cfg.scenario), "check", None)
+        if check is not None:
+            check(cfg)  # e.g. a placement the planner cannot grasp, before simulating
     except ValueError as exc:
         ap.error(str(exc))
     from .scenarios.base import run_episode

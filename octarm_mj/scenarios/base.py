@@ -39,7 +39,7 @@ class ScenarioResult:
         metrics: everything measured (JSON-serializable; ``status``, ``reason`` and
             ``success`` always present).
         log: the time series (:class:`~octarm_mj.simulate.SimLog` or
-            :class:`~octarm_mj.mjsim.MjLog`).
+            :class:`~octarm_mj.mjsim.MjLog`); None if nothing was simulated.
         model_xml: the exact MJCF of a MuJoCo run (None on the analytic plant).
         figures: ``f(out) -> [paths]`` writing the scenario's figures.
     """
@@ -53,6 +53,8 @@ class ScenarioResult:
         """metrics.json, log.npz, model.xml (MuJoCo) and the figures into ``out``."""
         os.makedirs(out, exist_ok=True)
         files = [write_metrics(out, self.metrics)]
+        if self.log is None:  # nothing was simulated
+            return files
         path = os.path.join(out, "log.npz")
         self.log.save(path)
         files.append(path)

@@ -58,6 +58,9 @@ class GraspTuning:
             its model's masses by this factor [-]. Masses are not identified, and a model
             that over-estimates them scales every gain of eq. (10) up towards the limit the
             MuJoCo arm's fast modes set; 0.85 keeps a +20 % mass error at x1.02.
+        side: +1 the cylinder on the arm's left (wrapped with positive k3), -1 on its right.
+        k_wrap: the wrap's k3 set point [1/m] (None: side x min(squeeze / (R + r_arm),
+            0.97 k_max), r_arm half-way between u_c and the tip).
     """
 
     u_touch: float = 2.1
@@ -76,6 +79,8 @@ class GraspTuning:
     wrap_hold_gains: tuple = (3.0, 3.0, 10.0)
     adapt_in_contact: tuple = (0, 1, 2)
     adaptive_mass_prior: float = 0.85
+    side: int = 1
+    k_wrap: float | None = None
 
 
 def design_grasp(

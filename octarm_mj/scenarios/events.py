@@ -172,9 +172,12 @@ class GraspEvents:
         ctrl.set_task_point(u_c)
         self.contact_pose = pose(qh, u_c)
         ctrl.trajectory = HoldPose(tuple(self.contact_pose))
-        # The hug's backbone radius, with the arm's radius half-way out along the section.
-        r = self.cyl.radius + arm_radius(self.params, 2.0 + 0.5 * (u_c - 2.0 + 1.0))
-        k_target = min(tn.squeeze / r, 0.97 * self.params.max_curvature[2])
+        if tn.k_wrap is not None:
+            k_target = tn.k_wrap
+        else:
+            # The hug's backbone radius, with the arm's radius half-way out along the section.
+            r = self.cyl.radius + arm_radius(self.params, 2.0 + 0.5 * (u_c - 2.0 + 1.0))
+            k_target = tn.side * min(tn.squeeze / r, 0.97 * self.params.max_curvature[2])
         drive = np.zeros(6)
         drive[5] = 1.0
         ctrl.subtask = CurlSubtask(

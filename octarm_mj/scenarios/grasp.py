@@ -20,15 +20,18 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 from typing import Any
 
 import mujoco
+import numpy as np
 
 from ..config import EpisodeConfig
 from ..controller import TaskSpaceController
 from ..hardware import qpos_from_q
 from ..mjcf import Cylinder, build_mjcf
 from ..mjsim import MjLog, run_mujoco
+from ..planner import GraspObject, GraspPlan, InfeasiblePlacement, plan_grasp
 from ..subtasks import WeightedSubtask
 from ..trajectory import ConfigPath
 from .base import ScenarioResult, checkpointer, gains_of, timing
@@ -38,16 +41,53 @@ from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duratio
 from .metrics import adaptation_metrics, fmt_mm, grasp_metrics
 from .tip import record_adaptation
 
-__all__ = ["build_grasp_model", "run", "run_grasp", "summary_lines"]
+__all__ = ["build_grasp_model", "check", "plan_of", "run", "run_grasp", "summary_lines"]
 
 SNAPSHOTS = (0.0, 2.5, 5.0, 8.0, 12.0)  # [s] video frames also written as PNG
 
 
+def plan_of(cfg: EpisodeConfig) -> GraspPlan | None:
+    """The grasp plan of ``cfg``'s object (None for the demonstration placement).
+
+    Planned on the controller's model. Raises InfeasiblePlacement.
+    """
+    if cfg.object_x is None or cfg.object_y is None:
+        return None
+    obj = GraspObject(
+        cfg.object_x, cfg.object_y, cfg.cylinder_radius, cfg.cylinder_mass, cfg.cylinder_friction
+    )
+    return plan_grasp(cfg.model_params(), obj)
+
+
+def check(cfg: EpisodeConfig) -> None:
+    """Raise ValueError naming why ``cfg``'s placement cannot be grasped (before simulating)."""
+    try:
+        plan_of(cfg)
+    except InfeasiblePlacement as exc:
+        raise ValueError(
+            f"the object at ({cfg.object_x:g}, {cfg.object_y:g}) m cannot be grasped: {exc}"
+        ) from None
+
+
+def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
+    """``tuning`` with the plan's touching configuration, contact, side and wrap set point."""
+    return replace(tuning, q_touch=plan.q_touch, u_touch=plan.u_touch, side=plan.side, k_wrap=plan.k_wrap)
+
+
 def build_grasp_model(
-    cfg: EpisodeConfig, tuning: GraspTuning
+    cfg: EpisodeConfig, tuning: GraspTuning, plan: GraspPlan | None = None
 ) -> tuple[str, mujoco.MjModel, Cylinder, Any, Any]:
-    """MJCF text, compiled model, cylinder, start configuration and approach end of ``cfg``."""
-    q0, q_end, cyl = design_grasp(cfg.plant, cfg, tuning)
+    """MJCF text, compiled model, cylinder, start configuration and approach end of ``cfg``
+    (of its ``plan`` if given, else of the demonstration design)."""
+    if plan is None:
+        q0, q_end, cyl = design_grasp(cfg.plant, cfg, tuning)
+    else:
+        assert cfg.object_x is not None and cfg.object_y is not None
+        pos = (cfg.object_x + cfg.cylinder_dx, cfg.object_y + cfg.cylinder_dy)
+        cyl = Cylinder(
+            pos=pos, radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.cylinder_friction
+        )
+        q0, q_end = np.asarray(plan.q_start), np.asarray(plan.q_end)
     xml = build_mjcf(cfg.plant, cfg.segments, "grasp", cylinder=cyl, timestep=timing(cfg).timestep)
     return xml, mujoco.MjModel.from_xml_string(xml), cyl, q0, q_end
 
@@ -66,18 +106,24 @@ def run_grasp(
     on_frame: Any = None,
     frame_dt: float | None = None,
     on_checkpoint: Any = None,
+    plan: GraspPlan | None = None,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
     """Run the grasp of ``cfg`` (default: ``EpisodeConfig()``); returns the log, the event
     record, the MJCF text and the model.
 
     With ``cfg.adaptation`` unset the controller identifies the arm's stiffness online
     (:mod:`octarm_mj.adaptation`) and takes its masses as ``tuning.adaptive_mass_prior``
-    x its model's; ``adaptation=False`` runs the paper's law as printed.
+    x its model's; ``adaptation=False`` runs the paper's law as printed. With an object
+    (``cfg.object_x``, ``object_y``) the grasp follows ``plan`` (default: planned here).
     """
     cfg = cfg if cfg is not None else EpisodeConfig()
     tn = tuning if tuning is not None else GraspTuning()
+    if plan is None:
+        plan = plan_of(cfg)
+    if plan is not None:
+        tn = planned_tuning(tn, plan)
     tm = timing(cfg)
-    xml, model, cyl, q0, q_end = build_grasp_model(cfg, tn)
+    xml, model, cyl, q0, q_end = build_grasp_model(cfg, tn, plan)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     data.qpos[:] = qpos_from_q(model, q0, qpos=data.qpos)
@@ -123,6 +169,10 @@ def run(
     """The registry's entry: the grasp of ``cfg``, its slide-without-arm check, its metrics;
     with ``video`` and ``out``, ``out/grasp.mp4`` and PNG snapshots."""
     t0 = time.perf_counter()
+    try:
+        plan = plan_of(cfg)
+    except InfeasiblePlacement as exc:
+        return ScenarioResult(_infeasible(cfg, exc), None)
     rec = None
     if video and out:
         from ..video import VideoRecorder
@@ -134,6 +184,7 @@ def run(
         on_frame=None if rec is None else rec.frame_hook(PHASES),
         frame_dt=None if rec is None else 1.0 / rec.fps,
         on_checkpoint=checkpointer(out),
+        plan=plan,
     )
     render_s = 0.0
     if rec is not None:
@@ -146,6 +197,7 @@ def run(
     m["video_s"] = render_s
     m["total_wall_s"] = time.perf_counter() - t0
     m.update(adaptation_metrics(cfg, log))
+    m["plan"] = plan.as_dict() if plan is not None else None
     if rec is not None:
         m["video"] = os.path.join(out or ".", "grasp.mp4")
 
@@ -157,11 +209,37 @@ def run(
     return ScenarioResult(m, log, model_xml=xml, figures=figures)
 
 
+def _infeasible(cfg: EpisodeConfig, exc: InfeasiblePlacement) -> dict[str, Any]:
+    """The metrics of a placement the planner rejected (nothing simulated)."""
+    return {
+        "scenario": "grasp",
+        "status": "infeasible",
+        "message": str(exc),
+        "success": False,
+        "reason": f"infeasible placement: {exc.reason}",
+        "ran_to_end": False,
+        "criteria": {},
+        "seed": cfg.seed,
+        "object": [cfg.object_x, cfg.object_y, cfg.cylinder_radius],
+    }
+
+
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     """What the command line prints after a grasp."""
+    if m.get("plan"):
+        pl = m["plan"]
+        side = "left" if pl["side"] > 0 else "right"
+        lines0 = [
+            f"  plan ({pl['plan_ms']:.0f} ms): wrap on the arm's {side} at u = {pl['u_touch']:.2f}, "
+            f"k3 set point {pl['k_wrap']:.1f} 1/m"
+        ]
+    else:
+        lines0 = []
+    if m.get("status") == "infeasible":
+        return lines0
     if m.get("contact_time_s") is None:
-        return ["  no contact with the cylinder"]
-    lines = [f"  contact at t = {m['contact_time_s']:.3f} s, u_c = {m['contact_u']:.3f}"]
+        return [*lines0, "  no contact with the cylinder"]
+    lines = [*lines0, f"  contact at t = {m['contact_time_s']:.3f} s, u_c = {m['contact_u']:.3f}"]
     if m.get("wrap_angle_deg") is not None:
         lines.append(
             f"  wrap {m['wrap_angle_deg']:.0f} deg (largest gap inside it "
