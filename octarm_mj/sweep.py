@@ -30,7 +30,17 @@ import numpy as np
 
 from .sweep_summary import summarize, wilson_interval
 
-__all__ = ["RANGES", "draw_episodes", "episode_row", "run_sweep", "summarize", "wilson_interval", "main"]
+__all__ = [
+    "DESIGNS",
+    "OBJECT_RANGES",
+    "RANGES",
+    "draw_episodes",
+    "episode_row",
+    "run_sweep",
+    "summarize",
+    "wilson_interval",
+    "main",
+]
 
 NOISE_SEED_STRIDE = 1_000_000  # noise seed of episode i in design d: i + NOISE_SEED_STRIDE * d
 
@@ -41,9 +51,26 @@ RANGES: dict[str, tuple[float, float]] = {
     **{f"axial_s{i}": (0.8, 1.2) for i in (1, 2, 3)},
     "snr_db": (40.0, 60.0),
 }
+# The object knobs (grasp planned for a cylinder the sweep places): its radius, distance and
+# bearing from the arm's base (uniform over the annular sector's area), mass, friction.
+OBJECT_RANGES: dict[str, tuple[float, float]] = {
+    "radius_m": (0.025, 0.055),
+    "range_m": (0.38, 0.58),
+    "bearing_deg": (-50.0, 50.0),
+    "mass_kg": (0.05, 0.30),
+    "friction": (0.3, 0.8),
+}
+DESIGNS: dict[str, dict[str, tuple[float, float]]] = {
+    "mismatch": RANGES,
+    "objects": OBJECT_RANGES,
+    "objects+mismatch": {**OBJECT_RANGES, **RANGES},
+}
 FIELDS = [
     "episode",
     *RANGES,
+    *OBJECT_RANGES,
+    "object_x",
+    "object_y",
     "success",
     "reason",
     "status",
@@ -54,6 +81,7 @@ FIELDS = [
     "wrap_touch_deg",
     "hold_test_max_displacement_m",
     "grip_min_net_force_N",
+    "object_moved_before_wrap_m",
     "contact_u",
     "contact_time_s",
     "tip_rms_error_m",
@@ -64,37 +92,61 @@ FIELDS = [
 
 
 def draw_episodes(
-    n: int, *, scenario: str = "grasp", seed: int = 0, segments: int = 10, duration: float | None = None
+    n: int,
+    *,
+    scenario: str = "grasp",
+    seed: int = 0,
+    segments: int = 10,
+    duration: float | None = None,
+    design: str = "mismatch",
 ) -> list[dict[str, Any]]:
-    """n episode configurations (as dicts for :class:`~octarm_mj.config.EpisodeConfig`)."""
+    """n episode configurations (as dicts for :class:`~octarm_mj.config.EpisodeConfig`).
+
+    ``design``: "mismatch" (the model against the plant and the SNR, the demonstration
+    placement), "objects" (planned grasps of cylinders drawn over the supported region,
+    exact model, 60 dB, no grip test) or "objects+mismatch" (both).
+    """
     from scipy.stats import qmc
 
     if n < 1:
         raise ValueError(f"samples must be >= 1, got {n}")
-    keys = list(RANGES)
+    ranges = DESIGNS[design]
+    keys = list(ranges)
     u = qmc.LatinHypercube(d=len(keys), seed=seed).random(n)
-    lo = np.array([RANGES[k][0] for k in keys])
-    hi = np.array([RANGES[k][1] for k in keys])
+    lo = np.array([ranges[k][0] for k in keys])
+    hi = np.array([ranges[k][1] for k in keys])
     x = lo + u * (hi - lo)
     eps = []
     for i in range(n):
         k = dict(zip(keys, x[i].tolist(), strict=True))
-        eps.append(
-            {
-                "episode": i,
-                "knobs": k,
-                "config": {
-                    "scenario": scenario,
-                    "seed": i + NOISE_SEED_STRIDE * seed,
-                    "segments": segments,
-                    "snr_db": k["snr_db"],
-                    "duration": duration,
-                    "model_mass_scale": [k["mass_s1"], k["mass_s2"], k["mass_s3"]],
-                    "model_bending_scale": [k["bending_s1"], k["bending_s2"], k["bending_s3"]],
-                    "model_axial_scale": [k["axial_s1"], k["axial_s2"], k["axial_s3"]],
-                },
-            }
-        )
+        cfg: dict[str, Any] = {
+            "scenario": scenario,
+            "seed": i + NOISE_SEED_STRIDE * seed,
+            "segments": segments,
+            "duration": duration,
+        }
+        if "mass_s1" in k:
+            cfg.update(
+                snr_db=k["snr_db"],
+                model_mass_scale=[k["mass_s1"], k["mass_s2"], k["mass_s3"]],
+                model_bending_scale=[k["bending_s1"], k["bending_s2"], k["bending_s3"]],
+                model_axial_scale=[k["axial_s1"], k["axial_s2"], k["axial_s3"]],
+            )
+        if "radius_m" in k:
+            r0, r1 = OBJECT_RANGES["range_m"]
+            j = keys.index("range_m")
+            k["range_m"] = float(np.sqrt(r0**2 + u[i, j] * (r1**2 - r0**2)))  # uniform in area
+            b = np.radians(k["bearing_deg"])
+            k["object_x"], k["object_y"] = k["range_m"] * float(np.cos(b)), k["range_m"] * float(np.sin(b))
+            cfg.update(
+                object_x=k["object_x"],
+                object_y=k["object_y"],
+                cylinder_radius=k["radius_m"],
+                cylinder_mass=k["mass_kg"],
+                cylinder_friction=k["friction"],
+                grip_test=False,
+            )
+        eps.append({"episode": i, "knobs": k, "config": cfg})
     return eps
 
 
@@ -211,6 +263,13 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="simulated time per episode [s] (default: the scenario's)",
     )
+    ap.add_argument(
+        "--design",
+        choices=tuple(DESIGNS),
+        default="mismatch",
+        help="mismatch: model errors and noise (default); objects: planned grasps of drawn cylinders; "
+        "objects+mismatch: both",
+    )
     ap.add_argument("--out", default=None, help="output folder (default renders/sweep_<scenario>)")
     ap.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     ap.add_argument(
@@ -219,9 +278,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resume", action="store_true", help="run only episodes missing from results.csv")
     a = ap.parse_args(argv)
     out = a.out or os.path.join("renders", f"sweep_{a.scenario}")
-    eps = draw_episodes(a.samples, scenario=a.scenario, seed=a.seed, segments=a.segments, duration=a.duration)
+    eps = draw_episodes(
+        a.samples, scenario=a.scenario, seed=a.seed, segments=a.segments, duration=a.duration, design=a.design
+    )
     path = run_sweep(eps, out, scheduler=a.scheduler, workers=a.workers, resume=a.resume)
-    s = summarize(path, out, ranges=RANGES, design_seed=a.seed)
+    s = summarize(path, out, ranges=DESIGNS[a.design], design_seed=a.seed)
     print(
         f"{s['successes']}/{s['episodes']} succeeded ({100 * s['success_rate']:.1f} %, 95 % CI "
         f"{100 * s['wilson95'][0]:.1f}-{100 * s['wilson95'][1]:.1f} %); {out}/summary.md"

@@ -138,6 +138,8 @@ def summarize(
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("\n".join(_markdown(summary)) + "\n")
     _figure(rows, ok, ranges, os.path.join(out, "summary.png"))
+    if any(math.isfinite(_num(r, "object_x")) for r in rows):
+        _workspace_figure(rows, ok, os.path.join(out, "workspace.png"))
     return summary
 
 
@@ -196,6 +198,41 @@ def _figure(rows: list[dict[str, Any]], ok: list[bool], ranges: dict, path: str)
         axes[1, 0].set_ylabel("wrap [deg]")
         fig.tight_layout()
         fig.savefig(path, dpi=90)
+        plt.close(fig)
+    except Exception:  # noqa: BLE001 - the tables matter more than the picture
+        pass
+
+
+def _workspace_figure(rows: list[dict[str, Any]], ok: list[bool], path: str) -> None:
+    """Success over the table for three radius bands: ``workspace.png``."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        rs = np.array([_num(r, "radius_m") for r in rows])
+        edges = np.linspace(0.025, 0.055, 4)
+        fig, axes = plt.subplots(1, 3, figsize=(10.5, 3.8), sharey=True)
+        th = np.radians(np.linspace(-50, 50, 60))
+        for j, ax in enumerate(axes):
+            sel = [i for i in range(len(rows)) if edges[j] <= rs[i] <= edges[j + 1]]
+            for good, col, mk in ((True, "tab:green", "o"), (False, "tab:red", "x")):
+                pts = [(_num(rows[i], "object_x"), _num(rows[i], "object_y")) for i in sel if ok[i] == good]
+                if pts:
+                    xs, ys = zip(*pts, strict=True)
+                    ax.scatter(xs, ys, c=col, marker=mk, s=14, label="grasped" if good else "failed")
+            for rr in (0.38, 0.58):
+                ax.plot(rr * np.cos(th), rr * np.sin(th), color="0.6", lw=0.8)
+            ax.plot(0, 0, "ks", ms=5)
+            n_ok = sum(ok[i] for i in sel)
+            ax.set_title(f"R {1e3 * edges[j]:.0f}-{1e3 * edges[j + 1]:.0f} mm: {n_ok}/{len(sel)}", fontsize=9)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x [m]")
+        axes[0].set_ylabel("y [m]")
+        axes[0].legend(fontsize=7, loc="lower left")
+        fig.tight_layout()
+        fig.savefig(path, dpi=80)
         plt.close(fig)
     except Exception:  # noqa: BLE001 - the tables matter more than the picture
         pass

@@ -51,6 +51,7 @@ class GraspEvents:
     Attributes (read after the run): phase; contact_time [s], contact_u, contact_pose (3,);
     wrap_deg and wrap_inner_gap_deg (force-carrying contacts at the end of the wrap),
     wrap_touch_deg (geometric touching points, 1 mm); wrap_min_during_hold_deg;
+    moved_before_wrap [m] (the cylinder's largest displacement during the approach);
     hold_max_disp [m]; max_penetration [m]; n_contacts; contact_force (per step) [N];
     force (the hold test's push) [N].
     """
@@ -91,6 +92,8 @@ class GraspEvents:
         self._filter = ContactFilter(model)
         self._window = ContactWindow()
         self._k = 0
+        self._obj0: np.ndarray | None = None
+        self.moved_before_wrap = 0.0
 
     def _update_contacts(self, data: mujoco.MjData) -> np.ndarray:
         idx, _, pos, dist = contact_arrays(data, self._filter)
@@ -107,7 +110,10 @@ class GraspEvents:
         cs = self._update_contacts(data)
         self._k += 1
         center = data.xpos[self.cyl_body][:2]
+        if self._obj0 is None:
+            self._obj0 = center.copy()
         if self.phase == APPROACH:
+            self.moved_before_wrap = max(self.moved_before_wrap, float(np.linalg.norm(center - self._obj0)))
             hit = (self.switch_at is None and len(cs) > 0) or (
                 self.switch_at is not None and t >= self.switch_at - 1e-9
             )

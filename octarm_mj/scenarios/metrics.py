@@ -218,6 +218,7 @@ def grasp_metrics(
         "wrap_touch_deg": ev.wrap_touch_deg if held else None,
         "wrap_angle_min_during_hold_deg": ev.wrap_min_during_hold if ev.phase > HOLD else None,
         "contact_point_drift_m": drift if ev.contact_time is not None else None,
+        "object_moved_before_wrap_m": ev.moved_before_wrap,
         "hold_test_force_N": ev.force,
         "table_friction_limit_N": friction_limit,
         "hold_test_arm_force_N": ev.force - friction_limit,

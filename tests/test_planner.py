@@ -1,0 +1,160 @@
+"""The grasp planner on the analytic model: its plans touch, start clear, respect the
+limits, cover the required region for every supported radius on both sides, and refuse
+what cannot be grasped with a reason (one line and exit 2 on the command line)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
+from octarm_mj.kinematics import pose
+from octarm_mj.params import ArmParams
+from octarm_mj.planner import (
+    GAP,
+    R_RANGE,
+    REACH_TOL,
+    START_CLEAR_MIN,
+    GraspObject,
+    InfeasiblePlacement,
+    _arm_r,
+    clearance,
+    plan_grasp,
+)
+from octarm_mj.run import main as run_main
+
+P = ArmParams()
+
+
+def _check(plan, obj):
+    qt, q0, qe = (np.array(x) for x in (plan.q_touch, plan.q_start, plan.q_end))
+    lo, hi = P.q_lower(), P.q_upper()
+    for q in (qt, q0, qe):
+        assert np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12)
+    assert abs(plan.k_wrap) <= P.max_curvature[2] and np.sign(plan.k_wrap) == plan.side
+    # u_c touches: its surface GAP clear of the cylinder's, its tangent along the surface
+    x = pose(qt, plan.u_touch)
+    c = np.array([obj.x, obj.y])
+    gap = math.dist(x[:2], c) - obj.radius - float(_arm_r(P, np.array([plan.u_touch]))[0])
+    assert abs(gap - GAP) < REACH_TOL
+    radial = (x[:2] - c) / np.linalg.norm(x[:2] - c)
+    assert abs(radial @ np.array([math.cos(x[2]), math.sin(x[2])])) < 1e-2
+    # ... on the planned side: the object on the arm's left for side +1
+    left = np.array([-math.sin(x[2]), math.cos(x[2])])
+    assert np.sign((c - x[:2]) @ left) == plan.side
+    # nothing else of the arm is closer; the start is clear; the approach touches nothing first
+    assert clearance(P, qt, obj).min() >= GAP - 5e-4
+    assert clearance(P, q0, obj).min() >= START_CLEAR_MIN
+    assert plan.path_clearance_m >= 0.0
+    assert plan.wrap_planned_deg > 180.0
+
+
+REGION = [
+    (r, b, R)
+    for R in (R_RANGE[0], 0.04, R_RANGE[1])
+    for r in (0.38, 0.48, 0.58)
+    for b in (-50.0, -25.0, 0.0, 25.0, 50.0)
+]
+
+
+def test_every_centre_of_the_required_region_is_planned_for_every_radius():
+    # The supported region: 0.38-0.58 m from the base, bearing within +-50 deg, R 25-55 mm.
+    for r, b, R in REGION:
+        obj = GraspObject(r * math.cos(math.radians(b)), r * math.sin(math.radians(b)), R)
+        _check(plan_grasp(P, obj), obj)
+
+
+@pytest.mark.parametrize("side", [1, -1])
+@pytest.mark.parametrize("R", [0.025, 0.055])
+def test_both_wrap_directions_small_and_large(side, R):
+    obj = GraspObject(0.50, 0.05, R)
+    plan = plan_grasp(P, obj, side=side)
+    assert plan.side == side
+    _check(plan, obj)
+    # a large object is wrapped from nearer the tip section's base, with s3 stretched
+    if R == 0.055:
+        assert plan.u_touch < 2.1 and plan.q_touch[2] > P.rest_length[2]
+
+
+@pytest.mark.parametrize(
+    ("obj", "reason"),
+    [
+        (GraspObject(0.10, 0.05, 0.04), "collision with the arm's base sections"),
+        (GraspObject(1.00, 0.0, 0.04), "out of reach"),
+        (GraspObject(0.20, 0.0, 0.04), "out of reach"),
+    ],
+)
+def test_infeasible_placements_say_why(obj, reason):
+    with pytest.raises(InfeasiblePlacement) as exc:
+        plan_grasp(P, obj)
+    assert exc.value.reason == reason
+
+
+def test_curvature_limit_is_detected():
+    stiff = P.scaled(max_curvature=(1.0, 1.0, 0.75))  # k3 <= 15 1/m: a 25 mm object needs ~20
+    with pytest.raises(InfeasiblePlacement, match="curvature limit"):
+        plan_grasp(stiff, GraspObject(0.5, 0.0, 0.025))
+
+
+@pytest.mark.parametrize(
+    ("kw", "needle"),
+    [
+        ({"radius": 0.06}, "radius"),
+        ({"radius": 0.02}, "radius"),
+        ({"mass": 0.4}, "mass"),
+        ({"mass": 0.01}, "mass"),
+        ({"friction": 0.9}, "friction"),
+        ({"x": 1.2}, "off the table"),
+        ({"y": -0.7}, "off the table"),
+        ({"x": math.nan}, "x"),
+    ],
+)
+def test_objects_outside_the_supported_range_are_rejected(kw, needle):
+    args = {"x": 0.5, "y": 0.0, "radius": 0.04, "mass": 0.1, "friction": 0.5, **kw}
+    with pytest.raises(ValueError, match=needle):
+        GraspObject(**args)
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--object", "0.1,0.05,0.04"], "base sections"),
+        (["--object", "1.0,0,0.04"], "out of reach"),
+        (["--object", "1.5,0,0.04"], "off the table"),
+        (["--object", "0.5,0,0.1"], "radius"),
+        (["--object", "0.5,0,0.04", "--cylinder-mass", "0.5"], "mass"),
+        (["--object", "0.5,0,0.04", "--cylinder-friction", "0.1"], "friction"),
+        (["--object", "a,b,c"], "--object"),
+        (["--object", "0.5,0.1"], "--object"),
+        (["--object", "0.5,0,0.04", "--scenario", "tip"], "object"),
+    ],
+)
+def test_cli_refuses_bad_objects_before_simulating(argv, needle, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        run_main([*argv, "--out", str(tmp_path / "o"), "--no-video", "--quiet"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err and "Traceback" not in err, err
+    assert not (tmp_path / "o").exists()  # nothing simulated, nothing written
+
+
+@pytest.mark.parametrize(
+    "obj",
+    [(0.55, 0.30, 0.05), (0.40, -0.20, 0.03)],
+    ids=["left-wrap-R50mm", "right-wrap-R30mm"],
+)
+def test_planned_grasps_hold_on_mujoco(obj):
+    # End to end on the MuJoCo plant (60 dB, seed 0, stiffness identified online): a
+    # large object wrapped on the arm's left, a small one on its right. Every grasp
+    # criterion must pass (wrap >= 180 deg, hold <= 10 mm, penetration <= 2 mm), and the
+    # object must not move more than 5 mm before the wrap starts.
+    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.scenarios import run_episode
+
+    cfg = EpisodeConfig(object_x=obj[0], object_y=obj[1], cylinder_radius=obj[2], grip_test=False)
+    m = run_episode(cfg)
+    assert m["reason"] == "ok", (m["reason"], m["criteria"])
+    assert m["plan"]["side"] == (1 if obj[1] > 0 else -1)
+    assert m["object_moved_before_wrap_m"] <= 0.005
