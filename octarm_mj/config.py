@@ -63,6 +63,8 @@ class EpisodeConfig:
             X, Z; both or neither). Given, the grasp is planned for it
             (:mod:`octarm_mj.planner`); None: the demonstration placement, designed around
             one touching configuration (:mod:`octarm_mj.scenarios.design`).
+        goal_x, goal_y: (carry) where to put the cylinder [m], 10-25 cm from it; None:
+            the carry scenario's default object and goal.
         cylinder_dx, cylinder_dy: the cylinder's true offset [m] from where the grasp is
             planned or designed (a perception error).
         cylinder_radius [m], cylinder_mass [kg], cylinder_friction [-].
@@ -94,6 +96,8 @@ class EpisodeConfig:
     actuator_delay_s: float = 0.0
     object_x: float | None = None
     object_y: float | None = None
+    goal_x: float | None = None
+    goal_y: float | None = None
     cylinder_dx: float = 0.0
     cylinder_dy: float = 0.0
     cylinder_radius: float = 0.035
@@ -125,6 +129,8 @@ class EpisodeConfig:
             "actuator_delay_s": (self.actuator_delay_s, False, False),
             "object_x": (self.object_x, True, None),
             "object_y": (self.object_y, True, None),
+            "goal_x": (self.goal_x, True, None),
+            "goal_y": (self.goal_y, True, None),
             "cylinder_dx": (self.cylinder_dx, False, None),
             "cylinder_dy": (self.cylinder_dy, False, None),
             "cylinder_radius": (self.cylinder_radius, False, True),
@@ -170,7 +176,7 @@ class EpisodeConfig:
         if (self.object_x is None) != (self.object_y is None):
             raise ValueError("EpisodeConfig.object_x and object_y must be given together")
         if self.object_x is not None and self.object_y is not None:
-            if self.scenario != "grasp":
+            if self.scenario not in ("grasp", "carry"):
                 raise ValueError(
                     f"EpisodeConfig.object_x, object_y do not apply to scenario {self.scenario!r}"
                 )
@@ -186,6 +192,12 @@ class EpisodeConfig:
                 )
             except ValueError as exc:
                 raise ValueError(f"EpisodeConfig: {exc}") from None
+        if (self.goal_x is None) != (self.goal_y is None):
+            raise ValueError("EpisodeConfig.goal_x and goal_y must be given together")
+        if self.goal_x is not None and self.scenario != "carry":
+            raise ValueError(f"EpisodeConfig.goal_x, goal_y do not apply to scenario {self.scenario!r}")
+        if self.goal_x is not None and self.object_x is None:
+            raise ValueError("EpisodeConfig.goal_x, goal_y need the object's place (object_x, object_y)")
         if math.hypot(self.cylinder_dx, self.cylinder_dy) > 0.2:
             raise ValueError(
                 f"EpisodeConfig.cylinder_dx, cylinder_dy = ({self.cylinder_dx}, {self.cylinder_dy}) m "
@@ -244,7 +256,19 @@ class EpisodeConfig:
             if bad:
                 raise ValueError(f"ArmParams has no field(s) {sorted(bad)}")
             d["plant"] = ArmParams(**{k: tuple(v) for k, v in pd.items()})
-        for k in ("duration", "switch_at", "kp", "kv", "kn", "snr_db", "adaptation", "object_x", "object_y"):
+        for k in (
+            "duration",
+            "switch_at",
+            "kp",
+            "kv",
+            "kn",
+            "snr_db",
+            "adaptation",
+            "object_x",
+            "object_y",
+            "goal_x",
+            "goal_y",
+        ):
             if d.get(k) == "none":
                 d[k] = None
         return cls(**d)

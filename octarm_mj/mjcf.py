@@ -38,7 +38,7 @@ import os
 import numpy as np
 
 from .params import ArmParams
-from .scene import _SCENE_ASSETS, ARM_HEIGHT, TABLE_TOP, Cylinder, _f, _scene_body  # noqa: F401
+from .scene import _SCENE_ASSETS, ARM_HEIGHT, TABLE_TOP, Cylinder, _f, _goal_marker, _scene_body  # noqa: F401
 
 __all__ = [
     "DEFAULT_SEGMENTS",
@@ -235,6 +235,7 @@ def build_mjcf(
     *,
     cylinder: Cylinder | None = None,
     timestep: float = TIMESTEP,
+    goal: tuple[float, float] | None = None,
 ) -> str:
     """MJCF text of the arm (``scene="arm"``) or the grasp scene (``scene="grasp"``).
 
@@ -245,6 +246,7 @@ def build_mjcf(
             cylinder, lights, cameras; self-contained).
         cylinder: the object of the grasp scene (default :class:`Cylinder`).
         timestep: physics step [s].
+        goal: (x, y) [m] of a carry's goal, marked on the table (visual only).
 
     Returns:
         A complete MJCF document.
@@ -292,6 +294,7 @@ def build_mjcf(
             "  <worldbody>",
             parts["body"],
             _scene_body(cyl),
+            *([_goal_marker(goal)] if goal is not None else []),
             "  </worldbody>",
             parts["tendon"],
             parts["actuator"],

@@ -5,6 +5,9 @@ Scenarios (the registry, octarm_mj.scenarios):
     tip    the paper's phase 1 (eq. (25), 20 s) on the MuJoCo plant.
     grasp  (default) the MuJoCo arm approaches a cylinder, senses contact, wraps and holds
            it; a hold test pushes the cylinder in 8 directions; writes grasp.mp4.
+           --object X,Y,R plans the grasp of a cylinder placed there.
+    carry  grasp a cylinder (--object), carry it to --goal, release it, retract;
+           writes carry.mp4.
 
 An episode can also come from a TOML file (``--config FILE``, see octarm_mj.config); the
 options given on the command line override its fields. Every run writes the
@@ -61,6 +64,19 @@ def _triple_arg(name: str):
             raise argparse.ArgumentTypeError(f"{name} must be X,Y,R in metres, got {text!r}") from None
         if len(v) != 3 or not all(math.isfinite(x) for x in v):
             raise argparse.ArgumentTypeError(f"{name} must be 3 finite numbers X,Y,R, got {text!r}")
+        return v  # type: ignore[return-value]
+
+    return conv
+
+
+def _pair_arg(name: str):
+    def conv(text: str) -> tuple[float, float]:
+        try:
+            v = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be GX,GY in metres, got {text!r}") from None
+        if len(v) != 2 or not all(math.isfinite(x) for x in v):
+            raise argparse.ArgumentTypeError(f"{name} must be 2 finite numbers GX,GY, got {text!r}")
         return v  # type: ignore[return-value]
 
     return conv
@@ -138,6 +154,13 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: the demonstration placement)",
     )
     ap.add_argument(
+        "--goal",
+        type=_pair_arg("--goal"),
+        default=None,
+        metavar="GX,GY",
+        help="carry: where to put the object [m] (10-25 cm from it)",
+    )
+    ap.add_argument(
         "--cylinder-friction",
         type=_number("--cylinder-friction", minimum=0),
         default=None,
@@ -204,6 +227,8 @@ def config_from_args(args: Any):
     }
     if args.object is not None:
         over.update(object_x=args.object[0], object_y=args.object[1], cylinder_radius=args.object[2])
+    if args.goal is not None:
+        over.update(goal_x=args.goal[0], goal_y=args.goal[1])
     if args.gains == "paper":
         over.update(kp=150.0, kv=0.0, kn=1.0)
     cfg = cfg.with_overrides(**over)

@@ -84,3 +84,12 @@ _SCENE_ASSETS = """  <asset>
     <global offwidth="1280" offheight="960"/>
     <quality shadowsize="2048"/>
   </visual>"""
+
+
+def _goal_marker(goal: tuple[float, float]) -> str:
+    """A thin green disc on the table at a carry's goal (no collisions, no mass)."""
+    gx, gy = (float(v) for v in goal)
+    return (
+        f'    <geom name="goal" type="cylinder" size="0.012 0.0008" pos="{_f(gx)} {_f(gy)} {_f(TABLE_TOP + 0.0008)}" '
+        'contype="0" conaffinity="0" group="1" rgba="0.1 0.8 0.2 1"/>'
+    )

@@ -68,7 +68,7 @@ def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - com
         out[1, free[c]] = yd[c]
 
 
-__all__ = ["ZeroSubtask", "PostureSubtask", "TimeSubtask", "CurlSubtask", "WeightedSubtask"]
+__all__ = ["ZeroSubtask", "PostureSubtask", "TimeSubtask", "CurlSubtask", "WeightedSubtask", "SumSubtask"]
 
 
 @dataclass(frozen=True)
@@ -324,3 +324,21 @@ class WeightedSubtask:
             out,
         )
         return out[0], out[1]
+
+
+class SumSubtask:
+    """The sum of sub-tasks: g = sum g_i, g_dot = sum g_dot_i (e.g. a curl plus the
+    weighted resolution of a moving task point, :class:`WeightedSubtask` with gain 0)."""
+
+    def __init__(self, *parts) -> None:
+        if not parts:
+            raise ValueError("SumSubtask needs at least one sub-task")
+        self.parts = parts
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g, gd = np.zeros(6), np.zeros(6)
+        for p in self.parts:
+            a, b = p(t, q, qd)
+            g += a
+            gd += b
+        return g, gd

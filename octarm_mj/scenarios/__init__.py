@@ -9,7 +9,7 @@ import cycle; :func:`get` imports a scenario's module on first use.
 
     >>> from octarm_mj.scenarios import names, run_episode
     >>> names()
-    ('paper', 'tip', 'grasp')
+    ('paper', 'tip', 'grasp', 'carry')
 
 Adding a scenario: write ``octarm_mj/scenarios/NAME.py`` with ``run`` and
 ``summary_lines``, then add a :class:`ScenarioInfo` here.
@@ -79,6 +79,15 @@ REGISTRY: dict[str, ScenarioInfo] = {
             True,
             None,
             True,
+        ),
+        ScenarioInfo(
+            "carry",
+            "carry",
+            "grasp a cylinder, carry it across the table to a goal, release it, retract (MuJoCo)",
+            "mujoco",
+            True,
+            None,
+            False,
         ),
     )
 }

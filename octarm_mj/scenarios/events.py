@@ -95,6 +95,11 @@ class GraspEvents:
         self._obj0: np.ndarray | None = None
         self.moved_before_wrap = 0.0
 
+    @property
+    def done(self) -> bool:
+        """The schedule is over (the run may stop)."""
+        return self.phase == DONE
+
     def _update_contacts(self, data: mujoco.MjData) -> np.ndarray:
         idx, _, pos, dist = contact_arrays(data, self._filter)
         if len(dist):

@@ -36,7 +36,7 @@ from ..subtasks import WeightedSubtask
 from ..trajectory import ConfigPath
 from .base import ScenarioResult, checkpointer, gains_of, timing
 from .design import GRASP_GAINS, GraspTuning, design_grasp
-from .events import DONE, PHASES, GraspEvents
+from .events import PHASES, GraspEvents
 from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duration, slide_without_arm
 from .metrics import adaptation_metrics, fmt_mm, grasp_metrics
 from .tip import record_adaptation
@@ -75,7 +75,11 @@ def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
 
 
 def build_grasp_model(
-    cfg: EpisodeConfig, tuning: GraspTuning, plan: GraspPlan | None = None
+    cfg: EpisodeConfig,
+    tuning: GraspTuning,
+    plan: GraspPlan | None = None,
+    *,
+    goal: tuple[float, float] | None = None,
 ) -> tuple[str, mujoco.MjModel, Cylinder, Any, Any]:
     """MJCF text, compiled model, cylinder, start configuration and approach end of ``cfg``
     (of its ``plan`` if given, else of the demonstration design)."""
@@ -88,7 +92,7 @@ def build_grasp_model(
             pos=pos, radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.cylinder_friction
         )
         q0, q_end = np.asarray(plan.q_start), np.asarray(plan.q_end)
-    xml = build_mjcf(cfg.plant, cfg.segments, "grasp", cylinder=cyl, timestep=timing(cfg).timestep)
+    xml = build_mjcf(cfg.plant, cfg.segments, "grasp", cylinder=cyl, timestep=timing(cfg).timestep, goal=goal)
     return xml, mujoco.MjModel.from_xml_string(xml), cyl, q0, q_end
 
 
@@ -107,6 +111,8 @@ def run_grasp(
     frame_dt: float | None = None,
     on_checkpoint: Any = None,
     plan: GraspPlan | None = None,
+    events: Any = None,
+    goal: tuple[float, float] | None = None,
 ) -> tuple[MjLog, GraspEvents, str, mujoco.MjModel]:
     """Run the grasp of ``cfg`` (default: ``EpisodeConfig()``); returns the log, the event
     record, the MJCF text and the model.
@@ -115,6 +121,8 @@ def run_grasp(
     (:mod:`octarm_mj.adaptation`) and takes its masses as ``tuning.adaptive_mass_prior``
     x its model's; ``adaptation=False`` runs the paper's law as printed. With an object
     (``cfg.object_x``, ``object_y``) the grasp follows ``plan`` (default: planned here).
+    ``events(model, params, tuning, cylinder)`` builds the state machine (default: the
+    grasp's :class:`GraspEvents`); ``goal`` marks a carry's goal in the scene.
     """
     cfg = cfg if cfg is not None else EpisodeConfig()
     tn = tuning if tuning is not None else GraspTuning()
@@ -123,7 +131,7 @@ def run_grasp(
     if plan is not None:
         tn = planned_tuning(tn, plan)
     tm = timing(cfg)
-    xml, model, cyl, q0, q_end = build_grasp_model(cfg, tn, plan)
+    xml, model, cyl, q0, q_end = build_grasp_model(cfg, tn, plan, goal=goal)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     data.qpos[:] = qpos_from_q(model, q0, qpos=data.qpos)
@@ -141,12 +149,17 @@ def run_grasp(
         observer=cfg.observer(),
         adaptation=adaptation,
     )
-    ev = GraspEvents(model, cfg.plant, tn, cyl, switch_at=cfg.switch_at, grip_test=cfg.grip_test)
+    if events is None:
+        ev = GraspEvents(model, cfg.plant, tn, cyl, switch_at=cfg.switch_at, grip_test=cfg.grip_test)
+    else:
+        ev = events(model, cfg.plant, tn, cyl)
     log = run_mujoco(
         model,
         data,
         ctrl,
-        duration=cfg.duration if cfg.duration is not None else default_duration(tn, grip_test=cfg.grip_test),
+        duration=cfg.duration
+        if cfg.duration is not None
+        else getattr(ev, "duration", None) or default_duration(tn, grip_test=cfg.grip_test),
         control_dt=tm.control_dt,
         delay_steps=tm.delay_steps,
         on_checkpoint=on_checkpoint,
@@ -156,7 +169,7 @@ def run_grasp(
         on_frame=on_frame,
         frame_dt=frame_dt,
         progress=progress,
-        stop=lambda: "tests finished" if ev.phase == DONE else None,
+        stop=lambda: "finished" if ev.done else None,
     )
     log.extra["n_singular"] = ctrl.n_singular
     record_adaptation(log, ctrl)

@@ -1,0 +1,421 @@
+"""Scenario ``carry``: grasp a cylinder, carry it across the table to a goal, let it go.
+
+1. *Approach, contact, wrap*: as the planned grasp (:mod:`octarm_mj.scenarios.grasp`).
+2. *Carry*: the held point u_c, the task point of eq. (10) since contact, follows a
+   minimum-jerk path that translates its pose at contact by the goal's offset from the
+   object, psi held. The held point is what eq. (10) controls (its pose and Jacobian are
+   the model's); with psi held the object's centre, rho from the held point along its
+   normal, translates with it, so the held point's path is the object's path shifted.
+   The object slides on the table with its friction; the arm holds it against that load.
+3. *Release*: the curl's k3 set point ramps back to 0 (the tip section opens) while the
+   held point stays.
+4. *Retract*: the held point backs ``RETRACT_M`` away from the object along its normal.
+
+Success: the object ends within 1 cm of the goal, upright (tilt <= 10 deg), moved
+<= 5 mm during the release and retract, and the arm's surface ends >= 5 cm from it; and
+the grasp's own criteria held (wrap >= 180 deg at the end of the wrap, penetration
+<= 2 mm).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from ..config import EpisodeConfig
+from ..controller import TaskSpaceController
+from ..hardware import arm_index, estimate, material_pose
+from ..kinematics import pose
+from ..mjcf import Cylinder
+from ..params import ArmParams
+from ..planner import GraspObject, InfeasiblePlacement, plan_grasp
+from ..subtasks import CurlSubtask, SumSubtask, WeightedSubtask
+from ..trajectory import MinJerk
+from .base import ScenarioResult, checkpointer
+from .design import GraspTuning
+from .events import GraspEvents
+from .grasp import plan_of, run_grasp
+from .metrics import Criterion, adaptation_metrics, fmt_mm, judge
+
+__all__ = ["CARRY_PHASES", "CarryEvents", "check", "run", "summary_lines"]
+
+CARRY_PHASES = ("approach", "wrap", "carry", "release", "retract", "done")
+APPROACH, WRAP, CARRY, RELEASE, RETRACT, DONE = range(6)
+DEFAULT_OBJECT = (0.52, -0.12, 0.035)  # [m] x, y, R when the configuration names none
+DEFAULT_GOAL = (0.50, 0.06)  # [m]
+GOAL_DISTANCE = (0.10, 0.25)  # [m] supported distance of the goal from the object
+CARRY_SPEED = 0.05  # [m/s] average speed of the carry's minimum-jerk path
+CARRY_SETTLE_S = 1.0  # [s] hold at the goal before the release
+CARRY_POSTURE_GAIN = 2.0  # [1/s] drift of the null space toward the goal's planned posture
+UNCURL_RATE = 4.0  # [1/(m s)] ramp of the k3 set point back to 0
+RETRACT_M = 0.10  # [m] the held point's back-off
+RETRACT_S = 2.0  # [s]
+PLACE_TOL_M = 0.01
+TILT_MAX_DEG = 10.0
+RELEASE_MOVE_MAX_M = 0.005
+CLEARANCE_MIN_M = 0.05
+
+
+def object_and_goal(cfg: EpisodeConfig) -> tuple[GraspObject, tuple[float, float]]:
+    """The configuration's object and goal (the defaults where it names none)."""
+    if cfg.object_x is None or cfg.object_y is None:
+        x, y, r = DEFAULT_OBJECT
+    else:
+        x, y, r = cfg.object_x, cfg.object_y, cfg.cylinder_radius
+    goal = DEFAULT_GOAL if cfg.goal_x is None or cfg.goal_y is None else (cfg.goal_x, cfg.goal_y)
+    return GraspObject(x, y, r, cfg.cylinder_mass, cfg.cylinder_friction), goal
+
+
+def with_object(cfg: EpisodeConfig) -> EpisodeConfig:
+    """``cfg`` with the object's place and radius filled in (the carry's defaults)."""
+    from dataclasses import replace
+
+    obj, goal = object_and_goal(cfg)
+    return replace(
+        cfg, object_x=obj.x, object_y=obj.y, cylinder_radius=obj.radius, goal_x=goal[0], goal_y=goal[1]
+    )
+
+
+def check(cfg: EpisodeConfig) -> None:
+    """Raise ValueError naming why the carry cannot be done (before simulating): the grasp
+    is infeasible, the goal is too close or too far, or the arm cannot hold the object at
+    the goal or half-way (each planned as a grasp on the analytic model)."""
+    obj, goal = object_and_goal(cfg)
+    where = f"({obj.x:g}, {obj.y:g}) m"
+    try:
+        side = plan_grasp(cfg.model_params(), obj).side
+    except InfeasiblePlacement as exc:
+        raise ValueError(f"the object at {where} cannot be grasped: {exc}") from None
+    d = math.hypot(goal[0] - obj.x, goal[1] - obj.y)
+    if not GOAL_DISTANCE[0] <= d <= GOAL_DISTANCE[1]:
+        lo, hi = GOAL_DISTANCE
+        raise ValueError(
+            f"the goal ({goal[0]:g}, {goal[1]:g}) m is {d:.3f} m from the object (need {lo:g}-{hi:g} m)"
+        )
+    for f in (0.5, 1.0):
+        gx, gy = obj.x + f * (goal[0] - obj.x), obj.y + f * (goal[1] - obj.y)
+        try:
+            plan_grasp(cfg.model_params(), GraspObject(gx, gy, obj.radius, obj.mass, obj.friction), side=side)
+        except (InfeasiblePlacement, ValueError) as exc:
+            raise ValueError(
+                f"the goal ({goal[0]:g}, {goal[1]:g}) m is unreachable with the object held: {exc}"
+            ) from None
+
+
+def _rot(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def surface_gap(model: mujoco.MjModel, data: mujoco.MjData, cutoff: float = 0.5) -> float:
+    """Smallest distance [m] between the arm's collision geoms and the cylinder's side."""
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
+    ft = np.zeros(6)
+    return min(
+        mujoco.mj_geomDistance(model, data, int(g), cid, cutoff, ft) for g in arm_index(model).arm_geoms
+    )
+
+
+class CarryEvents(GraspEvents):
+    """The carry's state machine: the grasp's approach and wrap, then carry, release and
+    retract (phases ``CARRY_PHASES``). Records the object's path, slip, tilt and release."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        params: ArmParams,
+        tuning: GraspTuning,
+        cyl: Cylinder,
+        *,
+        goal,
+        planned_center,
+    ) -> None:
+        super().__init__(model, params, tuning, cyl, grip_test=False)
+        self.goal = np.asarray(goal, float)
+        self.planned_center = tuple(planned_center)
+        self.c_start: np.ndarray | None = None
+        self.t_carry0 = self.t_carry_end = self.t_release_end = self.t_retract_end = math.inf
+        self.carry_T = 1.0
+        self.track_err: list[float] = []
+        self.slip_max = 0.0
+        self.tilt_max_deg = 0.0
+        self.release_ref: np.ndarray | None = None
+        self.release_move = 0.0
+        self.final_gap: float | None = None
+        self.final_center: np.ndarray | None = None
+        self._rel0: np.ndarray | None = None
+        self._curl: Any = None
+        self.duration = tuning.approach_s + 0.5 + tuning.wrap_s + 25.0  # upper bound [s]
+
+    @property
+    def done(self) -> bool:
+        return self.phase == DONE
+
+    def _tilt_deg(self, data: mujoco.MjData) -> float:
+        z = data.xmat[self.cyl_body].reshape(3, 3)[:, 2]
+        return math.degrees(math.acos(min(1.0, abs(float(z[2])))))
+
+    def __call__(
+        self, t: float, model: mujoco.MjModel, data: mujoco.MjData, ctrl: TaskSpaceController
+    ) -> int:
+        if self.phase in (APPROACH, WRAP):
+            ph = super().__call__(t, model, data, ctrl)  # approach, contact, wrap
+            if ph == CARRY:  # the grasp's wrap just ended (its hold phase has CARRY's number)
+                self._start_carry(t, model, data, ctrl)
+            return self.phase
+        self._update_contacts(data)
+        self._k += 1
+        center = data.xpos[self.cyl_body][:2].copy()
+        self.tilt_max_deg = max(self.tilt_max_deg, self._tilt_deg(data))
+        if self.phase == CARRY:
+            s = min(max((t - self.t_carry0) / self.carry_T, 0.0), 1.0)
+            s = s**3 * (10 - 15 * s + 6 * s * s)
+            assert self.c_start is not None and self._rel0 is not None
+            self.track_err.append(
+                float(np.linalg.norm(center - (self.c_start + s * (self.goal - self.c_start))))
+            )
+            if self._k % 10 == 0:
+                p = material_pose(model, data, np.array([self.contact_u]))[0, :2]
+                self.slip_max = max(self.slip_max, float(np.linalg.norm((center - p) - self._rel0)))
+            if t >= self.t_carry_end:
+                self._start_release(t, model, data, ctrl)
+                self.release_ref = center
+        elif self.phase in (RELEASE, RETRACT):
+            assert self.release_ref is not None
+            self.release_move = max(self.release_move, float(np.linalg.norm(center - self.release_ref)))
+            if self.phase == RELEASE and t >= self.t_release_end:
+                self._start_retract(t, ctrl)
+            elif self.phase == RETRACT and t >= self.t_retract_end:
+                self.final_gap = surface_gap(model, data)
+                self.final_center = center
+                self.phase = DONE
+        return self.phase
+
+    def _start_carry(self, t, model, data, ctrl) -> None:
+        """The carry's path, from what the controller knows (its model, the plan and the
+        estimator; never MuJoCo's truth): the object is believed where it was planned,
+        fixed in the frame of the held point's pose at contact. The held point's end pose
+        is the one the planner gives for a grasp (same side) at the goal, psi included,
+        shifted so that the believed object centre lands on the goal."""
+        center = data.xpos[self.cyl_body][:2].copy()  # for the metrics only
+        self.c_start = center
+        p = material_pose(model, data, np.array([self.contact_u]))[0, :2]
+        self._rel0 = center - p
+        assert self.contact_u is not None and self.contact_pose is not None
+        x0 = np.asarray(ctrl.trajectory(t)[0])  # the held pose
+        xc = self.contact_pose
+        body = _rot(-xc[2]) @ (np.asarray(self.planned_center) - xc[:2])  # object in the held frame
+        gplan = plan_grasp(
+            self.params,
+            GraspObject(
+                float(self.goal[0]), float(self.goal[1]), self.cyl.radius, self.cyl.mass, self.cyl.friction
+            ),
+            side=self.tuning.side,
+        )
+        qh, _ = estimate(model, data)
+        qg = np.array(gplan.q_touch)
+        qg[2], qg[5] = qh[2], qh[5]  # the wrap's tip section as it is
+        psi1 = float(pose(qg, self.contact_u)[2])
+        x1 = np.r_[self.goal - _rot(psi1) @ body, psi1]
+        self.carry_T = max(
+            3.0, float(np.linalg.norm(self.goal - np.asarray(self.planned_center))) / CARRY_SPEED
+        )
+        ctrl.trajectory = MinJerk(tuple(x0), tuple(x1), t, self.carry_T)
+        # The curl keeps squeezing; the moving task point is resolved with the lengths
+        # weighted (as in the approach), the posture drifting toward the goal's plan.
+        self._curl = ctrl.subtask
+        ctrl.subtask = SumSubtask(
+            self._curl, WeightedSubtask(ctrl.trajectory, self.contact_u, qg, gain=CARRY_POSTURE_GAIN)
+        )
+        self.t_carry0 = t
+        self.t_carry_end = t + self.carry_T + CARRY_SETTLE_S
+        self.phase = CARRY
+
+    def _start_release(self, t, model, data, ctrl) -> None:
+        qh, _ = estimate(model, data)
+        sub = self._curl
+        assert self.contact_u is not None
+        hold = (tuple(qh), (10.0, 10.0, 10.0, 10.0, 10.0, 0.0))
+        ctrl.subtask = CurlSubtask(
+            self.contact_u,
+            (0, 0, 0, 0, 0, 1.0),
+            0.0,
+            gain=getattr(sub, "gain", 20.0),
+            max_rate=getattr(sub, "max_rate", 40.0),
+            ramp=UNCURL_RATE,
+            fixed=(2,),
+            weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+            hold=hold,
+        )
+        if getattr(ctrl, "adaptation", None) is not None:
+            ctrl.adaptation.freeze(keep=())
+        self.t_release_end = t + abs(float(qh[5])) / UNCURL_RATE + 1.0
+        self.phase = RELEASE
+
+    def _start_retract(self, t, ctrl) -> None:
+        x0 = np.asarray(ctrl.trajectory(t)[0])
+        n = np.array([-math.sin(x0[2]), math.cos(x0[2])])
+        x1 = x0.copy()
+        x1[:2] -= self.tuning.side * RETRACT_M * n
+        ctrl.trajectory = MinJerk(tuple(x0), tuple(x1), t, RETRACT_S)
+        self.t_retract_end = t + RETRACT_S + 0.5
+        self.phase = RETRACT
+
+
+def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, Any]:
+    """The carry's measures and its success (module docstring)."""
+    te = np.asarray(ev.track_err)
+    placed = None if ev.final_center is None else float(np.linalg.norm(ev.final_center - ev.goal))
+    sim_t = float(log.t[-1] - log.t[0]) if len(log.t) else 0.0
+    m: dict[str, Any] = {
+        "scenario": "carry",
+        "status": log.status,
+        "message": log.message,
+        "seed": cfg.seed,
+        "segments": cfg.segments,
+        "snr_db": cfg.snr_db,
+        "duration_s": sim_t,
+        "wall_s": log.wall_s,
+        "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
+        "object": [ev.cyl.pos[0], ev.cyl.pos[1], ev.cyl.radius],
+        "goal": ev.goal.tolist(),
+        "contact_time_s": ev.contact_time,
+        "contact_u": ev.contact_u,
+        "wrap_angle_deg": ev.wrap_deg if ev.phase >= CARRY else None,
+        "object_moved_before_wrap_m": ev.moved_before_wrap,
+        "max_penetration_m": ev.max_penetration,
+        "carry_path_rms_m": float(np.sqrt(np.mean(te**2))) if len(te) else None,
+        "carry_path_max_m": float(te.max()) if len(te) else None,
+        "slip_during_carry_m": ev.slip_max if ev.phase > CARRY else None,
+        "placement_error_m": placed,
+        "tilt_max_deg": ev.tilt_max_deg,
+        "release_motion_m": ev.release_move if ev.phase > RELEASE else None,
+        "arm_clearance_m": ev.final_gap,
+        "warnings": log.warnings,
+    }
+    ended = log.status in ("ok", "stopped") and ev.phase == DONE
+    end_reason = (
+        log.status
+        if log.status not in ("ok", "stopped")
+        else "no contact"
+        if ev.contact_time is None
+        else f"run ended in the {CARRY_PHASES[ev.phase]} phase"
+    )
+    judge(
+        m,
+        ended=ended,
+        end_reason=end_reason,
+        required={k: m[k] for k in ("carry_path_rms_m", "carry_path_max_m", "slip_during_carry_m")},
+        criteria=[
+            Criterion(
+                "wrap_angle_deg", m["wrap_angle_deg"], 180.0, at_most=False, reason="wrap below 180 deg"
+            ),
+            Criterion(
+                "max_penetration_m",
+                m["max_penetration_m"],
+                0.002,
+                at_most=True,
+                reason="penetration above 2 mm",
+            ),
+            Criterion(
+                "placement_error_m",
+                placed,
+                PLACE_TOL_M,
+                at_most=True,
+                reason="placed more than 1 cm off the goal",
+            ),
+            Criterion("tilt_max_deg", ev.tilt_max_deg, TILT_MAX_DEG, at_most=True, reason="tipped over"),
+            Criterion(
+                "release_motion_m",
+                m["release_motion_m"],
+                RELEASE_MOVE_MAX_M,
+                at_most=True,
+                reason="moved in the release",
+            ),
+            Criterion(
+                "arm_clearance_m", ev.final_gap, CLEARANCE_MIN_M, at_most=False, reason="arm not clear of it"
+            ),
+        ],
+    )
+    return m
+
+
+def run(
+    cfg: EpisodeConfig, *, out: str | None = None, video: bool = False, progress: bool = False
+) -> ScenarioResult:
+    """The registry's entry: the carry of ``cfg`` (its object and goal, or the defaults)."""
+    t0 = time.perf_counter()
+    cfg = with_object(cfg)
+    obj, goal = object_and_goal(cfg)
+    try:
+        plan = plan_of(cfg)
+    except InfeasiblePlacement as exc:
+        return ScenarioResult(
+            {"scenario": "carry", "status": "infeasible", "message": str(exc), "success": False,
+             "reason": f"infeasible placement: {exc.reason}", "ran_to_end": False, "criteria": {}},
+            None,
+        )  # fmt: skip
+    rec = None
+    if video and out:
+        from ..video import VideoRecorder
+
+        rec = VideoRecorder(os.path.join(out, "carry.mp4"), snapshots=(0.0, 4.0, 10.0, 14.0))
+    log, ev, xml, _ = run_grasp(
+        cfg,
+        progress=progress,
+        on_frame=None if rec is None else rec.frame_hook(CARRY_PHASES),
+        frame_dt=None if rec is None else 1.0 / rec.fps,
+        on_checkpoint=checkpointer(out),
+        plan=plan,
+        events=lambda model, params, tuning, cyl: CarryEvents(
+            model, params, tuning, cyl, goal=goal, planned_center=(obj.x, obj.y)
+        ),
+        goal=goal,
+    )
+    assert isinstance(ev, CarryEvents)
+    render_s = 0.0
+    if rec is not None:
+        rec.close()
+        render_s = rec.render_s
+    m = carry_metrics(log, ev, cfg)
+    m["wall_s"] = max(log.wall_s - render_s, 1e-9)
+    m["realtime_factor"] = m["duration_s"] / m["wall_s"]
+    m["video_s"] = render_s
+    m["total_wall_s"] = time.perf_counter() - t0
+    m.update(adaptation_metrics(cfg, log))
+    m["plan"] = plan.as_dict() if plan is not None else None
+
+    def figures(o: str) -> list[str]:
+        from ..plots import mujoco_figures
+
+        return mujoco_figures(o, log, "carry", ev.contact_time, ev.contact_force)
+
+    return ScenarioResult(m, log, model_xml=xml, figures=figures)
+
+
+def summary_lines(m: dict[str, Any], out: str) -> list[str]:
+    """What the command line prints after a carry."""
+    if m.get("status") == "infeasible":
+        return []
+    lines = []
+    if m.get("wrap_angle_deg") is not None:
+        lines.append(
+            f"  contact at t = {m['contact_time_s']:.3f} s, u_c = {m['contact_u']:.3f}; "
+            f"wrap {m['wrap_angle_deg']:.0f} deg"
+        )
+    if m.get("carry_path_rms_m") is not None:
+        lines.append(
+            f"  carry: object path RMS {fmt_mm(m['carry_path_rms_m'])}, max {fmt_mm(m['carry_path_max_m'])}; "
+            f"slip {fmt_mm(m['slip_during_carry_m'])}; tilt up to {m['tilt_max_deg']:.1f} deg"
+        )
+    if m.get("placement_error_m") is not None:
+        lines.append(
+            f"  placed {fmt_mm(m['placement_error_m'])} from the goal; moved {fmt_mm(m['release_motion_m'])} "
+            f"in the release; arm {fmt_mm(m['arm_clearance_m'], 0)} clear"
+        )
+    return lines
