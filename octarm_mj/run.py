@@ -55,29 +55,18 @@ def _number(name: str, *, integer: bool = False, minimum: float | None = None, s
     return conv
 
 
-def _triple_arg(name: str):
-    def conv(text: str) -> tuple[float, float, float]:
-        parts = text.split(",")
-        try:
-            v = tuple(float(x) for x in parts)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be X,Y,R in metres, got {text!r}") from None
-        if len(v) != 3 or not all(math.isfinite(x) for x in v):
-            raise argparse.ArgumentTypeError(f"{name} must be 3 finite numbers X,Y,R, got {text!r}")
-        return v  # type: ignore[return-value]
+def _floats_arg(name: str, labels: str):
+    """A comma-separated list of len(labels.split(",")) finite numbers, e.g. "X,Y,R"."""
+    n = len(labels.split(","))
 
-    return conv
-
-
-def _pair_arg(name: str):
-    def conv(text: str) -> tuple[float, float]:
+    def conv(text: str) -> tuple[float, ...]:
         try:
             v = tuple(float(x) for x in text.split(","))
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be GX,GY in metres, got {text!r}") from None
-        if len(v) != 2 or not all(math.isfinite(x) for x in v):
-            raise argparse.ArgumentTypeError(f"{name} must be 2 finite numbers GX,GY, got {text!r}")
-        return v  # type: ignore[return-value]
+            raise argparse.ArgumentTypeError(f"{name} must be {labels} in metres, got {text!r}") from None
+        if len(v) != n or not all(math.isfinite(x) for x in v):
+            raise argparse.ArgumentTypeError(f"{name} must be {n} finite numbers {labels}, got {text!r}")
+        return v
 
     return conv
 
@@ -147,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--object",
-        type=_triple_arg("--object"),
+        type=_floats_arg("--object", "X,Y,R"),
         default=None,
         metavar="X,Y,R",
         help="grasp: plan for a cylinder at (X, Y) [m] of radius R [m] "
@@ -155,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--goal",
-        type=_pair_arg("--goal"),
+        type=_floats_arg("--goal", "GX,GY"),
         default=None,
         metavar="GX,GY",
         help="carry: where to put the object [m] (10-25 cm from it)",

@@ -36,10 +36,10 @@ from ..params import ArmParams
 from ..planner import GraspObject, InfeasiblePlacement, plan_grasp
 from ..subtasks import CurlSubtask, SumSubtask, WeightedSubtask
 from ..trajectory import MinJerk
-from .base import ScenarioResult, checkpointer
+from .base import ScenarioResult
 from .design import GraspTuning
 from .events import GraspEvents
-from .grasp import plan_of, run_grasp
+from .grasp import plan_of, run_recorded
 from .metrics import Criterion, adaptation_metrics, fmt_mm, judge
 
 __all__ = ["CARRY_PHASES", "CarryEvents", "check", "run", "summary_lines"]
@@ -150,6 +150,7 @@ class CarryEvents(GraspEvents):
         self.final_center: np.ndarray | None = None
         self._rel0: np.ndarray | None = None
         self._curl: Any = None
+        self._rho_free: np.ndarray | None = None
         self.duration = tuning.approach_s + 0.5 + tuning.wrap_s + 25.0  # upper bound [s]
 
     @property
@@ -164,6 +165,9 @@ class CarryEvents(GraspEvents):
         self, t: float, model: mujoco.MjModel, data: mujoco.MjData, ctrl: TaskSpaceController
     ) -> int:
         if self.phase in (APPROACH, WRAP):
+            ad = getattr(ctrl, "adaptation", None)
+            if self.phase == APPROACH and ad is not None:
+                self._rho_free = ad.rho.copy()  # the estimate of the free arm, before contact
             ph = super().__call__(t, model, data, ctrl)  # approach, contact, wrap
             if ph == CARRY:  # the grasp's wrap just ended (its hold phase has CARRY's number)
                 self._start_carry(t, model, data, ctrl)
@@ -252,8 +256,13 @@ class CarryEvents(GraspEvents):
             weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
             hold=hold,
         )
-        if getattr(ctrl, "adaptation", None) is not None:
-            ctrl.adaptation.freeze(keep=())
+        ad = getattr(ctrl, "adaptation", None)
+        if ad is not None:
+            # In contact the bending estimates absorbed the object's resistance (the
+            # squeeze); to let go, the model returns to the free arm's estimate.
+            if self._rho_free is not None:
+                ad.rho[:] = self._rho_free
+            ad.freeze(keep=())
         self.t_release_end = t + abs(float(qh[5])) / UNCURL_RATE + 1.0
         self.phase = RELEASE
 
@@ -360,28 +369,21 @@ def run(
              "reason": f"infeasible placement: {exc.reason}", "ran_to_end": False, "criteria": {}},
             None,
         )  # fmt: skip
-    rec = None
-    if video and out:
-        from ..video import VideoRecorder
-
-        rec = VideoRecorder(os.path.join(out, "carry.mp4"), snapshots=(0.0, 4.0, 10.0, 14.0))
-    log, ev, xml, _ = run_grasp(
+    log, ev, xml, render_s = run_recorded(
         cfg,
+        out=out,
+        video=video,
         progress=progress,
-        on_frame=None if rec is None else rec.frame_hook(CARRY_PHASES),
-        frame_dt=None if rec is None else 1.0 / rec.fps,
-        on_checkpoint=checkpointer(out),
         plan=plan,
+        name="carry",
+        phases=CARRY_PHASES,
+        snapshots=(0.0, 4.0, 10.0, 14.0),
         events=lambda model, params, tuning, cyl: CarryEvents(
             model, params, tuning, cyl, goal=goal, planned_center=(obj.x, obj.y)
         ),
         goal=goal,
     )
     assert isinstance(ev, CarryEvents)
-    render_s = 0.0
-    if rec is not None:
-        rec.close()
-        render_s = rec.render_s
     m = carry_metrics(log, ev, cfg)
     m["wall_s"] = max(log.wall_s - render_s, 1e-9)
     m["realtime_factor"] = m["duration_s"] / m["wall_s"]
@@ -389,6 +391,8 @@ def run(
     m["total_wall_s"] = time.perf_counter() - t0
     m.update(adaptation_metrics(cfg, log))
     m["plan"] = plan.as_dict() if plan is not None else None
+    if video and out:
+        m["video"] = os.path.join(out, "carry.mp4")
 
     def figures(o: str) -> list[str]:
         from ..plots import mujoco_figures

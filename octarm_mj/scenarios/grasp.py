@@ -176,6 +176,44 @@ def run_grasp(
     return log, ev, xml, model
 
 
+def run_recorded(
+    cfg: EpisodeConfig,
+    *,
+    out: str | None,
+    video: bool,
+    progress: bool,
+    plan: GraspPlan | None,
+    name: str,
+    phases: tuple[str, ...],
+    snapshots: tuple[float, ...],
+    events: Any = None,
+    goal: tuple[float, float] | None = None,
+) -> tuple[MjLog, Any, str, float]:
+    """:func:`run_grasp` with checkpoints into ``out`` and, with ``video``, ``out/NAME.mp4``
+    (phases in the overlay, PNG snapshots); returns the log, the events, the MJCF and the
+    rendering time [s]."""
+    rec = None
+    if video and out:
+        from ..video import VideoRecorder
+
+        rec = VideoRecorder(os.path.join(out, f"{name}.mp4"), snapshots=snapshots)
+    log, ev, xml, _ = run_grasp(
+        cfg,
+        progress=progress,
+        on_frame=None if rec is None else rec.frame_hook(phases),
+        frame_dt=None if rec is None else 1.0 / rec.fps,
+        on_checkpoint=checkpointer(out),
+        plan=plan,
+        events=events,
+        goal=goal,
+    )
+    render_s = 0.0
+    if rec is not None:
+        rec.close()
+        render_s = rec.render_s
+    return log, ev, xml, render_s
+
+
 def run(
     cfg: EpisodeConfig, *, out: str | None = None, video: bool = False, progress: bool = False
 ) -> ScenarioResult:
@@ -186,23 +224,16 @@ def run(
         plan = plan_of(cfg)
     except InfeasiblePlacement as exc:
         return ScenarioResult(_infeasible(cfg, exc), None)
-    rec = None
-    if video and out:
-        from ..video import VideoRecorder
-
-        rec = VideoRecorder(os.path.join(out, "grasp.mp4"), snapshots=SNAPSHOTS)
-    log, ev, xml, _ = run_grasp(
+    log, ev, xml, render_s = run_recorded(
         cfg,
+        out=out,
+        video=video,
         progress=progress,
-        on_frame=None if rec is None else rec.frame_hook(PHASES),
-        frame_dt=None if rec is None else 1.0 / rec.fps,
-        on_checkpoint=checkpointer(out),
         plan=plan,
+        name="grasp",
+        phases=PHASES,
+        snapshots=SNAPSHOTS,
     )
-    render_s = 0.0
-    if rec is not None:
-        rec.close()
-        render_s = rec.render_s
     slide = slide_without_arm(xml, ev.force)
     m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
     m["wall_s"] = max(log.wall_s - render_s, 1e-9)
@@ -211,8 +242,8 @@ def run(
     m["total_wall_s"] = time.perf_counter() - t0
     m.update(adaptation_metrics(cfg, log))
     m["plan"] = plan.as_dict() if plan is not None else None
-    if rec is not None:
-        m["video"] = os.path.join(out or ".", "grasp.mp4")
+    if video and out:
+        m["video"] = os.path.join(out, "grasp.mp4")
 
     def figures(o: str) -> list[str]:
         from ..plots import mujoco_figures
