@@ -32,6 +32,8 @@ def _median_us(fn, number: int = 2000, repeat: int = 7) -> float:
 
 
 def analytic_table() -> list[tuple[str, float]]:
+    from .planner import GraspObject, plan_grasp
+
     p = ArmParams()
     q = np.array([0.28, 0.24, 0.25, 0.7, -0.3, -0.5])
     qd = np.array([0.01, -0.02, 0.03, 0.3, -0.2, 0.5])
@@ -104,6 +106,10 @@ def analytic_table() -> list[tuple[str, float]]:
         (
             "rk4_step of the analytic plant (4 model evaluations)",
             _median_us(lambda: rk4_step(p, q, qd, tau, 1e-3)),
+        ),
+        (
+            "plan_grasp, R 40 mm at (0.50, 0.10) m, both sides (planner)",
+            _median_us(lambda: plan_grasp(p, GraspObject(0.50, 0.10, 0.04)), number=3, repeat=5),
         ),
     ]
     return rows
