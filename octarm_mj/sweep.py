@@ -19,7 +19,6 @@ controller's choices were made; a rate is reported on a held-out design seed.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import sys
@@ -28,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .sweep_store import ResultsStore, SweepError
 from .sweep_summary import summarize, wilson_interval
 
 __all__ = [
@@ -42,6 +42,8 @@ __all__ = [
     "main",
 ]
 
+SCHEDULER_TIMEOUT_S = 5.0  # [s] to reach a --scheduler before giving up
+MAX_SAMPLES = 100_000
 NOISE_SEED_STRIDE = 1_000_000  # noise seed of episode i in design d: i + NOISE_SEED_STRIDE * d
 
 # knob -> (low, high); the *_s{i} knobs are per-section scale factors of the model.
@@ -174,13 +176,6 @@ def episode_row(ep: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def _read_done(path: str) -> set[int]:
-    if not os.path.exists(path):
-        return set()
-    with open(path, newline="") as f:
-        return {int(r["episode"]) for r in csv.DictReader(f) if r.get("episode", "").isdigit()}
-
-
 def run_sweep(
     eps: list[dict[str, Any]],
     out: str,
@@ -188,55 +183,67 @@ def run_sweep(
     scheduler: str | None = None,
     workers: int | None = None,
     resume: bool = False,
+    overwrite: bool = False,
     progress: bool = True,
+    design: dict[str, Any] | None = None,
 ) -> str:
-    """Run the episodes on Dask, appending rows to ``out/results.csv``; returns its path."""
+    """Run the episodes on Dask, appending rows to ``out/results.csv``; returns its path.
+
+    The folder's safety (lock, manifest, refusals, atomic rows) is
+    :class:`~octarm_mj.sweep_store.ResultsStore`'s; ``design`` is what its manifest
+    records (default: the episodes themselves). Raises SweepError for a sweep that must
+    not start, before any episode runs.
+    """
     from distributed import Client, LocalCluster, as_completed
 
-    os.makedirs(out, exist_ok=True)
-    path = os.path.join(out, "results.csv")
-    done = _read_done(path) if resume else set()
-    if not resume and os.path.exists(path):
-        os.remove(path)
-    todo = [e for e in eps if e["episode"] not in done]
-    with open(os.path.join(out, "episodes.json"), "w") as f:
-        json.dump(eps, f)
-    if not todo:
-        return path
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
-    new_file = not os.path.exists(path)
-    t0 = time.perf_counter()
+    store = ResultsStore(out, design or {"episodes": eps}, FIELDS, resume=resume, overwrite=overwrite)
+    cluster = client = None
     try:
-        with open(path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=FIELDS)
-            if new_file:
-                w.writeheader()
-            futures = [
-                client.submit(episode_row, e, key=f"episode-{e['episode']}-{time.time_ns()}", pure=False)
-                for e in todo
-            ]
-            for i, fut in enumerate(as_completed(futures), 1):
-                row = fut.result()
-                w.writerow({k: row.get(k, "") for k in FIELDS})
-                f.flush()
-                if progress:
-                    el = time.perf_counter() - t0
-                    print(
-                        f"[{i}/{len(todo)}] episode {row['episode']}: {row['reason']} "
-                        f"({el / i * (len(todo) - i):.0f} s left)",
-                        flush=True,
-                    )
+        done = store.done()
+        todo = [e for e in eps if e["episode"] not in done]
+        with open(os.path.join(out, "episodes.json"), "w") as f:
+            json.dump(eps, f)
+        if not todo:
+            return store.path
+        if progress:
+            print(
+                f"starting {workers or os.cpu_count() or 1} Dask workers for {len(todo)} episodes ...",
+                flush=True,
+            )
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                raise SweepError(
+                    f"cannot reach the Dask scheduler {scheduler!r} within {SCHEDULER_TIMEOUT_S:g} s "
+                    f"({type(exc).__name__})"
+                ) from None
+        else:
+            n = workers or os.cpu_count() or 1
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+            client = Client(cluster)
+        t0 = time.perf_counter()
+        futures = [
+            client.submit(episode_row, e, key=f"episode-{e['episode']}-{time.time_ns()}", pure=False)
+            for e in todo
+        ]
+        for i, fut in enumerate(as_completed(futures), 1):
+            row = fut.result()
+            store.append(row)
+            if progress:
+                el = time.perf_counter() - t0
+                print(
+                    f"[{i}/{len(todo)}] episode {row['episode']}: {row['reason']} "
+                    f"({el / i * (len(todo) - i):.0f} s left)",
+                    flush=True,
+                )
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
-    return path
+        store.close()
+    return store.path
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -275,13 +282,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--workers", type=_number("--workers", integer=True, minimum=1, strict=False), default=None
     )
-    ap.add_argument("--resume", action="store_true", help="run only episodes missing from results.csv")
-    a = ap.parse_args(argv)
-    out = a.out or os.path.join("renders", f"sweep_{a.scenario}")
-    eps = draw_episodes(
-        a.samples, scenario=a.scenario, seed=a.seed, segments=a.segments, duration=a.duration, design=a.design
+    ap.add_argument(
+        "--resume", action="store_true", help="continue the sweep in --out: run only its missing episodes"
     )
-    path = run_sweep(eps, out, scheduler=a.scheduler, workers=a.workers, resume=a.resume)
+    ap.add_argument(
+        "--overwrite", action="store_true", help="replace the results a finished sweep left in --out"
+    )
+    a = ap.parse_args(argv)
+    if a.samples > MAX_SAMPLES:
+        ap.error(f"--samples must be <= {MAX_SAMPLES}, got {a.samples}")
+    if a.resume and a.overwrite:
+        ap.error("--resume and --overwrite exclude each other")
+    out = a.out if a.out is not None else os.path.join("renders", f"sweep_{a.scenario}")
+    try:
+        eps = draw_episodes(
+            a.samples,
+            scenario=a.scenario,
+            seed=a.seed,
+            segments=a.segments,
+            duration=a.duration,
+            design=a.design,
+        )
+        design = {
+            "scenario": a.scenario,
+            "samples": a.samples,
+            "seed": a.seed,
+            "design": a.design,
+            "segments": a.segments,
+            "duration": a.duration,
+            "ranges": DESIGNS[a.design],
+        }
+        path = run_sweep(
+            eps,
+            out,
+            scheduler=a.scheduler,
+            workers=a.workers,
+            resume=a.resume,
+            overwrite=a.overwrite,
+            design=design,
+        )
+    except SweepError as exc:
+        ap.error(str(exc))
     s = summarize(path, out, ranges=DESIGNS[a.design], design_seed=a.seed)
     print(
         f"{s['successes']}/{s['episodes']} succeeded ({100 * s['success_rate']:.1f} %, 95 % CI "

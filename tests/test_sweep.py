@@ -1,0 +1,93 @@
+"""A sweep loses nothing and mixes nothing: it refuses to overwrite a folder's results,
+to resume a different design, to share a folder with a running sweep, and to wait on an
+unreachable scheduler; a torn last row is dropped and its episode runs again."""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import time
+
+import pytest
+
+import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
+from octarm_mj.sweep import FIELDS, main
+from octarm_mj.sweep_store import ResultsStore, SweepError
+
+TIP = ["--scenario", "tip", "--samples", "2", "--duration", "0.3", "--workers", "1"]
+
+
+def _main(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_a_finished_sweep_is_kept_and_resumed(tmp_path, capsys):
+    out = str(tmp_path / "s")
+    assert main([*TIP, "--out", out]) == 0
+    rows = (tmp_path / "s" / "results.csv").read_text()
+    assert rows.count("\n") == 3  # header and 2 rows
+    # a fresh sweep into the same folder refuses, and the rows stay
+    assert "--overwrite" in _main([*TIP, "--out", out], capsys)
+    assert (tmp_path / "s" / "results.csv").read_text() == rows
+    # --resume with another design names the field
+    assert "seed" in _main([*TIP, "--out", out, "--resume", "--seed", "3"], capsys)
+    assert "samples" in _main([*TIP[:2], "--samples", "3", *TIP[4:], "--out", out, "--resume"], capsys)
+    # the same design resumes with nothing to run
+    assert main([*TIP, "--out", out, "--resume"]) == 0
+    assert (tmp_path / "s" / "results.csv").read_text() == rows
+    manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
+    assert manifest["seed"] == 0 and manifest["samples"] == 2 and "version" in manifest
+
+
+def test_a_torn_last_row_is_dropped_and_its_episode_reruns(tmp_path):
+    design = {"samples": 3}
+    st = ResultsStore(str(tmp_path), design, FIELDS)
+    st.append({"episode": 0, "success": True, "reason": "ok"})
+    st.append({"episode": 1, "success": False, "reason": "slipped"})
+    st.close()
+    with open(tmp_path / "results.csv", "a") as f:
+        f.write("2,0.93,1.1")  # the power failed mid-row
+    st = ResultsStore(str(tmp_path), design, FIELDS, resume=True)
+    assert st.done() == {0, 1}
+    assert (tmp_path / "results.csv").read_text().endswith("\n")
+    st.append({"episode": 2, "success": True, "reason": "ok"})
+    st.close()
+    assert ResultsStore(str(tmp_path), design, FIELDS, resume=True).done() == {0, 1, 2}
+
+
+def test_a_second_sweep_into_a_busy_folder_refuses(tmp_path, capsys):
+    fd = os.open(tmp_path / ".lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    os.write(fd, b"4242\n")
+    try:
+        with pytest.raises(SweepError, match="4242"):
+            ResultsStore(str(tmp_path), {}, FIELDS)
+        assert "in use" in _main([*TIP, "--out", str(tmp_path)], capsys)
+    finally:
+        os.close(fd)
+    ResultsStore(str(tmp_path), {}, FIELDS).close()  # free again
+
+
+def test_an_unreachable_scheduler_fails_fast_with_one_line(tmp_path, capsys):
+    t0 = time.perf_counter()
+    err = _main([*TIP, "--out", str(tmp_path / "s"), "--scheduler", "tcp://127.0.0.1:9"], capsys)
+    assert "127.0.0.1:9" in err and time.perf_counter() - t0 < 15.0
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--samples", "1000000000"], "--samples"),
+        (["--samples", "0"], "--samples"),
+        (["--resume", "--overwrite"], "--overwrite"),
+        (["--out", ""], "--out"),
+        (["--out", "/proc/octarm"], "/proc/octarm"),
+    ],
+)
+def test_bad_sweep_options_give_one_line(argv, needle, capsys):
+    assert needle in _main([*TIP, *argv], capsys)
