@@ -26,6 +26,12 @@ else:  # pragma: no cover
 
 __all__ = ["EpisodeConfig", "load_config", "save_config"]
 
+MAX_DURATION_S = 3600.0
+MAX_DELAY_S = 1.0
+MAX_CONTROL_HZ = 10_000.0
+MAX_SEGMENTS = 100  # MuJoCo refuses the nesting of the chain near N = 200
+MAX_LOG_BYTES = 4 * 2**30
+
 _SCALES = ("model_mass_scale", "model_bending_scale", "model_axial_scale", "model_damping_scale")
 
 
@@ -148,6 +154,17 @@ class EpisodeConfig:
             if strict is False and v < 0:
                 raise ValueError(f"EpisodeConfig.{name} must be >= 0, got {v!r}")
             object.__setattr__(self, name, float(v))
+        for name, hi, unit in (
+            ("duration", MAX_DURATION_S, "s"),
+            ("switch_at", MAX_DURATION_S, "s"),
+            ("actuator_delay_s", MAX_DELAY_S, "s"),
+            ("control_hz", MAX_CONTROL_HZ, "Hz"),
+        ):
+            v = getattr(self, name)
+            if v is not None and v > hi:
+                raise ValueError(f"EpisodeConfig.{name}={v:g} {unit} is above its limit {hi:g} {unit}")
+        if self.segments > MAX_SEGMENTS:
+            raise ValueError(f"EpisodeConfig.segments={self.segments} is above its limit {MAX_SEGMENTS}")
         if 1000.0 % self.control_hz > 1e-9 and self.control_hz < 1000.0:
             raise ValueError(
                 f"EpisodeConfig.control_hz must divide 1000 Hz or exceed it, got {self.control_hz!r}"
@@ -157,6 +174,24 @@ class EpisodeConfig:
         if self.adaptation is not None and not isinstance(self.adaptation, bool):
             raise ValueError(f"EpisodeConfig.adaptation must be true, false or none, got {self.adaptation!r}")
         sc = info(self.scenario)
+        if sc.plant == "analytic":
+            for name in (
+                "segments",
+                "actuator_delay_s",
+                "cylinder_radius",
+                "cylinder_mass",
+                "cylinder_friction",
+            ):
+                if getattr(self, name) != _DEFAULTS[name]:
+                    raise ValueError(
+                        f"EpisodeConfig.{name} does not apply to scenario {self.scenario!r} (analytic plant)"
+                    )
+        need = self.log_bytes()
+        if need > MAX_LOG_BYTES:
+            raise ValueError(
+                f"EpisodeConfig: the run's log would need {need / 2**30:.1f} GiB "
+                f"(duration x control_hz x segments); the limit is {MAX_LOG_BYTES / 2**30:.0f} GiB"
+            )
         if self.adaptation and sc.adaptation is None:
             raise ValueError(
                 f"EpisodeConfig.adaptation is for the MuJoCo scenarios (tip, grasp), not {self.scenario!r}"
@@ -205,6 +240,14 @@ class EpisodeConfig:
             )
 
     # -- derived -----------------------------------------------------------------------
+    def log_bytes(self) -> int:
+        """Memory [bytes] the run's log needs: one row of floats per control step
+        (the MuJoCo state grows with the segments); the scenario's default duration is
+        taken as 60 s where the configuration gives none."""
+        steps = (self.duration if self.duration is not None else 60.0) * self.control_hz
+        per_row = 2 * (6 * self.segments + 10) + 80
+        return int(steps * per_row * 8)
+
     def model_params(self) -> ArmParams:
         """The controller's model: the plant scaled per section."""
         d = self.model_damping_scale
@@ -312,3 +355,6 @@ def load_config(path: str) -> EpisodeConfig:
         return EpisodeConfig.from_dict(d)
     except TypeError as exc:
         raise ValueError(f"config {path!r}: {exc}") from None
+
+
+_DEFAULTS = {f.name: f.default for f in fields(EpisodeConfig)}

@@ -209,7 +209,10 @@ def _arm_parts(p: ArmParams, n_seg: int, timestep: float) -> dict[str, str]:
   </asset>"""
     return {
         "compiler": '  <compiler angle="radian" autolimits="true"/>',
-        "option": f'  <option timestep="{_f(timestep)}" integrator="implicitfast" gravity="0 0 -9.81"/>',
+        # In-plane gravity (the paper's X, Z = world x, y) plus the table's -z, which the
+        # planar arm's joints do not feel.
+        "option": f'  <option timestep="{_f(timestep)}" integrator="implicitfast" '
+        f'gravity="{_f(p.gravity[0])} {_f(p.gravity[1])} -9.81"/>',
         "defaults": defaults,
         "assets": assets,
         "body": body,

@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -157,8 +158,10 @@ def _arm_r(p: ArmParams, u: np.ndarray) -> np.ndarray:
 _US = np.linspace(0.0, 3.0, 241)
 
 
-def clearance(p: ArmParams, q: np.ndarray, obj: GraspObject, us: np.ndarray = _US) -> np.ndarray:
-    """Gap [m] between the arm's surface and the cylinder's at each material coordinate."""
+def clearance(p: ArmParams, q: np.ndarray, obj: Any, us: np.ndarray = _US) -> np.ndarray:
+    """Gap [m] between the arm's surface and the cylinder's at each material coordinate u
+    (``us``, default 241 points over [0, 3]) of configuration q (6,); ``obj`` has the
+    cylinder's centre ``x``, ``y`` and ``radius`` [m] (e.g. a :class:`GraspObject`)."""
     x = pose(q, us)
     return np.hypot(x[:, 0] - obj.x, x[:, 1] - obj.y) - obj.radius - _arm_r(p, us)
 

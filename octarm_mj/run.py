@@ -236,9 +236,13 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     """The lines printed after a run: outcome, the scenario's own lines, speed and outputs."""
     from .scenarios import get
 
-    msg = f": {m['message']}" if m.get("message") else ""
     head = "succeeded" if m.get("success") else f"failed: {m.get('reason', m['status'])}"
-    lines = [f"{m['scenario']}: {head} (run {m['status']}{msg})"]
+    how = ""
+    if m["status"] not in ("ok", "stopped") and m.get("message") and m["status"] not in head:
+        how = f" ({m['status']}: {m['message']})"
+    elif m["status"] not in ("ok", "stopped") and m.get("message"):
+        how = f" ({m['message']})"
+    lines = [f"{m['scenario']}: {head}{how}"]
     lines += get(m["scenario"]).summary_lines(m, out)
     rtf = m.get("realtime_factor")
     speed = f"{rtf:.1f}x real time (without video); " if isinstance(rtf, float) and math.isfinite(rtf) else ""
@@ -251,14 +255,28 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         cfg = config_from_args(args)
+        import octarm_mj
+
+        if (
+            octarm_mj.INVALID_MUJOCO_GL is not None
+            and not args.no_video
+            and cfg.scenario in ("grasp", "carry")
+        ):
+            raise ValueError(
+                f"MUJOCO_GL={octarm_mj.INVALID_MUJOCO_GL!r} is not a rendering backend; "
+                "set MUJOCO_GL=egl (or osmesa) or use --no-video"
+            )
         check = getattr(get(cfg.scenario), "check", None)
         if check is not None:
             check(cfg)  # e.g. a placement the planner cannot grasp, before simulating
+        from .scenarios.base import prepare_out, run_episode
+
+        out = args.out if args.out is not None else os.path.join("renders", cfg.scenario)
+        removed = prepare_out(out, config_path=args.config)
     except ValueError as exc:
         ap.error(str(exc))
-    from .scenarios.base import run_episode
-
-    out = args.out or os.path.join("renders", cfg.scenario)
+    if removed and not args.quiet:
+        print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
     m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
     for line in summary_lines(m, out):
         print(line)

@@ -48,12 +48,12 @@ def configs(draw):
         plant=ArmParams().scaled(mass=draw(scale), bending_stiffness=draw(scale)),
         model_mass_scale=tuple(draw(st.lists(scale, min_size=3, max_size=3))),
         model_bending_scale=draw(scale),
-        segments=draw(st.integers(1, 60)),
+        segments=10 if scenario == "paper" else draw(st.integers(1, 60)),
         snr_db=draw(st.one_of(st.none(), st.floats(1.0, 120.0))),
         control_hz=draw(st.sampled_from([1000.0, 500.0, 250.0, 2000.0])),
-        actuator_delay_s=draw(st.floats(0.0, 0.05)),
+        actuator_delay_s=0.0 if scenario == "paper" else draw(st.floats(0.0, 0.05)),
         cylinder_dx=draw(st.floats(-0.1, 0.1)),
-        cylinder_radius=draw(st.floats(0.01, 0.06)),
+        cylinder_radius=0.035 if scenario == "paper" else draw(st.floats(0.01, 0.06)),
         observer_gain=draw(st.sampled_from([0.0, 10.0, 300.0])),
     )
 
@@ -69,6 +69,10 @@ def test_toml_round_trip(cfg, tmp_path):
 
 BAD = [
     ("scenario", "swim"),
+    ("duration", 1e9),
+    ("actuator_delay_s", 1e5),
+    ("control_hz", 1e7),
+    ("segments", 200),
     ("seed", -1),
     ("seed", 1.5),
     ("duration", 0.0),
@@ -96,6 +100,15 @@ BAD = [
     ("adaptation", "yes"),
     ("adaptation", 1),
 ]
+
+
+def test_fields_of_another_plant_are_refused_and_memory_is_bounded():
+    for field, value in (("segments", 5), ("actuator_delay_s", 0.01), ("cylinder_radius", 0.04)):
+        with pytest.raises(ValueError, match=f"{field} does not apply"):
+            EpisodeConfig(scenario="paper", **{field: value})
+    with pytest.raises(ValueError, match="GiB"):
+        EpisodeConfig(duration=3000.0, segments=60)
+    assert EpisodeConfig().log_bytes() < 2**30
 
 
 def test_switch_at_applies_only_where_the_scenario_switches():

@@ -120,6 +120,55 @@ def duration_of(cfg: EpisodeConfig) -> float | None:
     return cfg.duration if cfg.duration is not None else info(cfg.scenario).default_duration
 
 
+# The files a run writes (a previous run's are replaced by the next run into its folder).
+OUTPUT_PATTERNS = (
+    "metrics.json",
+    "log.npz",
+    "config.toml",
+    "model.xml",
+    "*.mp4",
+    "frame_*.png",
+    "grasp_*.png",
+    "tip_*.png",
+    "carry_*.png",
+    "fig[0-9]_*.png",
+    "arm_shapes.png",
+)
+
+
+def prepare_out(out: str, *, config_path: str | None = None) -> list[str]:
+    """Make ``out`` ready for a run; returns the files of an earlier run it removed.
+
+    Raises ValueError (one line) for an empty name, a folder that cannot be created or
+    written, or one that holds the configuration being replayed. An earlier run's own
+    outputs (``OUTPUT_PATTERNS``, only where its ``metrics.json`` shows a run folder) are
+    removed so that the folder holds one run; other files are left alone.
+    """
+    import glob
+
+    if not out:
+        raise ValueError("--out must name a folder, got ''")
+    if config_path and os.path.dirname(os.path.abspath(config_path)) == os.path.abspath(out):
+        raise ValueError(
+            f"--out {out!r} holds the configuration being replayed ({config_path}); choose another --out"
+        )
+    try:
+        os.makedirs(out, exist_ok=True)
+        probe = os.path.join(out, ".octarm_write_test")
+        with open(probe, "w") as f:
+            f.write("")
+        os.remove(probe)
+    except OSError as exc:
+        raise ValueError(f"cannot write the output folder {out!r}: {exc.strerror or exc}") from None
+    removed: list[str] = []
+    if os.path.exists(os.path.join(out, "metrics.json")):
+        for pat in OUTPUT_PATTERNS:
+            for path in glob.glob(os.path.join(out, pat)):
+                os.remove(path)
+                removed.append(path)
+    return removed
+
+
 def run_episode(
     cfg: EpisodeConfig | dict[str, Any],
     *,

@@ -60,9 +60,24 @@ def plan_of(cfg: EpisodeConfig) -> GraspPlan | None:
 
 
 def check(cfg: EpisodeConfig) -> None:
-    """Raise ValueError naming why ``cfg``'s placement cannot be grasped (before simulating)."""
+    """Raise ValueError naming why ``cfg``'s placement cannot be grasped (before simulating):
+    the planner's reason, or a cylinder that overlaps the arm's start pose."""
+    from types import SimpleNamespace
+
+    from ..planner import clearance
+
     try:
-        plan_of(cfg)
+        plan = plan_of(cfg)
+        if plan is None:
+            q0, _, cyl = design_grasp(cfg.plant, cfg, GraspTuning())
+            gap = float(
+                clearance(cfg.plant, q0, SimpleNamespace(x=cyl.pos[0], y=cyl.pos[1], radius=cyl.radius)).min()
+            )
+            if gap < 0.0:
+                raise ValueError(
+                    f"the cylinder at ({cyl.pos[0]:.3f}, {cyl.pos[1]:.3f}) m overlaps the arm's start pose "
+                    f"by {1e3 * -gap:.0f} mm (cylinder_dx, cylinder_dy move it from its designed place)"
+                )
     except InfeasiblePlacement as exc:
         raise ValueError(
             f"the object at ({cfg.object_x:g}, {cfg.object_y:g}) m cannot be grasped: {exc}"

@@ -1,0 +1,121 @@
+"""Output folders and the environment: a folder holds one run, bad folders and a bad
+MUJOCO_GL are refused with one line before anything is simulated."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
+from octarm_mj.run import main as run_main
+
+ROOT = Path(__file__).resolve().parents[1]
+TIP = ["--scenario", "tip", "--duration", "0.3", "--quiet", "--no-video"]
+
+
+def _refused(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        run_main(argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_unwritable_or_empty_out_is_refused_before_simulating(tmp_path, capsys):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    assert "a_file" in _refused([*TIP, "--out", str(f)], capsys)
+    assert "a_file" in _refused([*TIP, "--out", str(f / "sub")], capsys)
+    assert "/proc/octarm" in _refused([*TIP, "--out", "/proc/octarm"], capsys)
+    assert "--out" in _refused([*TIP, "--out", ""], capsys)
+
+
+def test_a_replay_cannot_overwrite_the_run_it_replays(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert run_main([*TIP, "--out", str(out)]) == 1  # 0.3 s: too short for the 5 s window
+    cfg = out / "config.toml"
+    before = cfg.read_text()
+    assert "replayed" in _refused(["--config", str(cfg), "--seed", "3", "--quiet", "--out", str(out)], capsys)
+    assert cfg.read_text() == before
+    assert run_main(["--config", str(cfg), "--out", str(tmp_path / "replay"), "--quiet"]) == 1
+
+
+def test_a_folder_holds_one_run(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "metrics.json").write_text(json.dumps({"scenario": "grasp"}))
+    for name in ("grasp.mp4", "frame_02.50s.png", "grasp_errors.png", "notes.txt"):
+        (out / name).write_text("old")
+    run_main([*TIP, "--out", str(out)])
+    left = sorted(os.listdir(out))
+    assert "grasp.mp4" not in left and "frame_02.50s.png" not in left and "grasp_errors.png" not in left
+    assert "notes.txt" in left  # not a file of this package's
+    assert json.loads((out / "metrics.json").read_text())["scenario"] == "tip"
+
+
+def _cli(env_gl: str, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MUJOCO_GL": env_gl}
+    return subprocess.run(
+        [sys.executable, "-m", "octarm_mj.run", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_an_invalid_mujoco_gl_breaks_neither_help_nor_runs_without_video(tmp_path):
+    r = _cli("foo", "--help")
+    assert r.returncode == 0 and "usage" in r.stdout
+    r = _cli("foo", "--scenario", "grasp", "--out", str(tmp_path / "g"))
+    assert r.returncode == 2 and "MUJOCO_GL='foo'" in r.stderr and "Traceback" not in r.stderr
+    assert r.stderr.count("\n") == 1 and not (tmp_path / "g").exists()
+    r = _cli("foo", *TIP, "--out", str(tmp_path / "t"))
+    assert r.returncode == 1 and "Traceback" not in r.stderr and (tmp_path / "t" / "metrics.json").exists()
+
+
+def test_every_arm_parameter_reaches_the_mujoco_plant():
+    # Each ArmParams field, changed in the plant's parameters, changes the compiled model
+    # (the MuJoCo arm is built from all of them; gravity is the in-plane part of the
+    # model's gravity vector).
+    import dataclasses
+
+    import mujoco
+    import numpy as np
+
+    from octarm_mj import ArmParams, build_mjcf
+
+    base = ArmParams()
+
+    def arrays(p):
+        m = mujoco.MjModel.from_xml_string(build_mjcf(p, 3, "arm"))
+        return [m.body_mass, m.body_inertia, m.jnt_stiffness, m.dof_damping, m.jnt_range, m.body_pos,
+                m.geom_size, m.opt.gravity]  # fmt: skip
+
+    ref = arrays(base)
+    for f in dataclasses.fields(ArmParams):
+        v = getattr(base, f.name)
+        if f.name == "gravity":
+            changed = dataclasses.replace(base, gravity=(0.5, -1.0))
+        elif f.name == "max_length":
+            changed = dataclasses.replace(base, max_length=tuple(x * 1.1 for x in v))
+        elif f.name == "min_length":
+            changed = dataclasses.replace(base, min_length=tuple(x * 0.9 for x in v))
+        else:
+            changed = dataclasses.replace(base, **{f.name: tuple(x * 1.1 for x in v)})
+        new = arrays(changed)
+        assert any(not np.array_equal(a, b) for a, b in zip(ref, new, strict=True)), f.name
+
+
+def test_a_cylinder_overlapping_the_start_pose_is_refused(capsys, tmp_path):
+    # The demonstration placement moved 15 cm toward -y lands on the arm's start pose.
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('scenario = "grasp"\ncylinder_dy = -0.15\n')
+    err = _refused(["--config", str(cfg), "--no-video", "--out", str(tmp_path / "o")], capsys)
+    assert "overlaps the arm's start pose" in err and not (tmp_path / "o").exists()
