@@ -262,7 +262,7 @@ def run_mujoco(
                 bar.update(1)
     except KeyboardInterrupt:
         status, last = "interrupted", max(k - 1, -1)
-        message = f"t={float(data.time):.4f} s: interrupted (Ctrl-C)"
+        message = f"t={float(data.time):.4f} s: interrupted"
     if bar is not None:
         bar.close()
     return _make_log(last + 1, status, message)

@@ -277,7 +277,23 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(exc))
     if removed and not args.quiet:
         print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
-    m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
+    from .interrupt import exit_code, interruptible
+    from .scenarios.base import write_metrics
+
+    try:
+        with interruptible():
+            m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
+    except KeyboardInterrupt:
+        # Interrupted outside the simulation loop (start-up, compilation): nothing was
+        # simulated, or the loop's checkpoint holds what was.
+        m = {"scenario": cfg.scenario, "status": "interrupted", "reason": "interrupted", "success": False}
+        m["message"] = "interrupted before the simulation finished; log.npz holds the last checkpoint, if any"
+        write_metrics(out, m)
+        print(f"{cfg.scenario}: interrupted; outputs so far in {out}")
+        return exit_code()
+    if m.get("status") == "interrupted":
+        print(f"{cfg.scenario}: {m.get('message') or 'interrupted'}; the log so far is in {out}")
+        return exit_code()
     for line in summary_lines(m, out):
         print(line)
     return 0 if m.get("success") else 1

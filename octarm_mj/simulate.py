@@ -307,7 +307,7 @@ def simulate(
                 bar.update(1)
     except KeyboardInterrupt:
         status, last = "interrupted", max(k - 1, -1)
-        message = f"t={k * dt:.4f} s: interrupted (Ctrl-C)"
+        message = f"t={k * dt:.4f} s: interrupted"
     if bar is not None:
         bar.close()
     m = last + 1

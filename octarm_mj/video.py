@@ -1,7 +1,9 @@
-"""Offscreen MP4 rendering: MuJoCo's Renderer (EGL, falling back to OSMesa) -> mediapy.
+"""Offscreen MP4 rendering: MuJoCo's Renderer (EGL, falling back to OSMesa) -> ffmpeg.
 
-Frames are streamed to ffmpeg (the binary of the ``imageio-ffmpeg`` wheel, H.264,
-``yuv420p``), so memory stays flat on long runs. Each frame gets an overlay with the
+Frames are streamed as raw RGB to ffmpeg (the binary of the ``imageio-ffmpeg`` wheel,
+H.264, ``yuv420p``), so memory stays flat on long runs. The encoder runs in its own
+session, so a Ctrl-C in the terminal reaches only Python, which then closes the stream
+and leaves a playable MP4 of the frames rendered so far. Each frame gets an overlay with the
 simulated time and the scenario's phase.
 """
 
@@ -89,20 +91,42 @@ class VideoRecorder:
         self.snapshot_files: list[str] = []
 
     def _open(self, model: mujoco.MjModel) -> None:
-        import imageio_ffmpeg
-        import mediapy
+        import subprocess
 
-        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+        import imageio_ffmpeg
+
         os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
         self._renderer = make_renderer(model, self.height, self.width)
-        self._writer = mediapy.VideoWriter(
+        cmd = [
+            imageio_ffmpeg.get_ffmpeg_exe(),
+            "-y",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-s",
+            f"{self.width}x{self.height}",
+            "-r",
+            str(self.fps),
+            "-i",
+            "-",
+            "-c:v",
+            "libx264",
+            "-pix_fmt",
+            "yuv420p",
+            "-movflags",
+            "+faststart",
             self.path,
-            shape=(self.height, self.width),
-            fps=self.fps,
-            codec="h264",
-            encoded_format="yuv420p",
+        ]
+        self._writer = subprocess.Popen(
+            cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
         )
-        self._writer.__enter__()
 
     def add_frame(self, model: mujoco.MjModel, data: mujoco.MjData, text: Sequence[str]) -> None:
         """Render the current state with an overlay of ``text`` lines."""
@@ -114,7 +138,7 @@ class VideoRecorder:
         img = self._renderer.render()
         img = self._overlay(img, text)
         self._last = img
-        self._writer.add_image(img)
+        self._writer.stdin.write(np.ascontiguousarray(img[:, :, :3], dtype=np.uint8).tobytes())
         self.n_frames += 1
         self.render_s += time.perf_counter() - t0
 
@@ -153,9 +177,15 @@ class VideoRecorder:
         return hook
 
     def close(self) -> None:
+        """Finish the MP4 (every frame written so far) and free the renderer."""
         if self._writer is not None:
-            self._writer.__exit__(None, None, None)
-            self._writer = None
+            w, self._writer = self._writer, None
+            w.stdin.close()
+            err = w.stderr.read().decode(errors="replace").strip()
+            if w.wait() != 0:
+                raise RuntimeError(
+                    f"ffmpeg failed writing {self.path}: {err.splitlines()[-1] if err else w.returncode}"
+                )
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -63,8 +63,13 @@ class ScenarioResult:
             with open(path, "w") as f:
                 f.write(self.model_xml)
             files.append(path)
-        if self.figures is not None and len(self.log.t) > 2:
-            files += self.figures(out)
+        if self.figures is not None and len(self.log.t) > 2 and self.metrics.get("status") != "interrupted":
+            try:
+                files += self.figures(out)
+            except KeyboardInterrupt:  # the run's data is written; only the figures are cut short
+                self.metrics.update(status="interrupted", reason="interrupted", success=False)
+                self.metrics["message"] = "interrupted while plotting"
+                write_metrics(out, self.metrics)
         return files
 
 

@@ -249,7 +249,12 @@ def run(
         phases=PHASES,
         snapshots=SNAPSHOTS,
     )
-    slide = slide_without_arm(xml, ev.force)
+    slide = float("nan")
+    if log.status != "interrupted":
+        try:
+            slide = slide_without_arm(xml, ev.force)
+        except KeyboardInterrupt:
+            log.status, log.message = "interrupted", "interrupted after the simulation"
     m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
     m["wall_s"] = max(log.wall_s - render_s, 1e-9)
     m["realtime_factor"] = m["duration_s"] / m["wall_s"]

@@ -1,0 +1,68 @@
+"""Faults injected into the real command line (subprocesses in their own session, as a
+terminal's Ctrl-C reaches the whole foreground group): an interrupted run exits 130
+(SIGINT) or 143 (SIGTERM) without a traceback, and keeps everything logged so far: the
+log up to the interruption, metrics saying "interrupted", a playable MP4."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "octarm_mj.run", *args],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for(path: Path, timeout: float) -> None:
+    t0 = time.perf_counter()
+    while not path.exists():
+        assert time.perf_counter() - t0 < timeout, f"{path} never appeared"
+        time.sleep(0.1)
+
+
+def test_ctrl_c_during_a_grasp_with_video_keeps_log_metrics_and_video(tmp_path):
+    out = tmp_path / "g"
+    p = _start("--scenario", "grasp", "--out", str(out), "--quiet")
+    _wait_for(out / "log.npz", 120)  # the first checkpoint: 1 s simulated (and rendered)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and "Traceback" not in err, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "interrupted" and m["reason"] == "interrupted" and m["success"] is False
+    log = np.load(out / "log.npz")
+    assert str(log["status"]) == "interrupted" and log["time"][-1] >= 0.99  # at least the checkpoint
+    assert not list(out.glob("grasp_*.png"))  # no plots for an interrupted run
+    import imageio_ffmpeg
+
+    probe = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-i", str(out / "grasp.mp4")], capture_output=True, text=True
+    )
+    assert "Video: h264" in probe.stderr and "Duration: 00:00:0" in probe.stderr, probe.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM])
+def test_a_signal_at_start_up_exits_cleanly(tmp_path, sig):
+    out = tmp_path / "t"
+    p = _start("--scenario", "tip", "--out", str(out), "--quiet")
+    _wait_for(out / "config.toml", 60)  # the folder is prepared; imports and compilation follow
+    os.killpg(p.pid, sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 128 + sig and "Traceback" not in err, err
+    assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
