@@ -253,16 +253,22 @@ def main(argv: list[str] | None = None) -> int:
     ap = _Parser(prog="python -m octarm_mj.sweep", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--scenario", choices=names(), default="grasp", help="scenario (default grasp)")
     ap.add_argument(
-        "--samples", type=_number("--samples", integer=True, minimum=1, strict=False), default=200
+        "--samples",
+        type=_number("--samples", integer=True, minimum=1, strict=False),
+        default=200,
+        help=f"episodes to draw (default 200, at most {MAX_SAMPLES})",
     )
     ap.add_argument(
         "--seed",
         type=_number("--seed", integer=True, minimum=0, strict=False),
         default=0,
-        help="seed of the Latin hypercube",
+        help="design seed of the Latin hypercube (default 0, the tuning set; report on another)",
     )
     ap.add_argument(
-        "--segments", type=_number("--segments", integer=True, minimum=1, strict=False), default=10
+        "--segments",
+        type=_number("--segments", integer=True, minimum=1, strict=False),
+        default=10,
+        help="MuJoCo segments per section N (default 10)",
     )
     ap.add_argument(
         "--duration",
@@ -278,9 +284,14 @@ def main(argv: list[str] | None = None) -> int:
         "objects+mismatch: both",
     )
     ap.add_argument("--out", default=None, help="output folder (default renders/sweep_<scenario>)")
-    ap.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     ap.add_argument(
-        "--workers", type=_number("--workers", integer=True, minimum=1, strict=False), default=None
+        "--scheduler", default=None, help="address of an existing Dask scheduler (default: a local cluster)"
+    )
+    ap.add_argument(
+        "--workers",
+        type=_number("--workers", integer=True, minimum=1, strict=False),
+        default=None,
+        help="local worker processes (default: one per core)",
     )
     ap.add_argument(
         "--resume", action="store_true", help="continue the sweep in --out: run only its missing episodes"

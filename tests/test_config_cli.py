@@ -352,3 +352,25 @@ def test_a_custom_controller_drives_both_plants():
     mujoco.mj_forward(m, d)
     mlog = run_mujoco(m, d, JointPD(p, q), duration=0.5)
     assert mlog.status == "ok" and np.abs(mlog.q_hat[-1] - q).max() < 0.02
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        EpisodeConfig(scenario="paper", duration=1.0, switch_at=0.5),
+        EpisodeConfig(scenario="tip", duration=0.3, seed=2),
+        EpisodeConfig(scenario="grasp", duration=1.2, switch_at=0.6, cylinder_mass=0.2),
+        EpisodeConfig(scenario="grasp", duration=1.0, object_x=0.5, object_y=0.1, cylinder_radius=0.04),
+    ],
+    ids=["paper", "tip", "grasp-timed-switch", "grasp-planned"],
+)
+def test_replaying_a_written_config_reproduces_the_run(cfg, tmp_path):
+    # Every option that changes a run is in its config.toml: the replay's metrics equal
+    # the original's (timings aside).
+    a = run_episode(cfg, out=str(tmp_path / "a"))
+    replay = load_config(str(tmp_path / "a" / "config.toml"))
+    assert replay == cfg
+    b = run_episode(replay, out=str(tmp_path / "b"))
+    assert _strip({k: v for k, v in a.items() if k != "plan"}) == _strip(
+        {k: v for k, v in b.items() if k != "plan"}
+    )
