@@ -2,8 +2,8 @@
 
 Frames are streamed as raw RGB to ffmpeg (the binary of the ``imageio-ffmpeg`` wheel,
 H.264, ``yuv420p``), so memory stays flat on long runs. The encoder runs in its own
-session, so a Ctrl-C in the terminal reaches only Python, which then closes the stream
-and leaves a playable MP4 of the frames rendered so far. Each frame gets an overlay with the
+process group, so a Ctrl-C in the terminal reaches only Python, which then closes the
+stream and leaves a playable MP4 of the frames rendered so far. Each frame gets an overlay with the
 simulated time and the scenario's phase.
 """
 
@@ -125,7 +125,7 @@ class VideoRecorder:
             stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
-            start_new_session=True,
+            preexec_fn=os.setpgrp,  # its own process group: a Ctrl-C reaches only Python
         )
 
     def add_frame(self, model: mujoco.MjModel, data: mujoco.MjData, text: Sequence[str]) -> None:

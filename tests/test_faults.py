@@ -1,5 +1,5 @@
-"""Faults injected into the real command line (subprocesses in their own session, as a
-terminal's Ctrl-C reaches the whole foreground group): an interrupted run exits 130
+"""Faults injected into the real command line (subprocesses in their own process group,
+as a terminal's Ctrl-C reaches the whole foreground group): an interrupted run exits 130
 (SIGINT) or 143 (SIGTERM) without a traceback, and keeps everything logged so far: the
 log up to the interruption, metrics saying "interrupted", a playable MP4."""
 
@@ -23,7 +23,7 @@ def _start(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "octarm_mj.run", *args],
         cwd=ROOT,
-        start_new_session=True,
+        preexec_fn=os.setpgrp,  # a process group of its own, like a foreground job
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
