@@ -20,7 +20,6 @@ the grasp's own criteria held (wrap >= 180 deg at the end of the wrap, penetrati
 from __future__ import annotations
 
 import math
-import os
 import time
 from typing import Any
 
@@ -30,8 +29,8 @@ from ..config import EpisodeConfig
 from ..planner import GraspObject, InfeasiblePlacement, plan_grasp
 from .base import ScenarioResult
 from .carry_events import CARRY, CARRY_PHASES, DONE, RELEASE, CarryEvents
-from .grasp import plan_of, run_recorded
-from .metrics import Criterion, adaptation_metrics, fmt_mm, judge
+from .grasp import finish, plan_of, run_recorded
+from .metrics import Criterion, fmt_mm, judge
 
 __all__ = ["carry_metrics", "check", "run", "summary_lines"]
 
@@ -199,21 +198,7 @@ def run(
     )
     assert isinstance(ev, CarryEvents)
     m = carry_metrics(log, ev, cfg)
-    m["wall_s"] = max(log.wall_s - render_s, 1e-9)
-    m["realtime_factor"] = m["duration_s"] / m["wall_s"]
-    m["video_s"] = render_s
-    m["total_wall_s"] = time.perf_counter() - t0
-    m.update(adaptation_metrics(cfg, log))
-    m["plan"] = plan.as_dict() if plan is not None else None
-    if video and out:
-        m["video"] = os.path.join(out, "carry.mp4")
-
-    def figures(o: str) -> list[str]:
-        from ..plots import mujoco_figures
-
-        return mujoco_figures(o, log, "carry", ev.contact_time, ev.contact_force)
-
-    return ScenarioResult(m, log, model_xml=xml, figures=figures)
+    return finish(m, cfg, log, ev, xml, plan, name="carry", render_s=render_s, t0=t0, out=out, video=video)
 
 
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:

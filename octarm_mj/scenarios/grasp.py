@@ -256,6 +256,25 @@ def run(
         except KeyboardInterrupt:
             log.status, log.message = "interrupted", "interrupted after the simulation"
     m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
+    return finish(m, cfg, log, ev, xml, plan, name="grasp", render_s=render_s, t0=t0, out=out, video=video)
+
+
+def finish(
+    m: dict[str, Any],
+    cfg: EpisodeConfig,
+    log: MjLog,
+    ev: Any,
+    xml: str,
+    plan: GraspPlan | None,
+    *,
+    name: str,
+    render_s: float,
+    t0: float,
+    out: str | None,
+    video: bool,
+) -> ScenarioResult:
+    """The metrics every grasp-like run adds (timing without the rendering, the
+    identification, the plan, the video) and its result with its figures."""
     m["wall_s"] = max(log.wall_s - render_s, 1e-9)
     m["realtime_factor"] = m["duration_s"] / m["wall_s"]
     m["video_s"] = render_s
@@ -263,12 +282,12 @@ def run(
     m.update(adaptation_metrics(cfg, log))
     m["plan"] = plan.as_dict() if plan is not None else None
     if video and out:
-        m["video"] = os.path.join(out, "grasp.mp4")
+        m["video"] = os.path.join(out, f"{name}.mp4")
 
     def figures(o: str) -> list[str]:
         from ..plots import mujoco_figures
 
-        return mujoco_figures(o, log, "grasp", ev.contact_time, ev.contact_force)
+        return mujoco_figures(o, log, name, ev.contact_time, ev.contact_force)
 
     return ScenarioResult(m, log, model_xml=xml, figures=figures)
 
