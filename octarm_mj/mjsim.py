@@ -264,5 +264,7 @@ def run_mujoco(
         status, last = "interrupted", max(k - 1, -1)
         message = f"t={float(data.time):.4f} s: interrupted"
     if bar is not None:
+        if status == "stopped":  # ended early by design: the job is complete
+            bar.update(bar.total - bar.n)
         bar.close()
     return _make_log(last + 1, status, message)
