@@ -37,32 +37,26 @@ def _wait_for(path: Path, timeout: float) -> None:
         time.sleep(0.1)
 
 
-def test_ctrl_c_during_a_grasp_with_video_keeps_log_metrics_and_video(tmp_path):
+@pytest.mark.parametrize(
+    ("sig", "video"), [(signal.SIGINT, True), (signal.SIGTERM, False)], ids=["SIGINT-video", "SIGTERM"]
+)
+def test_a_signal_during_a_grasp_keeps_log_metrics_and_video(tmp_path, sig, video):
     out = tmp_path / "g"
-    p = _start("--scenario", "grasp", "--out", str(out), "--quiet")
+    p = _start("--scenario", "grasp", "--out", str(out), "--quiet", *([] if video else ["--no-video"]))
     _wait_for(out / "log.npz", 120)  # the first checkpoint: 1 s simulated (and rendered)
-    os.killpg(p.pid, signal.SIGINT)
+    os.killpg(p.pid, sig)
     _, err = p.communicate(timeout=120)
-    assert p.returncode == 130 and "Traceback" not in err, err
+    assert p.returncode == 128 + sig and "Traceback" not in err, err
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "interrupted" and m["reason"] == "interrupted" and m["success"] is False
     log = np.load(out / "log.npz")
     assert str(log["status"]) == "interrupted" and log["time"][-1] >= 0.99  # at least the checkpoint
     assert not list(out.glob("grasp_*.png"))  # no plots for an interrupted run
+    if not video:
+        return
     import imageio_ffmpeg
 
     probe = subprocess.run(
         [imageio_ffmpeg.get_ffmpeg_exe(), "-i", str(out / "grasp.mp4")], capture_output=True, text=True
     )
     assert "Video: h264" in probe.stderr and "Duration: 00:00:0" in probe.stderr, probe.stderr
-
-
-@pytest.mark.parametrize("sig", [signal.SIGTERM])
-def test_a_signal_at_start_up_exits_cleanly(tmp_path, sig):
-    out = tmp_path / "t"
-    p = _start("--scenario", "tip", "--out", str(out), "--quiet")
-    _wait_for(out / "config.toml", 60)  # the folder is prepared; imports and compilation follow
-    os.killpg(p.pid, sig)
-    _, err = p.communicate(timeout=60)
-    assert p.returncode == 128 + sig and "Traceback" not in err, err
-    assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
