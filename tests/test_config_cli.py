@@ -282,7 +282,8 @@ def test_ctrl_c_keeps_the_log_analytic_and_mujoco():
 def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
     # The log is written every simulated second while running: a run killed after 1.5 s
     # (here: stopped by an exception from inside the loop that is *not* handled, as a
-    # crash would be) leaves log.npz with the first second and a "running" metrics.json.
+    # crash would be) leaves its first second as checkpoint chunks (each second's new
+    # rows only) and a "running" metrics.json.
     import json
 
     from octarm_mj.scenarios.events import GraspEvents
@@ -300,8 +301,12 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
             run_episode(EpisodeConfig(scenario="grasp", duration=3.0), out=str(tmp_path))
     finally:
         GraspEvents.__call__ = orig
-    d = np.load(tmp_path / "log.npz")
-    assert 0.99 <= float(d["time"][-1]) <= 1.5 and str(d["status"]) == "running"
+    from octarm_mj.scenarios.base import load_partial_log
+
+    assert not (tmp_path / "log.npz").exists() and len(list(tmp_path.glob("log.part*.npz"))) == 1
+    d = load_partial_log(str(tmp_path))
+    assert 0.99 <= float(d["time"][-1]) <= 1.5 and len(d["time"]) == len(d["qpos"])
+    assert np.all(np.diff(d["time"]) > 0)
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "running"
 
 

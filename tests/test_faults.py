@@ -43,7 +43,7 @@ def _wait_for(path: Path, timeout: float) -> None:
 def test_a_signal_during_a_grasp_keeps_log_metrics_and_video(tmp_path, sig, video):
     out = tmp_path / "g"
     p = _start("--scenario", "grasp", "--out", str(out), "--quiet", *([] if video else ["--no-video"]))
-    _wait_for(out / "log.npz", 120)  # the first checkpoint: 1 s simulated (and rendered)
+    _wait_for(out / "log.part00000.npz", 120)  # the first checkpoint: 1 s simulated (and rendered)
     os.killpg(p.pid, sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 128 + sig and "Traceback" not in err, err
@@ -52,6 +52,7 @@ def test_a_signal_during_a_grasp_keeps_log_metrics_and_video(tmp_path, sig, vide
     log = np.load(out / "log.npz")
     assert str(log["status"]) == "interrupted" and log["time"][-1] >= 0.99  # at least the checkpoint
     assert not list(out.glob("grasp_*.png"))  # no plots for an interrupted run
+    assert not list(out.glob("log.part*.npz"))  # the whole log replaced the checkpoints
     if not video:
         return
     import imageio_ffmpeg

@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..config import EpisodeConfig, save_config
 from ..controller import Gains
 from ..mjcf import TIMESTEP
@@ -58,6 +60,7 @@ class ScenarioResult:
         path = os.path.join(out, "log.npz")
         self.log.save(path)
         files.append(path)
+        _remove_chunks(out)  # the whole log replaces the checkpoints
         if self.model_xml is not None:
             path = os.path.join(out, "model.xml")
             with open(path, "w") as f:
@@ -107,17 +110,58 @@ def gains_name(g: Gains) -> str:
     return f"Kp={g.kp[0]:g}, Kv={g.kv[0]:g}, K_N={g.kn[0]:g}"
 
 
+CHUNK = "log.part{:05d}.npz"  # a checkpoint's new rows
+
+
 def checkpointer(out: str | None) -> Callable[[Any], None] | None:
-    """Write the log so far (uncompressed, fast) and a "running" metrics.json to ``out``."""
+    """Append the rows logged since the last checkpoint to ``out`` as one chunk file
+    (uncompressed; O(new rows) per checkpoint) and write a "running" metrics.json.
+
+    A killed run leaves the chunks (read them with :func:`load_partial_log`); a run
+    that ends writes ``log.npz`` whole and removes them.
+    """
     if not out:
         return None
+    done = {"rows": 0, "chunks": 0}
 
     def write(log: Any) -> None:
-        log.save(os.path.join(out, "log.npz"), compressed=False)
+        n0, n1 = done["rows"], len(log.t)
+        if n1 > n0:
+            arrays: dict[str, Any] = {
+                k: v[n0:n1] for k, v in log.__dict__.items() if isinstance(v, np.ndarray)
+            }
+            arrays["time"] = log.t[n0:n1]
+            np.savez(os.path.join(out, CHUNK.format(done["chunks"])), **arrays)
+            done["rows"], done["chunks"] = n1, done["chunks"] + 1
         with open(os.path.join(out, "metrics.json"), "w") as f:
-            json.dump({"status": "running", "simulated_s": float(log.t[-1]) if len(log.t) else 0.0}, f)
+            json.dump(
+                {
+                    "status": "running",
+                    "simulated_s": float(log.t[-1]) if len(log.t) else 0.0,
+                    "partial_log": "log.part*.npz (octarm_mj.scenarios.base.load_partial_log)",
+                },
+                f,
+            )
 
     return write
+
+
+def load_partial_log(out: str) -> dict[str, np.ndarray]:
+    """The rows a killed run's checkpoints left in ``out``, joined in order (name -> array)."""
+    import glob
+
+    parts = sorted(glob.glob(os.path.join(out, "log.part*.npz")))
+    if not parts:
+        raise FileNotFoundError(f"no checkpoint chunks (log.part*.npz) in {out!r}")
+    loaded = [np.load(p) for p in parts]
+    return {k: np.concatenate([d[k] for d in loaded]) for k in loaded[0].files}
+
+
+def _remove_chunks(out: str) -> None:
+    import glob
+
+    for p in glob.glob(os.path.join(out, "log.part*.npz")):
+        os.remove(p)
 
 
 def duration_of(cfg: EpisodeConfig) -> float | None:
@@ -129,6 +173,7 @@ def duration_of(cfg: EpisodeConfig) -> float | None:
 OUTPUT_PATTERNS = (
     "metrics.json",
     "log.npz",
+    "log.part*.npz",
     "config.toml",
     "model.xml",
     "*.mp4",
