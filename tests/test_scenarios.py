@@ -131,7 +131,8 @@ MISMATCH = {
 
 @pytest.mark.parametrize("case", list(MISMATCH))
 def test_grasp_succeeds_under_mismatch(case):
-    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, **MISMATCH[case]))
+    # (the grip test is a measure, not a criterion: skipped here to save ~3 s per grasp)
+    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, grip_test=False, **MISMATCH[case]))
     assert m["reason"] == "ok", (case, m["reason"], m["criteria"])
     assert m["warnings"] == {}
 
@@ -146,12 +147,17 @@ def test_grasp_succeeds_under_mismatch(case):
 def test_grasp_light_and_stiff_model():
     m = run_episode(
         EpisodeConfig(
-            scenario="grasp", seed=0, model_mass_scale=0.8, model_bending_scale=1.2, model_axial_scale=1.2
+            scenario="grasp",
+            seed=0,
+            model_mass_scale=0.8,
+            model_bending_scale=1.2,
+            model_axial_scale=1.2,
+            grip_test=False,
         )
     )
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
 
 
 def test_grasp_succeeds_with_40_segments():
-    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, segments=40))
+    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, segments=40, grip_test=False))
     assert m["reason"] == "ok", (m["reason"], m["wrap_angle_deg"], m["hold_test_max_displacement_m"])
