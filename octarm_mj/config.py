@@ -211,7 +211,7 @@ class EpisodeConfig:
         if (self.object_x is None) != (self.object_y is None):
             raise ValueError("EpisodeConfig.object_x and object_y must be given together")
         if self.object_x is not None and self.object_y is not None:
-            if self.scenario not in ("grasp", "carry"):
+            if not sc.scene:
                 raise ValueError(
                     f"EpisodeConfig.object_x, object_y do not apply to scenario {self.scenario!r}"
                 )

@@ -25,7 +25,7 @@ import os
 import sys
 from typing import Any, NoReturn
 
-from .scenarios import get, names
+from .scenarios import get, info, names
 
 __all__ = ["main", "build_parser"]
 
@@ -221,27 +221,25 @@ def config_from_args(args: Any):
     if args.gains == "paper":
         over.update(kp=150.0, kv=0.0, kn=1.0)
     cfg = cfg.with_overrides(**over)
+    # Flags that set a field to a value None cannot stand for in with_overrides:
+    flags: dict[str, Any] = {}
     if args.no_grip_test:
-        from dataclasses import replace
-
-        cfg = replace(cfg, grip_test=False)
+        flags["grip_test"] = False
     if args.no_noise:
+        flags["snr_db"] = None
+    if flags:
         from dataclasses import replace
 
-        cfg = replace(cfg, snr_db=None)
+        cfg = replace(cfg, **flags)
     return cfg
 
 
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     """The lines printed after a run: outcome, the scenario's own lines, speed and outputs."""
-    from .scenarios import get
-
     head = "succeeded" if m.get("success") else f"failed: {m.get('reason', m['status'])}"
     how = ""
-    if m["status"] not in ("ok", "stopped") and m.get("message") and m["status"] not in head:
-        how = f" ({m['status']}: {m['message']})"
-    elif m["status"] not in ("ok", "stopped") and m.get("message"):
-        how = f" ({m['message']})"
+    if m["status"] not in ("ok", "stopped") and m.get("message"):
+        how = f" ({m['message']})" if m["status"] in head else f" ({m['status']}: {m['message']})"
     lines = [f"{m['scenario']}: {head}{how}"]
     lines += get(m["scenario"]).summary_lines(m, out)
     rtf = m.get("realtime_factor")
@@ -257,11 +255,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = config_from_args(args)
         import octarm_mj
 
-        if (
-            octarm_mj.INVALID_MUJOCO_GL is not None
-            and not args.no_video
-            and cfg.scenario in ("grasp", "carry")
-        ):
+        if octarm_mj.INVALID_MUJOCO_GL is not None and not args.no_video and info(cfg.scenario).scene:
             raise ValueError(
                 f"MUJOCO_GL={octarm_mj.INVALID_MUJOCO_GL!r} is not a rendering backend; "
                 "set MUJOCO_GL=egl (or osmesa) or use --no-video"
@@ -278,16 +272,16 @@ def main(argv: list[str] | None = None) -> int:
     if removed and not args.quiet:
         print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
     from .interrupt import exit_code, interruptible
-    from .scenarios.base import write_metrics
+    from .scenarios.base import CHUNK_GLOB, write_metrics
 
     try:
         with interruptible():
             m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
     except KeyboardInterrupt:
         # Interrupted outside the simulation loop (start-up, compilation): nothing was
-        # simulated, or the loop's checkpoint holds what was.
+        # simulated, or the loop's checkpoint chunks hold what was.
         m = {"scenario": cfg.scenario, "status": "interrupted", "reason": "interrupted", "success": False}
-        m["message"] = "interrupted before the simulation finished; log.npz holds the last checkpoint, if any"
+        m["message"] = f"interrupted outside the simulation loop; {CHUNK_GLOB} hold its checkpoints, if any"
         write_metrics(out, m)
         print(f"{cfg.scenario}: interrupted; outputs so far in {out}")
         return exit_code()

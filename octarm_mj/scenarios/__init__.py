@@ -39,6 +39,8 @@ class ScenarioInfo:
         default_duration: simulated time [s] when the configuration gives none (None: the
             scenario ends itself).
         switch: whether ``switch_at`` (a timed switch to the grasping mode) applies.
+        scene: whether the scenario has a cylinder to grasp (a placement, ``object_x``,
+            ``object_y``, applies) and renders a video.
     """
 
     name: str
@@ -48,6 +50,7 @@ class ScenarioInfo:
     adaptation: bool | None
     default_duration: float | None
     switch: bool
+    scene: bool = False
 
 
 REGISTRY: dict[str, ScenarioInfo] = {
@@ -79,6 +82,7 @@ REGISTRY: dict[str, ScenarioInfo] = {
             True,
             None,
             True,
+            scene=True,
         ),
         ScenarioInfo(
             "carry",
@@ -88,6 +92,7 @@ REGISTRY: dict[str, ScenarioInfo] = {
             True,
             None,
             False,
+            scene=True,
         ),
     )
 }

@@ -8,6 +8,7 @@ prints. :func:`run_episode` runs any registered scenario by its configuration's 
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 from collections.abc import Callable
@@ -111,6 +112,7 @@ def gains_name(g: Gains) -> str:
 
 
 CHUNK = "log.part{:05d}.npz"  # a checkpoint's new rows
+CHUNK_GLOB = "log.part*.npz"
 
 
 def checkpointer(out: str | None) -> Callable[[Any], None] | None:
@@ -138,7 +140,7 @@ def checkpointer(out: str | None) -> Callable[[Any], None] | None:
                 {
                     "status": "running",
                     "simulated_s": float(log.t[-1]) if len(log.t) else 0.0,
-                    "partial_log": "log.part*.npz (octarm_mj.scenarios.base.load_partial_log)",
+                    "partial_log": f"{CHUNK_GLOB} (octarm_mj.scenarios.base.load_partial_log)",
                 },
                 f,
             )
@@ -148,19 +150,15 @@ def checkpointer(out: str | None) -> Callable[[Any], None] | None:
 
 def load_partial_log(out: str) -> dict[str, np.ndarray]:
     """The rows a killed run's checkpoints left in ``out``, joined in order (name -> array)."""
-    import glob
-
-    parts = sorted(glob.glob(os.path.join(out, "log.part*.npz")))
+    parts = sorted(glob.glob(os.path.join(out, CHUNK_GLOB)))
     if not parts:
-        raise FileNotFoundError(f"no checkpoint chunks (log.part*.npz) in {out!r}")
+        raise FileNotFoundError(f"no checkpoint chunks ({CHUNK_GLOB}) in {out!r}")
     loaded = [np.load(p) for p in parts]
     return {k: np.concatenate([d[k] for d in loaded]) for k in loaded[0].files}
 
 
 def _remove_chunks(out: str) -> None:
-    import glob
-
-    for p in glob.glob(os.path.join(out, "log.part*.npz")):
+    for p in glob.glob(os.path.join(out, CHUNK_GLOB)):
         os.remove(p)
 
 
@@ -173,7 +171,7 @@ def duration_of(cfg: EpisodeConfig) -> float | None:
 OUTPUT_PATTERNS = (
     "metrics.json",
     "log.npz",
-    "log.part*.npz",
+    CHUNK_GLOB,
     "config.toml",
     "model.xml",
     "*.mp4",
@@ -194,8 +192,6 @@ def prepare_out(out: str, *, config_path: str | None = None) -> list[str]:
     outputs (``OUTPUT_PATTERNS``, only where its ``metrics.json`` shows a run folder) are
     removed so that the folder holds one run; other files are left alone.
     """
-    import glob
-
     if not out:
         raise ValueError("--out must name a folder, got ''")
     if config_path and os.path.dirname(os.path.abspath(config_path)) == os.path.abspath(out):

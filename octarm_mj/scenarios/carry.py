@@ -29,8 +29,8 @@ from ..config import EpisodeConfig
 from ..planner import GraspObject, InfeasiblePlacement, plan_grasp
 from .base import ScenarioResult
 from .carry_events import CARRY, CARRY_PHASES, DONE, RELEASE, CarryEvents
-from .grasp import finish, plan_of, run_recorded
-from .metrics import Criterion, fmt_mm, judge
+from .grasp import finish, infeasible_result, plan_of, run_recorded
+from .metrics import Criterion, fmt_mm, judge, penetration_criterion, wrap_criterion
 
 __all__ = ["carry_metrics", "check", "run", "summary_lines"]
 
@@ -134,16 +134,8 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         end_reason=end_reason,
         required={k: m[k] for k in ("carry_path_rms_m", "carry_path_max_m", "slip_during_carry_m")},
         criteria=[
-            Criterion(
-                "wrap_angle_deg", m["wrap_angle_deg"], 180.0, at_most=False, reason="wrap below 180 deg"
-            ),
-            Criterion(
-                "max_penetration_m",
-                m["max_penetration_m"],
-                0.002,
-                at_most=True,
-                reason="penetration above 2 mm",
-            ),
+            wrap_criterion(m["wrap_angle_deg"]),
+            penetration_criterion(m["max_penetration_m"]),
             Criterion(
                 "placement_error_m",
                 placed,
@@ -177,11 +169,7 @@ def run(
     try:
         plan = plan_of(cfg)
     except InfeasiblePlacement as exc:
-        return ScenarioResult(
-            {"scenario": "carry", "status": "infeasible", "message": str(exc), "success": False,
-             "reason": f"infeasible placement: {exc.reason}", "ran_to_end": False, "criteria": {}},
-            None,
-        )  # fmt: skip
+        return infeasible_result(cfg, exc)
     log, ev, xml, render_s = run_recorded(
         cfg,
         out=out,

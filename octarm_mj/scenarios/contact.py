@@ -60,9 +60,12 @@ def contact_arrays(
     return idx, other, data.contact.pos[:n][idx].copy(), data.contact.dist[:n][idx].copy()
 
 
-def normal_forces(model: mujoco.MjModel, data: mujoco.MjData, idx: np.ndarray) -> np.ndarray:
-    """Normal force [N] (>= 0) of each contact in ``idx``."""
-    buf = np.zeros(6)
+def normal_forces(
+    model: mujoco.MjModel, data: mujoco.MjData, idx: np.ndarray, buf: np.ndarray | None = None
+) -> np.ndarray:
+    """Normal force [N] (>= 0) of each contact in ``idx`` (``buf``: a reusable (6,) scratch
+    array for ``mj_contactForce``, so a per-step caller allocates nothing for it)."""
+    buf = np.zeros(6) if buf is None else buf
     f = np.zeros(len(idx))
     for j, i in enumerate(idx):
         mujoco.mj_contactForce(model, data, int(i), buf)

@@ -90,6 +90,7 @@ class GraspEvents:
         self.contact_force: list[float] = []
         self.t_done: float | None = None
         self._filter = ContactFilter(model)
+        self._buf = np.zeros(6)
         self._window = ContactWindow()
         self._k = 0
         self._obj0: np.ndarray | None = None
@@ -104,7 +105,7 @@ class GraspEvents:
         idx, _, pos, dist = contact_arrays(data, self._filter)
         if len(dist):
             self.max_penetration = max(self.max_penetration, float(-dist.min()))
-        f = normal_forces(self.model, data, idx)
+        f = normal_forces(self.model, data, idx, self._buf)
         self._window.add(pos, f)
         self.contact_force.append(float(f.sum()))
         return pos

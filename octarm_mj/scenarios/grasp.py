@@ -38,8 +38,7 @@ from .base import ScenarioResult, checkpointer, gains_of, timing
 from .design import GRASP_GAINS, GraspTuning, design_grasp
 from .events import PHASES, GraspEvents
 from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duration, slide_without_arm
-from .metrics import adaptation_metrics, fmt_mm, grasp_metrics
-from .tip import record_adaptation
+from .metrics import adaptation_metrics, fmt_mm, grasp_metrics, record_adaptation
 
 __all__ = ["build_grasp_model", "check", "plan_of", "run", "run_grasp", "summary_lines"]
 
@@ -238,7 +237,7 @@ def run(
     try:
         plan = plan_of(cfg)
     except InfeasiblePlacement as exc:
-        return ScenarioResult(_infeasible(cfg, exc), None)
+        return infeasible_result(cfg, exc)
     log, ev, xml, render_s = run_recorded(
         cfg,
         out=out,
@@ -292,10 +291,10 @@ def finish(
     return ScenarioResult(m, log, model_xml=xml, figures=figures)
 
 
-def _infeasible(cfg: EpisodeConfig, exc: InfeasiblePlacement) -> dict[str, Any]:
-    """The metrics of a placement the planner rejected (nothing simulated)."""
-    return {
-        "scenario": "grasp",
+def infeasible_result(cfg: EpisodeConfig, exc: InfeasiblePlacement) -> ScenarioResult:
+    """The result of a placement the planner rejected (nothing simulated)."""
+    m = {
+        "scenario": cfg.scenario,
         "status": "infeasible",
         "message": str(exc),
         "success": False,
@@ -305,6 +304,7 @@ def _infeasible(cfg: EpisodeConfig, exc: InfeasiblePlacement) -> dict[str, Any]:
         "seed": cfg.seed,
         "object": [cfg.object_x, cfg.object_y, cfg.cylinder_radius],
     }
+    return ScenarioResult(m, None)
 
 
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:

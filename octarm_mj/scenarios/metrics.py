@@ -26,6 +26,9 @@ __all__ = [
     "fmt_mm",
     "grasp_metrics",
     "judge",
+    "penetration_criterion",
+    "record_adaptation",
+    "wrap_criterion",
     "tip_metrics",
     "TIP_TARGET_M",
     "TIP_WINDOW_S",
@@ -168,6 +171,13 @@ def contact_point_drift(log: MjLog, contact_pose: np.ndarray | None) -> float:
     return float(np.max(np.linalg.norm(log.x_mj[rows, :2] - contact_pose[:2], axis=1)))
 
 
+def record_adaptation(log: Any, ctrl: Any) -> None:
+    """The final stiffness estimate (relative to the model) into ``log.extra``."""
+    ad = ctrl.adaptation
+    if ad is not None:
+        log.extra["stiffness_estimate"] = {"bending": ad.rho[0].tolist(), "axial": ad.rho[1].tolist()}
+
+
 def adaptation_metrics(cfg: Any, log: Any) -> dict[str, Any]:
     """Whether the identification ran, what it found and the truth (plant / model)."""
     est = log.extra.get("stiffness_estimate")
@@ -249,13 +259,7 @@ def grasp_metrics(
         end_reason=end_reason,
         required={"contact_point_drift_m": drift, "slide_without_arm_m": slide_m},
         criteria=[
-            Criterion(
-                "wrap_angle_deg",
-                m["wrap_angle_deg"],
-                WRAP_MIN_DEG,
-                at_most=False,
-                reason="wrap below 180 deg",
-            ),
+            wrap_criterion(m["wrap_angle_deg"]),
             Criterion(
                 "hold_test_max_displacement_m",
                 m["hold_test_max_displacement_m"],
@@ -263,13 +267,19 @@ def grasp_metrics(
                 at_most=True,
                 reason="slipped",
             ),
-            Criterion(
-                "max_penetration_m",
-                m["max_penetration_m"],
-                PENETRATION_MAX_M,
-                at_most=True,
-                reason="penetration above 2 mm",
-            ),
+            penetration_criterion(m["max_penetration_m"]),
         ],
     )
     return m
+
+
+def wrap_criterion(wrap_deg: Any) -> Criterion:
+    """A wrap of the force-carrying contacts of at least ``WRAP_MIN_DEG`` (grasp, carry)."""
+    return Criterion("wrap_angle_deg", wrap_deg, WRAP_MIN_DEG, at_most=False, reason="wrap below 180 deg")
+
+
+def penetration_criterion(penetration_m: Any) -> Criterion:
+    """An arm-cylinder penetration of at most ``PENETRATION_MAX_M`` (grasp, carry)."""
+    return Criterion(
+        "max_penetration_m", penetration_m, PENETRATION_MAX_M, at_most=True, reason="penetration above 2 mm"
+    )

@@ -19,7 +19,7 @@ from ..mjsim import MjLog, run_mujoco
 from ..subtasks import WeightedSubtask
 from ..trajectory import PaperPath
 from .base import ScenarioResult, checkpointer, duration_of, gains_name, gains_of, timing
-from .metrics import adaptation_metrics, fmt_mm, tip_metrics
+from .metrics import adaptation_metrics, fmt_mm, record_adaptation, tip_metrics
 from .paper import Q0_OFFSET, nominal_posture
 
 __all__ = ["DEFAULT_GAINS", "run", "run_tip", "summary_lines"]
@@ -68,13 +68,6 @@ def run_tip(
     )
     record_adaptation(log, ctrl)
     return log, xml, model, ctrl
-
-
-def record_adaptation(log: Any, ctrl: TaskSpaceController) -> None:
-    """The final stiffness estimate (relative to the model) into ``log.extra``."""
-    ad = ctrl.adaptation
-    if ad is not None:
-        log.extra["stiffness_estimate"] = {"bending": ad.rho[0].tolist(), "axial": ad.rho[1].tolist()}
 
 
 def run(
