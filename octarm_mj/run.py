@@ -243,7 +243,7 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     lines = [f"{m['scenario']}: {head}{how}"]
     lines += get(m["scenario"]).summary_lines(m, out)
     rtf = m.get("realtime_factor")
-    speed = f"{rtf:.1f}x real time (without video); " if isinstance(rtf, float) and math.isfinite(rtf) else ""
+    speed = f"{rtf:.1f}x real time (the simulation loop); " if isinstance(rtf, float) and math.isfinite(rtf) else ""
     lines.append(f"  {speed}outputs in {out}")
     return lines
 
@@ -290,6 +290,10 @@ def main(argv: list[str] | None = None) -> int:
         return exit_code()
     for line in summary_lines(m, out):
         print(line)
+    if m.get("video_error"):
+        # The simulation's results are written; only the video is missing or cut short.
+        print(f"{ap.prog}: error: no video: {m['video_error']}", file=sys.stderr)
+        return 2
     return 0 if m.get("success") else 1
 
 

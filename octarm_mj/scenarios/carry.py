@@ -170,7 +170,7 @@ def run(
         plan = plan_of(cfg)
     except InfeasiblePlacement as exc:
         return infeasible_result(cfg, exc)
-    log, ev, xml, render_s = run_recorded(
+    log, ev, xml, finish_video = run_recorded(
         cfg,
         out=out,
         video=video,
@@ -186,7 +186,8 @@ def run(
     )
     assert isinstance(ev, CarryEvents)
     m = carry_metrics(log, ev, cfg)
-    return finish(m, cfg, log, ev, xml, plan, name="carry", render_s=render_s, t0=t0, out=out, video=video)
+    video_info = finish_video()
+    return finish(m, cfg, log, ev, xml, plan, name="carry", video_info=video_info, t0=t0, out=out, video=video)
 
 
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -202,10 +203,13 @@ def run_recorded(
     snapshots: tuple[float, ...],
     events: Any = None,
     goal: tuple[float, float] | None = None,
-) -> tuple[MjLog, Any, str, float]:
+) -> tuple[MjLog, Any, str, Callable[[], dict[str, Any]]]:
     """:func:`run_grasp` with checkpoints into ``out`` and, with ``video``, ``out/NAME.mp4``
-    (phases in the overlay, PNG snapshots); returns the log, the events, the MJCF and the
-    rendering time [s]."""
+    (phases in the overlay, PNG snapshots, rendered in a second process); returns the log,
+    the events, the MJCF and a function that waits for the video (call it after any other
+    post-run work, which then overlaps the rendering) and returns its metrics
+    (``video_s``: rendering time [s], ``video_wait_s``: how long the run waited for it
+    [s], ``video_frames``, ``video_error``: one line or None)."""
     rec = None
     if video and out:
         from ..video import VideoRecorder
@@ -221,11 +225,18 @@ def run_recorded(
         events=events,
         goal=goal,
     )
-    render_s = 0.0
-    if rec is not None:
-        rec.close()
-        render_s = rec.render_s
-    return log, ev, xml, render_s
+    def finish_video() -> dict[str, Any]:
+        if rec is None:
+            return {}
+        rec.close(abort=log.status == "interrupted")
+        return {
+            "video_s": rec.render_s,
+            "video_wait_s": rec.wait_s,
+            "video_frames": rec.n_frames,
+            "video_error": rec.error,
+        }
+
+    return log, ev, xml, finish_video
 
 
 def run(
@@ -238,7 +249,7 @@ def run(
         plan = plan_of(cfg)
     except InfeasiblePlacement as exc:
         return infeasible_result(cfg, exc)
-    log, ev, xml, render_s = run_recorded(
+    log, ev, xml, finish_video = run_recorded(
         cfg,
         out=out,
         video=video,
@@ -254,8 +265,9 @@ def run(
             slide = slide_without_arm(xml, ev.force)
         except KeyboardInterrupt:
             log.status, log.message = "interrupted", "interrupted after the simulation"
+    video_info = finish_video()
     m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
-    return finish(m, cfg, log, ev, xml, plan, name="grasp", render_s=render_s, t0=t0, out=out, video=video)
+    return finish(m, cfg, log, ev, xml, plan, name="grasp", video_info=video_info, t0=t0, out=out, video=video)
 
 
 def finish(
@@ -267,20 +279,21 @@ def finish(
     plan: GraspPlan | None,
     *,
     name: str,
-    render_s: float,
+    video_info: dict[str, Any],
     t0: float,
     out: str | None,
     video: bool,
 ) -> ScenarioResult:
     """The metrics every grasp-like run adds (timing without the rendering, the
     identification, the plan, the video) and its result with its figures."""
-    m["wall_s"] = max(log.wall_s - render_s, 1e-9)
+    m["wall_s"] = max(log.wall_s, 1e-9)
     m["realtime_factor"] = m["duration_s"] / m["wall_s"]
-    m["video_s"] = render_s
+    m["video_s"] = 0.0
+    m.update(video_info)
     m["total_wall_s"] = time.perf_counter() - t0
     m.update(adaptation_metrics(cfg, log))
     m["plan"] = plan.as_dict() if plan is not None else None
-    if video and out:
+    if video and out and not m.get("video_error"):
         m["video"] = os.path.join(out, f"{name}.mp4")
 
     def figures(o: str) -> list[str]:
