@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .observer import MomentumObserver, ObserverGains
 
@@ -80,6 +81,22 @@ class AdaptationGains:
         object.__setattr__(self, "force_scale", fs)
 
 
+@njit(cache=True)
+def _adapt_step(b, q, r, w, eps, gain, frozen, lo, hi, rho):  # pragma: no cover - compiled
+    """rho -= gain Y^T W r / (eps + tr(Y^T W Y)) per section, clipped to [lo, hi]."""
+    for i in range(3):
+        s, k = q[i], q[3 + i]
+        y_sc = b[2, i] * s * k * k  # Y entries: rows (s_i, k_i), columns (c_i, K_a,i)
+        y_sa = b[3, i] * (s - b[4, i])
+        y_kc = b[2, i] * s * s * k
+        num0 = w[0] * y_sc * r[i] + w[1] * y_kc * r[3 + i]  # Y^T W r
+        num1 = w[0] * y_sa * r[i]
+        den = eps + w[0] * (y_sc * y_sc + y_sa * y_sa) + w[1] * y_kc * y_kc  # tr(Y^T W Y)
+        for row, num in ((0, num0), (1, num1)):
+            step = 0.0 if frozen[row, i] else gain * num / den
+            rho[row, i] = min(max(rho[row, i] - step, lo), hi)
+
+
 class StiffnessAdaptation:
     """Estimate rho_hat (2, 3): rows (EI/L0, K_a) relative to the model, per section.
 
@@ -114,21 +131,11 @@ class StiffnessAdaptation:
         self._t = float(t)
         if dt <= 0.0 or self.frozen.all():
             return
-        r = self.observer.residual
         g = self.gains
-        b = self._base
-        s, k = q[:3], q[3:]
-        # Y_i entries, all sections at once (3,): rows (s_i, k_i), columns (c_i, K_a,i).
-        y_sc = b[2] * s * k * k
-        y_sa = b[3] * (s - b[4])
-        y_kc = b[2] * s * s * k
-        w_s, w_k = self._w
-        num = np.array([w_s * y_sc * r[:3] + w_k * y_kc * r[3:], w_s * y_sa * r[:3]])  # Y^T W r (2, 3)
-        den = g.eps + w_s * (y_sc * y_sc + y_sa * y_sa) + w_k * y_kc * y_kc  # tr(Y^T W Y) (3,)
-        step = (dt * g.rate) * num / den
-        step[self.frozen] = 0.0
-        self.rho -= step
-        np.clip(self.rho, g.lo, g.hi, out=self.rho)
+        _adapt_step(
+            self._base, np.asarray(q, float), self.observer.residual, self._w, g.eps, dt * g.rate,
+            self.frozen, g.lo, g.hi, self.rho,
+        )  # fmt: skip
 
     def freeze(self, *, keep: tuple[tuple[int, int], ...] = ()) -> None:
         """Stop the update of every parameter except ``keep`` ((row, section) pairs; row 0

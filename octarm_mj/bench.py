@@ -158,6 +158,104 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
     return out
 
 
+def loop_ratios(*, control_hz: tuple[float, ...] = (1000.0, 500.0)) -> list[dict]:
+    """The default grasp (N = 10, no video, no checkpoints) per control rate: the loop's
+    wall time against the same physics replayed open-loop (the logged controls and
+    external forces through bare ``mj_step``, which reproduces the run exactly), the
+    physics cost per step by phase, and the real-time factor."""
+    import mujoco
+
+    from .config import EpisodeConfig
+    from .hardware import qpos_from_q
+    from .scenarios.design import GraspTuning
+    from .scenarios.events import PHASES, GraspEvents
+    from .scenarios.grasp import build_grasp_model, run_grasp
+
+    out = []
+    for hz in control_hz:
+        cfg = EpisodeConfig(scenario="grasp", control_hz=hz)
+        forces: list[np.ndarray] = []
+
+        class Recorded(GraspEvents):
+            forces: list[np.ndarray]
+
+            def __call__(self, t, model, data, ctrl):  # type: ignore[no-untyped-def]
+                ph = super().__call__(t, model, data, ctrl)
+                self.forces.append(data.xfrc_applied.copy())
+                return ph
+
+        Recorded.forces = forces
+
+        def events(model, params, tuning, cyl, c=cfg):  # type: ignore[no-untyped-def]
+            return Recorded(model, params, tuning, cyl, switch_at=c.switch_at, grip_test=c.grip_test)
+
+        log, ev, _, model = run_grasp(cfg, events=events)
+        _, _, _, q0, _ = build_grasp_model(cfg, GraspTuning())
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, 0)
+        data.qpos[:] = qpos_from_q(model, q0, qpos=data.qpos)
+        mujoco.mj_forward(model, data)
+        n_sub = int(round(1.0 / hz / model.opt.timestep))
+        steps = len(log.t) - 1
+        per_step = np.zeros(steps)
+        wall0 = time.perf_counter()
+        for k in range(steps):
+            t0 = time.perf_counter()
+            data.ctrl[:] = log.ctrl[k]
+            data.xfrc_applied[:] = forces[k]
+            mujoco.mj_step(model, data, n_sub)
+            per_step[k] = time.perf_counter() - t0
+        replay = time.perf_counter() - wall0
+        same = bool(np.array_equal(data.qpos, log.qpos[steps]))
+        phase = log.phase[:steps]
+        by_phase = {
+            PHASES[i]: float(np.median(per_step[phase == i]) / n_sub * 1e6)
+            for i in range(len(PHASES))
+            if np.any(phase == i)
+        }
+        out.append(
+            {
+                "control_hz": hz,
+                "sim_s": float(log.t[-1] - log.t[0]),
+                "loop_s": log.wall_s,
+                "physics_in_loop_s": log.physics_s,
+                "replay_s": replay,
+                "replay_identical": same,
+                "physics_us_by_phase": by_phase,
+                "outcome": f"wrap {ev.wrap_deg:.0f} deg, hold {1e3 * ev.hold_max_disp:.2f} mm, "
+                f"penetration {1e3 * ev.max_penetration:.2f} mm",
+            }
+        )
+    return out
+
+
+def video_cost(frames: int = 60) -> float:
+    """Seconds of rendering (in this process, EGL/OSMesa, with overlay and encoding) per
+    simulated second of a 30 fps grasp video."""
+    import tempfile
+
+    import mujoco
+
+    from .config import EpisodeConfig
+    from .scenarios.design import GraspTuning
+    from .scenarios.grasp import build_grasp_model
+    from .video import VideoRecorder
+
+    _, model, _, _, _ = build_grasp_model(EpisodeConfig(scenario="grasp"), GraspTuning())
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = VideoRecorder(f"{tmp}/v.mp4", background=False)
+        rec.add_frame(model, data, ["t"])  # renderer and encoder start-up, not timed
+        t0 = time.perf_counter()
+        for i in range(frames):
+            data.time = i / 30
+            rec.add_frame(model, data, [f"t = {data.time:5.2f} s", "phase: bench"])
+        rec.close()
+        per_frame = (time.perf_counter() - t0) / frames
+    return 30 * per_frame
+
+
 def sweep_throughput(n: int = 8, *, scenario: str = "grasp", workers: int = 2) -> dict[str, float]:
     """Episodes per minute of a small sweep, serially and through Dask (LocalCluster)."""
     import tempfile
@@ -210,6 +308,24 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r.get('grasp_outcome', 'not run (--quick)')} |",
                 flush=True,
             )
+        print(
+            "\n| control rate | loop / open-loop replay | loop / physics in the loop | "
+            "physics us per 1 ms step: approach (free), wrap, hold test, grip test | grasp RTF | outcome |"
+        )
+        print("|---|---|---|---|---|---|")
+        for r in loop_ratios():
+            ph = r["physics_us_by_phase"]
+            cells = ", ".join(
+                f"{ph[k]:.0f}" for k in ("approach", "wrap", "hold test", "grip test") if k in ph
+            )
+            same = "" if r["replay_identical"] else " (replay differs!)"
+            print(
+                f"| {r['control_hz']:.0f} Hz | {r['loop_s'] / r['replay_s']:.2f}{same} | "
+                f"{r['loop_s'] / r['physics_in_loop_s']:.2f} | {cells} | {r['sim_s'] / r['loop_s']:.2f} | "
+                f"{r['outcome']} |",
+                flush=True,
+            )
+        print(f"\nvideo: {video_cost():.2f} s of rendering per simulated second (30 fps, 640x480, one core)")
     if a.sweep:
         r = sweep_throughput(a.sweep)
         print(

@@ -32,7 +32,7 @@ from .kinematics import point_kin, split_u
 from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
 from .subtasks import ZeroSubtask
-from .validation import check_u, check_vec
+from .validation import all_finite, bad_state, check_u, check_vec
 
 __all__ = ["Gains", "TaskSpaceController", "ControllerState", "pinv_terms"]
 
@@ -305,9 +305,10 @@ class TaskSpaceController:
         if qv.shape != (6,) or qdv.shape != (6,):
             check_vec(q, 6, "q")
             check_vec(qd, 6, "qd")
-        if not (np.isfinite(qv).all() and np.isfinite(qdv).all()):
+        bad = bad_state(qv, qdv)
+        if bad == 1:
             raise ValueError(f"controller got non-finite state at t={t}: q={qv}, qd={qdv}")
-        if np.any(qv[:3] <= 0):
+        if bad == 2:
             raise ValueError(f"controller got non-positive section length at t={t}: q={qv}")
         h = self.lookahead
         if h > 0.0 and self.n_calls > 0:
@@ -370,7 +371,7 @@ class TaskSpaceController:
         st.sigma_min = float(info[15])
         st.singular = bool(singular)
         st.u = self._u
-        if not np.all(np.isfinite(self._tau)):
+        if not all_finite(self._tau):
             raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
         return self._tau.copy()
 

@@ -25,8 +25,9 @@ import mujoco
 import numpy as np
 
 from .controller import TaskSpaceController
-from .hardware import arm_index, ctrl_from_tau, estimate, material_pose, tau_from_ctrl
-from .simulate import awgn, save_log, warm_up
+from .hardware import _material_pose_kernel, arm_index, estimate, material_pose
+from .plant_io import PlantIO
+from .simulate import save_log, warm_up
 
 __all__ = ["MjLog", "run_mujoco", "mujoco_warnings"]
 
@@ -51,7 +52,8 @@ class MjLog:
         controller saw. tau: (n, 6). x, x_d, e: (n, 3) the controller's task point pose,
         desired pose, error. x_mj: (n, 3) MuJoCo's pose of the task point. u: (n,) task
         point. e_N: (n, 6). singular: (n,) bool. phase: (n,) int (scenario-defined).
-        status, message, wall_s, warnings: how it ended.
+        status, message, wall_s, warnings: how it ended. physics_s: wall time [s] spent in
+        ``mj_step`` (so wall_s / physics_s is the loop's cost over its own physics).
     """
 
     t: np.ndarray
@@ -73,6 +75,7 @@ class MjLog:
     status: str = "ok"
     message: str = ""
     wall_s: float = 0.0
+    physics_s: float = 0.0
     warnings: dict[str, int] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -144,7 +147,8 @@ def run_mujoco(
     pending = [np.zeros(len(ix.act)) for _ in range(delay_steps)]
     report_applied = bool(getattr(controller, "wants_applied", False))
     n = int(round(duration / control_dt))
-    rng = np.random.default_rng(seed)
+    io = PlantIO(model, snr_db=snr_db, seed=seed)
+    u_pose = np.full(1, 3.0)  # the task point whose MuJoCo pose is logged
     L: dict[str, Any] = {
         "qpos": np.full((n + 1, model.nq), np.nan),
         "qvel": np.full((n + 1, model.nv), np.nan),
@@ -159,7 +163,6 @@ def run_mujoco(
     u_arr = np.full(n + 1, np.nan)
     sing = np.zeros(n + 1, dtype=bool)
     phase_arr = np.zeros(n + 1, dtype=int)
-    lo, hi = model.actuator_ctrlrange[ix.act, 0], model.actuator_ctrlrange[ix.act, 1]
     status, message = "ok", ""
     last = n
     phase = 0
@@ -177,6 +180,8 @@ def run_mujoco(
     tau = np.zeros(6)
     every = max(int(round(checkpoint_dt / control_dt)), 1)
 
+    physics_s = 0.0
+
     def _make_log(m: int, st: str, msg: str) -> MjLog:
         return MjLog(
             t=t_arr[:m],
@@ -187,6 +192,7 @@ def run_mujoco(
             message=msg,
             wall_s=time.perf_counter() - wall0,
             warnings=mujoco_warnings(data),
+            physics_s=physics_s,
             **{kk: v[:m] for kk, v in L.items()},
         )
 
@@ -194,27 +200,31 @@ def run_mujoco(
     try:
         for k in range(n + 1):
             t = float(data.time)
-            qh, qdh = estimate(model, data)
+            io.sense(data)
+            qh, qdh = io.q, io.qd
             try:
                 if on_step is not None:
                     ph = on_step(t, model, data, controller)
                     if ph is not None:
                         phase = int(ph)
                 if controller is not None:
-                    qm = awgn(qh, snr_db, rng, groups=2) if snr_db is not None else qh
-                    qdm = awgn(qdh, snr_db, rng, groups=2) if snr_db is not None else qdh
+                    qm, qdm = io.qm, io.qdm
                     tau = controller.torque(t - t0_sim, qm, qdm)
-                    c = np.clip(ctrl_from_tau(qm, tau), lo, hi)
+                    c = io.actuate(tau)
                     if delay_steps:
-                        pending.append(c)
+                        pending.append(c.copy())
                         c = pending.pop(0)
                     data.ctrl[ix.act] = c
                     if report_applied:
-                        controller.applied(tau_from_ctrl(qm, c))
+                        controller.applied(io.applied(c))
                     st = getattr(controller, "state", None)
                     if st is not None:
                         L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
-                        L["x_mj"][k] = material_pose(model, data, st.u)
+                        if st.u != u_pose[0]:
+                            u_pose[0] = st.u
+                        _material_pose_kernel(
+                            data.xpos[ix.point_body], data.qpos[ix.hinge_qpos], u_pose, L["x_mj"][k : k + 1]
+                        )
                         u_arr[k], sing[k] = st.u, st.singular
                     else:
                         L["x_mj"][k] = material_pose(model, data, 3.0)
@@ -232,7 +242,9 @@ def run_mujoco(
             if k == n:
                 break
             t_expect = data.time + n_sub * h
+            tp = time.perf_counter()
             mujoco.mj_step(model, data, n_sub)
+            physics_s += time.perf_counter() - tp
             # MuJoCo resets the state (time too) on a bad acceleration; the counters are
             # read every 50 steps and at any sign of trouble (they are slow to read).
             suspicious = abs(data.time - t_expect) > 1e-6 or k % 50 == 0

@@ -42,6 +42,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 __all__ = ["ObserverGains", "MomentumObserver"]
 
@@ -90,6 +91,19 @@ class ObserverGains:
         return bool(np.any(self.gains6 > 0))
 
 
+@njit(cache=True)
+def _observer_step(dt, first, k, p, h, tau, p0, integral, h_prev, r_prev, r):  # pragma: no cover
+    """integral += dt (tau + h_prev + r_prev); r = K (p - p0 - integral); h_prev = h."""
+    for i in range(6):
+        if first:
+            p0[i] = p[i]
+        else:
+            integral[i] += dt * ((tau[i] + h_prev[i]) + r_prev[i])
+    for i in range(6):
+        r[i] = k[i] * ((p[i] - p0[i]) - integral[i])
+        h_prev[i] = h[i]
+
+
 class MomentumObserver:
     """Discrete generalized-momentum observer of the unmodelled force d (6,).
 
@@ -130,8 +144,10 @@ class MomentumObserver:
         """
         if self._kmax == 0.0:
             return self.estimate
+        first = self._p0 is None
+        dt = 0.0
         if self._p0 is None:
-            self._p0 = np.array(p, float)
+            self._p0 = np.zeros(6)
         else:
             dt = t - self._t
             if not dt >= 0:
@@ -140,11 +156,12 @@ class MomentumObserver:
                 raise ValueError(
                     f"observer gain {self._kmax} 1/s is unstable at period {dt} s (need K_O T < 2)"
                 )
-            self._integral += dt * (self._tau + self._h + self.residual)
         self._t = float(t)
-        r = self._k * (p - self._p0 - self._integral)
+        r = np.empty(6)
+        _observer_step(
+            dt, first, self._k, p, h, self._tau, self._p0, self._integral, self._h, self.residual, r
+        )
         self.residual = r
-        self._h = np.array(h, float)
         b = self.gains.bound
         if b is not None:
             lim = b * scale + _FLOOR

@@ -243,7 +243,8 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     lines = [f"{m['scenario']}: {head}{how}"]
     lines += get(m["scenario"]).summary_lines(m, out)
     rtf = m.get("realtime_factor")
-    speed = f"{rtf:.1f}x real time (the simulation loop); " if isinstance(rtf, float) and math.isfinite(rtf) else ""
+    finite = isinstance(rtf, float) and math.isfinite(rtf)
+    speed = f"{rtf:.1f}x real time (the simulation loop); " if finite else ""
     lines.append(f"  {speed}outputs in {out}")
     return lines
 

@@ -179,8 +179,16 @@ def save_log(log: Any, path: str, *, compressed: bool = True, **extra: np.ndarra
     """Every array attribute of a log, its status and message (and ``extra``) to ``.npz``."""
     arrays: dict[str, Any] = {k: v for k, v in log.__dict__.items() if isinstance(v, np.ndarray)}
     arrays.update(extra)
-    save = np.savez_compressed if compressed else np.savez
-    save(path, status=log.status, message=log.message, **arrays)
+    arrays.update(status=np.asarray(log.status), message=np.asarray(log.message))
+    import zipfile
+
+    # np.savez_compressed's layout (one .npy per array), at zlib level 1: 3-4x faster to
+    # write than its default level, for files about 10 % larger.
+    method = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
+    with zipfile.ZipFile(path, "w", compression=method, compresslevel=1 if compressed else None) as zf:
+        for name, arr in arrays.items():
+            with zf.open(name + ".npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
 
 
 _NO_STATE = ControllerState(u=3.0)  # logged for controllers without a `state`

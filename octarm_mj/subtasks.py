@@ -237,7 +237,7 @@ class CurlSubtask:
                 cs = self._c0 + span * (t - self._t0) / tau
                 csd = span / tau
         raw = csd + self.gain * (cs - c)
-        r = float(np.clip(raw, -self.max_rate, self.max_rate))
+        r = min(max(raw, -self.max_rate), self.max_rate)  # (np.clip's value, a Python float)
         rd = self.gain * (csd - cd) if abs(raw) < self.max_rate else 0.0
         lam = self.hold_gain
         return r * n + lam * (self.q_hold - q), rd * n + r * nd - lam * qd

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-__all__ = ["check_q", "check_qd", "check_u", "check_vec"]
+__all__ = ["all_finite", "bad_state", "check_q", "check_qd", "check_u", "check_vec"]
 
 
 def check_vec(x: Any, n: int, name: str) -> np.ndarray:
@@ -49,3 +51,24 @@ def check_u(u: Any) -> tuple[np.ndarray, bool]:
     if np.any(bad):
         raise ValueError(f"u={float(a[bad][0])} is outside [0, 3]")
     return np.ascontiguousarray(a), scalar
+
+
+@njit(cache=True)
+def bad_state(q, qd):  # pragma: no cover - compiled
+    """0: fine; 1: a non-finite entry of q or qd (6,); 2: a section length q[:3] <= 0."""
+    for i in range(6):
+        if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
+            return 1
+    for i in range(3):
+        if q[i] <= 0:
+            return 2
+    return 0
+
+
+@njit(cache=True)
+def all_finite(a):  # pragma: no cover - compiled
+    """Every entry of a finite."""
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    return True

@@ -187,7 +187,9 @@ def run(
     assert isinstance(ev, CarryEvents)
     m = carry_metrics(log, ev, cfg)
     video_info = finish_video()
-    return finish(m, cfg, log, ev, xml, plan, name="carry", video_info=video_info, t0=t0, out=out, video=video)
+    return finish(
+        m, cfg, log, ev, xml, plan, name="carry", video_info=video_info, t0=t0, out=out, video=video
+    )
 
 
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:

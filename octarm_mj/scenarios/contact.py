@@ -18,12 +18,14 @@ from collections import deque
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from ..hardware import arm_index, material_pose
 
 __all__ = [
     "ContactFilter",
     "ContactWindow",
+    "arm_contacts",
     "contact_arrays",
     "contact_u",
     "touching_points",
@@ -71,6 +73,54 @@ def normal_forces(
         mujoco.mj_contactForce(model, data, int(i), buf)
         f[j] = abs(buf[0])
     return f
+
+
+@njit(cache=True)
+def _arm_contact_kernel(
+    geom, pos, dist, efc_adr, dim, efc_force, cid, mask, elliptic, out_pos, out_f
+):  # pragma: no cover - compiled
+    """Arm-cylinder contacts: count, smallest distance, positions and normal forces (as
+    ``mj_contactForce``: the normal component for an elliptic cone, the sum of the
+    pyramid's edge forces for a pyramidal one, 0 for a contact without constraint)."""
+    m = 0
+    dmin = np.inf
+    for i in range(geom.shape[0]):
+        g0, g1 = geom[i, 0], geom[i, 1]
+        if not ((g0 == cid and mask[g1]) or (g1 == cid and mask[g0])):
+            continue
+        for j in range(3):
+            out_pos[m, j] = pos[i, j]
+        dmin = min(dmin, dist[i])
+        a = efc_adr[i]
+        f = 0.0
+        if a >= 0:
+            if elliptic or dim[i] == 1:
+                f = efc_force[a]
+            else:
+                for e in range(2 * (dim[i] - 1)):
+                    f += efc_force[a + e]
+        out_f[m] = abs(f)
+        m += 1
+    return m, dmin
+
+
+def arm_contacts(
+    model: mujoco.MjModel, data: mujoco.MjData, filt: ContactFilter, pos_buf: np.ndarray, f_buf: np.ndarray
+) -> tuple[int, float]:
+    """The arm-cylinder contacts of ``data`` in one compiled pass: their number m, the
+    smallest signed distance [m] (inf without contact); ``pos_buf[:m]`` (>= (ncon, 3))
+    gets their positions [m] and ``f_buf[:m]`` their normal forces [N], the values of
+    :func:`contact_arrays` and :func:`normal_forces`."""
+    n = data.ncon
+    if n == 0:
+        return 0, float("inf")
+    c = data.contact
+    elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    m, dmin = _arm_contact_kernel(
+        c.geom, c.pos, c.dist, c.efc_address, c.dim, data.efc_force, filt.cylinder, filt.arm,
+        elliptic, pos_buf, f_buf,
+    )  # fmt: skip
+    return int(m), float(dmin)
 
 
 class ContactWindow:

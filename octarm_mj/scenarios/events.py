@@ -30,9 +30,8 @@ from ..trajectory import HoldPose
 from .contact import (
     ContactFilter,
     ContactWindow,
-    contact_arrays,
+    arm_contacts,
     contact_u,
-    normal_forces,
     touching_points,
     wrap_gaps_deg,
 )
@@ -90,7 +89,7 @@ class GraspEvents:
         self.contact_force: list[float] = []
         self.t_done: float | None = None
         self._filter = ContactFilter(model)
-        self._buf = np.zeros(6)
+        self._pos, self._f = np.zeros((64, 3)), np.zeros(64)  # contact scratch, grown as needed
         self._window = ContactWindow()
         self._k = 0
         self._obj0: np.ndarray | None = None
@@ -102,10 +101,13 @@ class GraspEvents:
         return self.phase == DONE
 
     def _update_contacts(self, data: mujoco.MjData) -> np.ndarray:
-        idx, _, pos, dist = contact_arrays(data, self._filter)
-        if len(dist):
-            self.max_penetration = max(self.max_penetration, float(-dist.min()))
-        f = normal_forces(self.model, data, idx, self._buf)
+        n = data.ncon
+        if len(self._pos) < n:
+            self._pos, self._f = np.zeros((2 * n, 3)), np.zeros(2 * n)
+        m, dmin = arm_contacts(self.model, data, self._filter, self._pos, self._f)
+        pos, f = self._pos[:m], self._f[:m]
+        if m:
+            self.max_penetration = max(self.max_penetration, -dmin)
         self._window.add(pos, f)
         self.contact_force.append(float(f.sum()))
         return pos

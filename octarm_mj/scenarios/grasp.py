@@ -225,6 +225,7 @@ def run_recorded(
         events=events,
         goal=goal,
     )
+
     def finish_video() -> dict[str, Any]:
         if rec is None:
             return {}
@@ -267,7 +268,9 @@ def run(
             log.status, log.message = "interrupted", "interrupted after the simulation"
     video_info = finish_video()
     m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
-    return finish(m, cfg, log, ev, xml, plan, name="grasp", video_info=video_info, t0=t0, out=out, video=video)
+    return finish(
+        m, cfg, log, ev, xml, plan, name="grasp", video_info=video_info, t0=t0, out=out, video=video
+    )
 
 
 def finish(
@@ -288,6 +291,8 @@ def finish(
     identification, the plan, the video) and its result with its figures."""
     m["wall_s"] = max(log.wall_s, 1e-9)
     m["realtime_factor"] = m["duration_s"] / m["wall_s"]
+    m["physics_wall_s"] = log.physics_s  # of wall_s, the time in mj_step
+    m["wall_over_physics"] = m["wall_s"] / log.physics_s if log.physics_s > 0 else float("nan")
     m["video_s"] = 0.0
     m.update(video_info)
     m["total_wall_s"] = time.perf_counter() - t0

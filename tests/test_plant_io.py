@@ -1,0 +1,108 @@
+"""The MuJoCo loop's compiled per-step kernels give exactly what the public Python
+functions give: the estimator, sensor noise and actuator map (:class:`PlantIO` against
+``estimate``, ``awgn``, ``ctrl_from_tau`` + clip, ``tau_from_ctrl``), and the arm-cylinder
+contact pass (``arm_contacts`` against ``contact_arrays`` + ``normal_forces``, for both
+friction cones). Exact equality (not a tolerance): the loop's torques are bit-identical
+to the Python path's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported)
+
+# isort: split
+import mujoco
+
+from octarm_mj.hardware import ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
+from octarm_mj.mjcf import build_mjcf
+from octarm_mj.plant_io import PlantIO, _pairwise_sum
+from octarm_mj.scenarios.contact import ContactFilter, arm_contacts, contact_arrays, normal_forces
+from octarm_mj.simulate import awgn
+
+
+@pytest.mark.parametrize("n", [1, 3, 7, 8, 9, 11, 16, 17, 41, 101, 128])
+def test_pairwise_sum_is_numpys_sum(n):
+    a = np.random.default_rng(n).standard_normal(200) * 10.0 ** np.random.default_rng(n + 1).uniform(
+        -8, 3, 200
+    )
+    idx = np.random.default_rng(n + 2).choice(200, n, replace=False)
+    assert _pairwise_sum(a, idx) == a[idx].sum()
+
+
+def _model(segments: int) -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(build_mjcf(segments=segments))
+
+
+@pytest.mark.parametrize("segments", [2, 10, 20])
+@pytest.mark.parametrize("snr", [None, 60.0, 20.0])
+def test_plant_io_equals_estimate_awgn_and_the_actuator_map(segments, snr):
+    model = _model(segments)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(segments)
+    io = PlantIO(model, snr_db=snr, seed=7)
+    ref_rng = np.random.default_rng(7)
+    for _ in range(1500):  # more than one block of pre-drawn noise
+        q = np.array([0.3, 0.25, 0.2, 0.0, 0.0, 0.0]) + rng.normal(0, [0.02] * 3 + [2.0] * 3)
+        data.qpos[:] = qpos_from_q(model, q) + rng.normal(0, 1e-3, model.nq)
+        data.qvel[:] = rng.normal(0, 0.3, model.nv)
+        io.sense(data)
+        qh, qdh = estimate(model, data)
+        assert np.array_equal(io.q, qh) and np.array_equal(io.qd, qdh)
+        qm = awgn(qh, snr, ref_rng, groups=2)
+        qdm = awgn(qdh, snr, ref_rng, groups=2)
+        assert np.array_equal(io.qm, qm) and np.array_equal(io.qdm, qdm)
+        tau = rng.normal(0, [20.0] * 3 + [0.5] * 3)
+        c_ref = np.clip(ctrl_from_tau(qm, tau), io.lo, io.hi)
+        assert np.array_equal(io.actuate(tau), c_ref)
+        assert np.array_equal(io.applied(c_ref), tau_from_ctrl(qm, c_ref))
+
+
+@pytest.fixture(scope="module")
+def grasp_states():
+    """MJCF and (qpos, qvel, ctrl, xfrc_applied) every 20 ms of the first 5 s of the
+    default grasp (approach, contact at 2.4 s, wrap)."""
+    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.scenarios.grasp import run_grasp
+
+    states = []
+
+    def keep(t, model, data, phase):
+        states.append((data.qpos.copy(), data.qvel.copy(), data.ctrl.copy(), data.xfrc_applied.copy()))
+
+    cfg = EpisodeConfig(scenario="grasp", duration=5.0, grip_test=False)
+    log, _, xml, _ = run_grasp(cfg, on_frame=keep, frame_dt=0.02)
+    assert log.status in ("ok", "stopped")
+    return xml, states
+
+
+@pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
+@pytest.mark.parametrize("condim", [1, 3, 4])
+def test_arm_contacts_equal_contact_arrays_and_normal_forces(grasp_states, cone, condim):
+    xml, states = grasp_states
+    xml = xml.replace("<option ", f'<option cone="{cone}" ', 1)
+    xml = xml.replace(
+        '<default class="collision">\n        <geom ',
+        f'<default class="collision">\n        <geom condim="{condim}" ',
+        1,
+    )
+    model = mujoco.MjModel.from_xml_string(xml)
+    assert model.opt.cone == (mujoco.mjtCone.mjCONE_ELLIPTIC if cone == "elliptic" else 0)
+    filt = ContactFilter(model)
+    assert set(model.geom_condim[filt.arm].tolist()) == {condim}
+    data = mujoco.MjData(model)
+    pos_buf, f_buf = np.zeros((400, 3)), np.zeros(400)
+    seen = 0
+    for qpos, qvel, ctrl, xfrc in states:
+        data.qpos[:], data.qvel[:], data.ctrl[:], data.xfrc_applied[:] = qpos, qvel, ctrl, xfrc
+        mujoco.mj_forward(model, data)
+        idx, _, pos, dist = contact_arrays(data, filt)
+        f = normal_forces(model, data, idx)
+        m, dmin = arm_contacts(model, data, filt, pos_buf, f_buf)
+        assert m == len(idx)
+        assert np.array_equal(pos_buf[:m], pos) and np.array_equal(f_buf[:m], f)
+        assert dmin == (dist.min() if m else np.inf)
+        seen += bool(m > 0 and f.max() > 0)
+    assert seen >= 10, "the check needs states with force-carrying contacts"
