@@ -120,8 +120,10 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
 
     from .config import EpisodeConfig
     from .hardware import ctrl_from_tau, estimate
+    from .plant_io import PlantIO
     from .scenarios.design import GraspTuning
     from .scenarios.grasp import build_grasp_model, run_grasp
+    from .simulate import awgn
 
     out = []
     for n in segments:
@@ -136,13 +138,29 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
         phys = _median_us(lambda m=model, d=data: mujoco.mj_step(m, d), number=200, repeat=5)
         ctrl = TaskSpaceController(p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q0))
 
-        def control_step(m=model, d=data, c=ctrl) -> None:
-            qh, qdh = estimate(m, d)
-            tau = c.torque(0.1, qh, qdh)
-            d.ctrl[:6] = ctrl_from_tau(qh, tau)
+        rng = np.random.default_rng(0)
+        io = PlantIO(model, snr_db=60.0, seed=0)
 
-        cstep = _median_us(control_step, number=500, repeat=5)
-        row = {"N": n, "nv": model.nv, "physics_step_us (free arm)": phys, "control_step_us": cstep}
+        lim = model.actuator_ctrlrange[:6].T.copy()
+
+        def python_step(m=model, d=data, c=ctrl, g=rng, lim=lim) -> None:  # the public functions
+            qh, qdh = estimate(m, d)
+            tau = c.torque(0.1, awgn(qh, 60.0, g, groups=2), awgn(qdh, 60.0, g, groups=2))
+            d.ctrl[:6] = np.clip(ctrl_from_tau(qh, tau), lim[0], lim[1])
+
+        def loop_step(d=data, c=ctrl, io=io) -> None:  # what run_mujoco does
+            io.sense(d)
+            d.ctrl[:6] = io.actuate(c.torque(0.1, io.qm, io.qdm))
+
+        cstep = _median_us(python_step, number=500, repeat=5)
+        lstep = _median_us(loop_step, number=500, repeat=5)
+        row = {
+            "N": n,
+            "nv": model.nv,
+            "physics_step_us (free arm)": phys,
+            "control_step_us": cstep,
+            "loop_control_step_us": lstep,
+        }
         if not quick or n <= 10:
             t0 = time.perf_counter()
             log, ev, _, _ = run_grasp(EpisodeConfig(segments=n))
@@ -299,12 +317,16 @@ def main(argv: list[str] | None = None) -> int:
     for name, us in analytic_table():
         print(f"| {name} | {us:.1f} |")
     if not a.no_mujoco:
-        print("\n| N | nv | physics step [us] | control step [us] | grasp RTF (no video) | grasp outcome |")
-        print("|---|---|---|---|---|---|")
+        print(
+            "\n| N | nv | physics step [us] | control step, public functions [us] | "
+            "control step, loop kernels [us] | grasp RTF (no video) | grasp outcome |"
+        )
+        print("|---|---|---|---|---|---|---|")
         for r in mujoco_table(quick=a.quick):
             print(
                 f"| {r['N']} | {r['nv']} | {r['physics_step_us (free arm)']:.0f} | "
-                f"{r['control_step_us']:.0f} | {r.get('grasp_rtf', float('nan')):.2f} | "
+                f"{r['control_step_us']:.0f} | {r['loop_control_step_us']:.0f} | "
+                f"{r.get('grasp_rtf', float('nan')):.2f} | "
                 f"{r.get('grasp_outcome', 'not run (--quick)')} |",
                 flush=True,
             )

@@ -214,6 +214,7 @@ def run_sweep(
             try:
                 client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
             except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                store.discard_if_empty("episodes.json")
                 raise SweepError(
                     f"cannot reach the Dask scheduler {scheduler!r} within {SCHEDULER_TIMEOUT_S:g} s "
                     f"({type(exc).__name__})"

@@ -64,7 +64,7 @@ class ResultsStore:
         self.path = os.path.join(out, "results.csv")
         manifest_path = os.path.join(out, "manifest.json")
         design = json.loads(json.dumps({**design, "fields": fields}))  # as it reads back
-        exists = os.path.exists(self.path)
+        exists = os.path.exists(self.path) and self._has_rows()
         if exists and not (resume or overwrite):
             self.close()
             raise SweepError(
@@ -84,6 +84,8 @@ class ResultsStore:
                         f"--resume: the design's {key} differs "
                         f"({old.get(key)!r} in {out}, {design.get(key)!r} now)"
                     )
+        if os.path.exists(self.path) and not exists:
+            os.remove(self.path)  # a header and no rows: a sweep that never ran an episode
         if exists and overwrite and not resume:
             os.remove(self.path)
         self._repair_tail()
@@ -92,9 +94,28 @@ class ResultsStore:
             json.dump({**design, "version": _version()}, f, indent=1)
         os.replace(tmp, manifest_path)
         new = not os.path.exists(self.path)
+        self._created = new
+        self._appended = 0
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         if new:
             self._write_line(self.fields)
+
+    def _has_rows(self) -> bool:
+        with open(self.path, "rb") as f:
+            return f.read().count(b"\n") > 1  # a header line and at least one row
+
+    def discard_if_empty(self, *companions: str) -> None:
+        """Remove what this store created (results.csv, manifest.json and ``companions``,
+        file names in the folder) if no row was written: a sweep that failed to start
+        leaves nothing behind."""
+        if not (self._created and self._appended == 0):
+            return
+        self.close()
+        for name in ("results.csv", "manifest.json", *companions):
+            try:
+                os.remove(os.path.join(self.out, name))
+            except FileNotFoundError:
+                pass
 
     def _lock(self, out: str) -> None:
         import fcntl
@@ -135,6 +156,7 @@ class ResultsStore:
     def append(self, row: dict[str, Any]) -> None:
         """Write one row (columns ``fields``; missing ones empty)."""
         self._write_line([row.get(k, "") for k in self.fields])
+        self._appended += 1
 
     def close(self) -> None:
         for name in ("_fd", "_lock_fd"):

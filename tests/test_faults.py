@@ -61,3 +61,43 @@ def test_a_signal_during_a_grasp_keeps_log_metrics_and_video(tmp_path, sig, vide
         [imageio_ffmpeg.get_ffmpeg_exe(), "-i", str(out / "grasp.mp4")], capture_output=True, text=True
     )
     assert "Video: h264" in probe.stderr and "Duration: 00:00:0" in probe.stderr, probe.stderr
+
+
+def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
+    # SIGKILL (no handler can run) of the sweep and its Dask workers mid-sweep, then
+    # --resume: every row written before the kill is kept byte for byte, the missing
+    # episodes run, none twice.
+    out = tmp_path / "s"
+    argv = ["--scenario", "tip", "--samples", "10", "--duration", "2", "--workers", "1", "--out", str(out)]
+    p = subprocess.Popen(
+        [sys.executable, "-m", "octarm_mj.sweep", *argv],
+        cwd=ROOT,
+        preexec_fn=os.setpgrp,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    csv_path = out / "results.csv"
+    t0 = time.perf_counter()
+    while not (csv_path.exists() and csv_path.read_text().count("\n") >= 3):  # header + 2 rows
+        assert p.poll() is None, p.stderr.read() if p.stderr else ""
+        assert time.perf_counter() - t0 < 120, "no rows within 120 s"
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait(timeout=30)
+    before = csv_path.read_text()
+    before = before[: before.rfind("\n") + 1]  # whole rows only (a torn one is re-run)
+    n_before = before.count("\n") - 1
+    assert 2 <= n_before < 10, before
+    r = subprocess.run(
+        [sys.executable, "-m", "octarm_mj.sweep", *argv, "--resume"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    after = csv_path.read_text()
+    assert after.startswith(before)
+    episodes = [line.split(",")[0] for line in after.splitlines()[1:]]
+    assert sorted(episodes, key=int) == [str(i) for i in range(10)]
