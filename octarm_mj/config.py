@@ -186,6 +186,13 @@ class EpisodeConfig:
                     raise ValueError(
                         f"EpisodeConfig.{name} does not apply to scenario {self.scenario!r} (analytic plant)"
                     )
+        if sc.plant == "mujoco":
+            from .mjcf import check_damping
+
+            try:
+                check_damping(self.plant)
+            except ValueError as exc:
+                raise ValueError(f"EpisodeConfig.plant: {exc}") from None
         need = self.log_bytes()
         if need > MAX_LOG_BYTES:
             raise ValueError(

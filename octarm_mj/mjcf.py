@@ -41,7 +41,9 @@ from .params import ArmParams
 from .scene import _SCENE_ASSETS, ARM_HEIGHT, TABLE_TOP, Cylinder, _f, _goal_marker, _scene_body  # noqa: F401
 
 __all__ = [
+    "DAMPING_FLOOR",
     "DEFAULT_SEGMENTS",
+    "check_damping",
     "Cylinder",
     "build_mjcf",
     "write_models",
@@ -55,6 +57,32 @@ EPS_END = 0.5  # end-body mass fraction times N^2
 FORCE_LIMIT = (200.0, 150.0, 100.0)  # [N] axial force capacity per section (assumed)
 MOMENT_LIMIT = (10.0, 6.0, 4.0)  # [N m] bending moment capacity per section (assumed)
 TIMESTEP = 1e-3  # [s] default physics step
+
+
+#: The MuJoCo arm's smallest accepted damping, as fractions of ``ArmParams()``'s per
+#: section: (axial, bending). Below them its fastest modes (the light section-end bodies
+#: between two stiff half slides, about 2300 rad/s at N = 10) are left undamped at the
+#: 1 ms step and the simulation blows up within milliseconds (measured for N = 5 to 40 in
+#: the closed-loop tip scenario: at N >= 10 it does from 1 % axial or 0.3 % bending,
+#: while 3 % and 1 % never did). The limits hold the numerics; they do not make every
+#: damping a good plant (docs/model.md).
+DAMPING_FLOOR = (0.03, 0.01)
+
+
+def check_damping(params: ArmParams) -> None:
+    """Raise ValueError, naming the section, the value and the limit, if a section's
+    damping is below :data:`DAMPING_FLOOR` x the default."""
+    d = ArmParams()
+    for name, fr, unit in (
+        ("axial_damping", DAMPING_FLOOR[0], "N s/m"),
+        ("bending_damping", DAMPING_FLOOR[1], "N m s"),
+    ):
+        for i, (v, v0) in enumerate(zip(getattr(params, name), getattr(d, name), strict=True)):
+            if v < fr * v0:
+                raise ValueError(
+                    f"{name} of section {i + 1} is {v:g} {unit}; the MuJoCo arm needs >= {fr * v0:g} "
+                    f"{unit} ({100 * fr:g} % of the default) or it blows up at the 1 ms step"
+                )
 
 
 def collision_radius(params: ArmParams, arc: float) -> float:
@@ -243,7 +271,8 @@ def build_mjcf(
     """MJCF text of the arm (``scene="arm"``) or the grasp scene (``scene="grasp"``).
 
     Args:
-        params: the arm (default ``ArmParams()``).
+        params: the arm (default ``ArmParams()``); its damping must meet
+            :func:`check_damping`.
         segments: N, segments per section (>= 1).
         scene: "arm" (the arm alone, as models/octarm.xml) or "grasp" (arm, table,
             cylinder, lights, cameras; self-contained).
@@ -257,6 +286,7 @@ def build_mjcf(
     p = params if params is not None else ArmParams()
     if not isinstance(p, ArmParams):
         raise ValueError(f"params must be an ArmParams, got {type(p).__name__}")
+    check_damping(p)
     if isinstance(segments, bool) or not isinstance(segments, (int, np.integer)) or segments < 1:
         raise ValueError(f"segments must be an integer >= 1, got {segments!r}")
     if scene not in ("arm", "grasp"):

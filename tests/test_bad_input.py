@@ -101,6 +101,11 @@ TOML: list[tuple[str, str, list[str]]] = [
     ("toml-plant-stiffness-inf", "[plant]\nbending_stiffness = [inf, 1.0, 1.0]\n", ["bending_stiffness"]),
     ("toml-plant-gravity-text", '[plant]\ngravity = "down"\n', ["gravity"]),
     ("toml-plant-unknown", "[plant]\nmasss = [1.0, 1.0, 1.0]\n", ["masss"]),
+    (
+        "toml-plant-undamped",
+        'scenario = "tip"\n[plant]\naxial_damping = [0.1, 0.1, 0.1]\n',
+        ["axial_damping", "0.1"],
+    ),
     ("toml-cylinder-dx", 'scenario = "grasp"\ncylinder_dx = 0.5\n', ["cylinder_dx"]),
 ]
 

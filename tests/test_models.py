@@ -190,3 +190,54 @@ def test_readme_actuator_limits_and_world_placement():
     assert tip[1] > 0.1 and tip[2] == pytest.approx(0.10, abs=1e-12)
     assert math.atan2(rot[1, 0], rot[0, 0]) == pytest.approx(q[:3] @ q[3:], abs=1e-12)
     np.testing.assert_allclose(rot[2], [0.0, 0.0, 1.0], atol=1e-12)
+
+
+def _tip_status(plant: ArmParams, segments: int, duration: float) -> str:
+    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.scenarios import run_episode
+
+    cfg = EpisodeConfig(scenario="tip", duration=duration, segments=segments, plant=plant)
+    return run_episode(cfg)["status"]
+
+
+def _scaled_damping(axial: float, bending: float) -> ArmParams:
+    from dataclasses import replace
+
+    d = ArmParams()
+    return replace(
+        d,
+        axial_damping=tuple(axial * x for x in d.axial_damping),
+        bending_damping=tuple(bending * x for x in d.bending_damping),
+    )
+
+
+@pytest.mark.parametrize("segments", [10, 20])
+@pytest.mark.parametrize("which", ["axial", "bending"])
+def test_the_damping_floor_runs_and_below_it_is_refused(segments, which):
+    # At DAMPING_FLOOR (the other damping at its default) the closed-loop tip scenario runs
+    # 0.3 s without blowing up; below it the MuJoCo arm is not built.
+    from octarm_mj.mjcf import DAMPING_FLOOR
+
+    fa, fb = DAMPING_FLOOR
+    at = _scaled_damping(fa, 1.0) if which == "axial" else _scaled_damping(1.0, fb)
+    assert _tip_status(at, segments, 0.3) == "ok"
+    below = _scaled_damping(fa / 3, 1.0) if which == "axial" else _scaled_damping(1.0, fb / 3)
+    with pytest.raises(ValueError, match=f"{which}_damping of section 1 .* needs >="):
+        build_mjcf(below, segments=segments)
+
+
+@pytest.mark.parametrize(("which", "segments"), [("axial", 10), ("axial", 20), ("bending", 20)])
+def test_a_third_of_the_damping_floor_blows_up(which, segments, monkeypatch):
+    # The floor is needed: with the check bypassed, a third of it makes the same run
+    # diverge within 0.15 s (the fast modes, not the slow control loop).
+    from octarm_mj import mjcf
+    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.scenarios import run_episode
+
+    fa, fb = mjcf.DAMPING_FLOOR
+    below = _scaled_damping(fa / 3, 1.0) if which == "axial" else _scaled_damping(1.0, fb / 3)
+    monkeypatch.setattr(mjcf, "check_damping", lambda p: None)
+    cfg = EpisodeConfig(scenario="tip", duration=0.3, segments=segments)
+    object.__setattr__(cfg, "plant", below)  # past EpisodeConfig's own check
+    m = run_episode(cfg)
+    assert m["status"] == "diverged" and m["duration_s"] < 0.15, (m["status"], m.get("duration_s"))
