@@ -28,6 +28,7 @@ from .controller import TaskSpaceController
 from .hardware import _material_pose_kernel, arm_index, estimate, material_pose
 from .plant_io import PlantIO
 from .simulate import save_log, warm_up
+from .validation import all_finite
 
 __all__ = ["MjLog", "run_mujoco", "mujoco_warnings"]
 
@@ -196,6 +197,8 @@ def run_mujoco(
             **{kk: v[:m] for kk, v in L.items()},
         )
 
+    l_qpos, l_qvel, l_ctrl = L["qpos"], L["qvel"], L["ctrl"]
+    l_qhat, l_qdhat, l_qmeas, l_tau = L["q_hat"], L["qd_hat"], L["q_meas"], L["tau"]
     k = -1
     try:
         for k in range(n + 1):
@@ -233,8 +236,8 @@ def run_mujoco(
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
                 status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
                 break
-            L["qpos"][k], L["qvel"][k], L["ctrl"][k] = data.qpos, data.qvel, data.ctrl
-            L["q_hat"][k], L["qd_hat"][k], L["q_meas"][k], L["tau"][k] = qh, qdh, qm, tau
+            l_qpos[k], l_qvel[k], l_ctrl[k] = data.qpos, data.qvel, data.ctrl
+            l_qhat[k], l_qdhat[k], l_qmeas[k], l_tau[k] = qh, qdh, qm, tau
             phase_arr[k] = phase
             if on_frame is not None and frame_dt is not None and t >= next_frame - 1e-9:
                 on_frame(t, model, data, phase)
@@ -260,7 +263,7 @@ def run_mujoco(
                 # (MuJoCo has reset data.time on a bad acceleration: report the step's time.)
                 message = f"t={t:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
                 break
-            if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            if not (all_finite(data.qpos) and all_finite(data.qvel)):
                 status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", k
                 break
             if stop is not None:

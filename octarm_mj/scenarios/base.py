@@ -11,6 +11,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -59,9 +60,30 @@ class ScenarioResult:
         if self.log is None:  # nothing was simulated
             return files
         path = os.path.join(out, "log.npz")
-        self.log.save(path)
-        files.append(path)
+        # The log is compressed in a thread (zlib releases the GIL) while the figures plot.
+        errors: list[BaseException] = []
+
+        def save(log: Any = self.log) -> None:
+            try:
+                log.save(path)
+            except BaseException as exc:  # noqa: BLE001 - re-raised below
+                errors.append(exc)
+
+        saver = threading.Thread(target=save, name="log.npz")
+        saver.start()
+        try:
+            files += self._write_rest(out)
+        finally:
+            saver.join()
+        if errors:
+            raise errors[0]
+        files.insert(1, path)
         _remove_chunks(out)  # the whole log replaces the checkpoints
+        return files
+
+    def _write_rest(self, out: str) -> list[str]:
+        assert self.log is not None
+        files: list[str] = []
         if self.model_xml is not None:
             path = os.path.join(out, "model.xml")
             with open(path, "w") as f:
