@@ -177,6 +177,9 @@ def run_mujoco(
     if controller is not None:
         # Compile the numba kernels (first call only) on a copy, outside the timed loop.
         warm_up(controller, *estimate(model, data))
+        spare = PlantIO(model, snr_db=snr_db, seed=0)  # the same for the loop's own kernels
+        spare.sense(data)
+        spare.applied(spare.actuate(np.zeros(6)))
     wall0 = time.perf_counter()
     tau = np.zeros(6)
     every = max(int(round(checkpoint_dt / control_dt)), 1)
@@ -200,6 +203,11 @@ def run_mujoco(
     l_qpos, l_qvel, l_ctrl = L["qpos"], L["qvel"], L["ctrl"]
     l_qhat, l_qdhat, l_qmeas, l_tau = L["q_hat"], L["qd_hat"], L["q_meas"], L["tau"]
     k = -1
+    # MuJoCo's warnings (printed to stdout by default) are collected instead: the loop
+    # reports them as its divergence, with the text.
+    texts: list[str] = []
+    prev_handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(texts.append)
     try:
         for k in range(n + 1):
             t = float(data.time)
@@ -262,6 +270,8 @@ def run_mujoco(
                 status, last = "diverged", k
                 # (MuJoCo has reset data.time on a bad acceleration: report the step's time.)
                 message = f"t={t:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
+                if texts:
+                    message += f" ({texts[-1].split('. The simulation')[0]})"
                 break
             if not (all_finite(data.qpos) and all_finite(data.qvel)):
                 status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", k
@@ -278,6 +288,8 @@ def run_mujoco(
     except KeyboardInterrupt:
         status, last = "interrupted", max(k - 1, -1)
         message = f"t={float(data.time):.4f} s: interrupted"
+    finally:
+        mujoco.set_mju_user_warning(prev_handler)
     if bar is not None:
         if status == "stopped":  # ended early by design: the job is complete
             bar.update(bar.total - bar.n)

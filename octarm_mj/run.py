@@ -249,6 +249,16 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     return lines
 
 
+def _kernels_cached() -> bool:
+    """Whether numba's on-disk cache of the package's kernels exists (NUMBA_CACHE_DIR or
+    the package's __pycache__ folders)."""
+    import glob
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    roots = [os.environ.get("NUMBA_CACHE_DIR") or here, os.path.expanduser("~/.cache/numba")]
+    return any(glob.glob(os.path.join(r, "**", "*.nbi"), recursive=True) for r in roots if os.path.isdir(r))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -274,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
     from .interrupt import exit_code, interruptible
     from .scenarios.base import CHUNK_GLOB, write_metrics
+
+    if not args.quiet and not _kernels_cached():
+        print("compiling the numba kernels (once after an install; cached afterwards) ...", flush=True)
 
     try:
         with interruptible():

@@ -28,6 +28,10 @@ import numpy as np
 
 __all__ = ["make_renderer", "VideoRecorder", "RENDER_FLAGS_OFF"]
 
+#: After an interrupt, the worker renders frames already queued for at most this long
+#: [s] (at least one, so that the MP4 plays), then closes the file.
+ABORT_BUDGET_S = 2.0
+
 #: Scene flags switched off in every frame (their cost, not their look, decided it).
 RENDER_FLAGS_OFF = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION)
 
@@ -151,9 +155,14 @@ class _Encoder:
         except BrokenPipeError:
             pass
         err = w.stderr.read().decode(errors="replace").strip()
-        if w.wait() != 0:
+        if w.wait() != 0 and self.n_frames > 0:
             err_line = f"ffmpeg failed writing {self.path}: {err.splitlines()[-1] if err else w.returncode}"
         self.renderer.close()
+        if self.n_frames == 0:  # nothing rendered: no file rather than one that does not play
+            try:
+                os.remove(self.path)
+            except FileNotFoundError:
+                pass
         return err_line
 
 
@@ -170,12 +179,17 @@ def _worker(model: mujoco.MjModel, args: tuple, frames: Any, results: Any, stop:
         return
     results.put({"ready": True})
     error = None
+    deadline = None  # after a stop: render what is queued for at most ABORT_BUDGET_S
     try:
-        while not stop.is_set():
+        while True:
+            if deadline is None and stop.is_set():
+                deadline = time.perf_counter() + ABORT_BUDGET_S
+            if deadline is not None and enc.n_frames > 0 and time.perf_counter() > deadline:
+                break
             try:
                 msg = frames.get(timeout=0.5)
             except queue.Empty:
-                if os.getppid() != parent:
+                if deadline is not None or os.getppid() != parent:
                     break
                 continue
             if msg is None:
@@ -289,8 +303,9 @@ class VideoRecorder:
         return hook
 
     def close(self, *, abort: bool = False) -> None:
-        """Finish the MP4. ``abort``: stop at the frames rendered so far (an interrupted
-        run) instead of rendering every queued frame. Sets ``error`` instead of raising."""
+        """Finish the MP4. ``abort`` (an interrupted run): render the frames already queued
+        for at most :data:`ABORT_BUDGET_S` (at least one), not all of them. Sets ``error``
+        instead of raising. No frame rendered: no file."""
         if self._closed:
             return
         self._closed = True
