@@ -305,7 +305,12 @@ class VideoRecorder:
     def close(self, *, abort: bool = False) -> None:
         """Finish the MP4. ``abort`` (an interrupted run): render the frames already queued
         for at most :data:`ABORT_BUDGET_S` (at least one), not all of them. Sets ``error``
-        instead of raising. No frame rendered: no file."""
+        instead of raising. No frame rendered: no file.
+
+        Raises:
+            KeyboardInterrupt: a signal arrived while waiting; the MP4 is closed first
+                (with the frames rendered within :data:`ABORT_BUDGET_S`).
+        """
         if self._closed:
             return
         self._closed = True
@@ -320,10 +325,15 @@ class VideoRecorder:
                 self._stop.set()
             self._frames.put(None)
             final: dict[str, Any] = {}
+            interrupted = False
             while self._proc.is_alive() or not self._results.empty():
                 try:
                     r = self._results.get(timeout=0.5)
                 except queue.Empty:
+                    continue
+                except KeyboardInterrupt:  # finish what is rendered, then pass it on
+                    interrupted = True
+                    self._stop.set()
                     continue
                 if "ready" not in r:
                     final = r
@@ -333,7 +343,13 @@ class VideoRecorder:
             self.n_frames = int(final.get("n_frames", 0))
             self.render_s = float(final.get("render_s", 0.0))
             self.snapshot_files = list(final.get("snapshots", []))
+            # Frames the worker did not take (an abort) are dropped: without this the
+            # queue's feeder thread would block the exit trying to flush them.
+            self._frames.cancel_join_thread()
             self._frames.close()
             self._results.close()
             self._proc = None
+            self.wait_s = time.perf_counter() - t0
+            if interrupted:
+                raise KeyboardInterrupt
         self.wait_s = time.perf_counter() - t0

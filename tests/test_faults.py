@@ -63,6 +63,58 @@ def test_a_signal_during_a_grasp_keeps_log_metrics_and_video(tmp_path, sig, vide
     assert "Video: h264" in probe.stderr and "Duration: 00:00:0" in probe.stderr, probe.stderr
 
 
+def test_a_signal_after_the_simulation_keeps_the_whole_log_and_a_playable_video(tmp_path):
+    # SIGINT while the run checks the slide without the arm or waits for the video
+    # worker to catch up: the whole simulated log is kept and the MP4 plays.
+    out = tmp_path / "g"
+    p = _start("--scenario", "grasp", "--duration", "6", "--out", str(out), "--quiet")
+    _wait_for(out / "log.part00005.npz", 120)  # 6 s simulated: the loop is ending
+    time.sleep(0.5)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and "Traceback" not in err, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "interrupted" and m["success"] is False
+    log = np.load(out / "log.npz")
+    assert log["time"][-1] >= 5.9
+    import imageio_ffmpeg
+
+    probe = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-i", str(out / "grasp.mp4")], capture_output=True, text=True
+    )
+    assert "Video: h264" in probe.stderr, probe.stderr
+
+
+def test_an_aborted_video_with_a_long_backlog_exits(tmp_path):
+    # 3000 frames queued far ahead of the renderer, then an abort: the worker stops
+    # within its budget, the MP4 plays, and the process exits (the frames never taken
+    # must not block the exit in the queue's feeder thread).
+    code = f"""
+import octarm_mj, mujoco
+from octarm_mj.mjcf import build_mjcf
+from octarm_mj.video import VideoRecorder
+m = mujoco.MjModel.from_xml_string(build_mjcf(scene="grasp"))
+d = mujoco.MjData(m)
+mujoco.mj_forward(m, d)
+rec = VideoRecorder({str(tmp_path / "v.mp4")!r})
+for i in range(3000):
+    d.time = i / 30
+    rec.add_frame(m, d, ["t"])
+rec.close(abort=True)
+print(rec.n_frames, rec.error)
+"""
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    n, error = r.stdout.split()
+    assert 1 <= int(n) < 3000 and error == "None", r.stdout
+    import imageio_ffmpeg
+
+    probe = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-i", str(tmp_path / "v.mp4")], capture_output=True, text=True
+    )
+    assert "Video: h264" in probe.stderr, probe.stderr
+
+
 def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     # SIGKILL (no handler can run) of the sweep and its Dask workers mid-sweep, then
     # --resume: every row written before the kill is kept byte for byte, the missing

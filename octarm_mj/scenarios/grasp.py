@@ -229,7 +229,10 @@ def run_recorded(
     def finish_video() -> dict[str, Any]:
         if rec is None:
             return {}
-        rec.close(abort=log.status == "interrupted")
+        try:
+            rec.close(abort=log.status == "interrupted")
+        except KeyboardInterrupt:
+            log.status, log.message = "interrupted", "interrupted while the video was finishing"
         return {
             "video_s": rec.render_s,
             "video_wait_s": rec.wait_s,
