@@ -239,7 +239,7 @@ def _arm_parts(p: ArmParams, n_seg: int, timestep: float) -> dict[str, str]:
         "compiler": '  <compiler angle="radian" autolimits="true"/>',
         # In-plane gravity (the paper's X, Z = world x, y) plus the table's -z, which the
         # planar arm's joints do not feel.
-        "option": f'  <option timestep="{_f(timestep)}" integrator="implicitfast" jacobian="dense" '
+        "option": f'  <option timestep="{_f(timestep)}" integrator="implicitfast" '
         f'gravity="{_f(p.gravity[0])} {_f(p.gravity[1])} -9.81"/>',
         "defaults": defaults,
         "assets": assets,
