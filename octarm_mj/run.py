@@ -249,14 +249,28 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     return lines
 
 
-def _kernels_cached() -> bool:
-    """Whether numba's on-disk cache of the package's kernels exists (NUMBA_CACHE_DIR or
-    the package's __pycache__ folders)."""
-    import glob
+def _precompile(cfg: Any, *, say: bool) -> None:
+    """Run the scenario for 0.05 s without output (switching to its grasping mode at
+    0.02 s where it has one), so that numba compiles every kernel its loop uses before
+    the run's progress bar and timing start; with ``say``, a line is printed if that
+    takes over a second (a cold cache after an install)."""
+    import threading
+    from dataclasses import replace
 
-    here = os.path.dirname(os.path.abspath(__file__))
-    roots = [os.environ.get("NUMBA_CACHE_DIR") or here, os.path.expanduser("~/.cache/numba")]
-    return any(glob.glob(os.path.join(r, "**", "*.nbi"), recursive=True) for r in roots if os.path.isdir(r))
+    from .scenarios.base import run_episode
+
+    short = replace(cfg, duration=0.05, switch_at=0.02 if info(cfg.scenario).switch else None)
+    msg = "compiling the numba kernels (once after an install; cached afterwards) ..."
+    timer = threading.Timer(1.0, lambda: print(msg, flush=True)) if say else None
+    if timer is not None:
+        timer.start()
+    try:
+        run_episode(short, out=None, video=False, progress=False)
+    except (ValueError, RuntimeError, FloatingPointError, ArithmeticError):
+        pass  # the real run meets and reports the same problem
+    finally:
+        if timer is not None:
+            timer.cancel()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -285,11 +299,9 @@ def main(argv: list[str] | None = None) -> int:
     from .interrupt import exit_code, interruptible
     from .scenarios.base import CHUNK_GLOB, write_metrics
 
-    if not args.quiet and not _kernels_cached():
-        print("compiling the numba kernels (once after an install; cached afterwards) ...", flush=True)
-
     try:
         with interruptible():
+            _precompile(cfg, say=not args.quiet)
             m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
     except KeyboardInterrupt:
         # Interrupted outside the simulation loop (start-up, compilation): nothing was

@@ -195,6 +195,8 @@ def _worker(model: mujoco.MjModel, args: tuple, frames: Any, results: Any, stop:
             if msg is None:
                 break
             enc.frame(*msg)
+            if enc.n_frames % 15 == 0:
+                results.put({"progress": enc.n_frames})
     except Exception as exc:  # noqa: BLE001
         error = f"rendering failed: {exc}"
     close_error = enc.close()
@@ -302,10 +304,11 @@ class VideoRecorder:
 
         return hook
 
-    def close(self, *, abort: bool = False) -> None:
+    def close(self, *, abort: bool = False, progress: bool = False) -> None:
         """Finish the MP4. ``abort`` (an interrupted run): render the frames already queued
         for at most :data:`ABORT_BUDGET_S` (at least one), not all of them. Sets ``error``
-        instead of raising. No frame rendered: no file.
+        instead of raising. No frame rendered: no file. ``progress``: a bar of the frames
+        rendered while waiting.
 
         Raises:
             KeyboardInterrupt: a signal arrived while waiting; the MP4 is closed first
@@ -326,6 +329,11 @@ class VideoRecorder:
             self._frames.put(None)
             final: dict[str, Any] = {}
             interrupted = False
+            bar = None
+            if progress and not abort:
+                from tqdm import tqdm
+
+                bar = tqdm(total=self._sent, unit="frame", mininterval=1.0, desc="video")
             while self._proc.is_alive() or not self._results.empty():
                 try:
                     r = self._results.get(timeout=0.5)
@@ -335,9 +343,16 @@ class VideoRecorder:
                     interrupted = True
                     self._stop.set()
                     continue
+                if "progress" in r:
+                    if bar is not None:
+                        bar.update(r["progress"] - bar.n)
+                    continue
                 if "ready" not in r:
                     final = r
                     break
+            if bar is not None:
+                bar.update(int(final.get("n_frames", bar.n)) - bar.n)
+                bar.close()
             self._proc.join(timeout=10)
             self.error = final.get("error") if final else "the rendering process died"
             self.n_frames = int(final.get("n_frames", 0))

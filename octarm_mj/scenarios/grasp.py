@@ -230,7 +230,7 @@ def run_recorded(
         if rec is None:
             return {}
         try:
-            rec.close(abort=log.status == "interrupted")
+            rec.close(abort=log.status == "interrupted", progress=progress)
         except KeyboardInterrupt:
             log.status, log.message = "interrupted", "interrupted while the video was finishing"
         return {
