@@ -2,8 +2,10 @@
 functions give: the estimator, sensor noise and actuator map (:class:`PlantIO` against
 ``estimate``, ``awgn``, ``ctrl_from_tau`` + clip, ``tau_from_ctrl``), and the arm-cylinder
 contact pass (``arm_contacts`` against ``contact_arrays`` + ``normal_forces``, for both
-friction cones). Exact equality (not a tolerance): the loop's torques are bit-identical
-to the Python path's.
+friction cones), and 4 s of the default grasp run through the compiled loop against the
+same run through the Python path (these functions, and numpy versions of the observer and
+identification updates). Exact equality, not a tolerance: reassociating one product in
+the reference already fails the last test.
 """
 
 from __future__ import annotations
@@ -106,3 +108,84 @@ def test_arm_contacts_equal_contact_arrays_and_normal_forces(grasp_states, cone,
         assert dmin == (dist.min() if m else np.inf)
         seen += bool(m > 0 and f.max() > 0)
     assert seen >= 10, "the check needs states with force-carrying contacts"
+
+
+# The Python path, written with numpy as the loop was before its kernels: the
+# reference the compiled loop must reproduce exactly.
+
+
+def _ref_sense(self, data):
+    qh, qdh = estimate(self._model, data)
+    self.q[:], self.qd[:] = qh, qdh
+    self.qm[:] = awgn(qh, self._snr, self._ref_rng, groups=2)
+    self.qdm[:] = awgn(qdh, self._snr, self._ref_rng, groups=2)
+
+
+def _ref_actuate(self, tau):
+    self.ctrl[:] = np.clip(ctrl_from_tau(self.qm, tau), self.lo, self.hi)
+    return self.ctrl
+
+
+def _ref_applied(self, ctrl):
+    self.tau_applied[:] = tau_from_ctrl(self.qm, ctrl)
+    return self.tau_applied
+
+
+def _ref_arm_contacts(model, data, filt, pos_buf, f_buf):
+    idx, _, pos, dist = contact_arrays(data, filt)
+    f = normal_forces(model, data, idx)
+    pos_buf[: len(idx)], f_buf[: len(idx)] = pos, f
+    return len(idx), float(dist.min()) if len(idx) else float("inf")
+
+
+def _ref_adapt_step(b, q, r, w, eps, gain, frozen, lo, hi, rho):
+    s, k = q[:3], q[3:]
+    y_sc = b[2] * s * k * k
+    y_sa = b[3] * (s - b[4])
+    y_kc = b[2] * s * s * k
+    num = np.array([w[0] * y_sc * r[:3] + w[1] * y_kc * r[3:], w[0] * y_sa * r[:3]])
+    den = eps + w[0] * (y_sc * y_sc + y_sa * y_sa) + w[1] * y_kc * y_kc
+    step = gain * num / den
+    step[frozen] = 0.0
+    rho -= step
+    np.clip(rho, lo, hi, out=rho)
+
+
+def _ref_observer_step(dt, first, k, p, h, tau, p0, integral, h_prev, r_prev, r):
+    if first:
+        p0[:] = p
+    else:
+        integral += dt * (tau + h_prev + r_prev)
+    r[:] = k * (p - p0 - integral)
+    h_prev[:] = h
+
+
+def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
+    # 4 s of the default grasp (approach, contact at 2.4 s, wrap) with noise, the
+    # stiffness identification and the contact events: every logged torque, control
+    # and state equal to the Python path's, exactly.
+    from octarm_mj import adaptation, observer, plant_io
+    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.scenarios import events
+    from octarm_mj.scenarios.grasp import run_grasp
+
+    cfg = EpisodeConfig(scenario="grasp", duration=4.0, grip_test=False)
+    fast, ev_fast, _, _ = run_grasp(cfg)
+    init = PlantIO.__init__
+
+    def ref_init(self, model, *, snr_db, seed):
+        init(self, model, snr_db=snr_db, seed=seed)
+        self._model, self._snr, self._ref_rng = model, snr_db, np.random.default_rng(seed)
+
+    monkeypatch.setattr(plant_io.PlantIO, "__init__", ref_init)
+    monkeypatch.setattr(plant_io.PlantIO, "sense", _ref_sense)
+    monkeypatch.setattr(plant_io.PlantIO, "actuate", _ref_actuate)
+    monkeypatch.setattr(plant_io.PlantIO, "applied", _ref_applied)
+    monkeypatch.setattr(events, "arm_contacts", _ref_arm_contacts)
+    monkeypatch.setattr(adaptation, "_adapt_step", _ref_adapt_step)
+    monkeypatch.setattr(observer, "_observer_step", _ref_observer_step)
+    slow, ev_slow, _, _ = run_grasp(cfg)
+    assert ev_fast.contact_time is not None and ev_fast.contact_time == ev_slow.contact_time
+    for name in ("tau", "ctrl", "qpos", "qvel", "q_meas", "x_mj"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert a.shape == b.shape and np.array_equal(a, b), name
