@@ -231,8 +231,7 @@ def run_mujoco(
                     st = getattr(controller, "state", None)
                     if st is not None:
                         L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
-                        if st.u != u_pose[0]:
-                            u_pose[0] = st.u
+                        u_pose[0] = st.u
                         _material_pose_kernel(
                             data.xpos[ix.point_body], data.qpos[ix.hinge_qpos], u_pose, L["x_mj"][k : k + 1]
                         )

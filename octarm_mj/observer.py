@@ -146,7 +146,7 @@ class MomentumObserver:
             return self.estimate
         first = self._p0 is None
         dt = 0.0
-        if self._p0 is None:
+        if first:
             self._p0 = np.zeros(6)
         else:
             dt = t - self._t

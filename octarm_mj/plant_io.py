@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from .hardware import arm_index
+from .simulate import _awgn_kernel
 from .validation import all_finite
 
 __all__ = ["PlantIO"]
@@ -57,18 +58,6 @@ def _pairwise_sum(a, idx):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _noisy(x, ratio, z, zoff, out):  # pragma: no cover - compiled
-    """awgn(x, snr, groups=2) with the normals z[zoff:zoff + 6] (as simulate._awgn_kernel)."""
-    for g in range(2):
-        p = 0.0
-        for i in range(3 * g, 3 * g + 3):
-            p += x[i] * x[i]
-        sig = math.sqrt(p / 3 * ratio)
-        for i in range(3 * g, 3 * g + 3):
-            out[i] = x[i] + sig * z[zoff + i]
-
-
-@njit(cache=True)
 def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # pragma: no cover
     """Estimator (hardware.estimate) and, with ``noise``, the measured state."""
     for i in range(3):
@@ -80,8 +69,8 @@ def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # 
         q[i], q[3 + i] = s, k
         qd[i], qd[3 + i] = sdot, (thd - k * sdot) / s
     if noise:
-        _noisy(q, ratio, z, 0, qm)
-        _noisy(qd, ratio, z, 6, qdm)
+        _awgn_kernel(q, 2, ratio, z[:6], qm)
+        _awgn_kernel(qd, 2, ratio, z[6:], qdm)
     else:
         qm[:] = q
         qdm[:] = qd

@@ -182,8 +182,9 @@ def save_log(log: Any, path: str, *, compressed: bool = True, **extra: np.ndarra
     arrays.update(status=np.asarray(log.status), message=np.asarray(log.message))
     import zipfile
 
-    # np.savez_compressed's layout (one .npy per array), at zlib level 1: 3-4x faster to
-    # write than its default level, for files about 10 % larger.
+    # np.savez_compressed's layout (one .npy per array), at zlib level 1: 1.4x faster to
+    # write than its default level 6 for the default grasp's log, at the same size (the
+    # logged floats hardly compress).
     method = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
     with zipfile.ZipFile(path, "w", compression=method, compresslevel=1 if compressed else None) as zf:
         for name, arr in arrays.items():

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 import pytest
+from _cli import refused
 
 import octarm_mj
 from octarm_mj.run import main as run_main
@@ -136,15 +137,6 @@ def _outputs(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name != "config.toml")
 
 
-def _one_line_exit_2(main, argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2, err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    return err
-
-
 def test_the_table_has_at_least_60_rows():
     assert len(RUN) + len(TOML) + len(SWEEP) + len(ENV) >= 60
 
@@ -154,7 +146,7 @@ def test_run_refuses(argv, needles, tmp_path, capsys):
     out = tmp_path / "out"
     if "--out" not in argv:
         argv = [*argv, "--out", str(out)]
-    err = _one_line_exit_2(run_main, argv, capsys)
+    err = refused(run_main, argv, capsys)
     assert all(n in err for n in needles), (needles, err)
     assert _outputs(out) == []
 
@@ -164,9 +156,7 @@ def test_run_refuses_a_config_file(text, needles, tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
     out = tmp_path / "out"
-    err = _one_line_exit_2(
-        run_main, ["--config", str(cfg), "--out", str(out), "--quiet", "--no-video"], capsys
-    )
+    err = refused(run_main, ["--config", str(cfg), "--out", str(out), "--quiet", "--no-video"], capsys)
     assert all(n in err for n in needles), (needles, err)
     assert _outputs(out) == []
 
@@ -174,7 +164,7 @@ def test_run_refuses_a_config_file(text, needles, tmp_path, capsys):
 @pytest.mark.parametrize(("argv", "needles"), [r[1:] for r in SWEEP], ids=[r[0] for r in SWEEP])
 def test_sweep_refuses(argv, needles, tmp_path, capsys):
     out = tmp_path / "sweep"
-    err = _one_line_exit_2(sweep_main, [*argv, "--out", str(out)], capsys)
+    err = refused(sweep_main, [*argv, "--out", str(out)], capsys)
     assert all(n in err for n in needles), (needles, err)
     assert not (out / "results.csv").exists()
 
@@ -186,6 +176,6 @@ def test_run_refuses_a_bad_environment(attrs, argv, needles, tmp_path, capsys, m
         monkeypatch.setattr(octarm_mj, k, v)
     monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
     out = tmp_path / "out"
-    err = _one_line_exit_2(run_main, [*argv, "--out", str(out)], capsys)
+    err = refused(run_main, [*argv, "--out", str(out)], capsys)
     assert all(n in err for n in needles), (needles, err)
     assert _outputs(out) == []

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
+from _cli import refused
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
 from octarm_mj.run import main as run_main
@@ -18,21 +18,13 @@ ROOT = Path(__file__).resolve().parents[1]
 TIP = ["--scenario", "tip", "--duration", "0.3", "--quiet", "--no-video"]
 
 
-def _refused(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        run_main(argv)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
-    return err
-
-
 def test_unwritable_or_empty_out_is_refused_before_simulating(tmp_path, capsys):
     f = tmp_path / "a_file"
     f.write_text("x")
-    assert "a_file" in _refused([*TIP, "--out", str(f)], capsys)
-    assert "a_file" in _refused([*TIP, "--out", str(f / "sub")], capsys)
-    assert "/proc/octarm" in _refused([*TIP, "--out", "/proc/octarm"], capsys)
-    assert "--out" in _refused([*TIP, "--out", ""], capsys)
+    assert "a_file" in refused(run_main, [*TIP, "--out", str(f)], capsys)
+    assert "a_file" in refused(run_main, [*TIP, "--out", str(f / "sub")], capsys)
+    assert "/proc/octarm" in refused(run_main, [*TIP, "--out", "/proc/octarm"], capsys)
+    assert "--out" in refused(run_main, [*TIP, "--out", ""], capsys)
 
 
 def test_a_replay_cannot_overwrite_the_run_it_replays(tmp_path, capsys):
@@ -40,7 +32,9 @@ def test_a_replay_cannot_overwrite_the_run_it_replays(tmp_path, capsys):
     assert run_main([*TIP, "--out", str(out)]) == 1  # 0.3 s: too short for the 5 s window
     cfg = out / "config.toml"
     before = cfg.read_text()
-    assert "replayed" in _refused(["--config", str(cfg), "--seed", "3", "--quiet", "--out", str(out)], capsys)
+    assert "replayed" in refused(
+        run_main, ["--config", str(cfg), "--seed", "3", "--quiet", "--out", str(out)], capsys
+    )
     assert cfg.read_text() == before
     assert run_main(["--config", str(cfg), "--out", str(tmp_path / "replay"), "--quiet"]) == 1
 
@@ -117,5 +111,5 @@ def test_a_cylinder_overlapping_the_start_pose_is_refused(capsys, tmp_path):
     # The demonstration placement moved 15 cm toward -y lands on the arm's start pose.
     cfg = tmp_path / "c.toml"
     cfg.write_text('scenario = "grasp"\ncylinder_dy = -0.15\n')
-    err = _refused(["--config", str(cfg), "--no-video", "--out", str(tmp_path / "o")], capsys)
+    err = refused(run_main, ["--config", str(cfg), "--no-video", "--out", str(tmp_path / "o")], capsys)
     assert "overlaps the arm's start pose" in err and not (tmp_path / "o").exists()

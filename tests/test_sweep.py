@@ -10,6 +10,7 @@ import os
 import time
 
 import pytest
+from _cli import refused
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
 from octarm_mj.sweep import FIELDS, main
@@ -18,25 +19,19 @@ from octarm_mj.sweep_store import ResultsStore, SweepError
 TIP = ["--scenario", "tip", "--samples", "2", "--duration", "0.3", "--workers", "1"]
 
 
-def _main(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
-    return err
-
-
 def test_a_finished_sweep_is_kept_and_resumed(tmp_path, capsys):
     out = str(tmp_path / "s")
     assert main([*TIP, "--out", out]) == 0
     rows = (tmp_path / "s" / "results.csv").read_text()
     assert rows.count("\n") == 3  # header and 2 rows
     # a fresh sweep into the same folder refuses, and the rows stay
-    assert "--overwrite" in _main([*TIP, "--out", out], capsys)
+    assert "--overwrite" in refused(main, [*TIP, "--out", out], capsys)
     assert (tmp_path / "s" / "results.csv").read_text() == rows
     # --resume with another design names the field
-    assert "seed" in _main([*TIP, "--out", out, "--resume", "--seed", "3"], capsys)
-    assert "samples" in _main([*TIP[:2], "--samples", "3", *TIP[4:], "--out", out, "--resume"], capsys)
+    assert "seed" in refused(main, [*TIP, "--out", out, "--resume", "--seed", "3"], capsys)
+    assert "samples" in refused(
+        main, [*TIP[:2], "--samples", "3", *TIP[4:], "--out", out, "--resume"], capsys
+    )
     # the same design resumes with nothing to run
     assert main([*TIP, "--out", out, "--resume"]) == 0
     assert (tmp_path / "s" / "results.csv").read_text() == rows
@@ -67,7 +62,7 @@ def test_a_second_sweep_into_a_busy_folder_refuses(tmp_path, capsys):
     try:
         with pytest.raises(SweepError, match="4242"):
             ResultsStore(str(tmp_path), {}, FIELDS)
-        assert "in use" in _main([*TIP, "--out", str(tmp_path)], capsys)
+        assert "in use" in refused(main, [*TIP, "--out", str(tmp_path)], capsys)
     finally:
         os.close(fd)
     ResultsStore(str(tmp_path), {}, FIELDS).close()  # free again
@@ -75,7 +70,7 @@ def test_a_second_sweep_into_a_busy_folder_refuses(tmp_path, capsys):
 
 def test_an_unreachable_scheduler_fails_fast_with_one_line(tmp_path, capsys):
     t0 = time.perf_counter()
-    err = _main([*TIP, "--out", str(tmp_path / "s"), "--scheduler", "tcp://127.0.0.1:9"], capsys)
+    err = refused(main, [*TIP, "--out", str(tmp_path / "s"), "--scheduler", "tcp://127.0.0.1:9"], capsys)
     assert "127.0.0.1:9" in err and time.perf_counter() - t0 < 15.0
 
 
@@ -90,4 +85,4 @@ def test_an_unreachable_scheduler_fails_fast_with_one_line(tmp_path, capsys):
     ],
 )
 def test_bad_sweep_options_give_one_line(argv, needle, capsys):
-    assert needle in _main([*TIP, *argv], capsys)
+    assert needle in refused(main, [*TIP, *argv], capsys)
