@@ -30,7 +30,7 @@ from ..planner import GraspObject, InfeasiblePlacement, plan_grasp
 from .base import ScenarioResult
 from .carry_events import CARRY, CARRY_PHASES, DONE, RELEASE, CarryEvents
 from .grasp import finish, infeasible_result, plan_of, run_recorded
-from .metrics import Criterion, fmt_mm, judge, penetration_criterion, wrap_criterion
+from .metrics import Criterion, fmt_mm, grasp_run_end, judge, penetration_criterion, wrap_criterion
 
 __all__ = ["carry_metrics", "check", "run", "summary_lines"]
 
@@ -120,13 +120,8 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "arm_clearance_m": ev.final_gap,
         "warnings": log.warnings,
     }
-    ended = log.status in ("ok", "stopped") and ev.phase == DONE
-    end_reason = (
-        log.status
-        if log.status not in ("ok", "stopped")
-        else "no contact"
-        if ev.contact_time is None
-        else f"run ended in the {CARRY_PHASES[ev.phase]} phase"
+    ended, end_reason = grasp_run_end(
+        log, ev, done=DONE, unfinished=f"run ended in the {CARRY_PHASES[ev.phase]} phase"
     )
     judge(
         m,

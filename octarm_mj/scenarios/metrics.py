@@ -66,6 +66,16 @@ class Criterion:
         }
 
 
+def grasp_run_end(log: Any, ev: Any, *, done: int, unfinished: str) -> tuple[bool, str]:
+    """Whether a grasp-like run ended as planned (the loop finished or stopped by design
+    with ``ev.phase == done``) and, if not, why: the loop's status, "no contact", or
+    ``unfinished``."""
+    ok = log.status in ("ok", "stopped")
+    ended = ok and ev.phase == done
+    reason = log.status if not ok else "no contact" if ev.contact_time is None else unfinished
+    return ended, reason
+
+
 def judge(
     m: dict[str, Any],
     *,
@@ -243,15 +253,13 @@ def grasp_metrics(
         "n_singular_steps": int(log.singular.sum()),
         "cylinder": asdict(ev.cyl),
     }
-    ended = log.status in ("ok", "stopped") and ev.phase == DONE
-    end_reason = (
-        log.status
-        if log.status not in ("ok", "stopped")
-        else "no contact"
-        if ev.contact_time is None
-        else "run ended before the hold test finished"
+    ended, end_reason = grasp_run_end(
+        log,
+        ev,
+        done=DONE,
+        unfinished="run ended before the hold test finished"
         if ev.phase <= HOLD
-        else "run ended before the grip test finished"
+        else "run ended before the grip test finished",
     )
     judge(
         m,
