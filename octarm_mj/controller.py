@@ -276,7 +276,41 @@ class TaskSpaceController:
         self.n_singular = 0
         self.n_calls = 0
         self.state = ControllerState()
+        self._ki: np.ndarray | None = None  # task-space integral action (off)
+        self._z = np.zeros(3)
+        self._z_max = np.zeros(3)
+        self._t_int: float | None = None
         self.set_task_point(u)
+
+    def set_integral(self, ki: Any, *, limit: Any) -> None:
+        """Add integral action on the task-space error to eq. (10) (not in the paper;
+        README, "Deviations"), or remove it with ``ki = 0``.
+
+        The law's acceleration command gains K_I z, z = integral of e dt, which removes
+        the steady error a constant external load leaves (the grasp's hold). It is
+        applied as a shift of the set point by K_p^-1 K_I z, so eq. (10) itself is
+        unchanged. z restarts at zero on every call and is clipped so that the shift
+        stays within ``limit``.
+
+        Args:
+            ki: K_I (3,) or scalar [1/s^3]; stable with K_p, K_v for K_I < K_v K_p (per
+                axis, the exact linearized loop s^3 + K_v s^2 + K_p s + K_I).
+            limit: largest set-point shift (3,) or scalar [m, m, rad] (anti-windup).
+        """
+        k = np.broadcast_to(np.asarray(ki, float), (3,)).copy()
+        lim = np.broadcast_to(np.asarray(limit, float), (3,)).copy()
+        if not (np.all(np.isfinite(k)) and np.all(k >= 0)):
+            raise ValueError(f"ki must be finite and >= 0, got {ki!r}")
+        if not (np.all(np.isfinite(lim)) and np.all(lim > 0)):
+            raise ValueError(f"limit must be finite and > 0, got {limit!r}")
+        if np.any(k >= self._kv * self._kp):
+            raise ValueError(
+                f"ki {k.tolist()} must be below kv kp {(self._kv * self._kp).tolist()} (stability)"
+            )
+        self._ki = k if np.any(k > 0) else None
+        self._z[:] = 0.0
+        self._z_max = np.where(k > 0, lim * self._kp / np.where(k > 0, k, 1.0), 0.0)
+        self._t_int = None
 
     @property
     def u(self) -> float:
@@ -319,6 +353,10 @@ class TaskSpaceController:
             if np.any(qv[:3] <= 0):
                 raise ValueError(f"predicted section length non-positive at t={t}: q={qv}")
         xd, xd_d, xd_dd = self.trajectory(t)
+        ki = self._ki
+        xd_set = xd
+        if ki is not None:
+            xd_set = np.asarray(xd, float) + ki / self._kp * self._z
         g, gd = self.subtask(t, qv, qdv)
         p = self.params
         ad = self.adaptation
@@ -331,7 +369,7 @@ class TaskSpaceController:
             qdv,
             self._sec,
             self._f,
-            np.asarray(xd, float),
+            np.asarray(xd_set, float),
             np.asarray(xd_d, float),
             np.asarray(xd_dd, float),
             self._kp,
@@ -367,6 +405,11 @@ class TaskSpaceController:
         st.x_dot = info[3:6].copy()
         st.x_d = np.asarray(xd, float).copy()
         st.e = info[6:9].copy()
+        if ki is not None:
+            st.e -= ki / self._kp * self._z  # the error to the trajectory itself
+            if self._t_int is not None and t > self._t_int:
+                self._z = np.clip(self._z + (t - self._t_int) * st.e, -self._z_max, self._z_max)
+            self._t_int = float(t)
         st.e_N = info[9:15].copy()
         st.sigma_min = float(info[15])
         st.singular = bool(singular)

@@ -661,3 +661,92 @@ def test_lookahead_evaluates_law_at_predicted_state():
     # a carries round-off ~cond(M) eps ~1e-11 relative; through h it is invisible: 1e-9
     assert rel(tau1, ref) < 1e-9
     assert look.state.t == pytest.approx(0.2 + h, abs=1e-15)
+
+
+def _held_under_load(ki: float, force: np.ndarray, *, seconds: float = 4.0):
+    """The exact model at 1 kHz (RK4, torque held per step) holding the tip's pose at Q_REF
+    while a constant in-plane force (2,) [N] pushes the tip; returns the controller and
+    the error history (n, 3) and the final configuration (6,)."""
+    from octarm_mj.simulate import rk4_step
+
+    x0 = pose(Q_REF, 3.0)
+    traj = HoldPose(tuple(x0))
+    ctrl = TaskSpaceController(
+        P,
+        Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6),
+        traj,
+        WeightedSubtask(traj, 3.0, Q_REF, gain=5.0),
+    )
+    if ki > 0:
+        ctrl.set_integral(ki, limit=(0.05, 0.05, 0.5))
+    q, qd, h = Q_REF.copy(), np.zeros(6), 1e-3
+    errs = []
+    for k in range(int(seconds / h)):
+        tau = ctrl.torque(k * h, q, qd)
+        f_ext = jacobian(q, 3.0)[:2].T @ force  # the push as a generalized force
+        q, qd = rk4_step(P, q, qd, tau + f_ext, h)
+        errs.append(ctrl.state.e.copy())
+    return ctrl, np.array(errs), q
+
+
+def test_integral_action_removes_the_steady_error_of_a_constant_load():
+    """Without it the load leaves the closed-form compliance error of eq. (10),
+    K_p e = -(J M^-1 J^T) F (the controller cancels everything but the load); with
+    K_I = 2000 1/s^3 (< K_v K_p = 8000) the error goes to zero. The load is small enough
+    for the loop to stay near-linear (10 x more leaves ~0.2 rad and a limit cycle)."""
+    force = np.array([0.03, -0.02])  # [N]
+    _, e0, q0 = _held_under_load(0.0, force)
+    ctrl, e1, _ = _held_under_load(2000.0, force)
+    from octarm_mj.dynamics import mass_matrix
+
+    M, J = mass_matrix(P, q0), jacobian(q0, 3.0)  # at the (static) final configuration
+    e_ss = -(J @ np.linalg.solve(M, J[:2].T @ force)) / 400.0
+    assert np.abs(e_ss[:2]).max() > 5e-4 and abs(e_ss[2]) > 0.01  # an error worth removing
+    # 1 %: after 4 s the posture is still settling
+    assert np.allclose(e0[-1], e_ss, rtol=0.01, atol=1e-7), (e0[-1], e_ss)
+    assert np.abs(e1[-1]).max() < 1e-6, e1[-1]  # measured 1e-7
+    # the integral only shifts the set point: the logged desired pose is the trajectory's
+    assert np.array_equal(ctrl.state.x_d, np.asarray(ctrl.trajectory(0.0)[0]))
+
+
+def test_integral_action_is_clipped_and_can_be_removed():
+    force = np.array([0.05, 0.0])  # [N] more than a 0.2 mm shift can hold
+    from octarm_mj.simulate import rk4_step
+
+    x0 = pose(Q_REF, 3.0)
+    traj = HoldPose(tuple(x0))
+    ctrl = TaskSpaceController(
+        P,
+        Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6),
+        traj,
+        WeightedSubtask(traj, 3.0, Q_REF, gain=5.0),
+    )
+    ctrl.set_integral(2000.0, limit=2e-4)
+    q, qd = Q_REF.copy(), np.zeros(6)
+    for k in range(1500):
+        tau = ctrl.torque(k * 1e-3, q, qd)
+        q, qd = rk4_step(P, q, qd, tau + jacobian(q, 3.0)[:2].T @ force, 1e-3)
+    shift = 2000.0 / 400.0 * ctrl._z
+    assert np.all(np.abs(shift) <= 2e-4 + 1e-15) and np.isclose(np.abs(shift).max(), 2e-4)
+    ctrl.set_integral(0.0, limit=1.0)
+    a = ctrl.torque(2.0, q, qd)
+    ref = TaskSpaceController(P, ctrl.gains, traj, WeightedSubtask(traj, 3.0, Q_REF, gain=5.0))
+    assert np.array_equal(a, ref.torque(2.0, q, qd))
+
+
+@pytest.mark.parametrize(
+    ("ki", "limit", "pattern"),
+    [
+        (-1.0, 0.01, "ki must be finite and >= 0"),
+        (np.nan, 0.01, "ki must be finite and >= 0"),
+        (8000.0, 0.01, "must be below kv kp"),
+        (100.0, 0.0, "limit must be finite and > 0"),
+        (100.0, np.inf, "limit must be finite and > 0"),
+    ],
+)
+def test_set_integral_validation(ki, limit, pattern):
+    ctrl = TaskSpaceController(
+        P, Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6), HoldPose((0.7, 0.1, 0.0))
+    )
+    with pytest.raises(ValueError, match=pattern):
+        ctrl.set_integral(ki, limit=limit)

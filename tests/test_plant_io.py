@@ -64,7 +64,7 @@ def test_plant_io_equals_estimate_awgn_and_the_actuator_map(segments, snr):
 
 @pytest.fixture(scope="module")
 def grasp_states():
-    """MJCF and (qpos, qvel, ctrl, xfrc_applied) every 20 ms of the first 5 s of the
+    """MJCF and (qpos, qvel, ctrl, xfrc_applied) every 10 ms of the first 5 s of the
     default grasp (approach, contact at 2.4 s, wrap)."""
     from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios.grasp import run_grasp
@@ -75,7 +75,7 @@ def grasp_states():
         states.append((data.qpos.copy(), data.qvel.copy(), data.ctrl.copy(), data.xfrc_applied.copy()))
 
     cfg = EpisodeConfig(scenario="grasp", duration=5.0, grip_test=False)
-    log, _, xml, _ = run_grasp(cfg, on_frame=keep, frame_dt=0.02)
+    log, _, xml, _ = run_grasp(cfg, on_frame=keep, frame_dt=0.01)
     assert log.status in ("ok", "stopped")
     return xml, states
 

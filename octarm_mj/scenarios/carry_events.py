@@ -181,6 +181,8 @@ class CarryEvents(GraspEvents):
             weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
             hold=hold,
         )
+        if self.tuning.hold_ki > 0:
+            ctrl.set_integral(0.0, limit=1.0)  # letting go: no integral pulling the object
         ad = getattr(ctrl, "adaptation", None)
         if ad is not None:
             # In contact the bending estimates absorbed the object's resistance (the

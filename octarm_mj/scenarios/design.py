@@ -61,6 +61,9 @@ class GraspTuning:
         side: +1 the cylinder on the arm's left (wrapped with positive k3), -1 on its right.
         k_wrap: the wrap's k3 set point [1/m] (None: side x min(squeeze / (R + r_arm),
             0.97 k_max), r_arm half-way between u_c and the tip).
+        hold_ki: from the end of the wrap, integral action K_I [1/s^3] on the held
+            point's pose (:meth:`TaskSpaceController.set_integral`; 0 = off), the set
+            point shifted by at most ``hold_ki_limit`` [m, m, rad].
     """
 
     u_touch: float = 2.1
@@ -81,6 +84,8 @@ class GraspTuning:
     adaptive_mass_prior: float = 0.85
     side: int = 1
     k_wrap: float | None = None
+    hold_ki: float = 0.0
+    hold_ki_limit: tuple = (0.02, 0.02, 0.2)
 
 
 def design_grasp(

@@ -164,6 +164,8 @@ class GraspEvents:
             sub.q_hold = qh.copy()
             hg = self.tuning.hold_gain
             sub.hold_gain = np.array([hg, hg, hg, hg, hg, 0.0])
+        if self.tuning.hold_ki > 0:
+            ctrl.set_integral(self.tuning.hold_ki, limit=self.tuning.hold_ki_limit)
         self.hold_ref = center.copy()
         self.t_hold0 = t
         self.phase = HOLD
