@@ -282,6 +282,19 @@ class TaskSpaceController:
         self._t_int: float | None = None
         self.set_task_point(u)
 
+    def set_gains(self, gains: Gains) -> None:
+        """Replace Kp, Kv, K_N (e.g. stiffer for a phase); an integral action set with
+        :meth:`set_integral` is removed (set it again for the new gains)."""
+        if not isinstance(gains, Gains):
+            raise ValueError(f"gains must be a Gains, got {type(gains).__name__}")
+        self.gains = gains
+        self._kp = np.asarray(gains.kp)
+        self._kv = np.asarray(gains.kv)
+        self._kn = np.asarray(gains.kn)
+        self._ki = None
+        self._z[:] = 0.0
+        self._t_int = None
+
     def set_integral(self, ki: Any, *, limit: Any) -> None:
         """Add integral action on the task-space error to eq. (10) (not in the paper;
         README, "Deviations"), or remove it with ``ki = 0``.

@@ -750,3 +750,17 @@ def test_set_integral_validation(ki, limit, pattern):
     )
     with pytest.raises(ValueError, match=pattern):
         ctrl.set_integral(ki, limit=limit)
+
+
+def test_set_gains_equals_a_controller_built_with_them_and_drops_the_integral():
+    traj = HoldPose(tuple(pose(Q_REF, 3.0)))
+    g1 = Gains(kp=(800.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6)
+    a = TaskSpaceController(P, Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6), traj)
+    a.set_integral(100.0, limit=0.01)
+    a.set_gains(g1)
+    b = TaskSpaceController(P, g1, traj)
+    q, qd = Q_REF + 0.01, np.full(6, 0.02)
+    for k in range(3):
+        assert np.array_equal(a.torque(0.001 * k, q, qd), b.torque(0.001 * k, q, qd))
+    with pytest.raises(ValueError, match="gains must be a Gains"):
+        a.set_gains((800.0, 20.0, 10.0))

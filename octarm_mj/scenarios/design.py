@@ -64,6 +64,8 @@ class GraspTuning:
         hold_ki: from the end of the wrap, integral action K_I [1/s^3] on the held
             point's pose (:meth:`TaskSpaceController.set_integral`; 0 = off), the set
             point shifted by at most ``hold_ki_limit`` [m, m, rad].
+        hold_kp: from the end of the wrap, this Kp [1/s^2] on all three task axes (Kv and
+            K_N unchanged; None = the episode's gains throughout).
     """
 
     u_touch: float = 2.1
@@ -85,6 +87,7 @@ class GraspTuning:
     side: int = 1
     k_wrap: float | None = None
     hold_ki: float = 0.0
+    hold_kp: float | None = None
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
 
 

@@ -17,6 +17,8 @@ Phases: 0 approach, 1 wrap, 2 hold test, 3 grip test, 4 done.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 
@@ -164,6 +166,8 @@ class GraspEvents:
             sub.q_hold = qh.copy()
             hg = self.tuning.hold_gain
             sub.hold_gain = np.array([hg, hg, hg, hg, hg, 0.0])
+        if self.tuning.hold_kp is not None:
+            ctrl.set_gains(replace(ctrl.gains, kp=(self.tuning.hold_kp,) * 3))
         if self.tuning.hold_ki > 0:
             ctrl.set_integral(self.tuning.hold_ki, limit=self.tuning.hold_ki_limit)
         self.hold_ref = center.copy()

@@ -87,16 +87,19 @@ def check(cfg: EpisodeConfig) -> None:
 # A planned grasp's choices where they differ from the demonstration's (docs/planner.md):
 # in contact only the tip section's bending estimate keeps adapting (the planned touching
 # configurations load sections 1-2, whose estimates otherwise absorb the contact forces
-# and rise above the plant's, a negative spring that flips the arm), and the hold adds
-# integral action on the held point's pose (K_I = 2000 1/s^3 with K_p = 400, K_v = 20:
-# the integral's time constant K_p / K_I = 0.2 s).
+# and rise above the plant's, a negative spring that flips the arm), and the hold is
+# stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p times its
+# task-space inertia, ~0.3 kg) with integral action on its pose (K_I = 2000 1/s^3, a
+# time constant K_p / K_I of 0.4 s), so the table's friction cannot keep the object
+# where a push left it.
 PLANNED_ADAPT_IN_CONTACT = (2,)
+PLANNED_HOLD_KP = 800.0
 PLANNED_HOLD_KI = 2000.0
 
 
 def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
     """``tuning`` with the plan's touching configuration, contact, side and wrap set point,
-    and the planned grasp's contact adaptation and hold integral action."""
+    and the planned grasp's contact adaptation and hold gains."""
     return replace(
         tuning,
         q_touch=plan.q_touch,
@@ -104,6 +107,7 @@ def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
         side=plan.side,
         k_wrap=plan.k_wrap,
         adapt_in_contact=PLANNED_ADAPT_IN_CONTACT,
+        hold_kp=PLANNED_HOLD_KP,
         hold_ki=PLANNED_HOLD_KI,
     )
 
