@@ -28,6 +28,8 @@ from numba import njit
 
 from .adaptation import AdaptationGains, StiffnessAdaptation
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
+from .gains import Gains
+from .integral import TaskIntegral
 from .kinematics import point_kin, split_u
 from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
@@ -43,43 +45,6 @@ class Trajectory(Protocol):
 
 class Subtask(Protocol):
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-
-@dataclass(frozen=True)
-class Gains:
-    """Diagonal gains of eqs. (10)-(11).
-
-    The defaults are this project's: Kp = 100 I, Kv = 2 sqrt(Kp) = 20 I (critically damped
-    eq. (16)) and K_N = 10 I (a null-space time constant of 0.1 s). Kv above ~20
-    destabilizes the MuJoCo plant at a 1 kHz zero-order hold (its unmodelled fast modes),
-    and K_N = 1 lets the null-space velocity error of a 1 kHz hold grow large (README).
-
-    Attributes:
-        kp: (3,) Kp [1/s^2]. kv: (3,) Kv [1/s]. kn: (6,) K_N [1/s].
-    """
-
-    kp: tuple = (100.0, 100.0, 100.0)
-    kv: tuple = (20.0, 20.0, 20.0)
-    kn: tuple = (10.0,) * 6
-
-    def __post_init__(self) -> None:
-        for name, n in (("kp", 3), ("kv", 3), ("kn", 6)):
-            a = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,))
-            if not np.all(np.isfinite(a)) or np.any(a < 0):
-                raise ValueError(f"Gains.{name} must be finite and >= 0, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, tuple(a.tolist()))
-        if any(k <= 0 for k in self.kp):
-            raise ValueError(f"Gains.kp must be > 0, got {self.kp!r}")
-
-    @classmethod
-    def paper(cls) -> Gains:
-        """The paper's eq. (26): Kp = 150 I, Kv = 0, K_N = I (undamped error dynamics)."""
-        return cls(kp=(150.0,) * 3, kv=(0.0,) * 3, kn=(1.0,) * 6)
-
-    @classmethod
-    def critically_damped(cls, kp: float = 100.0, kn: float = 10.0) -> Gains:
-        """Kp = kp I, Kv = 2 sqrt(kp) I (critically damped eq. (16)), K_N = kn I."""
-        return cls(kp=(kp,) * 3, kv=(2 * math.sqrt(kp),) * 3, kn=(kn,) * 6)
 
 
 @njit(cache=True)
@@ -276,10 +241,7 @@ class TaskSpaceController:
         self.n_singular = 0
         self.n_calls = 0
         self.state = ControllerState()
-        self._ki: np.ndarray | None = None  # task-space integral action (off)
-        self._z = np.zeros(3)
-        self._z_max = np.zeros(3)
-        self._t_int: float | None = None
+        self.integral: TaskIntegral | None = None  # task-space integral action (off)
         self.set_task_point(u)
 
     def set_gains(self, gains: Gains) -> None:
@@ -291,39 +253,14 @@ class TaskSpaceController:
         self._kp = np.asarray(gains.kp)
         self._kv = np.asarray(gains.kv)
         self._kn = np.asarray(gains.kn)
-        self._ki = None
-        self._z[:] = 0.0
-        self._t_int = None
+        self.integral = None
 
     def set_integral(self, ki: Any, *, limit: Any) -> None:
         """Add integral action on the task-space error to eq. (10) (not in the paper;
-        README, "Deviations"), or remove it with ``ki = 0``.
-
-        The law's acceleration command gains K_I z, z = integral of e dt, which removes
-        the steady error a constant external load leaves (the grasp's hold). It is
-        applied as a shift of the set point by K_p^-1 K_I z, so eq. (10) itself is
-        unchanged. z restarts at zero on every call and is clipped so that the shift
-        stays within ``limit``.
-
-        Args:
-            ki: K_I (3,) or scalar [1/s^3]; stable with K_p, K_v for K_I < K_v K_p (per
-                axis, the exact linearized loop s^3 + K_v s^2 + K_p s + K_I).
-            limit: largest set-point shift (3,) or scalar [m, m, rad] (anti-windup).
-        """
-        k = np.broadcast_to(np.asarray(ki, float), (3,)).copy()
-        lim = np.broadcast_to(np.asarray(limit, float), (3,)).copy()
-        if not (np.all(np.isfinite(k)) and np.all(k >= 0)):
-            raise ValueError(f"ki must be finite and >= 0, got {ki!r}")
-        if not (np.all(np.isfinite(lim)) and np.all(lim > 0)):
-            raise ValueError(f"limit must be finite and > 0, got {limit!r}")
-        if np.any(k >= self._kv * self._kp):
-            raise ValueError(
-                f"ki {k.tolist()} must be below kv kp {(self._kv * self._kp).tolist()} (stability)"
-            )
-        self._ki = k if np.any(k > 0) else None
-        self._z[:] = 0.0
-        self._z_max = np.where(k > 0, lim * self._kp / np.where(k > 0, k, 1.0), 0.0)
-        self._t_int = None
+        README, "Deviations"), or remove it with ``ki = 0``: see
+        :class:`~octarm_mj.integral.TaskIntegral` (ki [1/s^3], limit [m, m, rad])."""
+        integ = TaskIntegral(ki, limit, self._kp, self._kv)
+        self.integral = integ if integ.active else None
 
     @property
     def u(self) -> float:
@@ -366,10 +303,8 @@ class TaskSpaceController:
             if np.any(qv[:3] <= 0):
                 raise ValueError(f"predicted section length non-positive at t={t}: q={qv}")
         xd, xd_d, xd_dd = self.trajectory(t)
-        ki = self._ki
-        xd_set = xd
-        if ki is not None:
-            xd_set = np.asarray(xd, float) + ki / self._kp * self._z
+        integ = self.integral
+        xd_set = xd if integ is None else np.asarray(xd, float) + integ.shift
         g, gd = self.subtask(t, qv, qdv)
         p = self.params
         ad = self.adaptation
@@ -418,11 +353,9 @@ class TaskSpaceController:
         st.x_dot = info[3:6].copy()
         st.x_d = np.asarray(xd, float).copy()
         st.e = info[6:9].copy()
-        if ki is not None:
-            st.e -= ki / self._kp * self._z  # the error to the trajectory itself
-            if self._t_int is not None and t > self._t_int:
-                self._z = np.clip(self._z + (t - self._t_int) * st.e, -self._z_max, self._z_max)
-            self._t_int = float(t)
+        if integ is not None:
+            st.e -= integ.shift  # the error to the trajectory itself
+            integ.update(t, st.e)
         st.e_N = info[9:15].copy()
         st.sigma_min = float(info[15])
         st.singular = bool(singular)

@@ -20,6 +20,7 @@ controller's choices were made; a rate is reported on a held-out design seed.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -62,10 +63,17 @@ OBJECT_RANGES: dict[str, tuple[float, float]] = {
     "mass_kg": (0.05, 0.30),
     "friction": (0.3, 0.8),
 }
+# The carry's goal: its distance from the object and its direction (world frame).
+GOAL_RANGES: dict[str, tuple[float, float]] = {
+    "goal_dist_m": (0.10, 0.25),
+    "goal_dir_deg": (-180.0, 180.0),
+}
+GOAL_TRIES = 12  # directions tried (30 deg apart) until the carry's pre-checks accept the goal
 DESIGNS: dict[str, dict[str, tuple[float, float]]] = {
     "mismatch": RANGES,
     "objects": OBJECT_RANGES,
     "objects+mismatch": {**OBJECT_RANGES, **RANGES},
+    "carry": {**OBJECT_RANGES, **GOAL_RANGES},
 }
 FIELDS = [
     "episode",
@@ -73,6 +81,9 @@ FIELDS = [
     *OBJECT_RANGES,
     "object_x",
     "object_y",
+    *GOAL_RANGES,
+    "goal_x",
+    "goal_y",
     "success",
     "reason",
     "status",
@@ -88,6 +99,12 @@ FIELDS = [
     "contact_time_s",
     "tip_rms_error_m",
     "max_penetration_m",
+    "carry_path_rms_m",
+    "slip_during_carry_m",
+    "placement_error_m",
+    "tilt_max_deg",
+    "release_motion_m",
+    "arm_clearance_m",
     "realtime_factor",
     "wall_s",
 ]
@@ -106,7 +123,8 @@ def draw_episodes(
 
     ``design``: "mismatch" (the model against the plant and the SNR, the demonstration
     placement), "objects" (planned grasps of cylinders drawn over the supported region,
-    exact model, 60 dB, no grip test) or "objects+mismatch" (both).
+    exact model, 60 dB, no grip test), "objects+mismatch" (both) or "carry" (the objects
+    with a goal 10-25 cm away in a drawn direction, for ``scenario="carry"``).
     """
     from scipy.stats import qmc
 
@@ -148,8 +166,36 @@ def draw_episodes(
                 cylinder_friction=k["friction"],
                 grip_test=False,
             )
+        if "goal_dist_m" in k:
+            _place_goal(k, cfg)
         eps.append({"episode": i, "knobs": k, "config": cfg})
     return eps
+
+
+def _place_goal(k: dict[str, Any], cfg: dict[str, Any]) -> None:
+    """Put the carry's goal at the drawn distance and direction from the object; where
+    the carry's pre-checks refuse it, turn the direction by 30 deg, up to GOAL_TRIES
+    times (``goal_dir_deg`` records the direction used). A goal no direction makes
+    feasible stays as drawn and the episode reports it infeasible."""
+    from .config import EpisodeConfig
+    from .scenarios.carry import check
+
+    d, a0 = k["goal_dist_m"], k["goal_dir_deg"]
+    for j in range(GOAL_TRIES):
+        a = (a0 + 30.0 * j + 180.0) % 360.0 - 180.0
+        gx = cfg["object_x"] + d * math.cos(math.radians(a))
+        gy = cfg["object_y"] + d * math.sin(math.radians(a))
+        try:
+            check(EpisodeConfig(**{**cfg, "goal_x": gx, "goal_y": gy}))
+        except ValueError:
+            continue
+        k["goal_dir_deg"], k["goal_x"], k["goal_y"] = a, gx, gy
+        cfg.update(goal_x=gx, goal_y=gy)
+        return
+    gx = cfg["object_x"] + d * math.cos(math.radians(a0))
+    gy = cfg["object_y"] + d * math.sin(math.radians(a0))
+    k["goal_x"], k["goal_y"] = gx, gy
+    cfg.update(goal_x=gx, goal_y=gy)
 
 
 def episode_row(ep: dict[str, Any]) -> dict[str, Any]:
@@ -282,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=tuple(DESIGNS),
         default="mismatch",
         help="mismatch: model errors and noise (default); objects: planned grasps of drawn cylinders; "
-        "objects+mismatch: both",
+        "objects+mismatch: both; carry: drawn cylinders and goals (with --scenario carry)",
     )
     ap.add_argument("--out", default=None, help="output folder (default renders/sweep_<scenario>)")
     ap.add_argument(
@@ -305,6 +351,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--samples must be <= {MAX_SAMPLES}, got {a.samples}")
     if a.resume and a.overwrite:
         ap.error("--resume and --overwrite exclude each other")
+    if (a.design == "carry") != (a.scenario == "carry"):
+        ap.error(
+            f"--design carry goes with --scenario carry (got --design {a.design} --scenario {a.scenario})"
+        )
     out = a.out if a.out is not None else os.path.join("renders", f"sweep_{a.scenario}")
     try:
         eps = draw_episodes(

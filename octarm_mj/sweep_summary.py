@@ -25,6 +25,9 @@ METRICS: dict[str, tuple[str, float, str]] = {
     "max_penetration_m": ("max penetration", 1e3, "mm"),
     "grip_min_net_force_N": ("grip: weakest direction, beyond friction", 1.0, "N"),
     "tip_rms_error_m": ("tip RMS error", 1e3, "mm"),
+    "placement_error_m": ("carry: placement error", 1e3, "mm"),
+    "slip_during_carry_m": ("carry: slip of the object at the held point", 1e3, "mm"),
+    "release_motion_m": ("carry: object motion in the release", 1e3, "mm"),
 }
 
 

@@ -120,6 +120,8 @@ SWEEP: list[tuple[str, list[str], list[str]]] = [
     ("sweep-duration-negative", ["--duration", "-1"], ["--duration", "-1"]),
     ("sweep-workers-zero", ["--workers", "0"], ["--workers", "0"]),
     ("sweep-design", ["--design", "random"], ["random"]),
+    ("sweep-carry-design-with-grasp", ["--design", "carry"], ["--design carry", "grasp"]),
+    ("sweep-carry-without-its-design", ["--scenario", "carry"], ["--scenario carry", "mismatch"]),
     ("sweep-scenario", ["--scenario", "swim"], ["swim"]),
     ("sweep-resume-and-overwrite", ["--resume", "--overwrite"], ["--overwrite"]),
     ("sweep-scheduler-malformed", ["--scheduler", "not an address", "--samples", "2"], ["not an address"]),

@@ -726,7 +726,7 @@ def test_integral_action_is_clipped_and_can_be_removed():
     for k in range(1500):
         tau = ctrl.torque(k * 1e-3, q, qd)
         q, qd = rk4_step(P, q, qd, tau + jacobian(q, 3.0)[:2].T @ force, 1e-3)
-    shift = 2000.0 / 400.0 * ctrl._z
+    shift = ctrl.integral.shift
     assert np.all(np.abs(shift) <= 2e-4 + 1e-15) and np.isclose(np.abs(shift).max(), 2e-4)
     ctrl.set_integral(0.0, limit=1.0)
     a = ctrl.torque(2.0, q, qd)

@@ -292,3 +292,30 @@ def test_summary_counts_criteria_and_reports_distributions_where_defined(tmp_pat
     assert s["reasons"] == {"ok": 2, "slipped": 1, "diverged": 1}
     text = (tmp_path / "summary.md").read_text()
     assert "design seed 7" in text and "max_penetration_m: 1" in text
+
+
+def test_carry_design_places_feasible_goals_at_the_drawn_distance():
+    import math
+
+    from octarm_mj.scenarios.carry import check
+    from octarm_mj.sweep import GOAL_RANGES
+
+    eps = draw_episodes(6, scenario="carry", seed=5, design="carry")
+    assert eps == draw_episodes(6, scenario="carry", seed=5, design="carry")  # deterministic
+    for e in eps:
+        k, c = e["knobs"], e["config"]
+        d = math.hypot(c["goal_x"] - c["object_x"], c["goal_y"] - c["object_y"])
+        assert math.isclose(d, k["goal_dist_m"], rel_tol=1e-12)
+        assert GOAL_RANGES["goal_dist_m"][0] <= d <= GOAL_RANGES["goal_dist_m"][1]
+        a = math.degrees(math.atan2(c["goal_y"] - c["object_y"], c["goal_x"] - c["object_x"]))
+        assert math.isclose(a, k["goal_dir_deg"], abs_tol=1e-9)
+        assert (k["goal_x"], k["goal_y"]) == (c["goal_x"], c["goal_y"])
+        check(EpisodeConfig.from_dict(c))  # the carry's own pre-checks accept it
+
+
+def test_a_carry_with_an_infeasible_goal_is_reported_not_simulated():
+    from octarm_mj.scenarios import run_episode
+
+    m = run_episode(EpisodeConfig(scenario="carry", object_x=0.5, object_y=0.0, goal_x=0.95, goal_y=0.0))
+    assert m["status"] == "infeasible" and not m["success"]
+    assert m["reason"] == "infeasible placement: goal", m["reason"]

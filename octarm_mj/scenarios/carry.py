@@ -163,8 +163,11 @@ def run(
     obj, goal = object_and_goal(cfg)
     try:
         plan = plan_of(cfg)
+        check(cfg)  # the goal (the object's own plan has passed)
     except InfeasiblePlacement as exc:
         return infeasible_result(cfg, exc)
+    except ValueError as exc:
+        return infeasible_result(cfg, InfeasiblePlacement("goal", str(exc)))
     log, ev, xml, finish_video = run_recorded(
         cfg,
         out=out,
