@@ -156,7 +156,9 @@ def _markdown(s: dict[str, Any]) -> list[str]:
         f"Success rate: {k}/{n} = {100 * k / max(n, 1):.1f} % (95 % Wilson interval "
         f"{100 * lo:.1f}-{100 * hi:.1f} %). An episode succeeds when its run ends as planned "
         "and passes every criterion of its scenario (grasp: wrap >= 180 deg, hold-test "
-        "displacement <= 10 mm, penetration <= 2 mm; tip: RMS error <= 10 mm).",
+        "displacement <= 10 mm, penetration <= 2 mm; carry: wrap >= 180 deg, penetration "
+        "<= 2 mm, placed within 1 cm of the goal, tilt <= 10 deg, moved <= 5 mm in the "
+        "release, arm >= 5 cm clear; tip: RMS error <= 10 mm).",
         "",
         "Outcomes: " + ", ".join(f"{a}: {b}" for a, b in sorted(s["reasons"].items())),
         "",
