@@ -26,8 +26,10 @@ The estimate starts at ``prior`` (< 1: a model believed *softer* than it is). A 
 stiffer than the plant leaves a negative spring that the null space of eq. (11) cannot
 hold (the paper's law diverges on its own model at a 1 % over-estimate); one that is
 softer leaves a positive spring, which is stable, and the law raises it from there.
-:meth:`freeze` stops the update of chosen parameters (e.g. in contact, where contact
-forces read as stiffness).
+That spring is still a load of (1 - prior) x the elastic force: in strongly bent poses
+(planned grasps starting with several J of bending energy) it throws the MuJoCo arm off
+its path before the estimate converges (docs/planner.md). :meth:`freeze` stops the
+update of chosen parameters (e.g. in contact, where contact forces read as stiffness).
 """
 
 from __future__ import annotations
