@@ -202,14 +202,12 @@ class TaskSpaceController:
     ) -> None:
         if not isinstance(params, ArmParams):
             raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
-        if not isinstance(gains, Gains):
-            raise ValueError(f"gains must be a Gains, got {type(gains).__name__}")
         if not (math.isfinite(sigma_min) and sigma_min > 0):
             raise ValueError(f"sigma_min must be > 0, got {sigma_min!r}")
         if not (math.isfinite(lambda_max) and lambda_max > 0):
             raise ValueError(f"lambda_max must be > 0, got {lambda_max!r}")
         self.params = params
-        self.gains = gains
+        self.set_gains(gains)  # validates; sets gains, _kp, _kv, _kn, integral (off)
         self.trajectory: Trajectory = trajectory
         self.subtask: Subtask = subtask if subtask is not None else ZeroSubtask()
         self.sigma_min = float(sigma_min)
@@ -232,16 +230,12 @@ class TaskSpaceController:
         if adaptation is not None and self.lookahead > 0:
             raise ValueError("the stiffness adaptation needs lookahead = 0")
         self.adaptation = StiffnessAdaptation(params.arrays, adaptation) if adaptation is not None else None
-        self._kp = np.asarray(gains.kp)
-        self._kv = np.asarray(gains.kv)
-        self._kn = np.asarray(gains.kn)
         self._tau = np.zeros(6)
         self._info = np.zeros(23)
         self._qdd_cmd = np.zeros(6)
         self.n_singular = 0
         self.n_calls = 0
         self.state = ControllerState()
-        self.integral: TaskIntegral | None = None  # task-space integral action (off)
         self.set_task_point(u)
 
     def set_gains(self, gains: Gains) -> None:
@@ -253,7 +247,7 @@ class TaskSpaceController:
         self._kp = np.asarray(gains.kp)
         self._kv = np.asarray(gains.kv)
         self._kn = np.asarray(gains.kn)
-        self.integral = None
+        self.integral: TaskIntegral | None = None  # task-space integral action (off)
 
     def set_integral(self, ki: Any, *, limit: Any) -> None:
         """Add integral action on the task-space error to eq. (10) (not in the paper;

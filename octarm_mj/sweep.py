@@ -181,21 +181,24 @@ def _place_goal(k: dict[str, Any], cfg: dict[str, Any]) -> None:
     from .scenarios.carry import check
 
     d, a0 = k["goal_dist_m"], k["goal_dir_deg"]
+
+    def goal_at(a: float) -> dict[str, float]:
+        r = math.radians(a)
+        return {"goal_x": cfg["object_x"] + d * math.cos(r), "goal_y": cfg["object_y"] + d * math.sin(r)}
+
     for j in range(GOAL_TRIES):
         a = (a0 + 30.0 * j + 180.0) % 360.0 - 180.0
-        gx = cfg["object_x"] + d * math.cos(math.radians(a))
-        gy = cfg["object_y"] + d * math.sin(math.radians(a))
+        g = goal_at(a)
         try:
-            check(EpisodeConfig(**{**cfg, "goal_x": gx, "goal_y": gy}))
+            check(EpisodeConfig(**{**cfg, **g}))
         except ValueError:
             continue
-        k["goal_dir_deg"], k["goal_x"], k["goal_y"] = a, gx, gy
-        cfg.update(goal_x=gx, goal_y=gy)
+        k.update(goal_dir_deg=a, **g)
+        cfg.update(g)
         return
-    gx = cfg["object_x"] + d * math.cos(math.radians(a0))
-    gy = cfg["object_y"] + d * math.sin(math.radians(a0))
-    k["goal_x"], k["goal_y"] = gx, gy
-    cfg.update(goal_x=gx, goal_y=gy)
+    g = goal_at(a0)
+    k.update(g)
+    cfg.update(g)
 
 
 def episode_row(ep: dict[str, Any]) -> dict[str, Any]:

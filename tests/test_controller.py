@@ -663,22 +663,25 @@ def test_lookahead_evaluates_law_at_predicted_state():
     assert look.state.t == pytest.approx(0.2 + h, abs=1e-15)
 
 
-def _held_under_load(ki: float, force: np.ndarray, *, seconds: float = 4.0):
-    """The exact model at 1 kHz (RK4, torque held per step) holding the tip's pose at Q_REF
-    while a constant in-plane force (2,) [N] pushes the tip; returns the controller and
-    the error history (n, 3) and the final configuration (6,)."""
-    from octarm_mj.simulate import rk4_step
-
-    x0 = pose(Q_REF, 3.0)
-    traj = HoldPose(tuple(x0))
-    ctrl = TaskSpaceController(
+def _hold_ctrl(traj) -> TaskSpaceController:
+    """K_p = 400, K_v = 20, K_N = 10 holding ``traj`` with the tip, posture at Q_REF."""
+    return TaskSpaceController(
         P,
         Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6),
         traj,
         WeightedSubtask(traj, 3.0, Q_REF, gain=5.0),
     )
+
+
+def _held_under_load(ki: float, force: np.ndarray, *, seconds: float = 4.0, limit=(0.05, 0.05, 0.5)):
+    """The exact model at 1 kHz (RK4, torque held per step) holding the tip's pose at Q_REF
+    while a constant in-plane force (2,) [N] pushes the tip; returns the controller and
+    the error history (n, 3) and the final configuration (6,)."""
+    from octarm_mj.simulate import rk4_step
+
+    ctrl = _hold_ctrl(HoldPose(tuple(pose(Q_REF, 3.0))))
     if ki > 0:
-        ctrl.set_integral(ki, limit=(0.05, 0.05, 0.5))
+        ctrl.set_integral(ki, limit=limit)
     q, qd, h = Q_REF.copy(), np.zeros(6), 1e-3
     errs = []
     for k in range(int(seconds / h)):
@@ -711,27 +714,13 @@ def test_integral_action_removes_the_steady_error_of_a_constant_load():
 
 def test_integral_action_is_clipped_and_can_be_removed():
     force = np.array([0.05, 0.0])  # [N] more than a 0.2 mm shift can hold
-    from octarm_mj.simulate import rk4_step
-
-    x0 = pose(Q_REF, 3.0)
-    traj = HoldPose(tuple(x0))
-    ctrl = TaskSpaceController(
-        P,
-        Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6),
-        traj,
-        WeightedSubtask(traj, 3.0, Q_REF, gain=5.0),
-    )
-    ctrl.set_integral(2000.0, limit=2e-4)
-    q, qd = Q_REF.copy(), np.zeros(6)
-    for k in range(1500):
-        tau = ctrl.torque(k * 1e-3, q, qd)
-        q, qd = rk4_step(P, q, qd, tau + jacobian(q, 3.0)[:2].T @ force, 1e-3)
+    ctrl, _, q = _held_under_load(2000.0, force, seconds=1.5, limit=2e-4)
+    qd = np.zeros(6)
     shift = ctrl.integral.shift
     assert np.all(np.abs(shift) <= 2e-4 + 1e-15) and np.isclose(np.abs(shift).max(), 2e-4)
     ctrl.set_integral(0.0, limit=1.0)
     a = ctrl.torque(2.0, q, qd)
-    ref = TaskSpaceController(P, ctrl.gains, traj, WeightedSubtask(traj, 3.0, Q_REF, gain=5.0))
-    assert np.array_equal(a, ref.torque(2.0, q, qd))
+    assert np.array_equal(a, _hold_ctrl(ctrl.trajectory).torque(2.0, q, qd))
 
 
 @pytest.mark.parametrize(

@@ -73,6 +73,12 @@ def check(cfg: EpisodeConfig) -> None:
         side = plan_grasp(cfg.model_params(), obj).side
     except InfeasiblePlacement as exc:
         raise ValueError(f"the object at {where} cannot be grasped: {exc}") from None
+    check_goal(cfg, obj, goal, side)
+
+
+def check_goal(cfg: EpisodeConfig, obj: GraspObject, goal: tuple[float, float], side: int) -> None:
+    """Raise ValueError naming why ``goal`` [m] cannot be reached with ``obj`` held by a
+    grasp on ``side`` (+1 / -1): too close, too far, or no grasp half-way or there."""
     d = math.hypot(goal[0] - obj.x, goal[1] - obj.y)
     if not GOAL_DISTANCE[0] <= d <= GOAL_DISTANCE[1]:
         lo, hi = GOAL_DISTANCE
@@ -163,7 +169,8 @@ def run(
     obj, goal = object_and_goal(cfg)
     try:
         plan = plan_of(cfg)
-        check(cfg)  # the goal (the object's own plan has passed)
+        assert plan is not None  # with_object gave it an object
+        check_goal(cfg, obj, goal, plan.side)
     except InfeasiblePlacement as exc:
         return infeasible_result(cfg, exc)
     except ValueError as exc:
