@@ -139,6 +139,14 @@ class StiffnessAdaptation:
             self.frozen, g.lo, g.hi, self.rho,
         )  # fmt: skip
 
+    def start_from(self, rho: np.ndarray) -> None:
+        """Continue from the estimate ``rho`` (2, 3) (e.g. a calibration's,
+        :mod:`octarm_mj.calibration`), clipped to [lo, hi]."""
+        r = np.asarray(rho, float)
+        if r.shape != (2, 3) or not np.all(np.isfinite(r)):
+            raise ValueError(f"rho must be a finite (2, 3) array, got {rho!r}")
+        self.rho[:] = np.clip(r, self.gains.lo, self.gains.hi)
+
     def freeze(self, *, keep: tuple[tuple[int, int], ...] = ()) -> None:
         """Stop the update of every parameter except ``keep`` ((row, section) pairs; row 0
         = EI/L0, 1 = K_a)."""

@@ -66,6 +66,9 @@ class GraspTuning:
             point shifted by at most ``hold_ki_limit`` [m, m, rad].
         hold_kp: from the end of the wrap, this Kp [1/s^2] on all three task axes (Kv and
             K_N unchanged; None = the episode's gains throughout).
+        calibrate: with the identification on, first identify the stiffness on a free
+            move from rest to the start configuration (:mod:`octarm_mj.calibration`)
+            and start the grasp's identification from that estimate.
     """
 
     u_touch: float = 2.1
@@ -89,6 +92,7 @@ class GraspTuning:
     hold_ki: float = 0.0
     hold_kp: float | None = None
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
+    calibrate: bool = False
 
 
 def design_grasp(

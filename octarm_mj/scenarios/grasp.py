@@ -27,6 +27,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from ..calibration import calibrate_stiffness
 from ..config import EpisodeConfig
 from ..controller import TaskSpaceController
 from ..hardware import qpos_from_q
@@ -191,6 +192,17 @@ def run_grasp(
         ev = GraspEvents(model, cfg.plant, tn, cyl, switch_at=cfg.switch_at, grip_test=cfg.grip_test)
     else:
         ev = events(model, cfg.plant, tn, cyl)
+    cal = None
+    if tn.calibrate and ctrl.adaptation is not None:
+        cal = calibrate_stiffness(
+            cfg,
+            q0,
+            gains=ctrl.gains,
+            mass_prior=tn.adaptive_mass_prior,
+            posture_gain=tn.approach_posture_gain,
+        )
+        if cal.status == "ok":
+            ctrl.adaptation.start_from(cal.rho)
     log = run_mujoco(
         model,
         data,
@@ -210,6 +222,8 @@ def run_grasp(
         stop=lambda: "finished" if ev.done else None,
     )
     log.extra["n_singular"] = ctrl.n_singular
+    if cal is not None:
+        log.extra["calibration"] = cal.as_dict()
     record_adaptation(log, ctrl)
     return log, ev, xml, model
 
@@ -323,6 +337,7 @@ def finish(
     m.update(video_info)
     m["total_wall_s"] = time.perf_counter() - t0
     m.update(adaptation_metrics(cfg, log))
+    m["calibration"] = log.extra.get("calibration")
     m["plan"] = plan.as_dict() if plan is not None else None
     if video and out and not m.get("video_error"):
         m["video"] = os.path.join(out, f"{name}.mp4")

@@ -1,0 +1,131 @@
+"""Stiffness calibration before a task: identify the arm's stiffness in free space.
+
+A planned grasp may start strongly bent (several J of bending energy). The online
+identification (:mod:`octarm_mj.adaptation`) starts from a model believed softer than
+the plant (``AdaptationGains.prior``, 0.8), and in a bent pose the missing fraction of
+the elastic force is a large load: before the estimate converges, it throws the MuJoCo
+arm off its path, into the object it is about to grasp. :func:`calibrate_stiffness`
+runs the identification first, on the arm alone (the object not yet on the table): the
+arm moves from rest to the task's start configuration along a minimum-jerk path in
+configuration space under the same controller and noise, holds there, and the estimate
+it ends with starts the task (:meth:`StiffnessAdaptation.start_from`).
+
+Only the directions the move excites are identified: the bending of a section that stays
+straight (e.g. the tip section of a planned start, k3 = 0) keeps the prior.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+__all__ = ["Calibration", "calibrate_stiffness"]
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Result of :func:`calibrate_stiffness`.
+
+    Attributes:
+        rho: (2, 3) stiffness estimate relative to the model, rows (EI/L0, K_a), per
+            section [-].
+        status: how the calibration run ended ("ok", or the loop's status).
+        sim_s: simulated time [s]. wall_s: its wall time [s].
+    """
+
+    rho: np.ndarray
+    status: str
+    sim_s: float
+    wall_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (for ``metrics.json``)."""
+        return {
+            "bending": self.rho[0].tolist(),
+            "axial": self.rho[1].tolist(),
+            "status": self.status,
+            "sim_s": self.sim_s,
+            "wall_s": self.wall_s,
+        }
+
+
+def calibrate_stiffness(
+    cfg: Any,
+    q_target: np.ndarray,
+    *,
+    gains: Any,
+    mass_prior: float = 1.0,
+    posture_gain: float = 30.0,
+    move_s: float = 2.0,
+    hold_s: float = 1.0,
+) -> Calibration:
+    """Identify the stiffness of ``cfg``'s MuJoCo arm on a free move from rest to
+    ``q_target`` (6,) [m, m, m, 1/m, 1/m, 1/m].
+
+    Args:
+        cfg: the episode (:class:`~octarm_mj.config.EpisodeConfig`): plant, model, N,
+            timing, noise (seeded from ``cfg.seed``, offset so the task's noise differs).
+        gains: the task-space law's :class:`~octarm_mj.gains.Gains`.
+        mass_prior: factor on the model's masses, as in the task [-].
+        posture_gain: gain [1/s] of the null-space configuration-path sub-task.
+        move_s: duration of the move [s]. hold_s: time held at ``q_target`` [s].
+
+    Returns:
+        :class:`Calibration`; its ``rho`` is the identification's estimate at the end.
+    """
+    from .controller import TaskSpaceController
+    from .hardware import qpos_from_q
+    from .mjcf import build_mjcf
+    from .mjsim import run_mujoco
+    from .scenarios.base import timing
+    from .subtasks import WeightedSubtask
+    from .trajectory import ConfigPath
+
+    ad = cfg.adaptation_gains()
+    if ad is None:
+        raise ValueError("calibrate_stiffness needs the stiffness identification on (cfg.adaptation)")
+    if not (move_s > 0 and hold_s >= 0):
+        raise ValueError(f"need move_s > 0 and hold_s >= 0, got {move_s!r}, {hold_s!r}")
+    t0 = time.perf_counter()
+    tm = timing(cfg)
+    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, cfg.segments, "arm", timestep=tm.timestep))
+    data = mujoco.MjData(model)
+    q_rest = cfg.plant.q_rest  # the arm at rest: its own (the plant's) rest shape
+    data.qpos[:] = qpos_from_q(model, q_rest, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    path = ConfigPath(tuple(q_rest), tuple(np.asarray(q_target, float)), 0.0, move_s)
+    model_p = cfg.model_params()
+    if mass_prior != 1.0:
+        model_p = model_p.scaled(mass=mass_prior)
+    ctrl = TaskSpaceController(
+        model_p,
+        gains,
+        path,
+        WeightedSubtask(path, 3.0, path, gain=posture_gain),
+        observer=cfg.observer(),
+        adaptation=ad,
+    )
+    log = run_mujoco(
+        model,
+        data,
+        ctrl,
+        duration=move_s + hold_s,
+        control_dt=tm.control_dt,
+        delay_steps=tm.delay_steps,
+        snr_db=cfg.snr_db,
+        seed=cfg.seed + CALIBRATION_SEED_OFFSET,
+    )
+    assert ctrl.adaptation is not None
+    return Calibration(
+        rho=ctrl.adaptation.rho.copy(),
+        status=log.status,
+        sim_s=float(log.t[-1]) if len(log.t) else 0.0,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+CALIBRATION_SEED_OFFSET = 7919  # noise seed of the calibration run: the task's + this

@@ -1,0 +1,50 @@
+"""Stiffness calibration on the MuJoCo arm before a task (octarm_mj.calibration).
+
+Against an independent reference: the plant's true stiffness relative to the model
+(1 / the episode's model scale) in the directions the move excites, and the prior where
+it excites nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from octarm_mj.adaptation import AdaptationGains, StiffnessAdaptation
+from octarm_mj.calibration import calibrate_stiffness
+from octarm_mj.config import EpisodeConfig
+from octarm_mj.params import ArmParams
+from octarm_mj.scenarios.design import GRASP_GAINS
+
+# A planned-grasp-like start: sections 1-2 bent, the tip section straight.
+Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.2])
+def test_calibration_finds_the_plants_bending_stiffness(scale):
+    """Model bending stiffness x scale in section 2: after the move and 1 s at the start,
+    the excited bending estimates match the plant / model ratio (1, 1/scale) and the
+    straight tip section stays near the prior (its bending is barely excited: Y = 0 at
+    k3 = 0, and only the move's dynamics and the noise bend it)."""
+    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3, model_bending_scale=(1.0, scale, 1.0))
+    cal = calibrate_stiffness(cfg, Q_START, gains=GRASP_GAINS, mass_prior=0.85)
+    assert cal.status == "ok"
+    assert cal.sim_s == pytest.approx(3.0, abs=2e-3)
+    # Measured within 0.08 % (seed 3, 60 dB; N = 10 MuJoCo segments read as constant
+    # curvature): asserted at 1 %.
+    np.testing.assert_allclose(cal.rho[0, :2], [1.0, 1.0 / scale], rtol=0.01)
+    # Measured 0.834 / 0.821 against the prior 0.8.
+    assert abs(cal.rho[0, 2] - AdaptationGains().prior) < 0.05
+
+
+def test_start_from_clips_and_validates():
+    ad = StiffnessAdaptation(ArmParams().arrays, AdaptationGains())
+    ad.start_from(np.array([[0.4, 1.0, 2.0], [0.9, 1.1, 1.2]]))
+    np.testing.assert_array_equal(ad.rho, [[0.5, 1.0, 1.5], [0.9, 1.1, 1.2]])
+    with pytest.raises(ValueError, match="rho must be a finite"):
+        ad.start_from(np.ones(6))
+
+
+def test_calibration_needs_the_identification():
+    with pytest.raises(ValueError, match="identification on"):
+        calibrate_stiffness(EpisodeConfig(scenario="grasp", adaptation=False), Q_START, gains=GRASP_GAINS)
