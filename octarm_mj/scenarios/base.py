@@ -29,6 +29,7 @@ __all__ = [
     "checkpointer",
     "gains_of",
     "gains_name",
+    "infeasible_result",
     "run_episode",
     "timing",
     "write_metrics",
@@ -259,3 +260,20 @@ def run_episode(
     if out:
         res.write(out)
     return res.metrics
+
+
+def infeasible_result(cfg: EpisodeConfig, exc: Any) -> ScenarioResult:
+    """The result of a placement the planner rejected (nothing simulated); ``exc`` an
+    :class:`~octarm_mj.planner.InfeasiblePlacement`."""
+    m = {
+        "scenario": cfg.scenario,
+        "status": "infeasible",
+        "message": str(exc),
+        "success": False,
+        "reason": f"infeasible placement: {exc.reason}",
+        "ran_to_end": False,
+        "criteria": {},
+        "seed": cfg.seed,
+        "object": [cfg.object_x, cfg.object_y, cfg.cylinder_radius],
+    }
+    return ScenarioResult(m, None)

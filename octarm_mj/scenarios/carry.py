@@ -27,9 +27,9 @@ import numpy as np
 
 from ..config import EpisodeConfig
 from ..planner import GraspObject, InfeasiblePlacement, plan_grasp
-from .base import ScenarioResult
+from .base import ScenarioResult, infeasible_result
 from .carry_events import CARRY, CARRY_PHASES, DONE, RELEASE, CarryEvents
-from .grasp import finish, infeasible_result, plan_of, run_recorded
+from .grasp import finish, plan_of, run_recorded
 from .metrics import Criterion, fmt_mm, grasp_run_end, judge, penetration_criterion, wrap_criterion
 
 __all__ = ["carry_metrics", "check", "run", "summary_lines"]

@@ -36,7 +36,7 @@ from ..mjsim import MjLog, run_mujoco
 from ..planner import GraspObject, GraspPlan, InfeasiblePlacement, plan_grasp
 from ..subtasks import WeightedSubtask
 from ..trajectory import ConfigPath
-from .base import ScenarioResult, checkpointer, gains_of, timing
+from .base import ScenarioResult, checkpointer, gains_of, infeasible_result, timing
 from .design import GRASP_GAINS, GraspTuning, design_grasp
 from .events import PHASES, GraspEvents
 from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duration, slide_without_arm
@@ -348,22 +348,6 @@ def finish(
         return mujoco_figures(o, log, name, ev.contact_time, ev.contact_force)
 
     return ScenarioResult(m, log, model_xml=xml, figures=figures)
-
-
-def infeasible_result(cfg: EpisodeConfig, exc: InfeasiblePlacement) -> ScenarioResult:
-    """The result of a placement the planner rejected (nothing simulated)."""
-    m = {
-        "scenario": cfg.scenario,
-        "status": "infeasible",
-        "message": str(exc),
-        "success": False,
-        "reason": f"infeasible placement: {exc.reason}",
-        "ran_to_end": False,
-        "criteria": {},
-        "seed": cfg.seed,
-        "object": [cfg.object_x, cfg.object_y, cfg.cylinder_radius],
-    }
-    return ScenarioResult(m, None)
 
 
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:
