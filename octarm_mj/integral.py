@@ -23,9 +23,18 @@ class TaskIntegral:
             otherwise). 0 on every axis: inactive.
         limit: largest set-point shift (3,) or scalar [m, m, rad] (anti-windup).
         kp, kv: (3,) the law's gains [1/s^2, 1/s].
+        measured: integrate the error of a *measured* pose of the task point instead of
+            the model's: each step the loop gives :meth:`measure` the offset
+            x_model - x_measured (3,) [m, m, rad], and the integral adds its change since
+            the first measurement to the law's error. It then holds the measured point
+            where it was (relative to the trajectory) when the integral began, which also
+            removes the model's own error under load: the MuJoCo arm deforms within a
+            section under contact forces, which the constant-curvature pose cannot see.
     """
 
-    def __init__(self, ki: Any, limit: Any, kp: np.ndarray, kv: np.ndarray) -> None:
+    def __init__(
+        self, ki: Any, limit: Any, kp: np.ndarray, kv: np.ndarray, *, measured: bool = False
+    ) -> None:
         k = np.broadcast_to(np.asarray(ki, float), (3,)).copy()
         lim = np.broadcast_to(np.asarray(limit, float), (3,)).copy()
         if not (np.all(np.isfinite(k)) and np.all(k >= 0)):
@@ -39,14 +48,29 @@ class TaskIntegral:
         self.z = np.zeros(3)
         self._z_max = np.where(k > 0, lim / np.where(k > 0, self._gain, 1.0), 0.0)
         self._t: float | None = None
+        self.measured = bool(measured)
+        self.offset: np.ndarray | None = None  # x_model - x_measured, latest (3,)
+        self.offset0: np.ndarray | None = None  # ... at the first measurement (3,)
 
     @property
     def shift(self) -> np.ndarray:
         """The set-point shift K_p^-1 K_I z (3,) [m, m, rad]."""
         return self._gain * self.z
 
+    def measure(self, offset: np.ndarray) -> None:
+        """The measured pose's offset x_model - x_measured (3,) [m, m, rad] (``measured``)."""
+        o = np.array(offset, float)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"offset must be 3 finite numbers, got {offset!r}")
+        if self.offset0 is None:
+            self.offset0 = o.copy()
+        self.offset = o
+
     def update(self, t: float, e: np.ndarray) -> None:
-        """Integrate the error e (3,) of the call at time t [s] (the step since the last)."""
+        """Integrate the error e (3,) of the call at time t [s] (the step since the last);
+        with ``measured``, e plus the offset's change since the first :meth:`measure`."""
+        if self.offset is not None and self.offset0 is not None:
+            e = e + (self.offset - self.offset0)
         if self._t is not None and t > self._t:
             self.z = np.clip(self.z + (t - self._t) * e, -self._z_max, self._z_max)
         self._t = float(t)

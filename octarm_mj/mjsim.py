@@ -26,6 +26,7 @@ import numpy as np
 
 from .controller import TaskSpaceController
 from .hardware import _material_pose_kernel, arm_index, estimate, material_pose
+from .kinematics import pose
 from .plant_io import PlantIO
 from .simulate import save_log, warm_up
 from .validation import all_finite
@@ -236,6 +237,11 @@ def run_mujoco(
                             data.xpos[ix.point_body], data.qpos[ix.hinge_qpos], u_pose, L["x_mj"][k : k + 1]
                         )
                         u_arr[k], sing[k] = st.u, st.singular
+                        integ = getattr(controller, "integral", None)
+                        if integ is not None and integ.measured:
+                            # The measured pose: MuJoCo's, plus the sensor noise as the
+                            # controller's own pose carries it (x - pose(q_hat)).
+                            integ.measure(pose(qh, st.u) - L["x_mj"][k])
                     else:
                         L["x_mj"][k] = material_pose(model, data, 3.0)
                 else:

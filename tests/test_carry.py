@@ -41,7 +41,7 @@ def test_goal_fields_apply_to_carry_only():
 @pytest.mark.xfail(
     strict=True,
     reason="known failure (README, limitations): the object slips in the wrap during the "
-    "carry (several cm) and the uncurl drags it, so it ends ~1.5 cm from the goal",
+    "carry (4.6 cm) and the uncurl drags it 4.1 cm, so it ends 4.7 cm from the goal",
 )
 def test_default_carry_places_the_object():
     from octarm_mj.scenarios import run_episode

@@ -143,31 +143,16 @@ def test_cli_refuses_bad_objects_before_simulating(argv, needle, capsys, tmp_pat
 @pytest.mark.parametrize(
     "obj",
     [
-        pytest.param(
-            (0.55, 0.30, 0.05),
-            id="left-wrap-R50mm",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known failure (README, limitations): the hold test moves it 10.8 mm, "
-                "over the 10 mm criterion (wrap 254 deg)",
-            ),
-        ),
-        pytest.param(
-            (0.40, -0.20, 0.03),
-            id="right-wrap-R30mm",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known failure (README, limitations): the wrap reaches 140 deg, "
-                "below 180 deg (adapting only the tip section's bending in contact)",
-            ),
-        ),
+        pytest.param((0.55, 0.30, 0.05), id="left-wrap-R50mm"),
+        pytest.param((0.40, -0.20, 0.03), id="right-wrap-R30mm"),
     ],
 )
 def test_planned_grasps_hold_on_mujoco(obj):
-    # End to end on the MuJoCo plant (60 dB, seed 0, stiffness identified online): a
-    # large object wrapped on the arm's left, a small one on its right. Every grasp
-    # criterion must pass (wrap >= 180 deg, hold <= 10 mm, penetration <= 2 mm), and the
-    # object must not move more than 5 mm before the wrap starts.
+    # End to end on the MuJoCo plant (60 dB, seed 0, stiffness calibrated, then identified
+    # online): a large object wrapped on the arm's left, a small one on its right
+    # (measured: wrap 254 / 293 deg, hold 6.2 / 6.9 mm, penetration 0.42 / 0.30 mm). Every
+    # grasp criterion must pass (wrap >= 180 deg, hold <= 10 mm, penetration <= 2 mm), and
+    # the object must not move more than 5 mm before the wrap starts.
     from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios import run_episode
 

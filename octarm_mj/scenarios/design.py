@@ -63,7 +63,9 @@ class GraspTuning:
             0.97 k_max), r_arm half-way between u_c and the tip).
         hold_ki: from the end of the wrap, integral action K_I [1/s^3] on the held
             point's pose (:meth:`TaskSpaceController.set_integral`; 0 = off), the set
-            point shifted by at most ``hold_ki_limit`` [m, m, rad].
+            point shifted by at most ``hold_ki_limit`` [m, m, rad]; with
+            ``hold_ki_measured`` on the held point's measured (MuJoCo) pose, held where
+            it was at the end of the wrap (:class:`~octarm_mj.integral.TaskIntegral`).
         hold_kp: from the end of the wrap, this Kp [1/s^2] on all three task axes (Kv and
             K_N unchanged; None = the episode's gains throughout).
         calibrate: with the identification on, first identify the stiffness on a free
@@ -92,6 +94,7 @@ class GraspTuning:
     hold_ki: float = 0.0
     hold_kp: float | None = None
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
+    hold_ki_measured: bool = False
     calibrate: bool = False
 
 

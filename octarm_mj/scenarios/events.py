@@ -169,7 +169,9 @@ class GraspEvents:
         if self.tuning.hold_kp is not None:
             ctrl.set_gains(replace(ctrl.gains, kp=(self.tuning.hold_kp,) * 3))
         if self.tuning.hold_ki > 0:
-            ctrl.set_integral(self.tuning.hold_ki, limit=self.tuning.hold_ki_limit)
+            ctrl.set_integral(
+                self.tuning.hold_ki, limit=self.tuning.hold_ki_limit, measured=self.tuning.hold_ki_measured
+            )
         self.hold_ref = center.copy()
         self.t_hold0 = t
         self.phase = HOLD

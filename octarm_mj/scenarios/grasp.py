@@ -86,21 +86,26 @@ def check(cfg: EpisodeConfig) -> None:
 
 
 # A planned grasp's choices where they differ from the demonstration's (docs/planner.md):
-# in contact only the tip section's bending estimate keeps adapting (the planned touching
-# configurations load sections 1-2, whose estimates otherwise absorb the contact forces
-# and rise above the plant's, a negative spring that flips the arm), and the hold is
-# stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p times its
-# task-space inertia, ~0.3 kg) with integral action on its pose (K_I = 2000 1/s^3, a
-# time constant K_p / K_I of 0.4 s), so the table's friction cannot keep the object
-# where a push left it.
+# - the stiffness is calibrated on a free move to the (often strongly bent) start before
+#   the object is placed: the prior's missing elastic force would throw the arm off its
+#   path at the start;
+# - in contact only the tip section's bending estimate keeps adapting: the planned
+#   touching configurations load sections 1-2, whose estimates otherwise absorb the
+#   contact forces and rise above the plant's, a negative spring that flips the arm;
+# - the hold is stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p
+#   times its task-space inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time
+#   constant K_p / K_I of 0.4 s) on the held point's measured pose: neither the table's
+#   friction (keeping the object where a push left it) nor the arm's deformation within a
+#   section under load (unseen by the constant-curvature estimate) lets the point give way.
 PLANNED_ADAPT_IN_CONTACT = (2,)
 PLANNED_HOLD_KP = 800.0
 PLANNED_HOLD_KI = 2000.0
+PLANNED_CALIBRATE = True
 
 
 def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
     """``tuning`` with the plan's touching configuration, contact, side and wrap set point,
-    and the planned grasp's contact adaptation and hold gains."""
+    and the planned grasp's calibration, contact adaptation and hold gains."""
     return replace(
         tuning,
         q_touch=plan.q_touch,
@@ -110,6 +115,8 @@ def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
         adapt_in_contact=PLANNED_ADAPT_IN_CONTACT,
         hold_kp=PLANNED_HOLD_KP,
         hold_ki=PLANNED_HOLD_KI,
+        calibrate=PLANNED_CALIBRATE,
+        hold_ki_measured=True,
     )
 
 
@@ -361,6 +368,11 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
         ]
     else:
         lines0 = []
+    if cal := m.get("calibration"):
+        est = ", ".join(f"{x:.2f}" for x in cal["bending"])
+        lines0.append(
+            f"  calibration ({cal['sim_s']:.0f} s free move to the start): EI estimate {est} x the model"
+        )
     if m.get("status") == "infeasible":
         return lines0
     if m.get("contact_time_s") is None:
