@@ -753,3 +753,52 @@ def test_set_gains_equals_a_controller_built_with_them_and_drops_the_integral():
         assert np.array_equal(a.torque(0.001 * k, q, qd), b.torque(0.001 * k, q, qd))
     with pytest.raises(ValueError, match="gains must be a Gains"):
         a.set_gains((800.0, 20.0, 10.0))
+
+
+def test_measured_integral_brings_the_measured_pose_to_the_trajectory():
+    """With ``measured``, the integral acts on x_measured = x_model + d: a measurement
+    that departs from the model by d (here from t = 0.5 s on, as the MuJoCo arm's pose
+    departs from the constant-curvature estimate under load) is brought back to the
+    trajectory; the model's own pose then ends d off it (closed form: e = d)."""
+    traj = HoldPose(tuple(pose(Q_REF, 3.0)))
+    ctrl = _hold_ctrl(traj)
+    ctrl.set_integral(2000.0, limit=(0.05, 0.05, 0.5), measured=True)
+    from octarm_mj.simulate import rk4_step
+
+    d = np.array([0.002, -0.001, 0.01])  # [m, m, rad]
+    q, qd, h = Q_REF.copy(), np.zeros(6), 1e-3
+    for k in range(4000):
+        t = k * h
+        tau = ctrl.torque(t, q, qd)
+        ctrl.integral.measure(-d if t >= 0.5 else np.zeros(3))  # x_model - x_measured
+        q, qd = rk4_step(P, q, qd, tau, h)
+    x_model = pose(q, 3.0)
+    x_d = np.asarray(traj(0.0)[0])
+    assert np.abs(x_model + d - x_d).max() < 1e-6  # measured 3e-9
+    assert np.abs(x_model - x_d).max() > 1e-3  # the model's pose really moved
+
+
+def test_mujoco_loop_feeds_the_measured_integral():
+    """run_mujoco gives a measured integral pose(q_hat, u) - MuJoCo's pose of u each step
+    (the same noise as the controller's own pose); the first one is its reference."""
+    import mujoco
+
+    from octarm_mj.hardware import qpos_from_q
+    from octarm_mj.mjcf import build_mjcf
+    from octarm_mj.mjsim import run_mujoco
+
+    model = mujoco.MjModel.from_xml_string(build_mjcf(P, 4, "arm"))
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_from_q(model, Q_REF, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    ctrl = _hold_ctrl(HoldPose(tuple(pose(Q_REF, 3.0))))
+    ctrl.set_integral(100.0, limit=0.01, measured=True)
+    log = run_mujoco(model, data, ctrl, duration=0.05, snr_db=50.0, seed=1)
+    integ = ctrl.integral
+    assert integ.offset is not None and integ.offset0 is not None
+    np.testing.assert_allclose(integ.offset, pose(log.q_hat[-1], 3.0) - log.x_mj[-1], atol=1e-12)
+    np.testing.assert_allclose(integ.offset0, pose(log.q_hat[0], 3.0) - log.x_mj[0], atol=1e-12)
+    # N = 4 segments per section: the model's and MuJoCo's poses of the tip differ
+    assert np.abs(integ.offset).max() > 1e-6
+    with pytest.raises(ValueError, match="offset must be 3 finite"):
+        integ.measure(np.array([0.0, np.nan, 0.0]))

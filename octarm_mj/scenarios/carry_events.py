@@ -76,6 +76,9 @@ class CarryEvents(GraspEvents):
         self._rel0: np.ndarray | None = None
         self._curl: Any = None
         self._rho_free: np.ndarray | None = None
+        self._rho_contact: np.ndarray | None = None  # the estimate when the release began
+        self.t_release0 = 0.0
+        self.uncurl_s = 0.0
         self.duration = tuning.approach_s + 0.5 + tuning.wrap_s + 25.0  # upper bound [s]
 
     @property
@@ -117,6 +120,7 @@ class CarryEvents(GraspEvents):
         elif self.phase in (RELEASE, RETRACT):
             assert self.release_ref is not None
             self.release_move = max(self.release_move, float(np.linalg.norm(center - self.release_ref)))
+            self._ramp_estimate(t, ctrl)
             if self.phase == RELEASE and t >= self.t_release_end:
                 self._start_retract(t, ctrl)
             elif self.phase == RETRACT and t >= self.t_retract_end:
@@ -186,12 +190,24 @@ class CarryEvents(GraspEvents):
         ad = getattr(ctrl, "adaptation", None)
         if ad is not None:
             # In contact the bending estimates absorbed the object's resistance (the
-            # squeeze); to let go, the model returns to the free arm's estimate.
-            if self._rho_free is not None:
-                ad.rho[:] = self._rho_free
+            # squeeze); to let go, the model returns to the free arm's estimate, linearly
+            # while the curl set point ramps to straight (at once, the tip section's
+            # feed-forward would drop while it is still curled: it snaps open, k3 from
+            # -16 to +14 1/m within 0.25 s in the default carry, and flings the object).
+            self._rho_contact = ad.rho.copy()
             ad.freeze(keep=())
-        self.t_release_end = t + abs(float(qh[5])) / UNCURL_RATE + 1.0
+        self.t_release0 = t
+        self.uncurl_s = abs(float(qh[5])) / UNCURL_RATE
+        self.t_release_end = t + self.uncurl_s + 1.0
         self.phase = RELEASE
+
+    def _ramp_estimate(self, t: float, ctrl: TaskSpaceController) -> None:
+        """The stiffness estimate from the contact's to the free arm's over the uncurl."""
+        ad = getattr(ctrl, "adaptation", None)
+        if ad is None or self._rho_free is None or self._rho_contact is None:
+            return
+        a = min(1.0, (t - self.t_release0) / self.uncurl_s) if self.uncurl_s > 0 else 1.0
+        ad.rho[:] = self._rho_contact + a * (self._rho_free - self._rho_contact)
 
     def _start_retract(self, t, ctrl) -> None:
         x0 = np.asarray(ctrl.trajectory(t)[0])
