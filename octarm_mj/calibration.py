@@ -43,13 +43,12 @@ class Calibration:
     wall_s: float
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form (for ``metrics.json``)."""
+        """JSON-ready form (for ``metrics.json``), without the wall time."""
         return {
             "bending": self.rho[0].tolist(),
             "axial": self.rho[1].tolist(),
             "status": self.status,
             "sim_s": self.sim_s,
-            "wall_s": self.wall_s,
         }
 
 

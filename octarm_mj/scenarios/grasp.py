@@ -230,7 +230,7 @@ def run_grasp(
     )
     log.extra["n_singular"] = ctrl.n_singular
     if cal is not None:
-        log.extra["calibration"] = cal.as_dict()
+        log.extra.update(calibration=cal.as_dict(), calibration_wall_s=cal.wall_s)
     record_adaptation(log, ctrl)
     return log, ev, xml, model
 
@@ -344,7 +344,7 @@ def finish(
     m.update(video_info)
     m["total_wall_s"] = time.perf_counter() - t0
     m.update(adaptation_metrics(cfg, log))
-    m["calibration"] = log.extra.get("calibration")
+    m.update({k: log.extra.get(k) for k in ("calibration", "calibration_wall_s")})
     m["plan"] = plan.as_dict() if plan is not None else None
     if video and out and not m.get("video_error"):
         m["video"] = os.path.join(out, f"{name}.mp4")
