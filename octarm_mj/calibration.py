@@ -76,12 +76,10 @@ def calibrate_stiffness(
     Returns:
         :class:`Calibration`; its ``rho`` is the identification's estimate at the end.
     """
-    from .controller import TaskSpaceController
     from .hardware import qpos_from_q
     from .mjcf import build_mjcf
     from .mjsim import run_mujoco
-    from .scenarios.base import timing
-    from .subtasks import WeightedSubtask
+    from .scenarios.base import path_controller, timing
     from .trajectory import ConfigPath
 
     ad = cfg.adaptation_gains()
@@ -97,17 +95,7 @@ def calibrate_stiffness(
     data.qpos[:] = qpos_from_q(model, q_rest, qpos=data.qpos)
     mujoco.mj_forward(model, data)
     path = ConfigPath(tuple(q_rest), tuple(np.asarray(q_target, float)), 0.0, move_s)
-    model_p = cfg.model_params()
-    if mass_prior != 1.0:
-        model_p = model_p.scaled(mass=mass_prior)
-    ctrl = TaskSpaceController(
-        model_p,
-        gains,
-        path,
-        WeightedSubtask(path, 3.0, path, gain=posture_gain),
-        observer=cfg.observer(),
-        adaptation=ad,
-    )
+    ctrl = path_controller(cfg, gains, path, mass_prior=mass_prior, posture_gain=posture_gain)
     log = run_mujoco(
         model,
         data,

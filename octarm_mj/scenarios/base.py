@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..config import EpisodeConfig, save_config
-from ..controller import Gains
+from ..controller import Gains, TaskSpaceController
 from ..mjcf import TIMESTEP
 from . import get, info
 
@@ -30,6 +30,7 @@ __all__ = [
     "gains_of",
     "gains_name",
     "infeasible_result",
+    "path_controller",
     "run_episode",
     "timing",
     "write_metrics",
@@ -128,6 +129,29 @@ def gains_of(cfg: EpisodeConfig, default: Gains) -> Gains:
     kv = cfg.kv if cfg.kv is not None else default.kv[0]
     kn = cfg.kn if cfg.kn is not None else default.kn[0]
     return Gains(kp=(kp,) * 3, kv=(kv,) * 3, kn=(kn,) * 6)
+
+
+def path_controller(
+    cfg: EpisodeConfig, gains: Gains, path: Any, *, mass_prior: float, posture_gain: float
+) -> TaskSpaceController:
+    """The controller of ``cfg`` following a configuration path (its tip image as the
+    task, the path itself as the weighted null-space sub-task with ``posture_gain``
+    [1/s]), with the episode's observer and identification; with the identification on,
+    its model's masses scaled by ``mass_prior`` [-]."""
+    from ..subtasks import WeightedSubtask
+
+    adaptation = cfg.adaptation_gains()
+    model_p = cfg.model_params()
+    if adaptation is not None and mass_prior != 1.0:
+        model_p = model_p.scaled(mass=mass_prior)
+    return TaskSpaceController(
+        model_p,
+        gains,
+        path,
+        WeightedSubtask(path, 3.0, path, gain=posture_gain),
+        observer=cfg.observer(),
+        adaptation=adaptation,
+    )
 
 
 def gains_name(g: Gains) -> str:

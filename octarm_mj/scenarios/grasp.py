@@ -29,14 +29,12 @@ import numpy as np
 
 from ..calibration import calibrate_stiffness
 from ..config import EpisodeConfig
-from ..controller import TaskSpaceController
 from ..hardware import qpos_from_q
 from ..mjcf import Cylinder, build_mjcf
 from ..mjsim import MjLog, run_mujoco
 from ..planner import GraspObject, GraspPlan, InfeasiblePlacement, plan_grasp
-from ..subtasks import WeightedSubtask
 from ..trajectory import ConfigPath
-from .base import ScenarioResult, checkpointer, gains_of, infeasible_result, timing
+from .base import ScenarioResult, checkpointer, gains_of, infeasible_result, path_controller, timing
 from .design import GRASP_GAINS, GraspTuning, design_grasp
 from .events import PHASES, GraspEvents
 from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duration, slide_without_arm
@@ -183,17 +181,12 @@ def run_grasp(
     data.qpos[:] = qpos_from_q(model, q0, qpos=data.qpos)
     mujoco.mj_forward(model, data)
     traj = ConfigPath(tuple(q0), tuple(q_end), 0.5, tn.approach_s)
-    adaptation = cfg.adaptation_gains()
-    model_p = cfg.model_params()
-    if adaptation is not None and tn.adaptive_mass_prior != 1.0:
-        model_p = model_p.scaled(mass=tn.adaptive_mass_prior)
-    ctrl = TaskSpaceController(
-        model_p,
+    ctrl = path_controller(
+        cfg,
         gains_of(cfg, GRASP_GAINS),
         traj,
-        WeightedSubtask(traj, 3.0, traj, gain=tn.approach_posture_gain),
-        observer=cfg.observer(),
-        adaptation=adaptation,
+        mass_prior=tn.adaptive_mass_prior,
+        posture_gain=tn.approach_posture_gain,
     )
     if events is None:
         ev = GraspEvents(model, cfg.plant, tn, cyl, switch_at=cfg.switch_at, grip_test=cfg.grip_test)
