@@ -17,7 +17,7 @@ straight (e.g. the tip section of a planned start, k3 = 0) keeps the prior.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import mujoco
@@ -60,7 +60,8 @@ def calibrate_stiffness(
     mass_prior: float = 1.0,
     posture_gain: float = 30.0,
     move_s: float = 2.0,
-    hold_s: float = 1.0,
+    hold_s: float = 3.0,
+    rate: float | None = None,
 ) -> Calibration:
     """Identify the stiffness of ``cfg``'s MuJoCo arm on a free move from rest to
     ``q_target`` (6,) [m, m, m, 1/m, 1/m, 1/m].
@@ -72,6 +73,8 @@ def calibrate_stiffness(
         mass_prior: factor on the model's masses, as in the task [-].
         posture_gain: gain [1/s] of the null-space configuration-path sub-task.
         move_s: duration of the move [s]. hold_s: time held at ``q_target`` [s].
+        rate: the identification's rate gamma [1/s] during the calibration (default
+            ``CALIBRATION_RATE``; the task's own rate is unchanged).
 
     Returns:
         :class:`Calibration`; its ``rho`` is the identification's estimate at the end.
@@ -87,6 +90,7 @@ def calibrate_stiffness(
         raise ValueError("calibrate_stiffness needs the stiffness identification on (cfg.adaptation)")
     if not (move_s > 0 and hold_s >= 0):
         raise ValueError(f"need move_s > 0 and hold_s >= 0, got {move_s!r}, {hold_s!r}")
+    ad = replace(ad, rate=CALIBRATION_RATE if rate is None else rate)
     t0 = time.perf_counter()
     tm = timing(cfg)
     model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, cfg.segments, "arm", timestep=tm.timestep))
@@ -95,7 +99,7 @@ def calibrate_stiffness(
     data.qpos[:] = qpos_from_q(model, q_rest, qpos=data.qpos)
     mujoco.mj_forward(model, data)
     path = ConfigPath(tuple(q_rest), tuple(np.asarray(q_target, float)), 0.0, move_s)
-    ctrl = path_controller(cfg, gains, path, mass_prior=mass_prior, posture_gain=posture_gain)
+    ctrl = path_controller(cfg, gains, path, mass_prior=mass_prior, posture_gain=posture_gain, adaptation=ad)
     log = run_mujoco(
         model,
         data,
@@ -116,3 +120,8 @@ def calibrate_stiffness(
 
 
 CALIBRATION_SEED_OFFSET = 7919  # noise seed of the calibration run: the task's + this
+# The calibration's identification rate [1/s], below the task's (15 1/s): in strongly bent
+# starts (|k2| near 10 1/m) the MuJoCo chain's departure from constant curvature reaches
+# the residual, and at 15 1/s the estimates there run to their bounds (0.5 or 1.5 with an
+# exact model); at 3 1/s over a 3 s hold they settle (docs/planner.md).
+CALIBRATION_RATE = 3.0

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from octarm_mj.adaptation import AdaptationGains, StiffnessAdaptation
-from octarm_mj.calibration import calibrate_stiffness
+from octarm_mj.calibration import CALIBRATION_RATE, calibrate_stiffness
 from octarm_mj.config import EpisodeConfig
 from octarm_mj.params import ArmParams
 from octarm_mj.scenarios.design import GRASP_GAINS
@@ -20,21 +20,37 @@ from octarm_mj.scenarios.design import GRASP_GAINS
 Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])
 
 
+# A strongly bent start of a close placement (section 2 bent 9.7 1/m, about 160 deg).
+Q_BENT = np.array([0.29, 0.29, 0.30, 0.31, 9.74, 0.0])
+
+
+@pytest.mark.parametrize("q_start", [Q_START, Q_BENT], ids=["bent", "strongly_bent"])
 @pytest.mark.parametrize("scale", [1.0, 1.2])
-def test_calibration_finds_the_plants_bending_stiffness(scale):
-    """Model bending stiffness x scale in section 2: after the move and 1 s at the start,
-    the excited bending estimates match the plant / model ratio (1, 1/scale) and the
-    straight tip section stays near the prior (its bending is barely excited: Y = 0 at
+def test_calibration_finds_the_plants_bending_stiffness(scale, q_start):
+    """Model bending stiffness x scale in section 2: after the 2 s move and 3 s at the
+    start, the excited bending estimates match the plant / model ratio (1, 1/scale) and
+    the straight tip section stays near the prior (its bending is barely excited: Y = 0 at
     k3 = 0, and only the move's dynamics and the noise bend it)."""
     cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3, model_bending_scale=(1.0, scale, 1.0))
-    cal = calibrate_stiffness(cfg, Q_START, gains=GRASP_GAINS, mass_prior=0.85)
+    cal = calibrate_stiffness(cfg, q_start, gains=GRASP_GAINS, mass_prior=0.85)
     assert cal.status == "ok"
-    assert cal.sim_s == pytest.approx(3.0, abs=2e-3)
-    # Measured within 0.08 % (seed 3, 60 dB; N = 10 MuJoCo segments read as constant
-    # curvature): asserted at 1 %.
+    assert cal.sim_s == pytest.approx(5.0, abs=2e-3)  # 2 s move, 3 s hold
+    # Measured within 0.08 % (bent) and 0.26 % (strongly bent) (seed 3, 60 dB; N = 10
+    # MuJoCo segments read as constant curvature): asserted at 1 %.
     np.testing.assert_allclose(cal.rho[0, :2], [1.0, 1.0 / scale], rtol=0.01)
-    # Measured 0.834 / 0.821 against the prior 0.8.
-    assert abs(cal.rho[0, 2] - AdaptationGains().prior) < 0.05
+    # Measured 0.81-0.88 against the prior 0.8.
+    assert abs(cal.rho[0, 2] - AdaptationGains().prior) < 0.1
+
+
+def test_calibration_at_the_tasks_rate_runs_off_in_a_strongly_bent_start():
+    """Why the calibration identifies at CALIBRATION_RATE (3 1/s), not at the task's
+    15 1/s: in the strongly bent start, with an exact model, the estimates at 15 1/s run
+    to their bounds (measured 0.51 and 1.49 for sections 1-2's bending) and the run
+    diverges; at 3 1/s they settle within 1 % (above)."""
+    assert CALIBRATION_RATE == 3.0 and AdaptationGains().rate == 15.0
+    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3)
+    cal = calibrate_stiffness(cfg, Q_BENT, gains=GRASP_GAINS, mass_prior=0.85, rate=15.0)
+    assert cal.status != "ok" or np.abs(cal.rho[0, :2] - 1.0).max() > 0.3
 
 
 def test_start_from_clips_and_validates():

@@ -132,15 +132,23 @@ def gains_of(cfg: EpisodeConfig, default: Gains) -> Gains:
 
 
 def path_controller(
-    cfg: EpisodeConfig, gains: Gains, path: Any, *, mass_prior: float, posture_gain: float
+    cfg: EpisodeConfig,
+    gains: Gains,
+    path: Any,
+    *,
+    mass_prior: float,
+    posture_gain: float,
+    adaptation: Any = None,
 ) -> TaskSpaceController:
     """The controller of ``cfg`` following a configuration path (its tip image as the
     task, the path itself as the weighted null-space sub-task with ``posture_gain``
-    [1/s]), with the episode's observer and identification; with the identification on,
-    its model's masses scaled by ``mass_prior`` [-]."""
+    [1/s]), with the episode's observer and identification (``adaptation``: other
+    :class:`~octarm_mj.adaptation.AdaptationGains` than the episode's); with the
+    identification on, its model's masses scaled by ``mass_prior`` [-]."""
     from ..subtasks import WeightedSubtask
 
-    adaptation = cfg.adaptation_gains()
+    if adaptation is None:
+        adaptation = cfg.adaptation_gains()
     model_p = cfg.model_params()
     if adaptation is not None and mass_prior != 1.0:
         model_p = model_p.scaled(mass=mass_prior)
