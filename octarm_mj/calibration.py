@@ -57,7 +57,7 @@ def calibrate_stiffness(
     q_target: np.ndarray,
     *,
     gains: Any,
-    mass_prior: float = 1.0,
+    mass_prior: float | tuple = 1.0,
     posture_gain: float = 30.0,
     move_s: float = 2.0,
     hold_s: float = 3.0,

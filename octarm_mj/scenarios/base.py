@@ -136,7 +136,7 @@ def path_controller(
     gains: Gains,
     path: Any,
     *,
-    mass_prior: float,
+    mass_prior: float | tuple,
     posture_gain: float,
     adaptation: Any = None,
 ) -> TaskSpaceController:

@@ -55,7 +55,7 @@ class GraspTuning:
             squeeze bounded by the estimate's upper bound); freezing the axial ones keeps
             the contact's axial loads from over-stretching the sections.
         adaptive_mass_prior: with the stiffness identification on, the controller scales
-            its model's masses by this factor [-]. Masses are not identified, and a model
+            its model's masses by this factor [-] (one, or one per section). Masses are not identified, and a model
             that over-estimates them scales every gain of eq. (10) up towards the limit the
             MuJoCo arm's fast modes set; 0.85 keeps a +20 % mass error at x1.02.
         side: +1 the cylinder on the arm's left (wrapped with positive k3), -1 on its right.
@@ -88,7 +88,7 @@ class GraspTuning:
     approach_posture_gain: float = 30.0
     wrap_hold_gains: tuple = (3.0, 3.0, 10.0)
     adapt_in_contact: tuple = (0, 1, 2)
-    adaptive_mass_prior: float = 0.85
+    adaptive_mass_prior: float | tuple = 0.85
     side: int = 1
     k_wrap: float | None = None
     hold_ki: float = 0.0
