@@ -55,9 +55,10 @@ class GraspTuning:
             squeeze bounded by the estimate's upper bound); freezing the axial ones keeps
             the contact's axial loads from over-stretching the sections.
         adaptive_mass_prior: with the stiffness identification on, the controller scales
-            its model's masses by this factor [-] (one, or one per section). Masses are not identified, and a model
-            that over-estimates them scales every gain of eq. (10) up towards the limit the
-            MuJoCo arm's fast modes set; 0.85 keeps a +20 % mass error at x1.02.
+            its model's masses by this factor [-] (one, or one per section). Masses are not
+            identified, and a model that over-estimates them scales every gain of eq. (10)
+            up towards the limit the MuJoCo arm's fast modes set; 0.85 keeps a +20 % mass
+            error at x1.02.
         side: +1 the cylinder on the arm's left (wrapped with positive k3), -1 on its right.
         k_wrap: the wrap's k3 set point [1/m] (None: side x min(squeeze / (R + r_arm),
             0.97 k_max), r_arm half-way between u_c and the tip).
