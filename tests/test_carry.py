@@ -40,8 +40,8 @@ def test_goal_fields_apply_to_carry_only():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known failure (README, limitations): placed 5.2 mm from the goal, but the "
-    "release moves it 13 mm (criterion 5 mm), most of it in the first 0.25 s",
+    reason="known failure (README, limitations): placed 5.4 mm from the goal, but the "
+    "release moves it 13 mm (criterion 5 mm), most of it within 0.1 s of its start",
 )
 def test_default_carry_places_the_object():
     from octarm_mj.scenarios import run_episode
