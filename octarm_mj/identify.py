@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
+from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, _elastic, model_terms
 from .params import ArmParams
 
 __all__ = ["Identification", "identify_dynamics"]
@@ -89,15 +89,19 @@ def identify_dynamics(
     F = np.empty((n, 3, 6))  # V_i^T qd - G_i
     Y = np.zeros((n, 6, 6))  # stiffness regressor, columns (c_1..3, K_a,1..3)
     Dq = np.empty((n, 6))
+    one_mass = []  # the model with only section i's mass, i = 0, 1, 2
+    for i in range(3):
+        a = arr.copy()
+        a[0] = 0.0
+        a[0, i] = arr[0, i]
+        one_mass.append(a)
+    B, E = np.empty(6), np.empty(6)
     for k in range(n):
-        for i in range(3):
-            a = arr.copy()
-            a[0] = 0.0
-            a[0, i] = arr[0, i]
+        for i, a in enumerate(one_mass):
             Mi, Vi, Gi, *_ = model_terms(a, grav, q[k], qd[k], GAUSS_NODES, GAUSS_WEIGHTS, True)
             P[k, i] = Mi @ qd[k]
             F[k, i] = Vi.T @ qd[k] - Gi
-        Dq[k] = model_terms(arr, grav, q[k], qd[k], GAUSS_NODES, GAUSS_WEIGHTS, False)[5]
+        _elastic(arr, q[k], qd[k], B, E, Dq[k])  # D(q) qd, without another quadrature
         s, c = q[k, :3], q[k, 3:]
         for i in range(3):
             Y[k, i, i] = arr[2, i] * s[i] * c[i] ** 2
