@@ -99,6 +99,7 @@ FIELDS = [
     "contact_time_s",
     "tip_rms_error_m",
     "max_penetration_m",
+    "length_limit_ratio",
     "carry_path_rms_m",
     "slip_during_carry_m",
     "placement_error_m",

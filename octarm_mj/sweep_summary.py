@@ -23,6 +23,7 @@ METRICS: dict[str, tuple[str, float, str]] = {
     "wrap_inner_gap_deg": ("largest contact-free gap inside the wrap", 1.0, "deg"),
     "hold_test_max_displacement_m": ("hold-test displacement", 1e3, "mm"),
     "max_penetration_m": ("max penetration", 1e3, "mm"),
+    "length_limit_ratio": ("longest section / its length limit", 1.0, "-"),
     "grip_min_net_force_N": ("grip: weakest direction, beyond friction", 1.0, "N"),
     "tip_rms_error_m": ("tip RMS error", 1e3, "mm"),
     "placement_error_m": ("carry: placement error", 1e3, "mm"),

@@ -18,6 +18,7 @@ from octarm_mj.config import EpisodeConfig
 from octarm_mj.hardware import material_pose, qpos_from_q
 from octarm_mj.kinematics import pose
 from octarm_mj.mjcf import Cylinder, build_mjcf
+from octarm_mj.params import ArmParams
 from octarm_mj.scenarios.contact import contact_u, touching_points, wrap_angle_deg, wrap_gaps_deg
 from octarm_mj.scenarios.design import GraspTuning, arm_radius, design_grasp
 from octarm_mj.scenarios.hold import (
@@ -29,7 +30,7 @@ from octarm_mj.scenarios.hold import (
     hold_force,
     push,
 )
-from octarm_mj.scenarios.metrics import Criterion, contact_point_drift, judge
+from octarm_mj.scenarios.metrics import Criterion, contact_point_drift, judge, limit_line, limit_ratios
 from octarm_mj.sweep import FIELDS, RANGES, draw_episodes
 from octarm_mj.sweep_summary import summarize, wilson_interval
 
@@ -38,6 +39,36 @@ def _circle(center, degs, r=0.05):
     return np.array(
         [[center[0] + r * math.cos(math.radians(d)), center[1] + r * math.sin(math.radians(d))] for d in degs]
     )
+
+
+# --- limits ----------------------------------------------------------------------------
+def test_limit_ratios_are_the_largest_excursions_over_the_limits():
+    p = ArmParams()  # max lengths 0.40, 0.38, 0.36 m; max curvatures 8, 12, 20 1/m
+    q = np.array(
+        [
+            [0.30, 0.28, 0.40, 1.0, -6.0, 10.0],
+            [0.20, 0.19, 0.26, -4.0, 3.0, -25.0],
+            [np.nan, 9.0, 9.0, 99.0, 99.0, 99.0],  # a non-finite row is no reading
+        ]
+    )
+    r = limit_ratios(p, q)
+    np.testing.assert_allclose(
+        r["section_length_max_ratio"], [0.30 / 0.40, 0.28 / 0.38, 0.40 / 0.36], rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        r["section_curvature_max_ratio"], [4.0 / 8.0, 6.0 / 12.0, 25.0 / 20.0], rtol=1e-12
+    )
+    assert r["length_limit_ratio"] == pytest.approx(0.40 / 0.36, rel=1e-12)
+    assert limit_line(r) == [
+        "  limits: section 3 1.11x its length limit, section 3 1.25x its curvature limit "
+        "(MuJoCo's joint limits are soft; the arm is built to stop at 1x)"
+    ]
+    assert limit_line(limit_ratios(p, q[1:2] * [1, 1, 1, 0, 0, 0])) == []
+    assert limit_ratios(p, np.full((3, 6), np.nan)) == {
+        "section_length_max_ratio": None,
+        "section_curvature_max_ratio": None,
+        "length_limit_ratio": None,
+    }
 
 
 # --- wrap angle ------------------------------------------------------------------------

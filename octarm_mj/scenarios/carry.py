@@ -30,7 +30,16 @@ from ..planner import GraspObject, InfeasiblePlacement, plan_grasp
 from .base import ScenarioResult, infeasible_result
 from .carry_events import CARRY, CARRY_PHASES, DONE, RELEASE, CarryEvents
 from .grasp import finish, plan_of, run_recorded
-from .metrics import Criterion, fmt_mm, grasp_run_end, judge, penetration_criterion, wrap_criterion
+from .metrics import (
+    Criterion,
+    fmt_mm,
+    grasp_run_end,
+    judge,
+    limit_line,
+    limit_ratios,
+    penetration_criterion,
+    wrap_criterion,
+)
 
 __all__ = ["carry_metrics", "check", "run", "summary_lines"]
 
@@ -124,6 +133,7 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "tilt_max_deg": ev.tilt_max_deg,
         "release_motion_m": ev.release_move if ev.phase > RELEASE else None,
         "arm_clearance_m": ev.final_gap,
+        **limit_ratios(cfg.plant, log.q_hat),
         "warnings": log.warnings,
     }
     ended, end_reason = grasp_run_end(
@@ -217,4 +227,4 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
             f"  placed {fmt_mm(m['placement_error_m'])} from the goal; moved {fmt_mm(m['release_motion_m'])} "
             f"in the release; arm {fmt_mm(m['arm_clearance_m'], 0)} clear"
         )
-    return lines
+    return [*lines, *limit_line(m)]

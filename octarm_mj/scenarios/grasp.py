@@ -38,7 +38,7 @@ from .base import ScenarioResult, checkpointer, gains_of, infeasible_result, pat
 from .design import GRASP_GAINS, GraspTuning, design_grasp
 from .events import PHASES, GraspEvents
 from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duration, slide_without_arm
-from .metrics import adaptation_metrics, fmt_mm, grasp_metrics, record_adaptation
+from .metrics import adaptation_metrics, fmt_mm, grasp_metrics, limit_line, record_adaptation
 
 __all__ = ["build_grasp_model", "check", "plan_of", "run", "run_grasp", "summary_lines"]
 
@@ -390,4 +390,4 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
             f"  grip test: holds {ge}{m['grip_min_net_force_N']:.2f} N beyond friction in every direction "
             f"(per direction {', '.join(f'{x:.2f}' for x in g)} N)"
         )
-    return lines
+    return [*lines, *limit_line(m)]

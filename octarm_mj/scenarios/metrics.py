@@ -26,6 +26,8 @@ __all__ = [
     "fmt_mm",
     "grasp_metrics",
     "judge",
+    "limit_line",
+    "limit_ratios",
     "penetration_criterion",
     "record_adaptation",
     "wrap_criterion",
@@ -181,6 +183,45 @@ def contact_point_drift(log: MjLog, contact_pose: np.ndarray | None) -> float:
     return float(np.max(np.linalg.norm(log.x_mj[rows, :2] - contact_pose[:2], axis=1)))
 
 
+def limit_ratios(params: Any, q: np.ndarray) -> dict[str, Any]:
+    """How far the arm went against its limits over a run: per section, the largest
+    s_i / max_length_i and |k_i| / max_curvature_i [-] over the finite rows of ``q``
+    (n, 6) (e.g. ``MjLog.q_hat``, the estimator's noise-free reading of MuJoCo's chain).
+
+    MuJoCo's joint limits are soft constraints, so a large enough force pushes the chain
+    past them; a ratio above 1 says the run relied on a section longer (or more curved)
+    than the arm is built to be. ``length_limit_ratio`` is the largest of the length
+    ratios. None where no row is finite.
+    """
+    q = np.asarray(q, float).reshape(-1, 6)
+    q = q[np.all(np.isfinite(q), axis=1)]
+    if len(q) == 0:
+        return {
+            "section_length_max_ratio": None,
+            "section_curvature_max_ratio": None,
+            "length_limit_ratio": None,
+        }
+    s = q[:, :3].max(axis=0) / np.asarray(params.max_length)
+    k = np.abs(q[:, 3:]).max(axis=0) / np.asarray(params.max_curvature)
+    return {
+        "section_length_max_ratio": s.tolist(),
+        "section_curvature_max_ratio": k.tolist(),
+        "length_limit_ratio": float(s.max()),
+    }
+
+
+def limit_line(m: dict[str, Any]) -> list[str]:
+    """The command line's line on the sections that went past a limit (none if none did)."""
+    over = []
+    for key, what in (("section_length_max_ratio", "length"), ("section_curvature_max_ratio", "curvature")):
+        for i, r in enumerate(m.get(key) or []):
+            if r > 1.0:
+                over.append(f"section {i + 1} {r:.2f}x its {what} limit")
+    if not over:
+        return []
+    return [f"  limits: {', '.join(over)} (MuJoCo's joint limits are soft; the arm is built to stop at 1x)"]
+
+
 def record_adaptation(log: Any, ctrl: Any) -> None:
     """The final stiffness estimate (relative to the model) into ``log.extra``."""
     ad = ctrl.adaptation
@@ -249,6 +290,7 @@ def grasp_metrics(
         "grip_capped": ev.grip.capped.tolist() if gripped else None,
         "n_contacts": ev.n_contacts,
         "max_penetration_m": ev.max_penetration,
+        **limit_ratios(ev.params, log.q_hat),
         "warnings": log.warnings,
         "n_singular_steps": int(log.singular.sum()),
         "cylinder": asdict(ev.cyl),
