@@ -34,6 +34,10 @@ def test_default_grasp_meets_its_targets(grasp_metrics):
     assert m["hold_test_arm_force_N"] == pytest.approx(0.25 * m["table_friction_limit_N"])
     assert m["slide_without_arm_m"] > 0.05  # the same push slides a free cylinder away
     assert m["max_penetration_m"] <= 0.002  # the arm penetrates the cylinder <= 2 mm
+    # README results and known limitations: the squeeze stretches the tip section to 1.27x
+    # its length limit (MuJoCo's joint limits are soft); 0.02 covers noise realisations.
+    assert m["section_length_max_ratio"][2] == pytest.approx(1.27, abs=0.02)
+    assert max(m["section_length_max_ratio"][:2]) < 1.0
     assert m["warnings"] == {}
 
 
