@@ -7,12 +7,9 @@ side sigma (+1: the object on the arm's left, wrapped with positive curvature; -
 its right), the planner:
 
 1. *Sizes the wrap.* The hug's backbone radius is rho = R + r_arm(u). The arc of the tip
-   section beyond the contact, (3 - u_c) s3, must wrap ``WRAP_TARGET_RAD`` of it
-   (``WRAP_TARGET_CAPPED_RAD`` where the curvature limit caps the squeeze, squeeze / rho
-   > 0.97 k_max: a small cylinder is held by wrapping farther round it, not by curling
-   tighter); u_c = 2 + ``CONTACT_FRACTION`` with s3 as long as that needs (at least its
-   rest length; at most ``S3_MAX_FRACTION`` of its limit), else u_c moves toward the
-   section's base. A
+   section beyond the contact, (3 - u_c) s3, must wrap ``WRAP_TARGET_RAD`` of it; u_c =
+   2 + ``CONTACT_FRACTION`` with s3 as long as that needs (at least its rest length; at
+   most ``S3_MAX_FRACTION`` of its limit), else u_c moves toward the section's base. A
    wrap below ``WRAP_MIN_RAD`` is infeasible ("too large to wrap"); a hug curvature
    1 / rho above the tip section's limit is ("curvature limit").
 2. *Finds a touching configuration* q_t: the backbone point u_c lies ``GAP`` clear of the
@@ -65,8 +62,7 @@ TABLE_X = (-0.15, 1.05)  # [m] the table top's extent in the world frame
 TABLE_Y = (-0.6, 0.6)
 
 GAP = 0.002  # [m] clearance of u_c from the surface in the touching configuration
-WRAP_TARGET_RAD = 4.0  # [rad] arc of the hug beyond u_c the plan sizes for (229 deg) ...
-WRAP_TARGET_CAPPED_RAD = 5.5  # [rad] ... where the curvature limit caps the squeeze
+WRAP_TARGET_RAD = 4.0  # [rad] arc of the hug beyond u_c the plan sizes for (229 deg)
 WRAP_MIN_RAD = 3.4  # [rad] below this the tip section cannot wrap the object (195 deg)
 CONTACT_FRACTION = 0.1  # u_c = 2 + this, where the arc allows
 S3_MAX_FRACTION = 0.92  # s3 at most this fraction of its length limit in the plan
@@ -129,9 +125,7 @@ class GraspPlan:
     approach end); k_wrap [1/m], the wrap's curvature set point for k3; rho [m], the hug's
     backbone radius; wrap_planned_deg, the arc beyond u_c over rho; start_clearance_m and
     path_clearance_m, the smallest distance of the backbone's surface from the cylinder at
-    the start and along the approach before u_c touches; curvature_capped, whether the
-    tip section's curvature limit caps k_wrap below the squeeze (the small cylinders,
-    wrapped farther); plan_ms, the planning time.
+    the start and along the approach before u_c touches; plan_ms, the planning time.
     """
 
     side: int
@@ -144,7 +138,6 @@ class GraspPlan:
     wrap_planned_deg: float
     start_clearance_m: float
     path_clearance_m: float
-    curvature_capped: bool = False
     plan_ms: float = 0.0
 
     def as_dict(self) -> dict:
@@ -173,25 +166,18 @@ def clearance(p: ArmParams, q: np.ndarray, obj: Any, us: np.ndarray = _US) -> np
     return np.hypot(x[:, 0] - obj.x, x[:, 1] - obj.y) - obj.radius - _arm_r(p, us)
 
 
-def _capped(p: ArmParams, rho: float, squeeze: float) -> bool:
-    """Whether the tip section's curvature limit caps the wrap's set point below the squeeze."""
-    return squeeze / rho > 0.97 * p.max_curvature[2]
-
-
-def _size_wrap(p: ArmParams, obj: GraspObject, squeeze: float) -> tuple[float, float, float]:
+def _size_wrap(p: ArmParams, obj: GraspObject) -> tuple[float, float, float]:
     """(u_c, s3, rho) of the wrap; raises InfeasiblePlacement."""
     s3_max = S3_MAX_FRACTION * p.max_length[2]
     f = CONTACT_FRACTION
-    rho = obj.radius + float(_arm_r(p, np.array([2.0 + f]))[0])
-    target = WRAP_TARGET_CAPPED_RAD if _capped(p, rho, squeeze) else WRAP_TARGET_RAD
     for _ in range(3):  # rho depends (weakly) on u_c
         rho = obj.radius + float(_arm_r(p, np.array([2.0 + f]))[0])
-        s3 = max(p.rest_length[2], target * rho / (1.0 - f))
+        s3 = max(p.rest_length[2], WRAP_TARGET_RAD * rho / (1.0 - f))
         if s3 > s3_max:
             s3 = s3_max
-            f = max(0.02, 1.0 - target * rho / s3)
+            f = max(0.02, 1.0 - WRAP_TARGET_RAD * rho / s3)
         else:
-            f = min(0.6, 1.0 - target * rho / s3)
+            f = min(0.6, 1.0 - WRAP_TARGET_RAD * rho / s3)
     rho = obj.radius + float(_arm_r(p, np.array([2.0 + f]))[0])
     if 1.0 / rho > p.max_curvature[2]:
         raise InfeasiblePlacement(
@@ -291,7 +277,7 @@ def _path_clearance(p: ArmParams, obj: GraspObject, q0: np.ndarray, qt: np.ndarr
 
 
 def _plan_side(p: ArmParams, obj: GraspObject, side: int, squeeze: float) -> GraspPlan:
-    u, s3, rho = _size_wrap(p, obj, squeeze)
+    u, s3, rho = _size_wrap(p, obj)
     qt = _touching(p, obj, side, u, s3, rho)
     q0, gap0 = _start(p, obj, side, u, qt)
     path = _path_clearance(p, obj, q0, qt)
@@ -311,7 +297,6 @@ def _plan_side(p: ArmParams, obj: GraspObject, side: int, squeeze: float) -> Gra
         wrap_planned_deg=float(math.degrees((3.0 - u) * qt[2] / rho)),
         start_clearance_m=gap0,
         path_clearance_m=path,
-        curvature_capped=_capped(p, rho, squeeze),
     )
 
 

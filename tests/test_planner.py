@@ -16,10 +16,7 @@ from octarm_mj.planner import (
     GAP,
     R_RANGE,
     REACH_TOL,
-    SQUEEZE,
     START_CLEAR_MIN,
-    WRAP_TARGET_CAPPED_RAD,
-    WRAP_TARGET_RAD,
     GraspObject,
     InfeasiblePlacement,
     _arm_r,
@@ -79,14 +76,6 @@ def test_both_wrap_directions_small_and_large(side, R):
     # a large object is wrapped from nearer the tip section's base, with s3 stretched
     if R == 0.055:
         assert plan.u_touch < 2.1 and plan.q_touch[2] > P.rest_length[2]
-    # a small one: the curvature limit caps the squeeze, so the wrap is planned farther round
-    wrap_rad = math.radians(plan.wrap_planned_deg)
-    assert plan.curvature_capped == (SQUEEZE / plan.rho > 0.97 * P.max_curvature[2]) == (R == 0.025)
-    assert abs(plan.k_wrap) == pytest.approx(0.97 * P.max_curvature[2] if R == 0.025 else SQUEEZE / plan.rho)
-    if R == 0.025:
-        assert wrap_rad == pytest.approx(WRAP_TARGET_CAPPED_RAD, rel=0.02)
-    else:
-        assert WRAP_TARGET_RAD * 0.95 < wrap_rad <= WRAP_TARGET_RAD * 1.02
 
 
 @pytest.mark.parametrize(

@@ -94,12 +94,8 @@ def check(cfg: EpisodeConfig) -> None:
 #   times its task-space inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time
 #   constant K_p / K_I of 0.4 s) on the held point's measured pose: neither the table's
 #   friction (keeping the object where a push left it) nor the arm's deformation within a
-#   section under load (unseen by the constant-curvature estimate) lets the point give way;
-# - where the curvature limit caps the wrap's set point (small cylinders, wrapped
-#   farther), the wrap holds the tip section's length with 30 1/s, not 10: the curl's
-#   contacts otherwise shorten it below the plan and the arc falls short of the wrap.
+#   section under load (unseen by the constant-curvature estimate) lets the point give way.
 PLANNED_ADAPT_IN_CONTACT = (2,)
-PLANNED_WRAP_HOLD_GAINS = (3.0, 3.0, 30.0)  # [1/s] s1, s2, s3, small cylinders
 PLANNED_HOLD_KP = 800.0
 PLANNED_HOLD_KI = 2000.0
 PLANNED_CALIBRATE = True
@@ -119,7 +115,6 @@ def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
         hold_ki=PLANNED_HOLD_KI,
         calibrate=PLANNED_CALIBRATE,
         hold_ki_measured=True,
-        wrap_hold_gains=PLANNED_WRAP_HOLD_GAINS if plan.curvature_capped else tuning.wrap_hold_gains,
     )
 
 
