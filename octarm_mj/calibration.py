@@ -93,7 +93,11 @@ def calibrate_stiffness(
     ad = replace(ad, rate=CALIBRATION_RATE if rate is None else rate)
     t0 = time.perf_counter()
     tm = timing(cfg)
-    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, cfg.segments, "arm", timestep=tm.timestep))
+    model = mujoco.MjModel.from_xml_string(
+        build_mjcf(
+            cfg.plant, cfg.segments, "arm", timestep=tm.timestep, limit_timeconst=cfg.joint_limit_timeconst
+        )
+    )
     data = mujoco.MjData(model)
     q_rest = cfg.plant.q_rest  # the arm at rest: its own (the plant's) rest shape
     data.qpos[:] = qpos_from_q(model, q_rest, qpos=data.qpos)

@@ -63,6 +63,10 @@ class EpisodeConfig:
             factors (mass, bending stiffness EI, axial stiffness, both dampings).
         segments: MuJoCo segments per section N (>= 1).
         snr_db: sensor SNR [dB] (> 0) or None for no noise.
+        joint_limit_timeconst: time constant [s] of the MuJoCo arm's joint limits (their
+            ``solreflimit``; in [0.002, 1]; None: MuJoCo's default, 0.02 s). The limits
+            are soft constraints: a large force pushes a joint past its range, less so
+            the smaller this is.
         control_hz: control rate [Hz] (the MuJoCo timestep is min(1 ms, its period)).
         actuator_delay_s: actuator delay [s] (rounded to whole control periods).
         object_x, object_y: the cylinder's centre on the table [m] (world frame = paper
@@ -100,6 +104,7 @@ class EpisodeConfig:
     snr_db: float | None = 60.0
     control_hz: float = 1000.0
     actuator_delay_s: float = 0.0
+    joint_limit_timeconst: float | None = None
     object_x: float | None = None
     object_y: float | None = None
     goal_x: float | None = None
@@ -133,6 +138,7 @@ class EpisodeConfig:
             "snr_db": (self.snr_db, True, True),
             "control_hz": (self.control_hz, False, True),
             "actuator_delay_s": (self.actuator_delay_s, False, False),
+            "joint_limit_timeconst": (self.joint_limit_timeconst, True, True),
             "object_x": (self.object_x, True, None),
             "object_y": (self.object_y, True, None),
             "goal_x": (self.goal_x, True, None),
@@ -163,6 +169,9 @@ class EpisodeConfig:
             v = getattr(self, name)
             if v is not None and v > hi:
                 raise ValueError(f"EpisodeConfig.{name}={v:g} {unit} is above its limit {hi:g} {unit}")
+        jl = self.joint_limit_timeconst
+        if jl is not None and not 0.002 <= jl <= 1.0:
+            raise ValueError(f"EpisodeConfig.joint_limit_timeconst must be in [0.002, 1] s, got {jl:g}")
         if self.segments > MAX_SEGMENTS:
             raise ValueError(f"EpisodeConfig.segments={self.segments} is above its limit {MAX_SEGMENTS}")
         if 1000.0 % self.control_hz > 1e-9 and self.control_hz < 1000.0:
@@ -178,6 +187,7 @@ class EpisodeConfig:
             for name in (
                 "segments",
                 "actuator_delay_s",
+                "joint_limit_timeconst",
                 "cylinder_radius",
                 "cylinder_mass",
                 "cylinder_friction",
@@ -314,6 +324,7 @@ class EpisodeConfig:
             "kn",
             "snr_db",
             "adaptation",
+            "joint_limit_timeconst",
             "object_x",
             "object_y",
             "goal_x",

@@ -267,6 +267,7 @@ def build_mjcf(
     cylinder: Cylinder | None = None,
     timestep: float = TIMESTEP,
     goal: tuple[float, float] | None = None,
+    limit_timeconst: float | None = None,
 ) -> str:
     """MJCF text of the arm (``scene="arm"``) or the grasp scene (``scene="grasp"``).
 
@@ -279,6 +280,8 @@ def build_mjcf(
         cylinder: the object of the grasp scene (default :class:`Cylinder`).
         timestep: physics step [s].
         goal: (x, y) [m] of a carry's goal, marked on the table (visual only).
+        limit_timeconst: time constant [s] of the joint limits' soft constraint
+            (``solreflimit``, damping ratio 1; >= 2 timesteps; None: MuJoCo's 0.02 s).
 
     Returns:
         A complete MJCF document.
@@ -295,6 +298,12 @@ def build_mjcf(
         raise ValueError(f"timestep must be in (0, 0.01] s, got {timestep!r}")
     n = int(segments)
     parts = _arm_parts(p, n, float(timestep))
+    if limit_timeconst is not None:
+        if not (isinstance(limit_timeconst, (int, float)) and 2 * timestep <= limit_timeconst <= 1.0):
+            raise ValueError(f"limit_timeconst must be in [2 timesteps, 1] s, got {limit_timeconst!r}")
+        tag = '<joint armature="0" limited="true"/>'
+        sol = f'<joint armature="0" limited="true" solreflimit="{_f(limit_timeconst)} 1"/>'
+        parts["defaults"] = parts["defaults"].replace(tag, sol)
     if scene == "arm":
         return "\n".join(
             [

@@ -92,6 +92,7 @@ TOML: list[tuple[str, str, list[str]]] = [
     ("toml-segments-huge", 'scenario = "tip"\nsegments = 200\n', ["segments", "200"]),
     ("toml-control-hz-huge", 'scenario = "tip"\ncontrol_hz = 1e7\n', ["control_hz"]),
     ("toml-delay-huge", 'scenario = "tip"\nactuator_delay_s = 1e5\n', ["actuator_delay_s"]),
+    ("toml-limit-timeconst", "joint_limit_timeconst = 0.0005\n", ["joint_limit_timeconst", "0.0005"]),
     ("toml-switch-inf", 'scenario = "grasp"\nswitch_at = inf\n', ["switch_at", "inf"]),
     ("toml-kp-negative", 'scenario = "tip"\nkp = -1.0\n', ["kp", "-1"]),
     ("toml-adaptation-string", 'scenario = "tip"\nadaptation = "yes"\n', ["adaptation", "yes"]),

@@ -55,6 +55,9 @@ def configs(draw):
         cylinder_dx=draw(st.floats(-0.1, 0.1)),
         cylinder_radius=0.035 if scenario == "paper" else draw(st.floats(0.01, 0.06)),
         observer_gain=draw(st.sampled_from([0.0, 10.0, 300.0])),
+        joint_limit_timeconst=None
+        if scenario == "paper"
+        else draw(st.one_of(st.none(), st.floats(0.002, 1.0))),
     )
 
 
@@ -99,11 +102,19 @@ BAD = [
     ("observer_gain", 2000.0),
     ("adaptation", "yes"),
     ("adaptation", 1),
+    ("joint_limit_timeconst", 0.001),
+    ("joint_limit_timeconst", 2.0),
+    ("joint_limit_timeconst", 0.0),
 ]
 
 
 def test_fields_of_another_plant_are_refused_and_memory_is_bounded():
-    for field, value in (("segments", 5), ("actuator_delay_s", 0.01), ("cylinder_radius", 0.04)):
+    for field, value in (
+        ("segments", 5),
+        ("actuator_delay_s", 0.01),
+        ("cylinder_radius", 0.04),
+        ("joint_limit_timeconst", 0.002),
+    ):
         with pytest.raises(ValueError, match=f"{field} does not apply"):
             EpisodeConfig(scenario="paper", **{field: value})
     with pytest.raises(ValueError, match="GiB"):

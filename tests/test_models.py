@@ -107,6 +107,8 @@ def test_write_models_reproduces_checked_in_files(tmp_path):
         ({"params": {"mass": (1, 1, 1)}}, "got dict"),
         ({"timestep": 0.0}, "got 0.0"),
         ({"timestep": 0.05}, "got 0.05"),
+        ({"limit_timeconst": 0.001}, "got 0.001"),  # below 2 timesteps of 1 ms
+        ({"limit_timeconst": "hard"}, "got 'hard'"),
     ],
 )
 def test_build_mjcf_rejects_bad_input(kwargs, needle):
@@ -114,6 +116,32 @@ def test_build_mjcf_rejects_bad_input(kwargs, needle):
         build_mjcf(**kwargs)
     assert needle in str(exc.value)
     assert next(iter(kwargs)) in str(exc.value)  # names the argument too
+
+
+def _tip_pulled_out(limit_timeconst):
+    """Tip section's length over its limit after 1 s at its largest axial force (100 N)."""
+    from octarm_mj.hardware import estimate
+
+    p = ArmParams()
+    m = mujoco.MjModel.from_xml_string(build_mjcf(p, 4, "arm", limit_timeconst=limit_timeconst))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "force3")
+    d.ctrl[a] = m.actuator_ctrlrange[a][1]
+    for _ in range(1000):
+        mujoco.mj_step(m, d)
+    return float(np.asarray(estimate(m, d)[0])[2] / p.max_length[2])
+
+
+def test_joint_limit_timeconst_stiffens_the_arms_limits():
+    # MuJoCo's joint limits are soft (solreflimit 0.02 s by default): the largest axial
+    # force pulls the tip section out to 1.30x its length limit; at 0.005 s to 1.05x, at
+    # 0.002 s (two 1 ms steps, the stiffest the step resolves) to 1.01x (measured 1.3046,
+    # 1.0490, 1.0106; tolerances allow another CPU's floating-point order).
+    assert _tip_pulled_out(None) == _tip_pulled_out(0.02)  # None is MuJoCo's default
+    assert _tip_pulled_out(None) == pytest.approx(1.30, abs=0.01)
+    assert _tip_pulled_out(0.005) == pytest.approx(1.049, abs=0.005)
+    assert _tip_pulled_out(0.002) == pytest.approx(1.011, abs=0.005)
 
 
 @pytest.mark.parametrize("n", [1, 3])

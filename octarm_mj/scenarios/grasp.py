@@ -85,8 +85,7 @@ def check(cfg: EpisodeConfig) -> None:
 
 # A planned grasp's choices where they differ from the demonstration's (docs/planner.md):
 # - the stiffness is calibrated on a free move to the (often strongly bent) start before
-#   the object is placed: the prior's missing elastic force would throw the arm off its
-#   path at the start;
+#   the object is placed: the prior's missing elastic force would throw it off its path;
 # - in contact only the tip section's bending estimate keeps adapting: the planned
 #   touching configurations load sections 1-2, whose estimates otherwise absorb the
 #   contact forces and rise above the plant's, a negative spring that flips the arm;
@@ -136,7 +135,15 @@ def build_grasp_model(
             pos=pos, radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.cylinder_friction
         )
         q0, q_end = np.asarray(plan.q_start), np.asarray(plan.q_end)
-    xml = build_mjcf(cfg.plant, cfg.segments, "grasp", cylinder=cyl, timestep=timing(cfg).timestep, goal=goal)
+    xml = build_mjcf(
+        cfg.plant,
+        cfg.segments,
+        "grasp",
+        cylinder=cyl,
+        timestep=timing(cfg).timestep,
+        goal=goal,
+        limit_timeconst=cfg.joint_limit_timeconst,
+    )
     return xml, mujoco.MjModel.from_xml_string(xml), cyl, q0, q_end
 
 

@@ -215,7 +215,7 @@ def limit_line(m: dict[str, Any]) -> list[str]:
     over = []
     for key, what in (("section_length_max_ratio", "length"), ("section_curvature_max_ratio", "curvature")):
         for i, r in enumerate(m.get(key) or []):
-            if r > 1.0:
+            if round(r, 2) > 1.0:  # past the limit at the printed precision
                 over.append(f"section {i + 1} {r:.2f}x its {what} limit")
     if not over:
         return []

@@ -36,7 +36,7 @@ def run_tip(
     p = cfg.plant
     tm = timing(cfg)
     adaptation = cfg.adaptation_gains()
-    xml = build_mjcf(p, cfg.segments, "arm", timestep=tm.timestep)
+    xml = build_mjcf(p, cfg.segments, "arm", timestep=tm.timestep, limit_timeconst=cfg.joint_limit_timeconst)
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     qn = nominal_posture(p, PaperPath()(0.0)[0])
