@@ -192,7 +192,7 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
     return "\n".join(lines), hinges, slides
 
 
-def _arm_parts(p: ArmParams, n_seg: int, timestep: float) -> dict[str, str]:
+def _arm_parts(p: ArmParams, n_seg: int, timestep: float, limit_timeconst: float | None) -> dict[str, str]:
     body, hinges, slides = _arm_body(p, n_seg, "    ")
     tendons, acts, sensors = [], [], []
     for i in range(3):
@@ -212,9 +212,10 @@ def _arm_parts(p: ArmParams, n_seg: int, timestep: float) -> dict[str, str]:
         sensors.append(f'    <tendonpos name="theta{i + 1}" tendon="bend{i + 1}"/>')
         sensors.append(f'    <tendonpos name="delta{i + 1}" tendon="ext{i + 1}"/>')
     sensors.append('    <framepos name="tip_pos" objtype="site" objname="tip_site"/>')
-    defaults = """  <default>
+    sol = "" if limit_timeconst is None else f' solreflimit="{_f(limit_timeconst)} 1"'
+    defaults = f"""  <default>
     <default class="octarm">
-      <joint armature="0" limited="true"/>
+      <joint armature="0" limited="true"{sol}/>
       <default class="slide">
         <joint type="slide" axis="1 0 0"/>
       </default>
@@ -296,14 +297,12 @@ def build_mjcf(
         raise ValueError(f"scene must be 'arm' or 'grasp', got {scene!r}")
     if not (isinstance(timestep, (int, float)) and 0 < timestep <= 0.01):
         raise ValueError(f"timestep must be in (0, 0.01] s, got {timestep!r}")
+    if limit_timeconst is not None and not (
+        isinstance(limit_timeconst, (int, float)) and 2 * timestep <= limit_timeconst <= 1.0
+    ):
+        raise ValueError(f"limit_timeconst must be in [2 timesteps, 1] s, got {limit_timeconst!r}")
     n = int(segments)
-    parts = _arm_parts(p, n, float(timestep))
-    if limit_timeconst is not None:
-        if not (isinstance(limit_timeconst, (int, float)) and 2 * timestep <= limit_timeconst <= 1.0):
-            raise ValueError(f"limit_timeconst must be in [2 timesteps, 1] s, got {limit_timeconst!r}")
-        tag = '<joint armature="0" limited="true"/>'
-        sol = f'<joint armature="0" limited="true" solreflimit="{_f(limit_timeconst)} 1"/>'
-        parts["defaults"] = parts["defaults"].replace(tag, sol)
+    parts = _arm_parts(p, n, float(timestep), limit_timeconst)
     if scene == "arm":
         return "\n".join(
             [

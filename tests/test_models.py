@@ -138,8 +138,9 @@ def test_joint_limit_timeconst_stiffens_the_arms_limits():
     # force pulls the tip section out to 1.30x its length limit; at 0.005 s to 1.05x, at
     # 0.002 s (two 1 ms steps, the stiffest the step resolves) to 1.01x (measured 1.3046,
     # 1.0490, 1.0106; tolerances allow another CPU's floating-point order).
-    assert _tip_pulled_out(None) == _tip_pulled_out(0.02)  # None is MuJoCo's default
-    assert _tip_pulled_out(None) == pytest.approx(1.30, abs=0.01)
+    soft = _tip_pulled_out(None)
+    assert soft == _tip_pulled_out(0.02)  # None is MuJoCo's default
+    assert soft == pytest.approx(1.30, abs=0.01)
     assert _tip_pulled_out(0.005) == pytest.approx(1.049, abs=0.005)
     assert _tip_pulled_out(0.002) == pytest.approx(1.011, abs=0.005)
 
