@@ -42,6 +42,7 @@ from .params import ArmParams  # noqa: E402
 from .simulate import SimLog, awgn, simulate  # noqa: E402
 from .subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask  # noqa: E402
 from .trajectory import ConfigPath, HoldPose, MinJerk, PaperPath  # noqa: E402
+from .vent import SectionVent  # noqa: E402
 
 _LAZY = {"build_mjcf": "mjcf", "Cylinder": "mjcf"}
 
@@ -68,6 +69,7 @@ __all__ = [
     "ObserverGains",
     "PaperPath",
     "PostureSubtask",
+    "SectionVent",
     "SimLog",
     "TaskSpaceController",
     "TimeSubtask",

@@ -35,6 +35,7 @@ from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
 from .subtasks import ZeroSubtask
 from .validation import all_finite, bad_state, check_u, check_vec
+from .vent import SectionVent
 
 __all__ = ["Gains", "TaskSpaceController", "ControllerState", "pinv_terms"]
 
@@ -236,6 +237,7 @@ class TaskSpaceController:
         self.n_singular = 0
         self.n_calls = 0
         self.state = ControllerState()
+        self._vent: SectionVent | None = None
         self.set_task_point(u)
 
     def set_gains(self, gains: Gains) -> None:
@@ -256,6 +258,13 @@ class TaskSpaceController:
         ``measured``: on the measured pose the MuJoCo loop supplies)."""
         integ = TaskIntegral(ki, limit, self._kp, self._kv, measured=measured)
         self.integral = integ if integ.active else None
+
+    def set_vent(self, section: int | None, *, bend_s: float = 1.5, axial_s: float = 1.5) -> None:
+        """From the next :meth:`torque` call, vent ``section`` (0-2): its bending moment,
+        then its axial force ramp to zero over ``bend_s``, ``axial_s`` [s]
+        (:class:`~octarm_mj.vent.SectionVent`; not in the paper). Eq. (10) keeps computing
+        the other sections' forces for the task point. ``None`` stops venting."""
+        self._vent = None if section is None else SectionVent(section, bend_s=bend_s, axial_s=axial_s)
 
     @property
     def u(self) -> float:
@@ -332,6 +341,9 @@ class TaskSpaceController:
         if ob is not None:
             o = self._obs
             self._tau -= ob.update(t, o[0:6], o[6:12], o[12:18])
+        if self._vent is not None:
+            self._vent.apply(t, self._tau)
+        if ob is not None:
             ob.applied(self._tau)
         if ad is not None:
             ad.update(t, qv, self._obs)

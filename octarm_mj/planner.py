@@ -53,7 +53,7 @@ from .kinematics import jacobian, pose
 from .mjcf import collision_radius
 from .params import ArmParams
 
-__all__ = ["GraspObject", "GraspPlan", "InfeasiblePlacement", "plan_grasp", "clearance"]
+__all__ = ["GraspObject", "GraspPlan", "InfeasiblePlacement", "clearance", "plan_grasp", "wrap_centre"]
 
 R_RANGE = (0.025, 0.055)  # [m] supported cylinder radii
 MASS_RANGE = (0.05, 0.30)  # [kg]
@@ -321,3 +321,24 @@ def plan_grasp(
         raise errors[-1]
     best = max(plans, key=lambda pl: (pl.path_clearance_m > 0.005, pl.wrap_planned_deg, pl.path_clearance_m))
     return GraspPlan(**{**best.as_dict(), "plan_ms": 1e3 * (time.perf_counter() - t0)})
+
+
+def wrap_centre(p: ArmParams, q: Any, u_c: float, radius: float, side: int) -> np.ndarray:
+    """The centre [m] (2,) of a wrapped cylinder as the model sees it.
+
+    The point rho = R + r_arm(u_m) from the backbone at u_m = (u_c + 3) / 2, the middle of
+    the wrap beyond the contact u_c, along the normal toward the object (side sigma:
+    c = p(u_m) + sigma rho n(psi(u_m)), n the left normal, the relation the touching
+    configuration is planned with). Exact where the wrapped arc hugs the cylinder; the
+    carry tracks the object's path on it.
+
+    Args:
+        q: (6,) configuration [m, 1/m]. u_c: contact point [-], in [0, 3].
+        radius: R [m]. side: +1 (object on the arm's left) or -1.
+    """
+    if side not in (1, -1):
+        raise ValueError(f"side must be +1 or -1, got {side!r}")
+    um = 0.5 * (float(u_c) + 3.0)
+    x, y, psi = pose(np.asarray(q, float), um)
+    rho = float(radius) + float(_arm_r(p, np.array([um]))[0])
+    return np.array([x - side * rho * math.sin(psi), y + side * rho * math.cos(psi)])

@@ -1,5 +1,5 @@
-"""The carry scenario: its goal checks on the command line (before simulating), its
-schedule, and its known failure to place within 1 cm (a strict xfail)."""
+"""The carry scenario: its goal checks on the command line (before simulating) and the
+default carry on MuJoCo, which meets every criterion."""
 
 from __future__ import annotations
 
@@ -38,14 +38,16 @@ def test_goal_fields_apply_to_carry_only():
         EpisodeConfig(scenario="carry", object_x=0.5, object_y=0.0, goal_x=0.5)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known failure (README, limitations): placed 5.4 mm from the goal, but the "
-    "release moves it 13 mm (criterion 5 mm), most of it within 0.1 s of its start",
-)
 def test_default_carry_places_the_object():
+    """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo: placed
+    within 1 cm of the goal, moved <= 5 mm in the release, every criterion met. The
+    model's belief of the object's centre at the release is within 5 mm of MuJoCo's
+    (the feedback closes on it, so its error bounds the placement's before the release)."""
     from octarm_mj.scenarios import run_episode
 
     m = run_episode(EpisodeConfig(scenario="carry"))
     assert m["ran_to_end"], m["reason"]
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
+    assert m["placement_error_m"] <= 0.01
+    assert m["release_motion_m"] <= 0.005
+    assert 0.0 <= m["centre_estimate_error_m"] < 0.005

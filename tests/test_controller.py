@@ -802,3 +802,52 @@ def test_mujoco_loop_feeds_the_measured_integral():
     assert np.abs(integ.offset).max() > 1e-6
     with pytest.raises(ValueError, match="offset must be 3 finite"):
         integ.measure(np.array([0.0, np.nan, 0.0]))
+
+
+# =========================================================================== venting
+def test_vent_ramps_the_sections_moment_then_its_axial_force_to_zero():
+    """set_vent(i, bend_s=Tb, axial_s=Ta): the bending moment goes linearly from the law's
+    value at the first call t0 to 0 at t0 + Tb while the axial force stays at its t0 value,
+    then the axial force goes to 0 at t0 + Tb + Ta; both stay 0. Every other component is
+    the law's own (the same controller without the vent, called with the same inputs)."""
+    traj = HoldPose(tuple(pose(Q_REF, 2.2) + np.array([0.01, -0.01, 0.05])))
+    qd = np.array([0.01, -0.02, 0.03, 0.5, -0.4, 0.3])
+    plain = TaskSpaceController(P, Gains(), traj, u=2.2)
+    vented = TaskSpaceController(P, Gains(), traj, u=2.2)
+    vented.set_vent(2, bend_s=2.0, axial_s=1.0)
+    tau0 = plain.torque(1.0, Q_REF, qd)
+    assert np.all(np.abs(tau0[[2, 5]]) > 1e-3)  # something to vent
+    # (t, fraction of the axial force, fraction of the moment)
+    for t, fa, fb in [
+        (1.0, 1, 1),
+        (1.5, 1, 0.75),
+        (2.0, 1, 0.5),
+        (3.0, 1, 0),
+        (3.5, 0.5, 0),
+        (4, 0, 0),
+        (9, 0, 0),
+    ]:
+        want = plain.torque(t, Q_REF, qd)
+        got = vented.torque(t, Q_REF, qd)
+        np.testing.assert_allclose(got[[0, 1, 3, 4]], want[[0, 1, 3, 4]], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[[2, 5]], [fa * tau0[2], fb * tau0[5]], rtol=0, atol=1e-12)
+    vented.set_vent(None)
+    np.testing.assert_allclose(vented.torque(10.0, Q_REF, qd), plain.torque(10.0, Q_REF, qd), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "section,kw",
+    [
+        (3, {}),
+        (-1, {}),
+        (True, {}),
+        (1.5, {}),
+        (0, {"bend_s": 0.0}),
+        (1, {"axial_s": np.nan}),
+        (2, {"bend_s": -1.0}),
+    ],
+)
+def test_vent_refuses_bad_arguments(section, kw):
+    c = TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)))
+    with pytest.raises(ValueError, match="section|bend_s|axial_s"):
+        c.set_vent(section, **kw)

@@ -22,6 +22,7 @@ from octarm_mj.planner import (
     _arm_r,
     clearance,
     plan_grasp,
+    wrap_centre,
 )
 from octarm_mj.run import main as run_main
 
@@ -161,3 +162,24 @@ def test_planned_grasps_hold_on_mujoco(obj):
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
     assert m["plan"]["side"] == (1 if obj[1] > 0 else -1)
     assert m["object_moved_before_wrap_m"] <= 0.005
+
+
+@pytest.mark.parametrize("side", [1, -1])
+@pytest.mark.parametrize("u_c", [2.02, 2.2, 2.5])
+def test_wrap_centre_is_the_centre_of_a_hugging_tip_section(side, u_c):
+    """Closed form: with k3 = sigma / rho(u_m) the tip section is an arc of radius rho
+    about its centre of curvature p(u) + n(u) / k3 (the same for every u in it); a
+    cylinder of radius rho - r_arm(u_m) hugged by it has that centre."""
+    R = 0.04
+    um = 0.5 * (u_c + 3.0)
+    rho = R + float(_arm_r(P, np.array([um]))[0])
+    q = np.array([0.30, 0.27, 0.33, 1.2, -2.5, side / rho])
+    for u in (2.0, 2.4, 3.0):
+        x, y, psi = pose(q, u)
+        centre = np.array([x - math.sin(psi) / q[5], y + math.cos(psi) / q[5]])
+        np.testing.assert_allclose(wrap_centre(P, q, u_c, R, side), centre, rtol=0, atol=1e-12)
+
+
+def test_wrap_centre_refuses_a_bad_side():
+    with pytest.raises(ValueError, match="side"):
+        wrap_centre(P, P.q_rest, 2.2, 0.04, 0)

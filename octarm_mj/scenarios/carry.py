@@ -3,13 +3,17 @@
 1. *Approach, contact, wrap*: as the planned grasp (:mod:`octarm_mj.scenarios.grasp`).
 2. *Carry*: the held point u_c, the task point of eq. (10) since contact, follows a
    minimum-jerk path that translates its pose at contact by the goal's offset from the
-   object, psi held. The held point is what eq. (10) controls (its pose and Jacobian are
-   the model's); with psi held the object's centre, rho from the held point along its
-   normal, translates with it, so the held point's path is the object's path shifted.
-   The object slides on the table with its friction; the arm holds it against that load.
-3. *Release*: the curl's k3 set point ramps back to 0 (the tip section opens) while the
-   held point stays.
-4. *Retract*: the held point backs ``RETRACT_M`` away from the object along its normal.
+   object. The held point is what eq. (10) controls (its pose and Jacobian are the
+   model's). The object's centre as the model sees it (``planner.wrap_centre``: rho
+   from the middle of the wrap along its normal) is fed back: the path is shifted so
+   that this centre follows the object's path to the goal, then holds there for
+   ``CARRY_SETTLE_S``. The object slides on the table with its friction; the arm holds
+   it against that load.
+3. *Release*: the held point stays where the model sees it, sections 1-2 hold their
+   posture, and the tip section is vented: its forces ramp to zero and it uncurls and
+   shortens on its own elasticity.
+4. *Retract*: a configuration path to bending (k1, k2) that leaves the arm 7 cm clear of
+   the object at the goal on the model, the tip section still vented.
 
 Success: the object ends within 1 cm of the goal, upright (tilt <= 10 deg), moved
 <= 5 mm during the release and retract, and the arm's surface ends >= 5 cm from it; and
@@ -129,6 +133,7 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "carry_path_rms_m": float(np.sqrt(np.mean(te**2))) if len(te) else None,
         "carry_path_max_m": float(te.max()) if len(te) else None,
         "slip_during_carry_m": ev.slip_max if ev.phase > CARRY else None,
+        "centre_estimate_error_m": ev.centre_error,
         "placement_error_m": placed,
         "tilt_max_deg": ev.tilt_max_deg,
         "release_motion_m": ev.release_move if ev.phase > RELEASE else None,

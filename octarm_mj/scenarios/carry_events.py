@@ -1,5 +1,11 @@
 """The carry's state machine (``on_step`` of run_mujoco): the grasp's approach and wrap,
-then carry, release and retract; records the object's path, slip, tilt and release."""
+then carry, release and retract; records the object's path, slip, tilt and release.
+
+While carried, the object's centre as the model sees it (:func:`~octarm_mj.planner.wrap_centre`
+of the estimated configuration) is fed back: the held point's path is shifted so that
+this centre follows the object's path, and the release starts once it has settled on the
+goal. The release holds the held point where the model sees it and vents the tip
+section (:meth:`~octarm_mj.controller.TaskSpaceController.set_vent`)."""
 
 from __future__ import annotations
 
@@ -14,22 +20,29 @@ from ..hardware import arm_index, estimate, material_pose
 from ..kinematics import pose
 from ..mjcf import Cylinder
 from ..params import ArmParams
-from ..planner import GraspObject, plan_grasp
-from ..subtasks import CurlSubtask, SumSubtask, WeightedSubtask
-from ..trajectory import MinJerk
+from ..planner import GraspObject, clearance, plan_grasp, wrap_centre
+from ..subtasks import PostureSubtask, SumSubtask, WeightedSubtask
+from ..trajectory import ConfigPath, HoldPose, MinJerk
 from .design import GraspTuning
 from .events import GraspEvents
 
-__all__ = ["CARRY_PHASES", "CarryEvents", "surface_gap"]
+__all__ = ["CARRY_PHASES", "CarryEvents", "ShiftedPath", "surface_gap"]
 
 CARRY_PHASES = ("approach", "wrap", "carry", "release", "retract", "done")
 APPROACH, WRAP, CARRY, RELEASE, RETRACT, DONE = range(6)
 CARRY_SPEED = 0.05  # [m/s] average speed of the carry's minimum-jerk path
-CARRY_SETTLE_S = 1.0  # [s] hold at the goal before the release
+CARRY_SETTLE_S = 2.0  # [s] hold at the goal before the release
 CARRY_POSTURE_GAIN = 2.0  # [1/s] drift of the null space toward the goal's planned posture
-UNCURL_RATE = 4.0  # [1/(m s)] ramp of the k3 set point back to 0
-RETRACT_M = 0.10  # [m] the held point's back-off
-RETRACT_S = 2.0  # [s]
+CENTRE_GAIN = 2.0  # [1/s] feedback of the believed centre's error onto the held point's path
+CENTRE_SHIFT_MAX = 0.03  # [m] largest shift of the held point's path
+CENTRE_EVERY = 10  # control steps between centre updates
+VENT_BEND_S = 1.5  # [s] the tip section's moment ramps to zero over this, at its length,
+VENT_AXIAL_S = 1.5  # [s] then its axial force over this
+RELEASE_POSTURE_GAIN = 2.0  # [1/s] sections 1-2 held at their posture during the release
+RETRACT_S = 3.0  # [s] the configuration path back beyond the planned start
+RETRACT_GRID = 13  # (k1, k2) grid points per axis searched for the retract's end
+RETRACT_CLEAR = 0.07  # [m] the arm's clearance from the object there, on the model
+RETRACT_PATH_CLEAR = 0.01  # [m] ... and on the way
 
 
 def _rot(a: float) -> np.ndarray:
@@ -44,6 +57,25 @@ def surface_gap(model: mujoco.MjModel, data: mujoco.MjData, cutoff: float = 0.5)
     return min(
         mujoco.mj_geomDistance(model, data, int(g), cid, cutoff, ft) for g in arm_index(model).arm_geoms
     )
+
+
+class ShiftedPath:
+    """A trajectory plus a planar shift of its position: (x + [d, 0], xdot + [d_dot, 0],
+    xddot) for the shift d (2,) [m] and its rate d_dot (2,) [m/s], both set from outside
+    (the carry's feedback of the object's centre)."""
+
+    def __init__(self, base: Any) -> None:
+        self.base = base
+        self.shift = np.zeros(2)
+        self.rate = np.zeros(2)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x, xd, xdd = self.base(t)
+        x = np.array(x, float)
+        xd = np.array(xd, float)
+        x[:2] += self.shift
+        xd[:2] += self.rate
+        return x, xd, np.asarray(xdd, float)
 
 
 class CarryEvents(GraspEvents):
@@ -74,6 +106,11 @@ class CarryEvents(GraspEvents):
         self.final_gap: float | None = None
         self.final_center: np.ndarray | None = None
         self._rel0: np.ndarray | None = None
+        self._path: ShiftedPath | None = None
+        self._c_release: np.ndarray | None = None  # the believed centre when the release began
+        self._c_est0: np.ndarray | None = None  # the believed centre when the carry began
+        self._t_fb = 0.0
+        self.centre_error: float | None = None  # |believed - true centre| at the release [m]
         self._curl: Any = None
         self._rho_free: np.ndarray | None = None
         self._rho_contact: np.ndarray | None = None  # the estimate when the release began
@@ -114,7 +151,13 @@ class CarryEvents(GraspEvents):
             if self._k % 10 == 0:
                 p = material_pose(model, data, np.array([self.contact_u]))[0, :2]
                 self.slip_max = max(self.slip_max, float(np.linalg.norm((center - p) - self._rel0)))
+            if self._k % CENTRE_EVERY == 0:
+                self._feed_back_centre(t, s, model, data)
             if t >= self.t_carry_end:
+                qh, _ = estimate(model, data)
+                c_est = self._centre(qh)
+                self.centre_error = float(np.linalg.norm(c_est - center))
+                self._c_release = c_est
                 self._start_release(t, model, data, ctrl)
                 self.release_ref = center
         elif self.phase in (RELEASE, RETRACT):
@@ -122,7 +165,7 @@ class CarryEvents(GraspEvents):
             self.release_move = max(self.release_move, float(np.linalg.norm(center - self.release_ref)))
             self._ramp_estimate(t, ctrl)
             if self.phase == RELEASE and t >= self.t_release_end:
-                self._start_retract(t, ctrl)
+                self._start_retract(t, model, data, ctrl)
             elif self.phase == RETRACT and t >= self.t_retract_end:
                 self.final_gap = surface_gap(model, data)
                 self.final_center = center
@@ -158,47 +201,85 @@ class CarryEvents(GraspEvents):
         self.carry_T = max(
             3.0, float(np.linalg.norm(self.goal - np.asarray(self.planned_center))) / CARRY_SPEED
         )
-        ctrl.trajectory = MinJerk(tuple(x0), tuple(x1), t, self.carry_T)
+        self._path = ShiftedPath(MinJerk(tuple(x0), tuple(x1), t, self.carry_T))
+        ctrl.trajectory = self._path
+        self._c_est0 = self._centre(qh)
+        self._t_fb = t
         # The curl keeps squeezing; the moving task point is resolved with the lengths
         # weighted (as in the approach), the posture drifting toward the goal's plan.
         self._curl = ctrl.subtask
         ctrl.subtask = SumSubtask(
-            self._curl, WeightedSubtask(ctrl.trajectory, self.contact_u, qg, gain=CARRY_POSTURE_GAIN)
+            self._curl, WeightedSubtask(self._path, self.contact_u, qg, gain=CARRY_POSTURE_GAIN)
         )
         self.t_carry0 = t
         self.t_carry_end = t + self.carry_T + CARRY_SETTLE_S
         self.phase = CARRY
 
-    def _start_release(self, t, model, data, ctrl) -> None:
-        qh, _ = estimate(model, data)
-        sub = self._curl
+    def _retract_target(self, q: np.ndarray, obj: GraspObject) -> np.ndarray:
+        """Where the retract goes, on the model: from configuration q with the tip section
+        at rest (vented), the (k1, k2) on a grid over their limits nearest to q whose every
+        backbone point ends ``RETRACT_CLEAR`` from ``obj`` (the object where the model
+        believes it) and stays ``RETRACT_PATH_CLEAR`` from it on the straight path there
+        (sampled beyond its first fifth, which starts at the object); else the clearest."""
+        p = self.params
+        q_from = np.array(q, float)
+        q_from[2], q_from[5] = p.rest_length[2], 0.0
+        lo, hi = p.q_lower(), p.q_upper()
+        best, best_cost, clearest, clearest_gap = None, math.inf, q_from, -math.inf
+        for k1 in np.linspace(lo[3], hi[3], RETRACT_GRID):
+            for k2 in np.linspace(lo[4], hi[4], RETRACT_GRID):
+                q = q_from.copy()
+                q[3], q[4] = k1, k2
+                gap = float(clearance(p, q, obj).min())
+                if gap > clearest_gap:
+                    clearest, clearest_gap = q, gap
+                cost = math.hypot(k1 - q_from[3], k2 - q_from[4])
+                if gap < RETRACT_CLEAR or cost >= best_cost:
+                    continue
+                path = (clearance(p, q_from + f * (q - q_from), obj).min() for f in (0.2, 0.4, 0.6, 0.8))
+                if min(path) >= RETRACT_PATH_CLEAR:
+                    best, best_cost = q, cost
+        return best if best is not None else clearest
+
+    def _centre(self, q: np.ndarray) -> np.ndarray:
         assert self.contact_u is not None
-        hold = (tuple(qh), (10.0, 10.0, 10.0, 10.0, 10.0, 0.0))
-        ctrl.subtask = CurlSubtask(
-            self.contact_u,
-            (0, 0, 0, 0, 0, 1.0),
-            0.0,
-            gain=getattr(sub, "gain", 20.0),
-            max_rate=getattr(sub, "max_rate", 40.0),
-            ramp=UNCURL_RATE,
-            fixed=(2,),
-            weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
-            hold=hold,
-        )
+        return wrap_centre(self.params, q, self.contact_u, self.cyl.radius, self.tuning.side)
+
+    def _feed_back_centre(self, t: float, s: float, model, data) -> None:
+        """Shift the held point's path so that the believed centre follows the object's
+        path (from the believed centre at the carry's start to the goal, on the path's
+        minimum-jerk profile s): d_dot = CENTRE_GAIN (c_path - c_believed), |d| clipped."""
+        assert self._path is not None and self._c_est0 is not None
+        qh, _ = estimate(model, data)
+        c_path = self._c_est0 + s * (self.goal - self._c_est0)
+        rate = CENTRE_GAIN * (c_path - self._centre(qh))
+        dt, self._t_fb = t - self._t_fb, t
+        self._path.rate = rate
+        self._path.shift = np.clip(self._path.shift + dt * rate, -CENTRE_SHIFT_MAX, CENTRE_SHIFT_MAX)
+
+    def _start_release(self, t, model, data, ctrl) -> None:
+        """Let go: the held point stays where the model sees it now (no set-point jump),
+        the integral is removed, sections 1-2 hold their posture, and the tip section is
+        vented (its moment, then its axial force ramp to zero): it uncurls and shortens
+        on its own elasticity instead of being driven open against the object's friction."""
+        qh, _ = estimate(model, data)
+        assert self.contact_u is not None
+        ctrl.trajectory = HoldPose(tuple(float(v) for v in pose(qh, self.contact_u)))
+        g = RELEASE_POSTURE_GAIN
+        ctrl.subtask = PostureSubtask(tuple(qh), (g, g, 0.0, g, g, 0.0))
         if self.tuning.hold_ki > 0:
             ctrl.set_integral(0.0, limit=1.0)  # letting go: no integral pulling the object
         ad = getattr(ctrl, "adaptation", None)
         if ad is not None:
             # In contact the bending estimates absorbed the object's resistance (the
             # squeeze); to let go, the model returns to the free arm's estimate, linearly
-            # while the curl set point ramps to straight (at once, the tip section's
-            # feed-forward would drop while it is still curled: it snaps open, k3 from
-            # -16 to +14 1/m within 0.25 s in the default carry, and flings the object).
+            # over the vent.
             self._rho_contact = ad.rho.copy()
             ad.freeze(keep=())
+        ctrl.set_vent(2, bend_s=VENT_BEND_S, axial_s=VENT_AXIAL_S)
         self.t_release0 = t
-        self.uncurl_s = abs(float(qh[5])) / UNCURL_RATE
-        self.t_release_end = t + self.uncurl_s + 1.0
+        self.uncurl_s = VENT_BEND_S
+        self.t_release_end = t + VENT_BEND_S + VENT_AXIAL_S + 1.0
         self.phase = RELEASE
 
     def _ramp_estimate(self, t: float, ctrl: TaskSpaceController) -> None:
@@ -209,11 +290,16 @@ class CarryEvents(GraspEvents):
         a = min(1.0, (t - self.t_release0) / self.uncurl_s) if self.uncurl_s > 0 else 1.0
         ad.rho[:] = self._rho_contact + a * (self._rho_free - self._rho_contact)
 
-    def _start_retract(self, t, ctrl) -> None:
-        x0 = np.asarray(ctrl.trajectory(t)[0])
-        n = np.array([-math.sin(x0[2]), math.cos(x0[2])])
-        x1 = x0.copy()
-        x1[:2] -= self.tuning.side * RETRACT_M * n
-        ctrl.trajectory = MinJerk(tuple(x0), tuple(x1), t, RETRACT_S)
+    def _start_retract(self, t, model, data, ctrl) -> None:
+        """Back off along a configuration path to the retract's end (clear of the object
+        on the model), the tip section still vented."""
+        assert self._c_release is not None and self.contact_u is not None
+        c = self._c_release
+        obj = GraspObject(float(c[0]), float(c[1]), self.cyl.radius, self.cyl.mass, self.cyl.friction)
+        qh, _ = estimate(model, data)
+        q_back = self._retract_target(qh, obj)
+        path = ConfigPath(tuple(qh), tuple(q_back), t, RETRACT_S, self.contact_u)
+        ctrl.trajectory = path
+        ctrl.subtask = WeightedSubtask(path, self.contact_u, path, gain=RELEASE_POSTURE_GAIN)
         self.t_retract_end = t + RETRACT_S + 0.5
         self.phase = RETRACT
