@@ -4,13 +4,12 @@ Episodes are drawn by a Latin hypercube (scipy.stats.qmc, seeded) over the range
 ``RANGES``: the controller's model against the plant, per section, mass, bending
 stiffness and axial stiffness each scaled by a factor in [0.8, 1.2], and the sensor SNR
 in [40, 60] dB; episode i of design seed d uses noise seed i + 1 000 000 d. They run in
-parallel on Dask distributed (a ``LocalCluster`` with one single-threaded worker process
-per core by default, or ``--scheduler ADDRESS``). One row per episode is appended to
-``results.csv`` as soon as it finishes, so an interrupted sweep keeps every finished row
-and ``--resume`` runs only the missing ones. At the end: ``summary.md`` /
-``summary.json`` (success rate with a 95 % Wilson interval, how many episodes failed
-each success criterion, the distribution of each metric over the episodes where it is
-defined, outcomes against each knob) and ``summary.png``.
+parallel on Dask distributed (a ``LocalCluster``, one single-threaded worker process per
+core, or ``--scheduler ADDRESS``). Each episode's row is appended to ``results.csv`` as it
+finishes: an interrupted sweep keeps every finished row, ``--resume`` runs the missing.
+At the end: ``summary.md`` / ``summary.json`` (success rate with a 95 % Wilson interval,
+how many episodes failed each success criterion, the distribution of each metric over
+the episodes where it is defined, outcomes against each knob) and ``summary.png``.
 
 Evaluation protocol (docs/robustness.md): design seed 0 is the tuning set, on which the
 controller's choices were made; a rate is reported on a held-out design seed.
@@ -101,6 +100,7 @@ FIELDS = [
     "length_limit_ratio",
     "carry_path_rms_m",
     "slip_during_carry_m",
+    "centre_estimate_error_m",
     "placement_error_m",
     "tilt_max_deg",
     "release_motion_m",
