@@ -1,7 +1,7 @@
 """The checked-in sweep results (renders/reference/) are results of this code.
 
 Each sweep's episode 0 is run again and compared with its row: the same outcome, wrap
-and hold. MuJoCo and numba are deterministic on one machine, so the same code and the
+and hold (a carry: placement). MuJoCo and numba are deterministic on one machine, so the same code and the
 same MuJoCo release reproduce a row exactly. The tolerances (2 deg, 1 mm) allow for
 another CPU's floating-point order, which the contact-rich grasp amplifies (MuJoCo 4.0.1
 against 4.1.0 moved the seed-2 held-out holds by 0.11 mm in the median, 2 mm at most),
@@ -24,6 +24,7 @@ REF = Path(__file__).resolve().parents[1] / "renders" / "reference"
 SWEEPS = [
     ("sweep200_heldout_seed7", "grasp", "mismatch", 200, 7),
     ("sweep200_objects_seed8", "grasp", "objects", 200, 8),
+    ("sweep100_carry_seed11", "carry", "carry", 100, 11),
 ]
 
 
@@ -38,5 +39,5 @@ def test_reference_episode_reproduces(stem, scenario, design, n, seed):
     row = episode_row(ep)
     assert row["reason"] == ref["reason"]
     assert float(row["wrap_angle_deg"]) == pytest.approx(float(ref["wrap_angle_deg"]), abs=2.0)
-    hold, hold_ref = row["hold_test_max_displacement_m"], ref["hold_test_max_displacement_m"]
-    assert float(hold) == pytest.approx(float(hold_ref), abs=1e-3)
+    key = "placement_error_m" if scenario == "carry" else "hold_test_max_displacement_m"
+    assert float(row[key]) == pytest.approx(float(ref[key]), abs=1e-3)
