@@ -262,8 +262,10 @@ class TaskSpaceController:
     def set_vent(self, section: int | None, *, bend_s: float = 1.5, axial_s: float = 1.5) -> None:
         """From the next :meth:`torque` call, vent ``section`` (0-2): its bending moment,
         then its axial force ramp to zero over ``bend_s``, ``axial_s`` [s]
-        (:class:`~octarm_mj.vent.SectionVent`; not in the paper). Eq. (10) keeps computing
-        the other sections' forces for the task point. ``None`` stops venting."""
+        (:class:`~octarm_mj.vent.SectionVent`; not in the paper). Eq. (10) is computed as
+        usual (its task acceleration spread over all six coordinates) and the section's
+        two forces are then overwritten, so its motion is a disturbance to the task point
+        (which moves with it if it lies in that section). ``None`` stops venting."""
         self._vent = None if section is None else SectionVent(section, bend_s=bend_s, axial_s=axial_s)
 
     @property

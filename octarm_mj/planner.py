@@ -328,9 +328,9 @@ def wrap_centre(p: ArmParams, q: Any, u_c: float, radius: float, side: int) -> n
 
     The point rho = R + r_arm(u_m) from the backbone at u_m = (u_c + 3) / 2, the middle of
     the wrap beyond the contact u_c, along the normal toward the object (side sigma:
-    c = p(u_m) + sigma rho n(psi(u_m)), n the left normal, the relation the touching
-    configuration is planned with). Exact where the wrapped arc hugs the cylinder; the
-    carry tracks the object's path on it.
+    c = p(u_m) + sigma rho n(psi(u_m)), n the left normal; the touching configuration is
+    planned with the same relation at u_c, rho + ``GAP``). Exact where the wrapped arc
+    hugs the cylinder; the carry tracks the object's path on it.
 
     Args:
         q: (6,) configuration [m, 1/m]. u_c: contact point [-], in [0, 3].

@@ -17,7 +17,8 @@ class SectionVent:
     ramps linearly from its value at t0 to zero over ``bend_s`` [s] while the axial force
     [N] stays at its t0 value; then the axial force ramps to zero over ``axial_s`` [s];
     both stay zero. The section relaxes to its rest shape on its own elasticity: first it
-    uncurls at its length, then it shortens.
+    uncurls (its length not held: the generalized axial force is, so the actuators' own
+    axial force and the length change as it straightens), then it shortens.
 
     Args:
         section: 0, 1 or 2. bend_s, axial_s: ramp durations [s], > 0.

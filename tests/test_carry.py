@@ -39,15 +39,13 @@ def test_goal_fields_apply_to_carry_only():
 
 
 def test_default_carry_places_the_object():
-    """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo: placed
-    within 1 cm of the goal, moved <= 5 mm in the release, every criterion met. The
-    model's belief of the object's centre at the release is within 5 mm of MuJoCo's
-    (the feedback closes on it, so its error bounds the placement's before the release)."""
+    """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo meets
+    every criterion (placed within 1 cm of the goal, moved <= 5 mm in the release, ...),
+    and the model's belief of the object's centre at the release is within 5 mm of
+    MuJoCo's (the feedback places the belief, not the object, on the goal)."""
     from octarm_mj.scenarios import run_episode
 
     m = run_episode(EpisodeConfig(scenario="carry"))
     assert m["ran_to_end"], m["reason"]
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
-    assert m["placement_error_m"] <= 0.01
-    assert m["release_motion_m"] <= 0.005
-    assert 0.0 <= m["centre_estimate_error_m"] < 0.005
+    assert m["centre_estimate_error_m"] < 0.005

@@ -836,18 +836,18 @@ def test_vent_ramps_the_sections_moment_then_its_axial_force_to_zero():
 
 
 @pytest.mark.parametrize(
-    "section,kw",
+    "section,kw,pattern",
     [
-        (3, {}),
-        (-1, {}),
-        (True, {}),
-        (1.5, {}),
-        (0, {"bend_s": 0.0}),
-        (1, {"axial_s": np.nan}),
-        (2, {"bend_s": -1.0}),
+        (3, {}, "section"),
+        (-1, {}, "section"),
+        (True, {}, "section"),
+        (1.5, {}, "section"),
+        (0, {"bend_s": 0.0}, "bend_s"),
+        (1, {"axial_s": np.nan}, "axial_s"),
+        (2, {"bend_s": -1.0}, "bend_s"),
     ],
 )
-def test_vent_refuses_bad_arguments(section, kw):
+def test_vent_refuses_bad_arguments(section, kw, pattern):
     c = TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)))
-    with pytest.raises(ValueError, match="section|bend_s|axial_s"):
+    with pytest.raises(ValueError, match=pattern):
         c.set_vent(section, **kw)

@@ -183,3 +183,23 @@ def test_wrap_centre_is_the_centre_of_a_hugging_tip_section(side, u_c):
 def test_wrap_centre_refuses_a_bad_side():
     with pytest.raises(ValueError, match="side"):
         wrap_centre(P, P.q_rest, 2.2, 0.04, 0)
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_wrap_centre_of_a_squeezing_tip_section_by_hand(side):
+    """Sections 1-2 straight along +X (k1 = k2 = 0), the tip section curled tighter than
+    the hug (k3 = 1.15 sigma / rho): the backbone at u_m = 2 + f is, by hand,
+    p = (L + sin(phi) / k3, (1 - cos(phi)) / k3), psi = phi = k3 f s3, L = s1 + s2, and
+    the believed centre is rho along the normal there, p + sigma rho (-sin psi, cos psi)
+    (not the section's centre of curvature, which is 1 / |k3| < rho away)."""
+    R, u_c = 0.035, 2.2
+    um = 0.5 * (u_c + 3.0)
+    rho = R + float(_arm_r(P, np.array([um]))[0])
+    s1, s2, s3 = 0.30, 0.28, 0.33
+    k3 = 1.15 * side / rho
+    f = um - 2.0
+    phi = k3 * f * s3
+    p = np.array([s1 + s2 + math.sin(phi) / k3, (1.0 - math.cos(phi)) / k3])
+    want = p + side * rho * np.array([-math.sin(phi), math.cos(phi)])
+    got = wrap_centre(P, [s1, s2, s3, 0.0, 0.0, k3], u_c, R, side)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)

@@ -12,8 +12,9 @@
 3. *Release*: the held point stays where the model sees it, sections 1-2 hold their
    posture, and the tip section is vented: its forces ramp to zero and it uncurls and
    shortens on its own elasticity.
-4. *Retract*: a configuration path to bending (k1, k2) that leaves the arm 7 cm clear of
-   the object at the goal on the model, the tip section still vented.
+4. *Retract*: a configuration path to a bending (k1, k2) that leaves the arm 7 cm clear
+   of the object where the model believes it (or as clear as the grid gets), the tip
+   section still vented.
 
 Success: the object ends within 1 cm of the goal, upright (tilt <= 10 deg), moved
 <= 5 mm during the release and retract, and the arm's surface ends >= 5 cm from it; and

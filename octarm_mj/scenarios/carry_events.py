@@ -3,8 +3,8 @@ then carry, release and retract; records the object's path, slip, tilt and relea
 
 While carried, the object's centre as the model sees it (:func:`~octarm_mj.planner.wrap_centre`
 of the estimated configuration) is fed back: the held point's path is shifted so that
-this centre follows the object's path, and the release starts once it has settled on the
-goal. The release holds the held point where the model sees it and vents the tip
+this centre follows the object's path to the goal, where it holds ``CARRY_SETTLE_S``
+before the release. The release holds the held point where the model sees it and vents the tip
 section (:meth:`~octarm_mj.controller.TaskSpaceController.set_vent`)."""
 
 from __future__ import annotations
@@ -220,7 +220,8 @@ class CarryEvents(GraspEvents):
         at rest (vented), the (k1, k2) on a grid over their limits nearest to q whose every
         backbone point ends ``RETRACT_CLEAR`` from ``obj`` (the object where the model
         believes it) and stays ``RETRACT_PATH_CLEAR`` from it on the straight path there
-        (sampled beyond its first fifth, which starts at the object); else the clearest."""
+        (sampled beyond its first fifth, which starts at the object); where no grid point
+        qualifies, the clearest one. The grid spans the limits themselves."""
         p = self.params
         q_from = np.array(q, float)
         q_from[2], q_from[5] = p.rest_length[2], 0.0
@@ -273,7 +274,7 @@ class CarryEvents(GraspEvents):
         if ad is not None:
             # In contact the bending estimates absorbed the object's resistance (the
             # squeeze); to let go, the model returns to the free arm's estimate, linearly
-            # over the vent.
+            # over the moment's ramp.
             self._rho_contact = ad.rho.copy()
             ad.freeze(keep=())
         ctrl.set_vent(2, bend_s=VENT_BEND_S, axial_s=VENT_AXIAL_S)
