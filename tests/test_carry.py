@@ -49,3 +49,32 @@ def test_default_carry_places_the_object():
     assert m["ran_to_end"], m["reason"]
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
     assert m["centre_estimate_error_m"] < 0.005
+
+
+def test_shifted_path_moves_at_its_rate_and_holds_at_its_limit():
+    """ShiftedPath: d is continuous and piecewise linear at the steered rate; a component
+    at +-limit stays there with rate 0; the base trajectory's x and xdot are offset by
+    (d, d_dot), its xddot unchanged."""
+    import numpy as np
+
+    from octarm_mj.scenarios.carry_events import ShiftedPath
+    from octarm_mj.trajectory import MinJerk
+
+    base = MinJerk((0.5, 0.0, 0.3), (0.6, 0.1, 0.3), 0.0, 2.0)
+    path = ShiftedPath(base, 0.03)
+    np.testing.assert_array_equal(path(0.5)[0], base(0.5)[0])  # never steered: no shift
+    path.steer(1.0, np.array([0.02, -0.05]))
+    d, v = path.shift(1.5)
+    np.testing.assert_allclose(d, [0.01, -0.025], atol=1e-15)
+    np.testing.assert_allclose(v, [0.02, -0.05], atol=1e-15)
+    d, v = path.shift(2.0)  # y reached -0.03 at t = 1.6 and stays
+    np.testing.assert_allclose(d, [0.02, -0.03], atol=1e-15)
+    np.testing.assert_allclose(v, [0.02, 0.0], atol=1e-15)
+    path.steer(2.0, np.array([0.0, 0.01]))  # back off the limit, continuously
+    np.testing.assert_allclose(path.shift(2.0)[0], [0.02, -0.03], atol=1e-15)
+    np.testing.assert_allclose(path.shift(2.5)[0], [0.02, -0.025], atol=1e-15)
+    x, xd, xdd = path(2.5)
+    bx, bxd, bxdd = base(2.5)
+    np.testing.assert_allclose(x, bx + [0.02, -0.025, 0.0], atol=1e-15)
+    np.testing.assert_allclose(xd, bxd + [0.0, 0.01, 0.0], atol=1e-15)
+    np.testing.assert_array_equal(xdd, bxdd)

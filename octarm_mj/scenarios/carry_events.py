@@ -60,21 +60,39 @@ def surface_gap(model: mujoco.MjModel, data: mujoco.MjData, cutoff: float = 0.5)
 
 
 class ShiftedPath:
-    """A trajectory plus a planar shift of its position: (x + [d, 0], xdot + [d_dot, 0],
-    xddot) for the shift d (2,) [m] and its rate d_dot (2,) [m/s], both set from outside
-    (the carry's feedback of the object's centre)."""
+    """A trajectory plus a planar shift d(t) (2,) [m] of its position:
+    (x + [d, 0], xdot + [d_dot, 0], xddot). d moves at the rate d_dot [m/s] last given to
+    :meth:`steer` (piecewise linear in t, continuous); each component stays within
+    +-``limit`` [m], its rate 0 while it is held there."""
 
-    def __init__(self, base: Any) -> None:
+    def __init__(self, base: Any, limit: float) -> None:
         self.base = base
-        self.shift = np.zeros(2)
-        self.rate = np.zeros(2)
+        self.limit = float(limit)
+        self._d0 = np.zeros(2)
+        self._rate = np.zeros(2)
+        self._t0: float | None = None
+
+    def shift(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """d(t) and d_dot(t) (each (2,))."""
+        if self._t0 is None:
+            return np.zeros(2), np.zeros(2)
+        d = self._d0 + (t - self._t0) * self._rate
+        held = np.abs(d) >= self.limit
+        return np.clip(d, -self.limit, self.limit), np.where(held, 0.0, self._rate)
+
+    def steer(self, t: float, rate: np.ndarray) -> None:
+        """From time t [s], move d at ``rate`` (2,) [m/s]."""
+        self._d0 = self.shift(t)[0]
+        self._rate = np.asarray(rate, float).copy()
+        self._t0 = float(t)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x, xd, xdd = self.base(t)
         x = np.array(x, float)
         xd = np.array(xd, float)
-        x[:2] += self.shift
-        xd[:2] += self.rate
+        d, v = self.shift(t)
+        x[:2] += d
+        xd[:2] += v
         return x, xd, np.asarray(xdd, float)
 
 
@@ -109,7 +127,6 @@ class CarryEvents(GraspEvents):
         self._path: ShiftedPath | None = None
         self._c_release: np.ndarray | None = None  # the believed centre when the release began
         self._c_est0: np.ndarray | None = None  # the believed centre when the carry began
-        self._t_fb = 0.0
         self.centre_error: float | None = None  # |believed - true centre| at the release [m]
         self._curl: Any = None
         self._rho_free: np.ndarray | None = None
@@ -201,10 +218,9 @@ class CarryEvents(GraspEvents):
         self.carry_T = max(
             3.0, float(np.linalg.norm(self.goal - np.asarray(self.planned_center))) / CARRY_SPEED
         )
-        self._path = ShiftedPath(MinJerk(tuple(x0), tuple(x1), t, self.carry_T))
+        self._path = ShiftedPath(MinJerk(tuple(x0), tuple(x1), t, self.carry_T), CENTRE_SHIFT_MAX)
         ctrl.trajectory = self._path
         self._c_est0 = self._centre(qh)
-        self._t_fb = t
         # The curl keeps squeezing; the moving task point is resolved with the lengths
         # weighted (as in the approach), the posture drifting toward the goal's plan.
         self._curl = ctrl.subtask
@@ -249,14 +265,12 @@ class CarryEvents(GraspEvents):
     def _feed_back_centre(self, t: float, s: float, model, data) -> None:
         """Shift the held point's path so that the believed centre follows the object's
         path (from the believed centre at the carry's start to the goal, on the path's
-        minimum-jerk profile s): d_dot = CENTRE_GAIN (c_path - c_believed), |d| clipped."""
+        minimum-jerk profile s): d_dot = CENTRE_GAIN (c_path - c_believed), each component
+        of d held within +-``CENTRE_SHIFT_MAX``."""
         assert self._path is not None and self._c_est0 is not None
         qh, _ = estimate(model, data)
         c_path = self._c_est0 + s * (self.goal - self._c_est0)
-        rate = CENTRE_GAIN * (c_path - self._centre(qh))
-        dt, self._t_fb = t - self._t_fb, t
-        self._path.rate = rate
-        self._path.shift = np.clip(self._path.shift + dt * rate, -CENTRE_SHIFT_MAX, CENTRE_SHIFT_MAX)
+        self._path.steer(t, CENTRE_GAIN * (c_path - self._centre(qh)))
 
     def _start_release(self, t, model, data, ctrl) -> None:
         """Let go: the held point stays where the model sees it now (no set-point jump),
