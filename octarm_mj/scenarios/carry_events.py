@@ -36,10 +36,10 @@ CARRY_POSTURE_GAIN = 2.0  # [1/s] drift of the null space toward the goal's plan
 CENTRE_GAIN = 2.0  # [1/s] feedback of the believed centre's error onto the held point's path
 CENTRE_SHIFT_MAX = 0.03  # [m] largest shift of the held point's path
 CENTRE_EVERY = 10  # control steps between centre updates
-VENT_BEND_S = 1.5  # [s] the tip section's moment ramps to zero over this, at its length,
+VENT_BEND_S = 1.5  # [s] the tip section's moment ramps to zero over this, its axial force held,
 VENT_AXIAL_S = 1.5  # [s] then its axial force over this
 RELEASE_POSTURE_GAIN = 2.0  # [1/s] sections 1-2 held at their posture during the release
-RETRACT_S = 3.0  # [s] the configuration path back beyond the planned start
+RETRACT_S = 3.0  # [s] the configuration path to the retract's end
 RETRACT_GRID = 13  # (k1, k2) grid points per axis searched for the retract's end
 RETRACT_CLEAR = 0.07  # [m] the arm's clearance from the object there, on the model
 RETRACT_PATH_CLEAR = 0.01  # [m] ... and on the way
@@ -128,11 +128,9 @@ class CarryEvents(GraspEvents):
         self._c_release: np.ndarray | None = None  # the believed centre when the release began
         self._c_est0: np.ndarray | None = None  # the believed centre when the carry began
         self.centre_error: float | None = None  # |believed - true centre| at the release [m]
-        self._curl: Any = None
         self._rho_free: np.ndarray | None = None
         self._rho_contact: np.ndarray | None = None  # the estimate when the release began
         self.t_release0 = 0.0
-        self.uncurl_s = 0.0
         self.duration = tuning.approach_s + 0.5 + tuning.wrap_s + 25.0  # upper bound [s]
 
     @property
@@ -175,7 +173,7 @@ class CarryEvents(GraspEvents):
                 c_est = self._centre(qh)
                 self.centre_error = float(np.linalg.norm(c_est - center))
                 self._c_release = c_est
-                self._start_release(t, model, data, ctrl)
+                self._start_release(t, qh, ctrl)
                 self.release_ref = center
         elif self.phase in (RELEASE, RETRACT):
             assert self.release_ref is not None
@@ -223,9 +221,8 @@ class CarryEvents(GraspEvents):
         self._c_est0 = self._centre(qh)
         # The curl keeps squeezing; the moving task point is resolved with the lengths
         # weighted (as in the approach), the posture drifting toward the goal's plan.
-        self._curl = ctrl.subtask
         ctrl.subtask = SumSubtask(
-            self._curl, WeightedSubtask(self._path, self.contact_u, qg, gain=CARRY_POSTURE_GAIN)
+            ctrl.subtask, WeightedSubtask(self._path, self.contact_u, qg, gain=CARRY_POSTURE_GAIN)
         )
         self.t_carry0 = t
         self.t_carry_end = t + self.carry_T + CARRY_SETTLE_S
@@ -272,12 +269,12 @@ class CarryEvents(GraspEvents):
         c_path = self._c_est0 + s * (self.goal - self._c_est0)
         self._path.steer(t, CENTRE_GAIN * (c_path - self._centre(qh)))
 
-    def _start_release(self, t, model, data, ctrl) -> None:
+    def _start_release(self, t: float, qh: np.ndarray, ctrl: TaskSpaceController) -> None:
         """Let go: the held point stays where the model sees it now (no set-point jump),
         the integral is removed, sections 1-2 hold their posture, and the tip section is
         vented (its moment, then its axial force ramp to zero): it uncurls and shortens
-        on its own elasticity instead of being driven open against the object's friction."""
-        qh, _ = estimate(model, data)
+        on its own elasticity instead of being driven open against the object's friction.
+        qh: the estimated configuration now (6,)."""
         assert self.contact_u is not None
         ctrl.trajectory = HoldPose(tuple(float(v) for v in pose(qh, self.contact_u)))
         g = RELEASE_POSTURE_GAIN
@@ -293,16 +290,16 @@ class CarryEvents(GraspEvents):
             ad.freeze(keep=())
         ctrl.set_vent(2, bend_s=VENT_BEND_S, axial_s=VENT_AXIAL_S)
         self.t_release0 = t
-        self.uncurl_s = VENT_BEND_S
         self.t_release_end = t + VENT_BEND_S + VENT_AXIAL_S + 1.0
         self.phase = RELEASE
 
     def _ramp_estimate(self, t: float, ctrl: TaskSpaceController) -> None:
-        """The stiffness estimate from the contact's to the free arm's over the uncurl."""
+        """The stiffness estimate from the contact's to the free arm's over the moment's
+        ramp (``VENT_BEND_S``)."""
         ad = getattr(ctrl, "adaptation", None)
         if ad is None or self._rho_free is None or self._rho_contact is None:
             return
-        a = min(1.0, (t - self.t_release0) / self.uncurl_s) if self.uncurl_s > 0 else 1.0
+        a = min(1.0, (t - self.t_release0) / VENT_BEND_S)
         ad.rho[:] = self._rho_contact + a * (self._rho_free - self._rho_contact)
 
     def _start_retract(self, t, model, data, ctrl) -> None:
