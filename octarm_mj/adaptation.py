@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .observer import MomentumObserver, ObserverGains
+from .observer import MomentumObserver, ObserverGains, observer_error, observer_kernel
 
 __all__ = ["AdaptationGains", "StiffnessAdaptation"]
 
@@ -99,6 +99,33 @@ def _adapt_step(b, q, r, w, eps, gain, frozen, lo, hi, rho):  # pragma: no cover
             rho[row, i] = min(max(rho[row, i] - step, lo), hi)
 
 
+@njit(cache=True)
+def adapted_arrays_kernel(base, rho, out):  # pragma: no cover - compiled
+    """The packed model arrays (8, 3) with the stiffness estimate rho (2, 3) into out."""
+    for r in range(base.shape[0]):
+        for c in range(3):
+            out[r, c] = base[r, c]
+    for c in range(3):
+        out[2, c] *= rho[0, c]
+        out[3, c] *= rho[1, c]
+
+
+@njit(cache=True)
+def adaptation_kernel(base, ap, s, rho, frozen, op, os, t, q, obs):  # pragma: no cover - compiled
+    """StiffnessAdaptation.update: ap = [w (2), eps, rate, lo, hi]; s = [t of the last
+    update (NaN: none)]; rho, frozen (2, 3); op, os its observer's (observer_kernel).
+    Returns the observer's status (0: fine)."""
+    status = observer_kernel(op, os, t, obs[0:6], obs[6:12], obs[12:18])
+    if status:
+        return status
+    dt = 0.0 if s[0] != s[0] else t - s[0]
+    s[0] = t
+    if dt <= 0.0 or frozen.all():
+        return 0
+    _adapt_step(base, q, os[26:32], ap[0:2], ap[2], dt * ap[3], frozen, ap[4], ap[5], rho)
+    return 0
+
+
 class StiffnessAdaptation:
     """Estimate rho_hat (2, 3): rows (EI/L0, K_a) relative to the model, per section.
 
@@ -115,29 +142,26 @@ class StiffnessAdaptation:
         self.observer = MomentumObserver(ObserverGains(gains.observer_gain, None))
         self.rho = np.full((2, 3), gains.prior)
         self.frozen = np.zeros((2, 3), dtype=bool)  # (2, 3): rows (EI/L0, K_a), per section
-        self._t: float | None = None
-        self._w = np.array([1.0 / gains.force_scale[0] ** 2, 1.0 / gains.force_scale[1] ** 2])
+        w = [1.0 / gains.force_scale[0] ** 2, 1.0 / gains.force_scale[1] ** 2]
+        self.params = np.array(w + [gains.eps, gains.rate, gains.lo, gains.hi], float)
+        self.state = np.full(1, np.nan)  # [t of the last update]
 
     def arrays(self) -> np.ndarray:
         """The model's packed arrays with the current stiffness estimate (8, 3)."""
-        a = self._base.copy()
-        a[2] *= self.rho[0]
-        a[3] *= self.rho[1]
+        a = np.empty_like(self._base)
+        adapted_arrays_kernel(self._base, self.rho, a)
         return a
 
     def update(self, t: float, q: np.ndarray, obs: np.ndarray) -> None:
         """One step with the measured q (6,) and the law's observer inputs obs (18,)
         (momentum, h, scale), computed with :meth:`arrays`."""
-        self.observer.update(t, obs[0:6], obs[6:12], obs[12:18])
-        dt = 0.0 if self._t is None else t - self._t
-        self._t = float(t)
-        if dt <= 0.0 or self.frozen.all():
-            return
-        g = self.gains
-        _adapt_step(
-            self._base, np.asarray(q, float), self.observer.residual, self._w, g.eps, dt * g.rate,
-            self.frozen, g.lo, g.hi, self.rho,
+        ob = self.observer
+        status = adaptation_kernel(
+            self._base, self.params, self.state, self.rho, self.frozen, ob.params, ob.state,
+            float(t), np.ascontiguousarray(q, float), np.ascontiguousarray(obs, float),
         )  # fmt: skip
+        if status:
+            raise ValueError(observer_error(ob.state, ob.params, t, status))
 
     def start_from(self, rho: np.ndarray) -> None:
         """Continue from the estimate ``rho`` (2, 3) (e.g. a calibration's,

@@ -18,8 +18,8 @@ import numpy as np
 
 from . import ArmParams, Gains, TaskSpaceController, coriolis, jacobian, mass_matrix, pose
 from .adaptation import AdaptationGains
-from .controller import _law
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
+from .law import law_kernel as _law
 from .observer import ObserverGains
 from .simulate import rk4_step
 from .subtasks import WeightedSubtask, ZeroSubtask

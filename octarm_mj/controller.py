@@ -1,20 +1,8 @@
-"""The paper's task-space controller, eqs. (9)-(11), with the pseudo-inverse of eq. (27).
-
-    e     = x_d - x                                                    (7)
-    e_N   = (I - J+ J)(g - qd)                                         (9)
-    tau   = M (J+ (xdd_d + Kv de + Kp e - Jdot qd) + phi_N) + V qd + B + E [+ G + D qd]  (10)
-    phi_N = (I - J+ J)(g_dot + K_N e_N) - (J+ Jdot J+ + d/dt J+) J (g - qd)            (11)
-
-On eq. (11): the paper prints ``K_N de_N/dt`` inside the first bracket. Substituting
-(11) and the closed loop P qdd = P phi_N (P = I - J+ J, P J+ = 0) into eq. (18) gives
-``de_N/dt = P g_dot - P phi_N - J+ Jdot e_N - (J+ Jdot J+ + d/dt J+) J (g - qd)``; eq. (20)
-``de_N/dt = -P K_N e_N - J+ Jdot e_N`` follows only with ``K_N e_N`` (not its derivative)
-inside phi_N, and only because ``J+ Jdot J+ + d/dt J+ = P Jdot^T (J J^T)^-1`` lies in the
-range of P (so P phi_N = phi_N). This module therefore uses K_N e_N.
-
-Near a singularity (smallest singular value of J below ``sigma_min``) J+ is replaced by
-the damped least-squares inverse J^T (J J^T + lambda^2 I)^-1 with
-lambda^2 = lambda_max^2 (1 - (sigma/sigma_min)^2), and the step is flagged.
+"""The paper's task-space controller, eqs. (9)-(11) (:mod:`octarm_mj.law`), with its
+trajectory, null-space sub-task, integral action, disturbance observer, stiffness
+identification and vent. :meth:`TaskSpaceController.torque` runs them in one compiled
+call (:mod:`octarm_mj.fused`) when every component is one of this package's, else piece
+by piece from Python, with the same result.
 """
 
 from __future__ import annotations
@@ -24,13 +12,14 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from numba import njit
 
 from .adaptation import AdaptationGains, StiffnessAdaptation
-from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
+from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS
+from .fused import FusedPlan, status_message
 from .gains import Gains
 from .integral import TaskIntegral
-from .kinematics import point_kin, split_u
+from .kinematics import split_u
+from .law import law_kernel, pinv_terms
 from .observer import MomentumObserver, ObserverGains
 from .params import ArmParams
 from .subtasks import ZeroSubtask
@@ -46,97 +35,6 @@ class Trajectory(Protocol):
 
 class Subtask(Protocol):
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-
-@njit(cache=True)
-def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
-    """J+ (6,3), d/dt J+ (6,3), smallest singular value, damping lambda^2 used."""
-    A = J @ J.T
-    ev = np.linalg.eigvalsh(A)
-    smin = math.sqrt(max(ev[0], 0.0))
-    lam2 = 0.0
-    if smin < sig0:
-        r = smin / sig0
-        lam2 = lam_max * lam_max * (1.0 - r * r)
-        for i in range(3):
-            A[i, i] += lam2
-    Ai = np.linalg.inv(A)
-    Jp = J.T @ Ai
-    Ad = Jd @ J.T + J @ Jd.T
-    Jpd = Jd.T @ Ai - Jp @ Ad @ Ai
-    return Jp, Jpd, smin, lam2
-
-
-@njit(cache=True)
-def _law(
-    arr,
-    grav,
-    nodes,
-    weights,
-    q,
-    qd,
-    sec,
-    f,
-    x_des,
-    v_des,
-    a_des,
-    kp,
-    kv,
-    kn,
-    g,
-    gd,
-    sig0,
-    lam_max,
-    comp_g,
-    comp_d,
-    tau,
-    info,
-    obs,
-):  # pragma: no cover - compiled
-    """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2, qdd_cmd(6)] (23,).
-
-    obs (18,): the momentum observer's inputs at this state, [M qd, V^T qd - G - B - E - D,
-    |G| + |B| + |E| + |D|] (see :mod:`octarm_mj.observer`).
-    """
-    buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, True, buf)
-    x = buf[0, :3]
-    xv = buf[0, 3:]
-    J = buf[1:4, :].copy()
-    Jd = buf[4:7, :].copy()
-    M, V, G, B, E, D = model_terms(arr, grav, q, qd, nodes, weights, True)
-    Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max)
-    e = x_des - x  # (7)
-    ed = v_des - xv  # (8)
-    P = np.eye(6) - Jp @ J
-    gq = g - qd
-    eN = P @ gq  # (9)
-    acc = a_des + kv * ed + kp * e - Jd @ qd
-    qdd_task = Jp @ acc
-    phiN = P @ (gd + kn * eN) - (Jp @ Jd @ Jp + Jpd) @ (J @ gq)  # (11), K_N e_N
-    out = M @ (qdd_task + phiN) + V @ qd + B + E  # (10)
-    if comp_g:
-        out += G
-    if comp_d:
-        out += D
-    for i in range(6):
-        tau[i] = out[i]
-    for i in range(3):
-        info[i] = x[i]
-        info[3 + i] = xv[i]
-        info[6 + i] = e[i]
-    for i in range(6):
-        info[9 + i] = eN[i]
-    info[15] = smin
-    info[16] = lam2
-    for i in range(6):
-        info[17 + i] = qdd_task[i] + phiN[i]
-    pm = M @ qd
-    vt = V.T @ qd
-    for i in range(6):
-        obs[i] = pm[i]
-        obs[6 + i] = vt[i] - G[i] - B[i] - E[i] - D[i]
-        obs[12 + i] = abs(G[i]) + abs(B[i]) + abs(E[i]) + abs(D[i])
 
 
 @dataclass
@@ -238,6 +136,11 @@ class TaskSpaceController:
         self.n_calls = 0
         self.state = ControllerState()
         self._vent: SectionVent | None = None
+        self.compiled = True  # run torque() as one compiled call where the components allow
+        self.used_compiled = False  # whether the last torque() call did
+        self._plan_key: tuple = ()
+        self._plan_objs: tuple = ()
+        self._fused: FusedPlan | None = None
         self.set_task_point(u)
 
     def set_gains(self, gains: Gains) -> None:
@@ -284,6 +187,10 @@ class TaskSpaceController:
     def torque(self, t: float, q: Any, qd: Any) -> np.ndarray:
         """Generalized force tau (6,) [N, N, N, N m^2, N m^2, N m^2] of eq. (10).
 
+        With :attr:`compiled` (the default) and every component one of this package's,
+        the whole step is one compiled call (:mod:`octarm_mj.fused`); else each piece
+        runs from Python. Both give the same torque.
+
         Args:
             t: time [s]. q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
 
@@ -295,6 +202,57 @@ class TaskSpaceController:
         if qv.shape != (6,) or qdv.shape != (6,):
             check_vec(q, 6, "q")
             check_vec(qd, 6, "qd")
+        plan = self._plan() if self.compiled else None
+        self.used_compiled = plan is not None
+        if plan is None:
+            return self._torque_python(t, qv, qdv)
+        t = float(t)
+        qv = np.ascontiguousarray(qv)
+        qdv = np.ascontiguousarray(qdv)
+        status = plan.step(t, qv, qdv)
+        if status != 0 and status != 4:
+            raise ValueError(status_message(self, status, t, qv, qdv))
+        if self.lookahead > 0.0 and self.n_calls > 0:
+            t = t + self.lookahead
+        self._bookkeep(t, plan.xd[0], plan.e)
+        if status == 4:
+            raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
+        return self._tau.copy()
+
+    def _plan(self) -> FusedPlan | None:
+        objs = (
+            self.trajectory, self.subtask, self.integral, self._vent, self.observer, self.adaptation,
+            self.params, self._kp, self._kv, self._kn, self._u, self.sigma_min, self.lambda_max,
+            self.compensate_gravity, self.compensate_damping, self.lookahead,
+        )  # fmt: skip
+        key = tuple(map(id, objs))
+        if key != self._plan_key:
+            self._plan_key = key
+            self._plan_objs = objs  # keeps the ids valid
+            self._fused = FusedPlan.build(self, key)
+            if self._fused is not None and self.n_calls > 0:
+                self._fused.cp[1] = 1.0
+        return self._fused
+
+    def _bookkeep(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
+        info = self._info
+        singular = info[16] > 0.0
+        self.n_calls += 1
+        if singular:
+            self.n_singular += 1
+        st = self.state
+        st.t = t
+        st.x = info[0:3].copy()
+        st.x_dot = info[3:6].copy()
+        st.x_d = np.array(xd, float)
+        st.e = np.array(e, float)
+        st.e_N = info[9:15].copy()
+        st.sigma_min = float(info[15])
+        st.singular = bool(singular)
+        st.u = self._u
+
+    def _torque_python(self, t: float, qv: np.ndarray, qdv: np.ndarray) -> np.ndarray:
+        """:meth:`torque` piece by piece (any trajectory and sub-task callables)."""
         bad = bad_state(qv, qdv)
         if bad == 1:
             raise ValueError(f"controller got non-finite state at t={t}: q={qv}, qd={qdv}")
@@ -310,35 +268,19 @@ class TaskSpaceController:
                 raise ValueError(f"predicted section length non-positive at t={t}: q={qv}")
         xd, xd_d, xd_dd = self.trajectory(t)
         integ = self.integral
-        xd_set = xd if integ is None else np.asarray(xd, float) + integ.shift
+        xd_set = np.array(xd, float)
+        if integ is not None:
+            xd_set += integ.shift
         g, gd = self.subtask(t, qv, qdv)
         p = self.params
         ad = self.adaptation
-        _law(
-            ad.arrays() if ad is not None else p.arrays,
-            p.gravity_array,
-            GAUSS_NODES,
-            GAUSS_WEIGHTS,
-            qv,
-            qdv,
-            self._sec,
-            self._f,
-            np.asarray(xd_set, float),
-            np.asarray(xd_d, float),
-            np.asarray(xd_dd, float),
-            self._kp,
-            self._kv,
-            self._kn,
-            np.asarray(g, float),
-            np.asarray(gd, float),
-            self.sigma_min,
-            self.lambda_max,
-            self.compensate_gravity,
-            self.compensate_damping,
-            self._tau,
-            self._info,
-            self._obs,
-        )
+        c = np.ascontiguousarray
+        law_kernel(
+            ad.arrays() if ad is not None else p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS,
+            c(qv), c(qdv), self._sec, self._f, xd_set, c(xd_d, float), c(xd_dd, float),
+            self._kp, self._kv, self._kn, c(g, float), c(gd, float), self.sigma_min, self.lambda_max,
+            self.compensate_gravity, self.compensate_damping, self._tau, self._info, self._obs,
+        )  # fmt: skip
         ob = self.observer
         if ob is not None:
             o = self._obs
@@ -351,24 +293,12 @@ class TaskSpaceController:
             ad.update(t, qv, self._obs)
             ad.applied(self._tau)
         info = self._info
-        self._qdd_cmd = info[17:23].copy()
-        singular = info[16] > 0.0
-        self.n_calls += 1
-        if singular:
-            self.n_singular += 1
-        st = self.state
-        st.t = float(t)
-        st.x = info[0:3].copy()
-        st.x_dot = info[3:6].copy()
-        st.x_d = np.asarray(xd, float).copy()
-        st.e = info[6:9].copy()
+        self._qdd_cmd[:] = info[17:23]
+        e = info[6:9].copy()
         if integ is not None:
-            st.e -= integ.shift  # the error to the trajectory itself
-            integ.update(t, st.e)
-        st.e_N = info[9:15].copy()
-        st.sigma_min = float(info[15])
-        st.singular = bool(singular)
-        st.u = self._u
+            e -= integ.shift  # the error to the trajectory itself
+            integ.update(t, e)
+        self._bookkeep(float(t), xd, e)
         if not all_finite(self._tau):
             raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
         return self._tau.copy()

@@ -6,8 +6,23 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 __all__ = ["TaskIntegral"]
+
+
+@njit(cache=True)
+def integral_update_kernel(p, s, t, e):  # pragma: no cover - compiled
+    """TaskIntegral.update: p = [K_p^-1 K_I (3), z_max (3)]; s = [z (3), t of the last
+    update (NaN: none), offset (3), offset0 (3), has offset]; e (3,) the call's error."""
+    ee = np.empty(3)
+    for i in range(3):
+        ee[i] = e[i] + (s[4 + i] - s[7 + i]) if s[10] != 0.0 else e[i]
+    if s[3] == s[3] and t > s[3]:
+        dt = t - s[3]
+        for i in range(3):
+            s[i] = min(max(s[i] + dt * ee[i], -p[3 + i]), p[3 + i])
+    s[3] = t
 
 
 class TaskIntegral:
@@ -44,33 +59,44 @@ class TaskIntegral:
         if np.any(k >= kv * kp):
             raise ValueError(f"ki {k.tolist()} must be below kv kp {(kv * kp).tolist()} (stability)")
         self.active = bool(np.any(k > 0))
-        self._gain = k / kp  # K_p^-1 K_I
-        self.z = np.zeros(3)
-        self._z_max = np.where(k > 0, lim / np.where(k > 0, self._gain, 1.0), 0.0)
-        self._t: float | None = None
+        gain = k / kp  # K_p^-1 K_I
+        z_max = np.where(k > 0, lim / np.where(k > 0, gain, 1.0), 0.0)
+        self.params = np.concatenate([gain, z_max])
+        self.state = np.zeros(11)  # [z (3), t, offset (3), offset0 (3), has offset]
+        self.state[3] = np.nan
         self.measured = bool(measured)
-        self.offset: np.ndarray | None = None  # x_model - x_measured, latest (3,)
-        self.offset0: np.ndarray | None = None  # ... at the first measurement (3,)
+
+    @property
+    def z(self) -> np.ndarray:
+        """The integral of the error (3,) [m s, m s, rad s] (a view of ``state``)."""
+        return self.state[0:3]
+
+    @property
+    def offset(self) -> np.ndarray | None:
+        """x_model - x_measured (3,) at the latest :meth:`measure`, or None."""
+        return self.state[4:7].copy() if self.state[10] else None
+
+    @property
+    def offset0(self) -> np.ndarray | None:
+        """... at the first :meth:`measure`, or None."""
+        return self.state[7:10].copy() if self.state[10] else None
 
     @property
     def shift(self) -> np.ndarray:
         """The set-point shift K_p^-1 K_I z (3,) [m, m, rad]."""
-        return self._gain * self.z
+        return self.params[0:3] * self.state[0:3]
 
     def measure(self, offset: np.ndarray) -> None:
         """The measured pose's offset x_model - x_measured (3,) [m, m, rad] (``measured``)."""
         o = np.array(offset, float)
         if o.shape != (3,) or not np.all(np.isfinite(o)):
             raise ValueError(f"offset must be 3 finite numbers, got {offset!r}")
-        if self.offset0 is None:
-            self.offset0 = o.copy()
-        self.offset = o
+        if not self.state[10]:
+            self.state[7:10] = o
+            self.state[10] = 1.0
+        self.state[4:7] = o
 
     def update(self, t: float, e: np.ndarray) -> None:
         """Integrate the error e (3,) of the call at time t [s] (the step since the last);
         with ``measured``, e plus the offset's change since the first :meth:`measure`."""
-        if self.offset is not None and self.offset0 is not None:
-            e = e + (self.offset - self.offset0)
-        if self._t is not None and t > self._t:
-            self.z = np.clip(self.z + (t - self._t) * e, -self._z_max, self._z_max)
-        self._t = float(t)
+        integral_update_kernel(self.params, self.state, float(t), np.ascontiguousarray(e, float))

@@ -104,10 +104,58 @@ def _observer_step(dt, first, k, p, h, tau, p0, integral, h_prev, r_prev, r):  #
         h_prev[i] = h[i]
 
 
+@njit(cache=True)
+def observer_kernel(op, s, t, p, h, scale):  # pragma: no cover - compiled
+    """MomentumObserver.update. op = [K_O (6), max K_O, bound (NaN: none)]; s = [p0 (6),
+    started, t, integral (6), h (6), tau applied (6), residual (6), estimate (6),
+    n_capped]. Returns 0, or 1 (time went backwards) or 2 (K_O T >= 2), before any change."""
+    kmax = op[6]
+    if kmax == 0.0:
+        return 0
+    first = s[6] == 0.0
+    dt = 0.0
+    if first:
+        for i in range(6):
+            s[i] = 0.0
+    else:
+        dt = t - s[7]
+        if not dt >= 0:
+            return 1
+        if kmax * dt >= 2.0:
+            return 2
+    s[6] = 1.0
+    s[7] = t
+    r = np.empty(6)
+    _observer_step(dt, first, op[0:6], p, h, s[20:26], s[0:6], s[8:14], s[14:20], s[26:32], r)
+    b = op[7]
+    capped = False
+    for i in range(6):
+        s[26 + i] = r[i]
+        if b == b:
+            lim = b * scale[i] + _FLOOR[i]
+            d = min(max(r[i], -lim), lim)
+            if d != r[i]:
+                capped = True
+        else:
+            d = r[i]
+        s[32 + i] = d
+    if capped:
+        s[38] += 1.0
+    return 0
+
+
+def observer_error(s: np.ndarray, op: np.ndarray, t: float, status: int) -> str:
+    """The message of an :func:`observer_kernel` status."""
+    if status == 1:
+        return f"observer time went backwards: {s[7]} -> {t} s"
+    return f"observer gain {op[6]} 1/s is unstable at period {t - s[7]} s (need K_O T < 2)"
+
+
 class MomentumObserver:
     """Discrete generalized-momentum observer of the unmodelled force d (6,).
 
-    The period T is the time between successive updates (the control period).
+    The period T is the time between successive updates (the control period). The state
+    lives in one array, ``state`` (see :func:`observer_kernel`).
 
     Args:
         gains: :class:`ObserverGains`.
@@ -117,20 +165,30 @@ class MomentumObserver:
         if not isinstance(gains, ObserverGains):
             raise ValueError(f"gains must be an ObserverGains, got {type(gains).__name__}")
         self.gains = gains
-        self._k = gains.gains6
-        self._kmax = float(self._k.max())
+        k = gains.gains6
+        b = gains.bound
+        self.params = np.concatenate([k, [float(k.max()), np.nan if b is None else float(b)]])
+        self.state = np.zeros(39)
         self.reset()
 
     def reset(self) -> None:
         """Forget the past (the next update starts a new integral)."""
-        self._p0: np.ndarray | None = None
-        self._t = 0.0
-        self._integral = np.zeros(6)
-        self._h = np.zeros(6)
-        self._tau = np.zeros(6)
-        self.residual = np.zeros(6)  # r (6,) [N, N m^2], uncapped
-        self.estimate = np.zeros(6)  # d_hat (6,), capped
-        self.n_capped = 0
+        self.state[:] = 0.0
+
+    @property
+    def residual(self) -> np.ndarray:
+        """r (6,) [N, N m^2], uncapped."""
+        return self.state[26:32].copy()
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """d_hat (6,) [N, N m^2], capped."""
+        return self.state[32:38].copy()
+
+    @property
+    def n_capped(self) -> int:
+        """Updates at which the trust region capped the estimate."""
+        return int(self.state[38])
 
     def update(self, t: float, p: np.ndarray, h: np.ndarray, scale: np.ndarray) -> np.ndarray:
         """One step at time t [s]: momentum p = M qd (6,), h = V^T qd - G - B - E - D qd
@@ -142,37 +200,12 @@ class MomentumObserver:
             ValueError: time went backwards, or K_O T >= 2 (the discrete observer would be
                 unstable).
         """
-        if self._kmax == 0.0:
-            return self.estimate
-        first = self._p0 is None
-        dt = 0.0
-        if first:
-            self._p0 = np.zeros(6)
-        else:
-            dt = t - self._t
-            if not dt >= 0:
-                raise ValueError(f"observer time went backwards: {self._t} -> {t} s")
-            if self._kmax * dt >= 2.0:
-                raise ValueError(
-                    f"observer gain {self._kmax} 1/s is unstable at period {dt} s (need K_O T < 2)"
-                )
-        self._t = float(t)
-        r = np.empty(6)
-        _observer_step(
-            dt, first, self._k, p, h, self._tau, self._p0, self._integral, self._h, self.residual, r
-        )
-        self.residual = r
-        b = self.gains.bound
-        if b is not None:
-            lim = b * scale + _FLOOR
-            d = np.clip(r, -lim, lim)
-            if np.any(d != r):
-                self.n_capped += 1
-        else:
-            d = r
-        self.estimate = d
-        return d
+        c = np.ascontiguousarray
+        status = observer_kernel(self.params, self.state, float(t), c(p, float), c(h, float), c(scale, float))
+        if status:
+            raise ValueError(observer_error(self.state, self.params, t, status))
+        return self.estimate
 
     def applied(self, tau: np.ndarray) -> None:
         """The generalized force actually applied during the coming period (6,)."""
-        self._tau = np.array(tau, float)
+        self.state[20:26] = tau

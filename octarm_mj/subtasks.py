@@ -8,65 +8,24 @@ the motion. Desired task-space paths are in :mod:`octarm_mj.trajectory`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-from numba import njit
 
-from .kinematics import point_kin, split_u
-from .trajectory import ConfigPath
+from .kinematics import split_u
+from .subtask_kernels import (
+    MAX_PARTS,
+    SUB_CURL,
+    SUB_NP,
+    SUB_POSTURE,
+    SUB_WEIGHTED,
+    _curl_kernel,
+    curl_kernel,
+    posture_kernel,
+    weighted_rest_kernel,
+)
+from .trajectory import NO_SHIFT, TRAJ_NP, ConfigPath, trajectory_spec
 from .validation import check_vec
-
-
-@njit(cache=True)
-def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover - compiled
-    """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6)."""
-    buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, True, buf)
-    J = buf[1:4, :].copy()
-    Jd = buf[4:7, :].copy()
-    JW = J * winv
-    JdW = Jd * winv
-    S = JW @ J.T.copy()
-    Sd = JdW @ J.T.copy() + JW @ Jd.T.copy()
-    Si = np.linalg.inv(S)
-    Jw = JW.T.copy() @ Si
-    Jwd = JdW.T.copy() @ Si - Jw @ (Sd @ Si)
-    out[0] = Jw @ v + y - Jw @ (J @ y)
-    out[1] = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
-
-
-@njit(cache=True)
-def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - compiled
-    """Null-space direction n and its rate of CurlSubtask into out (2, 6)."""
-    buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, True, buf)
-    nf = free.shape[0]
-    A = np.empty((3, nf))
-    Ad = np.empty((3, nf))
-    for r in range(3):
-        for c in range(nf):
-            A[r, c] = buf[1 + r, free[c]]
-            Ad[r, c] = buf[4 + r, free[c]]
-    J = buf[1:4, :].copy()
-    Jd = buf[4:7, :].copy()
-    b = -(J @ d)
-    bd = -(Jd @ d)
-    AW = A * winv_f
-    AdW = Ad * winv_f
-    S = AW @ A.T.copy()
-    Sd = AdW @ A.T.copy() + AW @ Ad.T.copy()
-    Si = np.linalg.inv(S)
-    lam = Si @ b
-    lamd = Si @ (bd - Sd @ lam)
-    y = AW.T.copy() @ lam
-    yd = AdW.T.copy() @ lam + AW.T.copy() @ lamd
-    for i in range(6):
-        out[0, i] = d[i]
-        out[1, i] = 0.0
-    for c in range(nf):
-        out[0, free[c]] += y[c]
-        out[1, free[c]] = yd[c]
-
 
 __all__ = ["ZeroSubtask", "PostureSubtask", "TimeSubtask", "CurlSubtask", "WeightedSubtask", "SumSubtask"]
 
@@ -97,6 +56,7 @@ class PostureSubtask:
     q_target: tuple
     gain: tuple
     max_rate: tuple = field(default=(np.inf,) * 6)
+    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "q_target", tuple(check_vec(self.q_target, 6, "q_target")))
@@ -108,14 +68,14 @@ class PostureSubtask:
             raise ValueError(f"PostureSubtask.max_rate must be > 0, got {self.max_rate!r}")
         object.__setattr__(self, "gain", tuple(g.tolist()))
         object.__setattr__(self, "max_rate", tuple(r.tolist()))
+        p = np.zeros(SUB_NP)
+        p[0:18] = np.concatenate([self.q_target, g, r])
+        object.__setattr__(self, "params", p)
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        k = np.asarray(self.gain)
-        lim = np.asarray(self.max_rate)
-        raw = k * (np.asarray(self.q_target) - q)
-        g = np.clip(raw, -lim, lim)
-        gd = np.where(np.abs(raw) < lim, -k * qd, 0.0)
-        return g, gd
+        out = np.empty((2, 6))
+        posture_kernel(self.params, np.asarray(q, float), np.asarray(qd, float), out)
+        return out[0], out[1]
 
 
 class TimeSubtask:
@@ -193,8 +153,7 @@ class CurlSubtask:
         if ramp is not None and not (np.isfinite(ramp) and ramp > 0):
             raise ValueError(f"CurlSubtask.ramp must be > 0, got {ramp!r}")
         self.ramp = None if ramp is None else float(ramp)
-        self._t0: float | None = None
-        self._c0 = 0.0
+        self.state = np.array([np.nan, 0.0])  # [t0 of the ramp (NaN: not started), c0]
         self.q_hold = np.zeros(6)
         self.hold_gain = np.zeros(6)
         if hold is not None:
@@ -202,6 +161,28 @@ class CurlSubtask:
             self.hold_gain = np.broadcast_to(np.asarray(hold[1], float), (6,)).copy()
             if np.any(~np.isfinite(self.hold_gain)) or np.any(self.hold_gain < 0):
                 raise ValueError(f"CurlSubtask hold gain must be >= 0, got {hold[1]!r}")
+        self.params = np.zeros(SUB_NP)
+        self._pack()
+
+    def _pack(self) -> None:
+        p = self.params
+        nf = len(self.free)
+        p[0:6] = self.drive
+        p[6] = nf
+        p[7 : 7 + nf] = self.free
+        p[13 : 13 + nf] = self.winv
+        p[19:26] = [self._sec, self._f, self.lead, self.target, self.gain, self.max_rate, np.nan]
+        if self.ramp is not None:
+            p[25] = self.ramp
+        p[26:32] = self.q_hold
+        p[32:38] = self.hold_gain
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # A parameter set after construction (e.g. the hold posture at the end of a wrap)
+        # reaches the compiled kernel: the parameter array is repacked in place.
+        object.__setattr__(self, name, value)
+        if name in _CURL_PARAMS and "params" in self.__dict__:
+            self._pack()
 
     def direction(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unit-rate null-space direction n (6,) and its time derivative (6,)."""
@@ -219,28 +200,9 @@ class CurlSubtask:
         return out[0], out[1]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n, nd = self.direction(q, qd)
-        dl = self.drive[self.lead]
-        c = q[self.lead] / dl  # progress along the drive, in units of the lead coordinate
-        cd = qd[self.lead] / dl
-        if self.ramp is None:
-            cs, csd = self.target / dl, 0.0
-        else:
-            if self._t0 is None:
-                self._t0, self._c0 = float(t), float(c)
-            c_end = self.target / dl
-            span = c_end - self._c0
-            tau = abs(span) / self.ramp
-            if tau <= 0 or t - self._t0 >= tau:
-                cs, csd = c_end, 0.0
-            else:
-                cs = self._c0 + span * (t - self._t0) / tau
-                csd = span / tau
-        raw = csd + self.gain * (cs - c)
-        r = min(max(raw, -self.max_rate), self.max_rate)  # (np.clip's value, a Python float)
-        rd = self.gain * (csd - cd) if abs(raw) < self.max_rate else 0.0
-        lam = self.hold_gain
-        return r * n + lam * (self.q_hold - q), rd * n + r * nd - lam * qd
+        out = np.empty((2, 6))
+        curl_kernel(self.params, self.state, float(t), np.asarray(q, float), np.asarray(qd, float), out)
+        return out[0], out[1]
 
 
 class WeightedSubtask:
@@ -295,32 +257,46 @@ class WeightedSubtask:
             raise ValueError(f"WeightedSubtask.weights must be > 0, got {w.tolist()}")
         self.winv = 1.0 / w
         self._sec, self._f = split_u(self.u)
+        self.params = np.zeros(SUB_NP)
+        self._pack()
+
+    def _pack(self) -> None:
+        p = self.params
+        p[0:2] = self._sec, self._f
+        p[2:8] = self.winv
+        p[8:14] = self.gain
+        p[14:20] = self.q_target
+        p[20] = 0.0 if self.path is None else 1.0
+        p[21] = -2.0  # no trajectory
+        self.__dict__["shift"] = NO_SHIFT  # the trajectory's live shift (copied into p[38:44])
+        if self.trajectory is not None:
+            spec = trajectory_spec(self.trajectory)
+            p[21] = -1.0 if spec is None else spec[0]
+            if spec is not None:
+                p[22 : 22 + TRAJ_NP] = spec[1]
+                self.__dict__["shift"] = spec[2]
+        if self.path is not None:
+            p[44 : 44 + TRAJ_NP] = self.path.params
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # As CurlSubtask: a parameter set after construction is repacked in place.
+        object.__setattr__(self, name, value)
+        if name in _WEIGHTED_PARAMS and "params" in self.__dict__:
+            self._pack()
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.trajectory is not None:
             _, v, a = self.trajectory(t)
         else:
             v, a = np.zeros(3), np.zeros(3)
-        q = np.asarray(q, float)
-        qd = np.asarray(qd, float)
-        if self.path is not None:
-            qs, qsd, qsdd = self.path.config(t)
-            y = qsd + self.gain * (qs - q)
-            yd = qsdd + self.gain * (qsd - qd)
-        else:
-            y = self.gain * (self.q_target - q)
-            yd = -self.gain * qd
         out = np.empty((2, 6))
-        _weighted_kernel(
-            q,
-            qd,
-            self._sec,
-            self._f,
-            np.asarray(v, float),
-            np.asarray(a, float),
-            self.winv,
-            y,
-            yd,
+        weighted_rest_kernel(
+            self.params,
+            float(t),
+            np.asarray(q, float),
+            np.asarray(qd, float),
+            np.ascontiguousarray(v, float),
+            np.ascontiguousarray(a, float),
             out,
         )
         return out[0], out[1]
@@ -342,3 +318,37 @@ class SumSubtask:
             g += a
             gd += b
         return g, gd
+
+
+def subtask_spec(sub: Any) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] | None:
+    """The parts of a sub-task defined in this module as (kind, parameters (SUB_NP,),
+    live state (2,), live trajectory shift (6,)), a :class:`SumSubtask` flattened in
+    order; None if any part is another callable or there are more than MAX_PARTS."""
+    tp = type(sub)
+    if tp is ZeroSubtask:
+        return []
+    if tp is PostureSubtask:
+        return [(SUB_POSTURE, sub.params, _NO_STATE, NO_SHIFT)]
+    if tp is CurlSubtask:
+        return [(SUB_CURL, sub.params, sub.state, NO_SHIFT)]
+    if tp is WeightedSubtask:
+        if sub.params[21] == -1.0:  # a trajectory evaluated in Python
+            return None
+        return [(SUB_WEIGHTED, sub.params, _NO_STATE, sub.shift)]
+    if tp is SumSubtask:
+        parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        for p in sub.parts:
+            more = subtask_spec(p)
+            if more is None:
+                return None
+            parts += more
+        return parts if len(parts) <= MAX_PARTS else None
+    return None
+
+
+_NO_STATE = np.zeros(2)
+_CURL_PARAMS = frozenset(
+    ("drive", "free", "winv", "_sec", "_f", "lead", "target", "gain", "max_rate", "ramp")
+    + ("q_hold", "hold_gain")
+)
+_WEIGHTED_PARAMS = frozenset(("trajectory", "path", "q_target", "gain", "winv", "_sec", "_f"))

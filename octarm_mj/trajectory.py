@@ -3,28 +3,129 @@
 A trajectory is any callable ``traj(t) -> (x_d, xd_d, xdd_d)``, each (3,) [m, m, rad]
 and their first two time derivatives. Null-space sub-tasks g(t) are in
 :mod:`octarm_mj.subtasks`.
+
+The trajectories defined here evaluate through one compiled kernel,
+:func:`trajectory_kernel`, from a kind code and a parameter array (``kernel_spec``), so
+that the controller's compiled step (:mod:`octarm_mj.fused`) evaluates them with the same
+arithmetic. Their parameters are fixed at construction (frozen dataclasses); only a
+:class:`ShiftedPath`'s shift changes, through :meth:`ShiftedPath.steer`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numba import njit
 
+from .kinematics import point_kin, split_u
 from .validation import check_vec
 
-__all__ = ["PaperPath", "HoldPose", "MinJerk", "ConfigPath"]
+__all__ = ["PaperPath", "HoldPose", "MinJerk", "ConfigPath", "ShiftedPath", "trajectory_spec"]
+
+TRAJ_HOLD, TRAJ_MINJERK, TRAJ_CONFIG, TRAJ_PAPER = 0, 1, 2, 3
+TRAJ_NP = 16  # length of a trajectory's parameter array
+NO_SHIFT = np.full(6, np.nan)  # a shift state that is never steered (see ShiftedPath)
 
 
-def _min_jerk(a: np.ndarray, b: np.ndarray, t: float, t0: float, T: float):
-    """Minimum-jerk move a -> b over [t0, t0 + T]: value, rate and acceleration."""
+@njit(cache=True)
+def _pow(x, n):  # pragma: no cover - compiled
+    """x ** n through the C library's pow, as Python evaluates a float to an integer
+    power (LLVM would expand a constant exponent into products, rounded differently)."""
+    return x ** (n + 0.0 * x)
+
+
+@njit(cache=True)
+def min_jerk_kernel(a, b, t, t0, T, out):  # pragma: no cover - compiled
+    """Minimum-jerk move a -> b (n,) over [t0, t0 + T]: value, rate, acceleration into
+    out (3, n)."""
     r = min(max((t - t0) / T, 0.0), 1.0)
-    inside = 0.0 < (t - t0) < T
-    s = 10 * r**3 - 15 * r**4 + 6 * r**5
-    sd = (30 * r**2 - 60 * r**3 + 30 * r**4) / T if inside else 0.0
-    sdd = (60 * r - 180 * r**2 + 120 * r**3) / T**2 if inside else 0.0
-    d = b - a
-    return a + s * d, sd * d, sdd * d
+    inside = 0.0 < t - t0 and t - t0 < T
+    r2, r3, r4, r5 = _pow(r, 2.0), _pow(r, 3.0), _pow(r, 4.0), _pow(r, 5.0)
+    s = 10.0 * r3 - 15.0 * r4 + 6.0 * r5
+    sd = (30.0 * r2 - 60.0 * r3 + 30.0 * r4) / T if inside else 0.0
+    sdd = (60.0 * r - 180.0 * r2 + 120.0 * r3) / _pow(T, 2.0) if inside else 0.0
+    for i in range(a.shape[0]):
+        d = b[i] - a[i]
+        out[0, i] = a[i] + s * d
+        out[1, i] = sd * d
+        out[2, i] = sdd * d
+
+
+@njit(cache=True)
+def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
+    """x_d, xd_dot, xd_ddot (3,) each into out (3, 3) at time t [s] of the trajectory of
+    ``kind`` with parameters p (TRAJ_NP,) and planar shift state ``shift`` (6,)
+    [d0 (2) m, rate (2) m/s, t0 s (NaN: never steered), limit m]."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = 0.0
+    if kind == TRAJ_HOLD:
+        for i in range(3):
+            out[0, i] = p[i]
+    elif kind == TRAJ_MINJERK:
+        min_jerk_kernel(p[0:3], p[3:6], t, p[6], p[7], out)
+    elif kind == TRAJ_CONFIG:
+        cfg = np.empty((3, 6))
+        min_jerk_kernel(p[0:6], p[6:12], t, p[12], p[13], cfg)
+        buf = np.empty((7, 6))
+        point_kin(cfg[0], cfg[1], int(p[14]), p[15], True, buf)
+        J = buf[1:4, :].copy()
+        Jd = buf[4:7, :].copy()
+        qsd = cfg[1].copy()
+        qsdd = cfg[2].copy()
+        v = J @ qsd
+        a = J @ qsdd + Jd @ qsd
+        for i in range(3):
+            out[0, i] = buf[0, i]
+            out[1, i] = v[i]
+            out[2, i] = a[i]
+    else:  # TRAJ_PAPER: p = x0, z0, ax, az, omega
+        w = p[4]
+        s, c = math.sin(w * t), math.cos(w * t)
+        out[0, 0] = p[0] + p[2] * s
+        out[0, 1] = p[1] + p[3] * s
+        out[1, 0] = p[2] * w * c
+        out[1, 1] = p[3] * w * c
+        out[2, 0] = -p[2] * w * w * s
+        out[2, 1] = -p[3] * w * w * s
+    if shift[4] == shift[4]:  # steered at least once
+        lim = shift[5]
+        for i in range(2):
+            d = shift[i] + (t - shift[4]) * shift[2 + i]
+            held = abs(d) >= lim
+            out[0, i] += min(max(d, -lim), lim)
+            out[1, i] += 0.0 if held else shift[2 + i]
+
+
+def _params(*parts: Any) -> np.ndarray:
+    p = np.zeros(TRAJ_NP)
+    v = np.concatenate([np.atleast_1d(np.asarray(x, float)) for x in parts])
+    p[: len(v)] = v
+    return p
+
+
+def _evaluate(
+    kind: int, p: np.ndarray, shift: np.ndarray, t: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out = np.empty((3, 3))
+    trajectory_kernel(kind, p, shift, float(t), out)
+    return out[0], out[1], out[2]
+
+
+def trajectory_spec(traj: Any) -> tuple[int, np.ndarray, np.ndarray] | None:
+    """(kind, parameters (TRAJ_NP,), shift state (6,), live) of a trajectory defined in
+    this module, or None for any other callable (evaluated in Python)."""
+    if type(traj) is ShiftedPath:
+        base = trajectory_spec(traj.base)
+        if base is None or base[2] is not NO_SHIFT:
+            return None
+        return base[0], base[1], traj.state
+    if type(traj) in (HoldPose, MinJerk, ConfigPath, PaperPath):
+        return traj.kind, traj.params, NO_SHIFT
+    return None
 
 
 @dataclass(frozen=True)
@@ -36,14 +137,15 @@ class PaperPath:
     ax: float = 0.01
     az: float = 0.05
     omega: float = np.pi / 6.0
+    params: np.ndarray = field(init=False, repr=False, compare=False)
+
+    kind = TRAJ_PAPER
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", _params(self.x0, self.z0, self.ax, self.az, self.omega))
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        w = self.omega
-        s, c = np.sin(w * t), np.cos(w * t)
-        x = np.array([self.x0 + self.ax * s, self.z0 + self.az * s, 0.0])
-        xd = np.array([self.ax * w * c, self.az * w * c, 0.0])
-        xdd = np.array([-self.ax * w * w * s, -self.az * w * w * s, 0.0])
-        return x, xd, xdd
+        return _evaluate(TRAJ_PAPER, self.params, NO_SHIFT, t)
 
 
 @dataclass(frozen=True)
@@ -51,12 +153,16 @@ class HoldPose:
     """A constant pose x (3,) [m, m, rad]: regulation."""
 
     x: tuple
+    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x", tuple(check_vec(self.x, 3, "HoldPose.x")))
+        object.__setattr__(self, "params", _params(self.x))
+
+    kind = TRAJ_HOLD
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return np.array(self.x), np.zeros(3), np.zeros(3)
+        return _evaluate(TRAJ_HOLD, self.params, NO_SHIFT, t)
 
 
 @dataclass(frozen=True)
@@ -67,15 +173,19 @@ class MinJerk:
     x_end: tuple
     t0: float
     duration: float
+    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x_start", tuple(check_vec(self.x_start, 3, "x_start")))
         object.__setattr__(self, "x_end", tuple(check_vec(self.x_end, 3, "x_end")))
         if not self.duration > 0:
             raise ValueError(f"MinJerk.duration must be > 0, got {self.duration!r}")
+        object.__setattr__(self, "params", _params(self.x_start, self.x_end, self.t0, self.duration))
+
+    kind = TRAJ_MINJERK
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return _min_jerk(np.array(self.x_start), np.array(self.x_end), t, self.t0, self.duration)
+        return _evaluate(TRAJ_MINJERK, self.params, NO_SHIFT, t)
 
 
 @dataclass(frozen=True)
@@ -92,6 +202,7 @@ class ConfigPath:
     t0: float
     duration: float
     u: float = 3.0
+    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         from .validation import check_q, check_u
@@ -101,14 +212,66 @@ class ConfigPath:
         check_u(self.u)
         if not self.duration > 0:
             raise ValueError(f"ConfigPath.duration must be > 0, got {self.duration!r}")
+        sec, f = split_u(float(self.u))
+        p = _params(self.q_a, self.q_b, self.t0, self.duration, sec, f)
+        object.__setattr__(self, "params", p)
+
+    kind = TRAJ_CONFIG
 
     def config(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q*(t), q*_dot, q*_ddot (each (6,))."""
-        return _min_jerk(np.asarray(self.q_a), np.asarray(self.q_b), t, self.t0, self.duration)
+        out = np.empty((3, 6))
+        p = self.params
+        min_jerk_kernel(p[0:6], p[6:12], float(t), p[12], p[13], out)
+        return out[0], out[1], out[2]
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        from .kinematics import pose_jacobian
+        return _evaluate(TRAJ_CONFIG, self.params, NO_SHIFT, t)
 
-        qs, qsd, qsdd = self.config(t)
-        x, _, J, Jd = pose_jacobian(qs, qsd, self.u)
-        return x, J @ qsd, J @ qsdd + Jd @ qsd
+
+class ShiftedPath:
+    """A trajectory plus a planar shift d(t) (2,) [m] of its position:
+    (x + [d, 0], xdot + [d_dot, 0], xddot). d moves at the rate d_dot [m/s] last given to
+    :meth:`steer` (piecewise linear in t, continuous); each component stays within
+    +-``limit`` [m], its rate 0 while it is held there.
+
+    ``state`` (6,) holds [d0 (2), rate (2), t0, limit]: d = d0 + (t - t0) rate, clipped.
+    """
+
+    def __init__(self, base: Any, limit: float) -> None:
+        if not callable(base):
+            raise ValueError(f"ShiftedPath.base must be a trajectory, got {type(base).__name__}")
+        if not (math.isfinite(limit) and limit > 0):
+            raise ValueError(f"ShiftedPath.limit must be > 0 [m], got {limit!r}")
+        self.base = base
+        self.limit = float(limit)
+        self.state = np.array([0.0, 0.0, 0.0, 0.0, np.nan, self.limit])
+
+    def shift(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """d(t) and d_dot(t) (each (2,))."""
+        s = self.state
+        if not s[4] == s[4]:
+            return np.zeros(2), np.zeros(2)
+        d = s[0:2] + (t - s[4]) * s[2:4]
+        held = np.abs(d) >= self.limit
+        return np.clip(d, -self.limit, self.limit), np.where(held, 0.0, s[2:4])
+
+    def steer(self, t: float, rate: np.ndarray) -> None:
+        """From time t [s], move d at ``rate`` (2,) [m/s]."""
+        r = check_vec(rate, 2, "rate")
+        d0 = self.shift(t)[0]
+        self.state[0:2] = d0
+        self.state[2:4] = r
+        self.state[4] = float(t)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        spec = trajectory_spec(self)
+        if spec is not None:
+            return _evaluate(spec[0], spec[1], spec[2], t)
+        x, xd, xdd = self.base(t)
+        x = np.array(x, float)
+        xd = np.array(xd, float)
+        d, v = self.shift(t)
+        x[:2] += d
+        xd[:2] += v
+        return x, xd, np.asarray(xdd, float)

@@ -6,8 +6,22 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 __all__ = ["SectionVent"]
+
+
+@njit(cache=True)
+def vent_kernel(p, s, t, tau):  # pragma: no cover - compiled
+    """SectionVent.apply: p = [section, bend_s, axial_s]; s = [t0 (NaN: not started),
+    axial force at t0, bending moment at t0]; tau (6,) overwritten in place."""
+    i = int(p[0])
+    if s[0] != s[0]:
+        s[0] = t
+        s[1], s[2] = tau[i], tau[3 + i]
+    dt = t - s[0]
+    tau[3 + i] = max(0.0, 1.0 - dt / p[1]) * s[2]
+    tau[i] = min(1.0, max(0.0, 1.0 - (dt - p[1]) / p[2])) * s[1]
 
 
 class SectionVent:
@@ -32,15 +46,19 @@ class SectionVent:
                 raise ValueError(f"{name} must be > 0 [s], got {v!r}")
         self.section = int(section)
         self.bend_s, self.axial_s = float(bend_s), float(axial_s)
-        self.t0: float | None = None
-        self.tau0 = np.zeros(2)  # (axial force, bending moment) at t0
+        self.params = np.array([self.section, self.bend_s, self.axial_s], float)
+        self.state = np.array([np.nan, 0.0, 0.0])  # [t0, axial force, bending moment at t0]
+
+    @property
+    def t0(self) -> float | None:
+        """The time of the first :meth:`apply` [s], or None."""
+        return None if np.isnan(self.state[0]) else float(self.state[0])
+
+    @property
+    def tau0(self) -> np.ndarray:
+        """(axial force [N], bending moment [N m^2]) at t0."""
+        return self.state[1:3].copy()
 
     def apply(self, t: float, tau: np.ndarray) -> None:
         """Overwrite the section's entries of tau (6,) in place for time t [s]."""
-        i = self.section
-        if self.t0 is None:
-            self.t0 = float(t)
-            self.tau0[:] = tau[i], tau[3 + i]
-        dt = t - self.t0
-        tau[3 + i] = max(0.0, 1.0 - dt / self.bend_s) * self.tau0[1]
-        tau[i] = min(1.0, max(0.0, 1.0 - (dt - self.bend_s) / self.axial_s)) * self.tau0[0]
+        vent_kernel(self.params, self.state, float(t), tau)

@@ -57,8 +57,7 @@ def test_shifted_path_moves_at_its_rate_and_holds_at_its_limit():
     (d, d_dot), its xddot unchanged."""
     import numpy as np
 
-    from octarm_mj.scenarios.carry_events import ShiftedPath
-    from octarm_mj.trajectory import MinJerk
+    from octarm_mj.trajectory import MinJerk, ShiftedPath
 
     base = MinJerk((0.5, 0.0, 0.3), (0.6, 0.1, 0.3), 0.0, 2.0)
     path = ShiftedPath(base, 0.03)

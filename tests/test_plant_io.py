@@ -2,10 +2,10 @@
 functions give: the estimator, sensor noise and actuator map (:class:`PlantIO` against
 ``estimate``, ``awgn``, ``ctrl_from_tau`` + clip, ``tau_from_ctrl``), and the arm-cylinder
 contact pass (``arm_contacts`` against ``contact_arrays`` + ``normal_forces``, for both
-friction cones), and 4 s of the default grasp run through the compiled loop against the
-same run through the Python path (these functions, and numpy versions of the observer and
-identification updates). Exact equality, not a tolerance: reassociating one product in
-the reference already fails the last test.
+friction cones), the observer and identification updates against numpy versions, and 4 s
+of the default grasp run through the compiled loop against the same run through the
+Python path (these functions). Exact equality, not a tolerance: reassociating one product
+in the reference already fails the last test.
 """
 
 from __future__ import annotations
@@ -160,11 +160,41 @@ def _ref_observer_step(dt, first, k, p, h, tau, p0, integral, h_prev, r_prev, r)
     h_prev[:] = h
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_observer_and_identification_kernels_equal_numpy(seed):
+    # The compiled updates of the observer and the stiffness identification (called
+    # from inside the controller's compiled step) against numpy versions.
+    from octarm_mj.adaptation import _adapt_step
+    from octarm_mj.observer import _observer_step
+    from octarm_mj.params import ArmParams
+
+    rng = np.random.default_rng(seed)
+    b = ArmParams().arrays
+    q = np.r_[rng.uniform(0.15, 0.4, 3), rng.uniform(-6, 6, 3)]
+    r = rng.standard_normal(6) * [1, 1, 1, 0.01, 0.01, 0.01]
+    frozen = rng.uniform(size=(2, 3)) < 0.3
+    rho, rho_ref = np.full((2, 3), 1.0), np.full((2, 3), 1.0)
+    _adapt_step(b, q, r, np.array([1.0, 400.0]), 1e-6, 0.5, frozen, 0.5, 2.0, rho)
+    _ref_adapt_step(b, q, r, np.array([1.0, 400.0]), 1e-6, 0.5, frozen, 0.5, 2.0, rho_ref)
+    assert np.array_equal(rho, rho_ref)
+    k = rng.uniform(10, 100, 6)
+    st = [np.zeros(6) for _ in range(5)]
+    st_ref = [np.zeros(6) for _ in range(5)]
+    for first in (True, False, False):
+        p, h, tau = rng.standard_normal((3, 6))
+        rr, rr_ref = np.empty(6), np.empty(6)
+        _observer_step(1e-3, first, k, p, h, tau, st[0], st[1], st[2], st[3], rr)
+        _ref_observer_step(1e-3, first, k, p, h, tau, st_ref[0], st_ref[1], st_ref[2], st_ref[3], rr_ref)
+        st[3][:], st_ref[3][:] = rr, rr_ref
+        assert np.array_equal(rr, rr_ref)
+        assert all(np.array_equal(a, c) for a, c in zip(st, st_ref, strict=True))
+
+
 def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     # 4 s of the default grasp (approach, contact at 2.4 s, wrap) with noise, the
     # stiffness identification and the contact events: every logged torque, control
     # and state equal to the Python path's, exactly.
-    from octarm_mj import adaptation, observer, plant_io
+    from octarm_mj import plant_io
     from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios import events
     from octarm_mj.scenarios.grasp import run_grasp
@@ -182,8 +212,6 @@ def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     monkeypatch.setattr(plant_io.PlantIO, "actuate", _ref_actuate)
     monkeypatch.setattr(plant_io.PlantIO, "applied", _ref_applied)
     monkeypatch.setattr(events, "arm_contacts", _ref_arm_contacts)
-    monkeypatch.setattr(adaptation, "_adapt_step", _ref_adapt_step)
-    monkeypatch.setattr(observer, "_observer_step", _ref_observer_step)
     slow, ev_slow, _, _ = run_grasp(cfg)
     assert ev_fast.contact_time is not None and ev_fast.contact_time == ev_slow.contact_time
     for name in ("tau", "ctrl", "qpos", "qvel", "q_meas", "x_mj"):

@@ -10,7 +10,6 @@ section (:meth:`~octarm_mj.controller.TaskSpaceController.set_vent`)."""
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import mujoco
 import numpy as np
@@ -22,11 +21,11 @@ from ..mjcf import Cylinder
 from ..params import ArmParams
 from ..planner import GraspObject, clearance, plan_grasp, wrap_centre
 from ..subtasks import PostureSubtask, SumSubtask, WeightedSubtask
-from ..trajectory import ConfigPath, HoldPose, MinJerk
+from ..trajectory import ConfigPath, HoldPose, MinJerk, ShiftedPath
 from .design import GraspTuning
 from .events import GraspEvents
 
-__all__ = ["CARRY_PHASES", "CarryEvents", "ShiftedPath", "surface_gap"]
+__all__ = ["CARRY_PHASES", "CarryEvents", "surface_gap"]
 
 CARRY_PHASES = ("approach", "wrap", "carry", "release", "retract", "done")
 APPROACH, WRAP, CARRY, RELEASE, RETRACT, DONE = range(6)
@@ -57,43 +56,6 @@ def surface_gap(model: mujoco.MjModel, data: mujoco.MjData, cutoff: float = 0.5)
     return min(
         mujoco.mj_geomDistance(model, data, int(g), cid, cutoff, ft) for g in arm_index(model).arm_geoms
     )
-
-
-class ShiftedPath:
-    """A trajectory plus a planar shift d(t) (2,) [m] of its position:
-    (x + [d, 0], xdot + [d_dot, 0], xddot). d moves at the rate d_dot [m/s] last given to
-    :meth:`steer` (piecewise linear in t, continuous); each component stays within
-    +-``limit`` [m], its rate 0 while it is held there."""
-
-    def __init__(self, base: Any, limit: float) -> None:
-        self.base = base
-        self.limit = float(limit)
-        self._d0 = np.zeros(2)
-        self._rate = np.zeros(2)
-        self._t0: float | None = None
-
-    def shift(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """d(t) and d_dot(t) (each (2,))."""
-        if self._t0 is None:
-            return np.zeros(2), np.zeros(2)
-        d = self._d0 + (t - self._t0) * self._rate
-        held = np.abs(d) >= self.limit
-        return np.clip(d, -self.limit, self.limit), np.where(held, 0.0, self._rate)
-
-    def steer(self, t: float, rate: np.ndarray) -> None:
-        """From time t [s], move d at ``rate`` (2,) [m/s]."""
-        self._d0 = self.shift(t)[0]
-        self._rate = np.asarray(rate, float).copy()
-        self._t0 = float(t)
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        x, xd, xdd = self.base(t)
-        x = np.array(x, float)
-        xd = np.array(xd, float)
-        d, v = self.shift(t)
-        x[:2] += d
-        xd[:2] += v
-        return x, xd, np.asarray(xdd, float)
 
 
 class CarryEvents(GraspEvents):

@@ -1,0 +1,219 @@
+"""The controller's compiled step (octarm_mj.fused) against its Python path.
+
+``TaskSpaceController.torque`` runs the whole step as one compiled call when every
+component is one of the package's, else piece by piece from Python. Both call the same
+compiled pieces in the same order, so the torques must agree exactly; the tests allow
+1e-12 (relative to the torque's largest entry) and report the worst difference. Each step
+is checked from the same state: a deep copy of the controller takes the Python path, the
+controller itself the compiled one, and their torques, logged state and component states
+are compared.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from octarm_mj.adaptation import AdaptationGains
+from octarm_mj.controller import TaskSpaceController
+from octarm_mj.gains import Gains
+from octarm_mj.kinematics import pose
+from octarm_mj.observer import ObserverGains
+from octarm_mj.params import ArmParams
+from octarm_mj.simulate import simulate
+from octarm_mj.subtasks import CurlSubtask, PostureSubtask, SumSubtask, WeightedSubtask
+from octarm_mj.trajectory import ConfigPath, HoldPose, MinJerk, PaperPath, ShiftedPath
+
+TOL = 1e-12
+P = ArmParams()
+Q0 = np.array([0.2772, 0.2428, 0.2422, 0.9421, -0.1067, -0.9712])  # reaches PaperPath()(0)
+_torque = TaskSpaceController.torque
+
+
+def _states(c: TaskSpaceController) -> list[np.ndarray]:
+    out = [c._info, c._obs, c._qdd_cmd, c.state.x_d, c.state.e]
+    for comp in (c.integral, c.observer, c._vent, c.trajectory):
+        st = getattr(comp, "state", None)
+        if isinstance(st, np.ndarray):
+            out.append(st)
+    if c.adaptation is not None:
+        out += [c.adaptation.rho, c.adaptation.state, c.adaptation.observer.state]
+    return out
+
+
+class Shadow:
+    """Replaces torque(): each call runs the Python path on a deep copy and the compiled
+    path on the controller, and records the worst difference."""
+
+    def __init__(self) -> None:
+        self.worst = 0.0
+        self.calls = 0
+        self.compiled_calls = 0
+
+    def __call__(self, ctrl: TaskSpaceController, t, q, qd) -> np.ndarray:
+        ref = copy.deepcopy(ctrl)
+        ref.compiled = False
+        tau_ref = _torque(ref, t, q, qd)
+        tau = _torque(ctrl, t, q, qd)
+        self.calls += 1
+        self.compiled_calls += ctrl.used_compiled
+        scale = max(float(np.max(np.abs(tau_ref))), 1e-9)
+        self.worst = max(self.worst, float(np.max(np.abs(tau - tau_ref))) / scale)
+        for a, b in zip(_states(ctrl), _states(ref), strict=True):
+            np.testing.assert_array_equal(np.nan_to_num(a, nan=-7.0), np.nan_to_num(b, nan=-7.0))
+        return tau
+
+
+def _case(name: str):
+    """(controller, on_step hook, duration [s]) of each combination of components."""
+    x0 = PaperPath()(0.0)[0]
+    if name == "paper+weighted+observer":
+        c = TaskSpaceController(
+            P, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, Q0), observer=ObserverGains(50.0, 0.5)
+        )
+        return c, None, 0.6
+    if name == "config+weighted+adaptation":
+        q1 = Q0 + np.array([0.0, 0.0, 0.0, 0.1, 0.1, -0.1])
+        path = ConfigPath(tuple(Q0), tuple(q1), 0.05, 0.4)
+        c = TaskSpaceController(
+            P, Gains(), path, WeightedSubtask(path, 3.0, path, gain=2.0), adaptation=AdaptationGains()
+        )
+        return c, None, 0.6
+    if name == "hold+curl+integral+vent":
+        c = TaskSpaceController(P, Gains(), HoldPose(tuple(pose(Q0, 2.5))), u=2.5)
+        c.subtask = CurlSubtask(2.5, (0, 0, 0, 0, 0, 1.0), -3.0, fixed=(2,), ramp=4.0, hold=(Q0, 1.0))
+        c.set_integral(20.0, limit=0.05)
+
+        def vent(t, q, qd, ctrl):
+            if abs(t - 0.3) < 1e-9:
+                ctrl.set_vent(2, bend_s=0.1, axial_s=0.1)
+
+        return c, vent, 0.6
+    if name == "shifted+sum(curl, weighted, posture)":
+        path = ShiftedPath(MinJerk(tuple(x0), tuple(x0 + [0.01, 0.02, 0.0]), 0.0, 0.5), 0.005)
+        curl = CurlSubtask(3.0, (0, 0, 0, 0, 0, 1.0), -1.5, fixed=(2,))
+        posture = PostureSubtask(tuple(Q0), (0.5, 0.5, 0.0, 0.5, 0.5, 0.0), max_rate=0.05)
+        weighted = WeightedSubtask(path, 3.0, Q0, gain=0.0)
+        c = TaskSpaceController(P, Gains(), path, SumSubtask(curl, weighted, posture))
+
+        def steer(t, q, qd, ctrl):
+            if round(t * 1000) % 100 == 50:
+                ctrl.trajectory.steer(t, np.array([0.02, -0.03]) * np.sin(40 * t))
+
+        return c, steer, 0.6
+    if name == "paper+posture+lookahead":
+        c = TaskSpaceController(
+            P, Gains(), PaperPath(), PostureSubtask(tuple(Q0), (1.0,) * 6), lookahead=5e-4
+        )
+        return c, None, 0.4
+    raise ValueError(name)
+
+
+CASES = [
+    "paper+weighted+observer",
+    "config+weighted+adaptation",
+    "hold+curl+integral+vent",
+    "shifted+sum(curl, weighted, posture)",
+    "paper+posture+lookahead",
+]
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_compiled_step_equals_python_path_on_the_analytic_plant(name, monkeypatch):
+    ctrl, hook, duration = _case(name)
+    shadow = Shadow()
+    monkeypatch.setattr(TaskSpaceController, "torque", lambda self, t, q, qd: shadow(self, t, q, qd))
+    log = simulate(P, ctrl, Q0, duration=duration, snr_db=60.0, seed=3, on_step=hook)
+    assert log.status == "ok", log.message
+    assert shadow.calls >= 0.99 * duration / 1e-3
+    assert shadow.compiled_calls == shadow.calls  # every component compiled
+    assert shadow.worst <= TOL
+
+
+def test_a_sub_task_attribute_set_later_reaches_the_kernel():
+    # The grasp sets the curl's hold posture when the wrap ends; the compiled kernel
+    # must see it exactly as a sub-task built with it.
+    q, qd = Q0 + 0.01, np.full(6, 0.02)
+    qh, hg = Q0 - 0.02, np.array([1.0, 2.0, 3.0, 4.0, 5.0, 0.0])
+    late = CurlSubtask(2.5, (0, 0, 0, 0, 0, 1.0), -3.0, fixed=(2,), gain=2.0)
+    late.q_hold, late.hold_gain = qh, hg
+    late.target = -2.0
+    built = CurlSubtask(2.5, (0, 0, 0, 0, 0, 1.0), -2.0, fixed=(2,), gain=2.0, hold=(qh, hg))
+    for a, b in zip(late(0.1, q, qd), built(0.1, q, qd), strict=True):
+        np.testing.assert_array_equal(a, b)
+    w_late = WeightedSubtask(PaperPath(), 3.0, Q0)
+    w_late.gain = np.full(6, 3.0)
+    w_built = WeightedSubtask(PaperPath(), 3.0, Q0, gain=3.0)
+    for a, b in zip(w_late(0.1, q, qd), w_built(0.1, q, qd), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_python_trajectory_runs_the_python_path():
+    # Any callable still works: the controller falls back to calling it from Python.
+    paper = PaperPath()
+    ctrl = TaskSpaceController(P, Gains(), lambda t: paper(t), WeightedSubtask(PaperPath(), 3.0, Q0))
+    ref = TaskSpaceController(P, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, Q0))
+    qd = np.full(6, 0.01)
+    a = ctrl.torque(0.1, Q0, qd)
+    assert not ctrl.used_compiled
+    b = ref.torque(0.1, Q0, qd)
+    assert ref.used_compiled
+    np.testing.assert_array_equal(a, b)
+
+
+def test_replacing_a_component_rebuilds_the_compiled_step():
+    ctrl = TaskSpaceController(P, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, Q0))
+    qd = np.zeros(6)
+    ctrl.torque(0.0, Q0, qd)
+    plan = ctrl._fused
+    ctrl.torque(0.001, Q0, qd)
+    assert ctrl._fused is plan  # unchanged components: the same plan
+    ctrl.trajectory = HoldPose(tuple(pose(Q0, 3.0) + [0.01, 0.0, 0.0]))
+    moved = ctrl.torque(0.002, Q0, qd)
+    assert ctrl._fused is not plan
+    ref = TaskSpaceController(P, Gains(), HoldPose(tuple(pose(Q0, 3.0) + [0.01, 0.0, 0.0])), ctrl.subtask)
+    ref.compiled = False
+    np.testing.assert_allclose(moved, ref.torque(0.002, Q0, qd), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "q, message",
+    [
+        (np.r_[Q0[:5], np.nan], "non-finite state"),
+        (np.r_[-0.1, Q0[1:]], "non-positive section length"),
+    ],
+)
+def test_compiled_step_refuses_bad_states_like_the_python_path(q, message):
+    for compiled in (True, False):
+        ctrl = TaskSpaceController(P, Gains(), PaperPath())
+        ctrl.compiled = compiled
+        with pytest.raises(ValueError, match=message):
+            ctrl.torque(0.0, q, np.zeros(6))
+
+
+def test_compiled_observer_refuses_time_going_backwards():
+    for compiled in (True, False):
+        ctrl = TaskSpaceController(P, Gains(), PaperPath(), observer=ObserverGains(50.0))
+        ctrl.compiled = compiled
+        ctrl.torque(0.01, Q0, np.zeros(6))
+        ctrl.torque(0.02, Q0, np.zeros(6))
+        with pytest.raises(ValueError, match="observer time went backwards: 0.02 -> 0.01 s"):
+            ctrl.torque(0.01, Q0, np.zeros(6))
+
+
+def test_a_whole_grasp_compiled_equals_python(monkeypatch):
+    # The default grasp on MuJoCo (approach with the stiffness identification, contact,
+    # wrap with the curl, integral action on the measured pose, the hold test), every
+    # control step checked.
+    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.scenarios.grasp import run_grasp
+
+    shadow = Shadow()
+    monkeypatch.setattr(TaskSpaceController, "torque", lambda self, t, q, qd: shadow(self, t, q, qd))
+    log, ev, _, _ = run_grasp(EpisodeConfig(scenario="grasp", grip_test=False))
+    assert log.status in ("ok", "stopped"), log.message
+    assert ev.t_hold_end is not None  # the hold test ran to its end
+    assert shadow.compiled_calls == shadow.calls > 10000
+    assert shadow.worst <= TOL
