@@ -242,11 +242,8 @@ class TaskSpaceController:
             self.n_singular += 1
         st = self.state
         st.t = t
-        st.x = info[0:3].copy()
-        st.x_dot = info[3:6].copy()
-        st.x_d = np.array(xd, float)
-        st.e = np.array(e, float)
-        st.e_N = info[9:15].copy()
+        snap = np.concatenate((info[0:6], xd, e, info[9:15]))  # one copy, viewed per field
+        st.x, st.x_dot, st.x_d, st.e, st.e_N = snap[0:3], snap[3:6], snap[6:9], snap[9:12], snap[12:18]
         st.sigma_min = float(info[15])
         st.singular = bool(singular)
         st.u = self._u

@@ -225,6 +225,22 @@ def material_pose(model: mujoco.MjModel, data: mujoco.MjData, u) -> np.ndarray:
 
 
 @njit(cache=True)
+def material_pose_gather(xpos, qpos, point_body, hinge_qpos, us, out):  # pragma: no cover - compiled
+    """:func:`_material_pose_kernel` of ``xpos[point_body]``, ``qpos[hinge_qpos]`` (the
+    full MuJoCo arrays and the arm's index arrays), gathered without a Python copy."""
+    pts = np.empty((point_body.shape[0], point_body.shape[1], 3))
+    for i in range(point_body.shape[0]):
+        for j in range(point_body.shape[1]):
+            for c in range(3):
+                pts[i, j, c] = xpos[point_body[i, j], c]
+    phi = np.empty(hinge_qpos.shape)
+    for i in range(hinge_qpos.shape[0]):
+        for j in range(hinge_qpos.shape[1]):
+            phi[i, j] = qpos[hinge_qpos[i, j]]
+    _material_pose_kernel(pts, phi, us, out)
+
+
+@njit(cache=True)
 def _material_pose_kernel(pts, phi, us, out):  # pragma: no cover - compiled
     """pts (3, N+2, 3) polyline body positions, phi (3, N) hinge angles, us (m,)."""
     n = phi.shape[1]

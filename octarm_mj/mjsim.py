@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from .controller import TaskSpaceController
-from .hardware import _material_pose_kernel, arm_index, estimate, material_pose
+from .hardware import arm_index, estimate, material_pose, material_pose_gather
 from .kinematics import pose
 from .plant_io import PlantIO
 from .simulate import save_log, warm_up
@@ -202,6 +202,8 @@ def run_mujoco(
         )
 
     l_qpos, l_qvel, l_ctrl = L["qpos"], L["qvel"], L["ctrl"]
+    xpos, qpos = data.xpos, data.qpos  # views of MuJoCo's arrays, updated in place
+    point_body, hinge_qpos = np.ascontiguousarray(ix.point_body), np.ascontiguousarray(ix.hinge_qpos)
     l_qhat, l_qdhat, l_qmeas, l_tau = L["q_hat"], L["qd_hat"], L["q_meas"], L["tau"]
     k = -1
     # MuJoCo's warnings (printed to stdout by default) are collected instead: the loop
@@ -233,9 +235,7 @@ def run_mujoco(
                     if st is not None:
                         L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
                         u_pose[0] = st.u
-                        _material_pose_kernel(
-                            data.xpos[ix.point_body], data.qpos[ix.hinge_qpos], u_pose, L["x_mj"][k : k + 1]
-                        )
+                        material_pose_gather(xpos, qpos, point_body, hinge_qpos, u_pose, L["x_mj"][k : k + 1])
                         u_arr[k], sing[k] = st.u, st.singular
                         integ = getattr(controller, "integral", None)
                         if integ is not None and integ.measured:

@@ -38,12 +38,14 @@ FORCE_MIN = 1e-3  # [N] a contact carries force above this normal force
 
 
 class ContactFilter:
-    """The cylinder's side geom id and a (ngeom,) mask of the arm's collision geoms."""
+    """The cylinder's side geom id, a (ngeom,) mask of the arm's collision geoms and
+    whether the model's friction cone is elliptic (read once: the enum is slow to read)."""
 
     def __init__(self, model: mujoco.MjModel) -> None:
         self.cylinder = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
         self.arm = np.zeros(model.ngeom, dtype=bool)
         self.arm[arm_index(model).arm_geoms] = True
+        self.elliptic = bool(model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC)
 
 
 def contact_arrays(
@@ -115,10 +117,9 @@ def arm_contacts(
     if n == 0:
         return 0, float("inf")
     c = data.contact
-    elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     m, dmin = _arm_contact_kernel(
         c.geom, c.pos, c.dist, c.efc_address, c.dim, data.efc_force, filt.cylinder, filt.arm,
-        elliptic, pos_buf, f_buf,
+        filt.elliptic, pos_buf, f_buf,
     )  # fmt: skip
     return int(m), float(dmin)
 
@@ -130,12 +131,15 @@ class ContactWindow:
         self._pts: deque[np.ndarray] = deque(maxlen=steps)
 
     def add(self, pos: np.ndarray, force: np.ndarray) -> None:
-        """One step's contact positions (m, 3) and normal forces (m,)."""
-        self._pts.append(pos[force > FORCE_MIN, :2])
+        """One step's contact positions (m, 3) and normal forces (m,) (copied; the
+        force-carrying ones are selected when :meth:`points` is read)."""
+        self._pts.append((pos.copy(), force.copy()))
 
     def points(self) -> np.ndarray:
         """(k, 2) in-plane points [m]."""
-        return np.concatenate(list(self._pts)) if self._pts else np.zeros((0, 2))
+        if not self._pts:
+            return np.zeros((0, 2))
+        return np.concatenate([p[f > FORCE_MIN, :2] for p, f in self._pts])
 
 
 def touching_points(model: mujoco.MjModel, data: mujoco.MjData, tol: float = TOUCH_TOL) -> np.ndarray:

@@ -27,6 +27,7 @@ from ..hardware import estimate
 from ..kinematics import pose
 from ..mjcf import Cylinder
 from ..params import ArmParams
+from ..plant_io import _pairwise_sum
 from ..subtasks import CurlSubtask
 from ..trajectory import HoldPose
 from .contact import (
@@ -92,6 +93,7 @@ class GraspEvents:
         self.t_done: float | None = None
         self._filter = ContactFilter(model)
         self._pos, self._f = np.zeros((64, 3)), np.zeros(64)  # contact scratch, grown as needed
+        self._idx = np.arange(64)
         self._window = ContactWindow()
         self._k = 0
         self._obj0: np.ndarray | None = None
@@ -105,13 +107,14 @@ class GraspEvents:
     def _update_contacts(self, data: mujoco.MjData) -> np.ndarray:
         n = data.ncon
         if len(self._pos) < n:
-            self._pos, self._f = np.zeros((2 * n, 3)), np.zeros(2 * n)
+            self._pos, self._f, self._idx = np.zeros((2 * n, 3)), np.zeros(2 * n), np.arange(2 * n)
         m, dmin = arm_contacts(self.model, data, self._filter, self._pos, self._f)
         pos, f = self._pos[:m], self._f[:m]
         if m:
             self.max_penetration = max(self.max_penetration, -dmin)
         self._window.add(pos, f)
-        self.contact_force.append(float(f.sum()))
+        # f.sum() in numpy's own order, without numpy's per-call cost (<= 128 contacts)
+        self.contact_force.append(float(_pairwise_sum(self._f, self._idx[:m]) if m <= 128 else f.sum()))
         return pos
 
     def __call__(
