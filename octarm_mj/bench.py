@@ -13,6 +13,7 @@ import argparse
 import platform
 import time
 import timeit
+from typing import Any
 
 import numpy as np
 
@@ -22,8 +23,8 @@ from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
 from .law import law_kernel as _law
 from .observer import ObserverGains
 from .simulate import rk4_step
-from .subtasks import WeightedSubtask, ZeroSubtask
-from .trajectory import PaperPath
+from .subtasks import CurlSubtask, WeightedSubtask, ZeroSubtask
+from .trajectory import ConfigPath, HoldPose, PaperPath
 
 
 def _median_us(fn, number: int = 2000, repeat: int = 7) -> float:
@@ -37,27 +38,9 @@ def analytic_table() -> list[tuple[str, float]]:
     p = ArmParams()
     q = np.array([0.28, 0.24, 0.25, 0.7, -0.3, -0.5])
     qd = np.array([0.01, -0.02, 0.03, 0.3, -0.2, 0.5])
-    ctrl_w = TaskSpaceController(p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q))
-    ctrl_0 = TaskSpaceController(p, Gains(), PaperPath(), ZeroSubtask())
     tau = np.zeros(6)
     info = np.zeros(23)
     obs = np.zeros(18)
-    ctrl_o = TaskSpaceController(
-        p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q), observer=ObserverGains(100.0)
-    )
-    ctrl_a = TaskSpaceController(
-        p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q), adaptation=AdaptationGains()
-    )
-    clock = [0.0, 0.0]
-
-    def observed_step() -> None:
-        clock[0] += 1e-3
-        ctrl_o.torque(clock[0], q, qd)
-
-    def adaptive_step() -> None:
-        clock[1] += 1e-3
-        ctrl_a.torque(clock[1], q, qd)
-
     z3 = np.zeros(3)
     kp, kv, kn = np.full(3, 100.0), np.full(3, 20.0), np.full(6, 10.0)
     rows = [
@@ -96,13 +79,6 @@ def analytic_table() -> list[tuple[str, float]]:
                 )
             ),
         ),
-        ("torque() step, g = 0", _median_us(lambda: ctrl_0.torque(0.1, q, qd))),
-        (
-            "torque() step, WeightedSubtask (scenario default)",
-            _median_us(lambda: ctrl_w.torque(0.1, q, qd)),
-        ),
-        ("torque() step, WeightedSubtask + momentum observer", _median_us(observed_step)),
-        ("torque() step, WeightedSubtask + stiffness identification", _median_us(adaptive_step)),
         (
             "rk4_step of the analytic plant (4 model evaluations)",
             _median_us(lambda: rk4_step(p, q, qd, tau, 1e-3)),
@@ -113,6 +89,68 @@ def analytic_table() -> list[tuple[str, float]]:
         ),
     ]
     return rows
+
+
+def _controllers(p: ArmParams, q: np.ndarray) -> dict[str, Any]:
+    """Controllers for :func:`torque_table`, by name: builders of fresh instances."""
+    x_hold = tuple(pose(q, 2.1))
+    curl = (2.1, (0, 0, 0, 0, 0, 1.0), 8.0)
+
+    def hold() -> TaskSpaceController:
+        c = TaskSpaceController(
+            p, Gains(), HoldPose(x_hold), CurlSubtask(*curl, fixed=(2,), hold=(q, 2.0)), u=2.1,
+            adaptation=AdaptationGains(),
+        )  # fmt: skip
+        c.set_integral(1.0, limit=0.05, measured=True)
+        return c
+
+    return {
+        "g = 0": lambda: TaskSpaceController(p, Gains(), PaperPath(), ZeroSubtask()),
+        "WeightedSubtask (the paper and tip scenarios)": lambda: TaskSpaceController(
+            p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q)
+        ),
+        "WeightedSubtask + momentum observer": lambda: TaskSpaceController(
+            p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q), observer=ObserverGains(100.0)
+        ),
+        "ConfigPath + WeightedSubtask + identification (the grasp's approach)": lambda: TaskSpaceController(
+            p, Gains(), _path(q), WeightedSubtask(_path(q), 3.0, _path(q)), adaptation=AdaptationGains()
+        ),
+        "HoldPose + CurlSubtask + identification + integral (the grasp's hold)": hold,
+    }
+
+
+def _path(q: np.ndarray) -> ConfigPath:
+    return ConfigPath(tuple(q), tuple(q + [0.01, 0.0, 0.0, 0.2, 0.2, 0.5]), 0.0, 10.0)
+
+
+def torque_table(*, number: int = 1000, repeat: int = 9) -> list[tuple[str, float, float]]:
+    """(controller, compiled torque() us, Python-path torque() us) per call: medians of
+    ``repeat`` batches of ``number`` calls, the two paths' batches alternating, each on
+    its own controller from the same state (the ratio is what this machine's noise
+    leaves alone)."""
+    p = ArmParams()
+    q = np.array([0.28, 0.24, 0.25, 0.7, -0.3, -0.5])
+    qd = np.array([0.01, -0.02, 0.03, 0.3, -0.2, 0.5])
+    out = []
+    for name, make in _controllers(p, q).items():
+        steps = []
+        for compiled in (True, False):
+            c = make()
+            c.compiled = compiled
+            clock = [0.0]
+
+            def step(c: TaskSpaceController = c, clock: list[float] = clock) -> None:
+                clock[0] += 1e-3
+                c.torque(clock[0], q, qd)
+
+            step()
+            steps.append(step)
+        t: list[list[float]] = [[], []]
+        for _ in range(repeat):
+            for i, fn in enumerate(steps):
+                t[i].append(timeit.timeit(fn, number=number) / number * 1e6)
+        out.append((name, float(np.median(t[0])), float(np.median(t[1]))))
+    return out
 
 
 def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]:
@@ -316,6 +354,9 @@ def main(argv: list[str] | None = None) -> int:
     print("\n| analytic model / controller | median us per call |\n|---|---|")
     for name, us in analytic_table():
         print(f"| {name} | {us:.1f} |")
+    print("\n| torque() step | compiled [us] | Python path [us] | ratio |\n|---|---|---|---|")
+    for name, fast, slow in torque_table():
+        print(f"| {name} | {fast:.1f} | {slow:.1f} | {slow / fast:.2f} |", flush=True)
     if not a.no_mujoco:
         print(
             "\n| N | nv | physics step [us] | control step, public functions [us] | "
