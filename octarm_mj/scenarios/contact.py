@@ -128,7 +128,7 @@ class ContactWindow:
     """The force-carrying contact points of the last ``steps`` control steps."""
 
     def __init__(self, steps: int = 20) -> None:
-        self._pts: deque[np.ndarray] = deque(maxlen=steps)
+        self._pts: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=steps)
 
     def add(self, pos: np.ndarray, force: np.ndarray) -> None:
         """One step's contact positions (m, 3) and normal forces (m,) (copied; the
