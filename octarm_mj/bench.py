@@ -94,6 +94,7 @@ def analytic_table() -> list[tuple[str, float]]:
 def _controllers(p: ArmParams, q: np.ndarray) -> dict[str, Any]:
     """Controllers for :func:`torque_table`, by name: builders of fresh instances."""
     x_hold = tuple(pose(q, 2.1))
+    path = ConfigPath(tuple(q), tuple(q + [0.01, 0.0, 0.0, 0.2, 0.2, 0.5]), 0.0, 10.0)
     curl = (2.1, (0, 0, 0, 0, 0, 1.0), 8.0)
 
     def hold() -> TaskSpaceController:
@@ -113,14 +114,10 @@ def _controllers(p: ArmParams, q: np.ndarray) -> dict[str, Any]:
             p, Gains(), PaperPath(), WeightedSubtask(PaperPath(), 3.0, q), observer=ObserverGains(100.0)
         ),
         "ConfigPath + WeightedSubtask + identification (the grasp's approach)": lambda: TaskSpaceController(
-            p, Gains(), _path(q), WeightedSubtask(_path(q), 3.0, _path(q)), adaptation=AdaptationGains()
+            p, Gains(), path, WeightedSubtask(path, 3.0, path), adaptation=AdaptationGains()
         ),
         "HoldPose + CurlSubtask + identification + integral (the grasp's hold)": hold,
     }
-
-
-def _path(q: np.ndarray) -> ConfigPath:
-    return ConfigPath(tuple(q), tuple(q + [0.01, 0.0, 0.0, 0.2, 0.2, 0.5]), 0.0, 10.0)
 
 
 def torque_table(*, number: int = 1000, repeat: int = 9) -> list[tuple[str, float, float]]:
