@@ -36,11 +36,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from .observer import MomentumObserver, ObserverGains, observer_error, observer_kernel
+from .validation import refuse_rebinding
 
 __all__ = ["AdaptationGains", "StiffnessAdaptation"]
 
@@ -145,6 +147,12 @@ class StiffnessAdaptation:
         w = [1.0 / gains.force_scale[0] ** 2, 1.0 / gains.force_scale[1] ** 2]
         self.params = np.array(w + [gains.eps, gains.rate, gains.lo, gains.hi], float)
         self.state = np.full(1, np.nan)  # [t of the last update]
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        refuse_rebinding(
+            self, name, frozenset(("gains", "_base", "observer", "rho", "frozen", "params", "state"))
+        )
+        object.__setattr__(self, name, value)
 
     def arrays(self) -> np.ndarray:
         """The model's packed arrays with the current stiffness estimate (8, 3)."""

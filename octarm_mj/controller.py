@@ -209,7 +209,7 @@ class TaskSpaceController:
         t = float(t)
         qv = np.ascontiguousarray(qv)
         qdv = np.ascontiguousarray(qdv)
-        status = plan.step(t, qv, qdv)
+        status = plan.step(t, qv, qdv, predict=self.n_calls > 0)
         if status != 0 and status != 4:
             raise ValueError(status_message(self, status, t, qv, qdv))
         if self.lookahead > 0.0 and self.n_calls > 0:
@@ -230,8 +230,6 @@ class TaskSpaceController:
             self._plan_key = key
             self._plan_objs = objs  # keeps the ids valid
             self._fused = FusedPlan.build(self, key)
-            if self._fused is not None and self.n_calls > 0:
-                self._fused.cp[1] = 1.0
         return self._fused
 
     def _bookkeep(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:

@@ -134,8 +134,7 @@ class FusedPlan:
     """
 
     def __init__(self, ctrl: Any, key: tuple, tr: tuple, parts: list) -> None:
-        self.key = key
-        self._keep = key  # the objects whose ids make the key stay alive with the plan
+        self.key = key  # ids of the bound components (the controller keeps them alive)
         p = ctrl.params
         integ, ob, ad, vent = ctrl.integral, ctrl.observer, ctrl.adaptation, ctrl._vent
         self.cp = np.array(
@@ -181,13 +180,13 @@ class FusedPlan:
             return None
         return FusedPlan(ctrl, key, tr, parts)
 
-    def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> int:
-        """Run :func:`fused_kernel`; returns its status."""
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray, *, predict: bool) -> int:
+        """Run :func:`fused_kernel` (``predict``: a previous call succeeded, so lookahead
+        may use its commanded acceleration); returns its status."""
+        self.cp[1] = 1.0 if predict else 0.0
         for par, shift in self._shifts:
             par[38:44] = shift  # a weighted part's trajectory shift, as steered
-        status = fused_kernel(t, q, qd, *self.args)
-        self.cp[1] = 1.0
-        return int(status)
+        return int(fused_kernel(t, q, qd, *self.args))
 
 
 def status_message(ctrl: Any, status: int, t: float, q: np.ndarray, qd: np.ndarray) -> str:

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from .validation import refuse_rebinding
+
 __all__ = ["TaskIntegral"]
 
 
@@ -65,6 +67,10 @@ class TaskIntegral:
         self.state = np.zeros(11)  # [z (3), t, offset (3), offset0 (3), has offset]
         self.state[3] = np.nan
         self.measured = bool(measured)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        refuse_rebinding(self, name, frozenset(("params", "state")))
+        object.__setattr__(self, name, value)
 
     @property
     def z(self) -> np.ndarray:

@@ -40,9 +40,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
+
+from .validation import refuse_rebinding
 
 __all__ = ["ObserverGains", "MomentumObserver"]
 
@@ -170,6 +173,10 @@ class MomentumObserver:
         self.params = np.concatenate([k, [float(k.max()), np.nan if b is None else float(b)]])
         self.state = np.zeros(39)
         self.reset()
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        refuse_rebinding(self, name, frozenset(("gains", "params", "state")))
+        object.__setattr__(self, name, value)
 
     def reset(self) -> None:
         """Forget the past (the next update starts a new integral)."""

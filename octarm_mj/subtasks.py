@@ -7,6 +7,7 @@ the motion. Desired task-space paths are in :mod:`octarm_mj.trajectory`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,8 +25,8 @@ from .subtask_kernels import (
     posture_kernel,
     weighted_rest_kernel,
 )
-from .trajectory import NO_SHIFT, TRAJ_NP, ConfigPath, trajectory_spec
-from .validation import check_vec
+from .trajectory import NO_SHIFT, TRAJ_NP, ConfigPath, Packed, trajectory_spec
+from .validation import check_vec, read_only, refuse_rebinding
 
 __all__ = ["ZeroSubtask", "PostureSubtask", "TimeSubtask", "CurlSubtask", "WeightedSubtask", "SumSubtask"]
 
@@ -39,7 +40,7 @@ class ZeroSubtask:
 
 
 @dataclass(frozen=True)
-class PostureSubtask:
+class PostureSubtask(Packed):
     """g = K_g (q* - q), each component clipped to +-max_rate: drift toward a posture.
 
     Used for joint-limit avoidance while tracking (q* = a mid-range posture) and, in the
@@ -56,7 +57,6 @@ class PostureSubtask:
     q_target: tuple
     gain: tuple
     max_rate: tuple = field(default=(np.inf,) * 6)
-    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "q_target", tuple(check_vec(self.q_target, 6, "q_target")))
@@ -70,7 +70,7 @@ class PostureSubtask:
         object.__setattr__(self, "max_rate", tuple(r.tolist()))
         p = np.zeros(SUB_NP)
         p[0:18] = np.concatenate([self.q_target, g, r])
-        object.__setattr__(self, "params", p)
+        object.__setattr__(self, "_params", p)
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out = np.empty((2, 6))
@@ -161,6 +161,9 @@ class CurlSubtask:
             self.hold_gain = np.broadcast_to(np.asarray(hold[1], float), (6,)).copy()
             if np.any(~np.isfinite(self.hold_gain)) or np.any(self.hold_gain < 0):
                 raise ValueError(f"CurlSubtask hold gain must be >= 0, got {hold[1]!r}")
+        for name in ("drive", "winv", "q_hold", "hold_gain"):
+            object.__setattr__(self, name, read_only(getattr(self, name), len(getattr(self, name)), name))
+        self.free.setflags(write=False)
         self.params = np.zeros(SUB_NP)
         self._pack()
 
@@ -178,8 +181,12 @@ class CurlSubtask:
         p[32:38] = self.hold_gain
 
     def __setattr__(self, name: str, value: Any) -> None:
-        # A parameter set after construction (e.g. the hold posture at the end of a wrap)
-        # reaches the compiled kernel: the parameter array is repacked in place.
+        # After construction, the target, gains, ramp and hold may be set (e.g. the hold
+        # posture at the end of a wrap): checked, then repacked into ``params`` in place,
+        # so they reach the compiled kernel. The rest is fixed.
+        if "params" in self.__dict__:
+            refuse_rebinding(self, name, _CURL_FIXED)
+            value = _checked_curl(name, value)
         object.__setattr__(self, name, value)
         if name in _CURL_PARAMS and "params" in self.__dict__:
             self._pack()
@@ -257,6 +264,8 @@ class WeightedSubtask:
             raise ValueError(f"WeightedSubtask.weights must be > 0, got {w.tolist()}")
         self.winv = 1.0 / w
         self._sec, self._f = split_u(self.u)
+        for name in ("q_target", "gain", "winv"):
+            object.__setattr__(self, name, read_only(getattr(self, name), 6, name))
         self.params = np.zeros(SUB_NP)
         self._pack()
 
@@ -279,7 +288,16 @@ class WeightedSubtask:
             p[44 : 44 + TRAJ_NP] = self.path.params
 
     def __setattr__(self, name: str, value: Any) -> None:
-        # As CurlSubtask: a parameter set after construction is repacked in place.
+        # As CurlSubtask: q_target and gain may be set after construction (checked and
+        # repacked); the trajectory, path, task point and weights are fixed.
+        if "params" in self.__dict__:
+            refuse_rebinding(self, name, _WEIGHTED_FIXED)
+            if name == "q_target":
+                value = read_only(value, 6, "q_target")
+            elif name == "gain":
+                value = read_only(np.broadcast_to(np.asarray(value, float), (6,)), 6, "gain")
+                if np.any(value < 0):
+                    raise ValueError(f"WeightedSubtask.gain must be >= 0, got {value.tolist()}")
         object.__setattr__(self, name, value)
         if name in _WEIGHTED_PARAMS and "params" in self.__dict__:
             self._pack()
@@ -309,7 +327,12 @@ class SumSubtask:
     def __init__(self, *parts) -> None:
         if not parts:
             raise ValueError("SumSubtask needs at least one sub-task")
-        self.parts = parts
+        self._parts = tuple(parts)
+
+    @property
+    def parts(self) -> tuple:
+        """The summed sub-tasks, in order (fixed once built)."""
+        return self._parts
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g, gd = np.zeros(6), np.zeros(6)
@@ -337,7 +360,9 @@ def subtask_spec(sub: Any) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray
         return [(SUB_WEIGHTED, sub.params, _NO_STATE, sub.shift)]
     if tp is SumSubtask:
         parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
-        for p in sub.parts:
+        for k, p in enumerate(sub.parts):
+            if k > 0 and type(p) is SumSubtask:
+                return None  # a + (b + c) is not (a + b) + c to the last bit
             more = subtask_spec(p)
             if more is None:
                 return None
@@ -351,4 +376,21 @@ _CURL_PARAMS = frozenset(
     ("drive", "free", "winv", "_sec", "_f", "lead", "target", "gain", "max_rate", "ramp")
     + ("q_hold", "hold_gain")
 )
-_WEIGHTED_PARAMS = frozenset(("trajectory", "path", "q_target", "gain", "winv", "_sec", "_f"))
+_WEIGHTED_PARAMS = frozenset(("q_target", "gain"))
+_CURL_FIXED = frozenset(("u", "drive", "lead", "free", "winv", "_sec", "_f", "state", "params"))
+_WEIGHTED_FIXED = frozenset(("trajectory", "path", "u", "winv", "_sec", "_f", "shift", "params"))
+
+
+def _checked_curl(name: str, value: Any) -> Any:
+    """A CurlSubtask parameter set after construction, checked as the constructor does."""
+    if name in ("q_hold", "hold_gain"):
+        v = read_only(np.broadcast_to(np.asarray(value, float), (6,)), 6, name)
+        if name == "hold_gain" and np.any(v < 0):
+            raise ValueError(f"CurlSubtask hold gain must be >= 0, got {v.tolist()}")
+        return v
+    if name in ("target", "gain", "max_rate", "ramp") and value is not None:
+        x, need = float(value), "finite" if name == "target" else "> 0"
+        if not math.isfinite(x) or (name != "target" and x <= 0):
+            raise ValueError(f"CurlSubtask.{name} must be {need}, got {value!r}")
+        return x
+    return value

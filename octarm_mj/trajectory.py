@@ -14,14 +14,14 @@ arithmetic. Their parameters are fixed at construction (frozen dataclasses); onl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numba import njit
 
 from .kinematics import point_kin, split_u
-from .validation import check_vec
+from .validation import check_vec, refuse_rebinding
 
 __all__ = ["PaperPath", "HoldPose", "MinJerk", "ConfigPath", "ShiftedPath", "trajectory_spec"]
 
@@ -100,6 +100,16 @@ def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
             out[1, i] += 0.0 if held else shift[2 + i]
 
 
+class Packed:
+    """A frozen component's parameters as one array, ``params`` (set once, in
+    ``__post_init__``; not a dataclass field, so equality, ``replace`` and ``asdict`` see
+    only the component's own fields)."""
+
+    @property
+    def params(self) -> np.ndarray:
+        return self.__dict__["_params"]
+
+
 def _params(*parts: Any) -> np.ndarray:
     p = np.zeros(TRAJ_NP)
     v = np.concatenate([np.atleast_1d(np.asarray(x, float)) for x in parts])
@@ -129,7 +139,7 @@ def trajectory_spec(traj: Any) -> tuple[int, np.ndarray, np.ndarray] | None:
 
 
 @dataclass(frozen=True)
-class PaperPath:
+class PaperPath(Packed):
     """The paper's eq. (25): X = 0.7494 + 0.01 sin(pi t/6), Z = 0.124 + 0.05 sin(pi t/6), psi = 0."""
 
     x0: float = 0.7494
@@ -137,27 +147,25 @@ class PaperPath:
     ax: float = 0.01
     az: float = 0.05
     omega: float = np.pi / 6.0
-    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     kind = TRAJ_PAPER
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "params", _params(self.x0, self.z0, self.ax, self.az, self.omega))
+        object.__setattr__(self, "_params", _params(self.x0, self.z0, self.ax, self.az, self.omega))
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return _evaluate(TRAJ_PAPER, self.params, NO_SHIFT, t)
 
 
 @dataclass(frozen=True)
-class HoldPose:
+class HoldPose(Packed):
     """A constant pose x (3,) [m, m, rad]: regulation."""
 
     x: tuple
-    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x", tuple(check_vec(self.x, 3, "HoldPose.x")))
-        object.__setattr__(self, "params", _params(self.x))
+        object.__setattr__(self, "_params", _params(self.x))
 
     kind = TRAJ_HOLD
 
@@ -166,21 +174,20 @@ class HoldPose:
 
 
 @dataclass(frozen=True)
-class MinJerk:
+class MinJerk(Packed):
     """Minimum-jerk move from x_start to x_end over [t0, t0 + duration], then hold."""
 
     x_start: tuple
     x_end: tuple
     t0: float
     duration: float
-    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x_start", tuple(check_vec(self.x_start, 3, "x_start")))
         object.__setattr__(self, "x_end", tuple(check_vec(self.x_end, 3, "x_end")))
         if not self.duration > 0:
             raise ValueError(f"MinJerk.duration must be > 0, got {self.duration!r}")
-        object.__setattr__(self, "params", _params(self.x_start, self.x_end, self.t0, self.duration))
+        object.__setattr__(self, "_params", _params(self.x_start, self.x_end, self.t0, self.duration))
 
     kind = TRAJ_MINJERK
 
@@ -189,7 +196,7 @@ class MinJerk:
 
 
 @dataclass(frozen=True)
-class ConfigPath:
+class ConfigPath(Packed):
     """A minimum-jerk path in configuration space and the task-space image of point u.
 
     q*(t) goes from q_a to q_b over [t0, t0 + duration]; as a trajectory it returns
@@ -202,7 +209,6 @@ class ConfigPath:
     t0: float
     duration: float
     u: float = 3.0
-    params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         from .validation import check_q, check_u
@@ -214,7 +220,7 @@ class ConfigPath:
             raise ValueError(f"ConfigPath.duration must be > 0, got {self.duration!r}")
         sec, f = split_u(float(self.u))
         p = _params(self.q_a, self.q_b, self.t0, self.duration, sec, f)
-        object.__setattr__(self, "params", p)
+        object.__setattr__(self, "_params", p)
 
     kind = TRAJ_CONFIG
 
@@ -246,6 +252,10 @@ class ShiftedPath:
         self.base = base
         self.limit = float(limit)
         self.state = np.array([0.0, 0.0, 0.0, 0.0, np.nan, self.limit])
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        refuse_rebinding(self, name, frozenset(("base", "limit", "state")))
+        object.__setattr__(self, name, value)
 
     def shift(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """d(t) and d_dot(t) (each (2,))."""

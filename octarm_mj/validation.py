@@ -8,7 +8,16 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-__all__ = ["all_finite", "bad_state", "check_q", "check_qd", "check_u", "check_vec"]
+__all__ = [
+    "all_finite",
+    "bad_state",
+    "check_q",
+    "check_qd",
+    "check_u",
+    "check_vec",
+    "read_only",
+    "refuse_rebinding",
+]
 
 
 def check_vec(x: Any, n: int, name: str) -> np.ndarray:
@@ -72,3 +81,23 @@ def all_finite(a):  # pragma: no cover - compiled
         if not math.isfinite(a[i]):
             return False
     return True
+
+
+def refuse_rebinding(obj: Any, name: str, fixed: frozenset[str]) -> None:
+    """Raise AttributeError if ``name`` (one of ``fixed``) is already set on ``obj``: an
+    array or part the controller's compiled step binds (:mod:`octarm_mj.fused`), which an
+    assignment would silently detach from it. Writing into such an array in place is fine."""
+    if name in fixed and name in obj.__dict__:
+        kind = type(obj).__name__
+        raise AttributeError(
+            f"{kind}.{name} is fixed once built (the compiled control step binds it); "
+            f"write into it in place or build a new {kind}"
+        )
+
+
+def read_only(a: Any, n: int, name: str) -> np.ndarray:
+    """A finite (n,) float copy of ``a`` that refuses in-place writes (a parameter that
+    only reaches a compiled kernel when it is assigned as a whole)."""
+    v = check_vec(a, n, name).copy()
+    v.setflags(write=False)
+    return v

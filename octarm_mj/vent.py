@@ -4,9 +4,12 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
+
+from .validation import refuse_rebinding
 
 __all__ = ["SectionVent"]
 
@@ -48,6 +51,10 @@ class SectionVent:
         self.bend_s, self.axial_s = float(bend_s), float(axial_s)
         self.params = np.array([self.section, self.bend_s, self.axial_s], float)
         self.state = np.array([np.nan, 0.0, 0.0])  # [t0, axial force, bending moment at t0]
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        refuse_rebinding(self, name, frozenset(("section", "bend_s", "axial_s", "params", "state")))
+        object.__setattr__(self, name, value)
 
     @property
     def t0(self) -> float | None:

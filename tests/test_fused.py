@@ -34,7 +34,8 @@ _torque = TaskSpaceController.torque
 
 def _states(c: TaskSpaceController) -> list[np.ndarray]:
     out = [c._info, c._obs, c._qdd_cmd, c.state.x_d, c.state.e]
-    for comp in (c.integral, c.observer, c._vent, c.trajectory):
+    parts = c.subtask.parts if isinstance(c.subtask, SumSubtask) else (c.subtask,)
+    for comp in (c.integral, c.observer, c._vent, c.trajectory, *parts):
         st = getattr(comp, "state", None)
         if isinstance(st, np.ndarray):
             out.append(st)
@@ -132,6 +133,19 @@ def test_compiled_step_equals_python_path_on_the_analytic_plant(name, monkeypatc
     assert shadow.worst <= TOL
 
 
+@pytest.mark.parametrize("name", CASES)
+def test_compiled_and_python_controllers_run_apart_give_the_same_run(name):
+    # Two controllers built alike, one compiled and one on the Python path, each in its
+    # own closed loop and never synchronised: the runs are identical.
+    logs = []
+    for compiled in (True, False):
+        ctrl, hook, duration = _case(name)
+        ctrl.compiled = compiled
+        logs.append(simulate(P, ctrl, Q0, duration=duration, snr_db=60.0, seed=3, on_step=hook))
+    for field in ("tau", "q", "qd", "e", "e_N"):
+        np.testing.assert_array_equal(getattr(logs[0], field), getattr(logs[1], field), err_msg=field)
+
+
 def test_a_sub_task_attribute_set_later_reaches_the_kernel():
     # The grasp sets the curl's hold posture when the wrap ends; the compiled kernel
     # must see it exactly as a sub-task built with it.
@@ -148,6 +162,71 @@ def test_a_sub_task_attribute_set_later_reaches_the_kernel():
     w_built = WeightedSubtask(PaperPath(), 3.0, Q0, gain=3.0)
     for a, b in zip(w_late(0.1, q, qd), w_built(0.1, q, qd), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_bound_parts_cannot_be_rebound_or_edited_in_place():
+    # What the compiled step binds refuses to be replaced (it would silently detach), and
+    # a parameter array that only reaches the kernel by assignment refuses in-place writes.
+    curl = CurlSubtask(2.5, (0, 0, 0, 0, 0, 1.0), -3.0, fixed=(2,))
+    weighted = WeightedSubtask(PaperPath(), 3.0, Q0)
+    shifted = ShiftedPath(PaperPath(), 0.01)
+    ctrl = TaskSpaceController(
+        P, Gains(), PaperPath(), adaptation=AdaptationGains(), observer=ObserverGains(10.0)
+    )
+    ctrl.set_integral(1.0, limit=0.01)
+    ctrl.set_vent(2)
+    rebinds = [
+        (curl, "state"), (curl, "drive"), (weighted, "trajectory"), (weighted, "path"),
+        (SumSubtask(curl, weighted), "parts"), (shifted, "base"), (shifted, "limit"), (shifted, "state"),
+        (ctrl.adaptation, "rho"), (ctrl.adaptation, "frozen"), (ctrl.adaptation, "observer"),
+        (ctrl.observer, "state"), (ctrl.integral, "state"), (ctrl._vent, "bend_s"),
+    ]  # fmt: skip
+    for obj, name in rebinds:
+        with pytest.raises(AttributeError, match=name):
+            setattr(obj, name, getattr(obj, name))
+    for arr in (curl.hold_gain, curl.q_hold, weighted.gain, weighted.q_target):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 1.0
+    with pytest.raises(ValueError, match="max_rate"):
+        curl.max_rate = -1.0
+    ctrl.adaptation.rho[:] = 1.1  # in place: fine, and the compiled step sees it
+    ctrl.adaptation.frozen[:] = True
+
+
+def test_a_right_nested_sum_runs_the_python_path():
+    # a + (b + c) is not (a + b) + c to the last bit: such a sum is not flattened.
+    a, b = PostureSubtask(tuple(Q0), (1.0,) * 6), WeightedSubtask(PaperPath(), 3.0, Q0)
+    left = TaskSpaceController(P, Gains(), PaperPath(), SumSubtask(SumSubtask(a, b), a))
+    right = TaskSpaceController(P, Gains(), PaperPath(), SumSubtask(a, SumSubtask(b, a)))
+    left.torque(0.1, Q0, np.zeros(6))
+    right.torque(0.1, Q0, np.zeros(6))
+    assert left.used_compiled and not right.used_compiled
+
+
+def test_lookahead_after_a_refused_first_call_matches_the_python_path():
+    qd = np.full(6, 0.01)
+    taus = []
+    for compiled in (True, False):
+        c = TaskSpaceController(
+            P, Gains(), PaperPath(), PostureSubtask(tuple(Q0), (1.0,) * 6), lookahead=5e-4
+        )
+        c.compiled = compiled
+        with pytest.raises(ValueError, match="non-finite"):
+            c.torque(0.0, np.r_[Q0[:5], np.nan], qd)
+        taus.append([c.torque(0.001, Q0, qd), c.torque(0.002, Q0 + 1e-4, qd)])
+    np.testing.assert_array_equal(np.array(taus[0]), np.array(taus[1]))
+
+
+def test_frozen_components_keep_their_dataclass_fields():
+    # params is not a field: asdict, replace and equality see the component's own fields.
+    from dataclasses import asdict, replace
+
+    comps = [PaperPath(), HoldPose((0.7, 0.1, 0.0)), MinJerk((0.5, 0, 0), (0.6, 0, 0), 0.0, 1.0)]
+    comps += [ConfigPath(tuple(Q0), tuple(Q0), 0.0, 1.0), PostureSubtask(tuple(Q0), (1.0,) * 6)]
+    for comp in comps:
+        again = type(comp)(**asdict(comp))
+        assert again == comp and replace(comp) == comp
+        np.testing.assert_array_equal(again.params, comp.params)
 
 
 def test_a_python_trajectory_runs_the_python_path():

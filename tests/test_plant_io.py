@@ -190,6 +190,62 @@ def test_observer_and_identification_kernels_equal_numpy(seed):
         assert all(np.array_equal(a, c) for a, c in zip(st, st_ref, strict=True))
 
 
+@pytest.mark.parametrize("bound", [None, 0.0, 0.5])
+def test_observer_and_identification_updates_equal_numpy(bound):
+    # The whole compiled updates (first call, period, trust-region cap, freeze, clip)
+    # against numpy versions of them, over a sequence of calls with uneven periods.
+    from octarm_mj.adaptation import AdaptationGains, StiffnessAdaptation
+    from octarm_mj.observer import _FLOOR, MomentumObserver, ObserverGains
+    from octarm_mj.params import ArmParams
+
+    rng = np.random.default_rng(7)
+    k = np.array([20.0, 30.0, 40.0, 10.0, 15.0, 25.0])
+    ob = MomentumObserver(ObserverGains(tuple(k), bound))
+    ad = StiffnessAdaptation(ArmParams().arrays, AdaptationGains())
+    ad.freeze(keep=((0, 2), (1, 0)))
+    g = ad.gains
+    w = np.array([1.0 / g.force_scale[0] ** 2, 1.0 / g.force_scale[1] ** 2])
+    p0 = integral = None
+    h_prev, tau_prev, r_prev, n_capped, t_prev = np.zeros(6), np.zeros(6), np.zeros(6), 0, 0.0
+    a_st = [np.zeros(6) for _ in range(4)]
+    a_first, a_t, a_r, rho_ref = True, 0.0, np.zeros(6), ad.rho.copy()
+    t = 0.0
+    for _ in range(12):
+        t += rng.uniform(1e-4, 2e-3)
+        p, h, scale, tau = rng.standard_normal((4, 6))
+        q = np.r_[rng.uniform(0.15, 0.4, 3), rng.uniform(-6, 6, 3)]
+        d = ob.update(t, p, h, np.abs(scale))
+        ob.applied(tau)
+        ad.update(t, q, np.r_[p, h, np.abs(scale)])
+        ad.applied(tau)
+        # numpy: the observer
+        if p0 is None:
+            p0, integral = p.copy(), np.zeros(6)
+        else:
+            integral += (t - t_prev) * (tau_prev + h_prev + r_prev)
+        r = k * (p - p0 - integral)
+        want = (
+            r
+            if bound is None
+            else np.clip(r, -(bound * np.abs(scale) + _FLOOR), bound * np.abs(scale) + _FLOOR)
+        )
+        n_capped += bool(np.any(want != r))
+        h_prev, tau_prev, r_prev, t_prev = h.copy(), tau.copy(), r, t
+        assert np.array_equal(d, want) and np.array_equal(ob.residual, r) and ob.n_capped == n_capped
+        # numpy: the identification (its own observer, unbounded)
+        ka = ad.observer.params[0:6]
+        if a_first:
+            a_st[0][:] = p
+        else:
+            a_st[1] += (t - a_t) * ((a_st[3] + a_st[2]) + a_r)
+        a_r = ka * ((p - a_st[0]) - a_st[1])
+        a_st[2][:], a_st[3][:] = h, tau
+        if not a_first:
+            _ref_adapt_step(ad._base, q, a_r, w, g.eps, (t - a_t) * g.rate, ad.frozen, g.lo, g.hi, rho_ref)
+        a_first, a_t = False, t
+        assert np.array_equal(ad.observer.residual, a_r) and np.array_equal(ad.rho, rho_ref)
+
+
 def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     # 4 s of the default grasp (approach, contact at 2.4 s, wrap) with noise, the
     # stiffness identification and the contact events: every logged torque, control
