@@ -15,7 +15,7 @@ import numpy as np
 
 from .adaptation import AdaptationGains, StiffnessAdaptation
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS
-from .fused import FusedPlan, status_message
+from .fused import NON_FINITE_TORQUE, STATUS_OK, FusedPlan, status_message
 from .gains import Gains
 from .integral import TaskIntegral
 from .kinematics import split_u
@@ -210,13 +210,13 @@ class TaskSpaceController:
         qv = np.ascontiguousarray(qv)
         qdv = np.ascontiguousarray(qdv)
         status = plan.step(t, qv, qdv, predict=self.n_calls > 0)
-        if status != 0 and status != 4:
+        if status not in (STATUS_OK, NON_FINITE_TORQUE):
             raise ValueError(status_message(self, status, t, qv, qdv))
         if self.lookahead > 0.0 and self.n_calls > 0:
             t = t + self.lookahead
         self._bookkeep(t, plan.xd[0], plan.e)
-        if status == 4:
-            raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
+        if status == NON_FINITE_TORQUE:
+            raise FloatingPointError(status_message(self, status, t, qv, qdv))
         return self._tau.copy()
 
     def _plan(self) -> FusedPlan | None:
@@ -229,7 +229,7 @@ class TaskSpaceController:
         if key != self._plan_key:
             self._plan_key = key
             self._plan_objs = objs  # keeps the ids valid
-            self._fused = FusedPlan.build(self, key)
+            self._fused = FusedPlan.build(self)
         return self._fused
 
     def _bookkeep(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:

@@ -37,7 +37,7 @@ from .trajectory import NO_SHIFT, trajectory_kernel, trajectory_spec
 from .validation import all_finite, bad_state
 from .vent import vent_kernel
 
-__all__ = ["FusedPlan", "fused_kernel", "STATUS_OK"]
+__all__ = ["FusedPlan", "fused_kernel", "status_message", "STATUS_OK", "NON_FINITE_TORQUE"]
 
 STATUS_OK = 0
 # status codes of fused_kernel
@@ -130,11 +130,10 @@ class FusedPlan:
 
     Built by :meth:`build`; :meth:`step` runs one call. The plan holds references to the
     components' live state arrays, so it must be rebuilt when a component is replaced
-    (the controller does this through :attr:`key`).
+    (the controller keys its plan on the components' identities).
     """
 
-    def __init__(self, ctrl: Any, key: tuple, tr: tuple, parts: list) -> None:
-        self.key = key  # ids of the bound components (the controller keeps them alive)
+    def __init__(self, ctrl: Any, tr: tuple, parts: list) -> None:
         p = ctrl.params
         integ, ob, ad, vent = ctrl.integral, ctrl.observer, ctrl.adaptation, ctrl._vent
         self.cp = np.array(
@@ -171,14 +170,14 @@ class FusedPlan:
         )  # fmt: skip
 
     @staticmethod
-    def build(ctrl: Any, key: tuple) -> FusedPlan | None:
+    def build(ctrl: Any) -> FusedPlan | None:
         """The plan of the controller's current components, or None if one of them is
         not a compiled component (the controller then runs the Python path)."""
         tr = trajectory_spec(ctrl.trajectory)
         parts = subtask_spec(ctrl.subtask)
         if tr is None or parts is None:
             return None
-        return FusedPlan(ctrl, key, tr, parts)
+        return FusedPlan(ctrl, tr, parts)
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray, *, predict: bool) -> int:
         """Run :func:`fused_kernel` (``predict``: a previous call succeeded, so lookahead

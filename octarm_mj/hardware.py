@@ -220,7 +220,7 @@ def material_pose(model: mujoco.MjModel, data: mujoco.MjData, u) -> np.ndarray:
     ix = arm_index(model)
     uv, scalar = check_u(u)
     out = np.empty((len(uv), 3))
-    _material_pose_kernel(data.xpos[ix.point_body], data.qpos[ix.hinge_qpos], uv, out)
+    material_pose_gather(data.xpos, data.qpos, ix.point_body, ix.hinge_qpos, uv, out)
     return out[0] if scalar else out
 
 

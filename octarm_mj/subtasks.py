@@ -372,10 +372,7 @@ def subtask_spec(sub: Any) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray
 
 
 _NO_STATE = np.zeros(2)
-_CURL_PARAMS = frozenset(
-    ("drive", "free", "winv", "_sec", "_f", "lead", "target", "gain", "max_rate", "ramp")
-    + ("q_hold", "hold_gain")
-)
+_CURL_PARAMS = frozenset(("target", "gain", "max_rate", "ramp", "q_hold", "hold_gain"))  # settable
 _WEIGHTED_PARAMS = frozenset(("q_target", "gain"))
 _CURL_FIXED = frozenset(("u", "drive", "lead", "free", "winv", "_sec", "_f", "state", "params"))
 _WEIGHTED_FIXED = frozenset(("trajectory", "path", "u", "winv", "_sec", "_f", "shift", "params"))

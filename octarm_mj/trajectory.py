@@ -5,7 +5,7 @@ and their first two time derivatives. Null-space sub-tasks g(t) are in
 :mod:`octarm_mj.subtasks`.
 
 The trajectories defined here evaluate through one compiled kernel,
-:func:`trajectory_kernel`, from a kind code and a parameter array (``kernel_spec``), so
+:func:`trajectory_kernel`, from a kind code and a parameter array (:func:`trajectory_spec`), so
 that the controller's compiled step (:mod:`octarm_mj.fused`) evaluates them with the same
 arithmetic. Their parameters are fixed at construction (frozen dataclasses); only a
 :class:`ShiftedPath`'s shift changes, through :meth:`ShiftedPath.steer`.
@@ -55,6 +55,23 @@ def min_jerk_kernel(a, b, t, t0, T, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def shift_kernel(shift, t, out):  # pragma: no cover - compiled
+    """A ShiftedPath's d(t) and d_dot(t) (2,) into out (2, 2) from its state ``shift``
+    (6,) [d0 (2) m, rate (2) m/s, t0 s (NaN: never steered, d = 0), limit m]: d = d0 +
+    (t - t0) rate, each component clipped to +-limit, its rate 0 where it is held."""
+    for i in range(2):
+        out[0, i] = 0.0
+        out[1, i] = 0.0
+    if shift[4] != shift[4]:
+        return
+    lim = shift[5]
+    for i in range(2):
+        d = shift[i] + (t - shift[4]) * shift[2 + i]
+        out[0, i] = min(max(d, -lim), lim)
+        out[1, i] = 0.0 if abs(d) >= lim else shift[2 + i]
+
+
+@njit(cache=True)
 def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
     """x_d, xd_dot, xd_ddot (3,) each into out (3, 3) at time t [s] of the trajectory of
     ``kind`` with parameters p (TRAJ_NP,) and planar shift state ``shift`` (6,)
@@ -92,12 +109,11 @@ def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
         out[2, 0] = -p[2] * w * w * s
         out[2, 1] = -p[3] * w * w * s
     if shift[4] == shift[4]:  # steered at least once
-        lim = shift[5]
+        dv = np.empty((2, 2))
+        shift_kernel(shift, t, dv)
         for i in range(2):
-            d = shift[i] + (t - shift[4]) * shift[2 + i]
-            held = abs(d) >= lim
-            out[0, i] += min(max(d, -lim), lim)
-            out[1, i] += 0.0 if held else shift[2 + i]
+            out[0, i] += dv[0, i]
+            out[1, i] += dv[1, i]
 
 
 class Packed:
@@ -259,12 +275,9 @@ class ShiftedPath:
 
     def shift(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """d(t) and d_dot(t) (each (2,))."""
-        s = self.state
-        if not s[4] == s[4]:
-            return np.zeros(2), np.zeros(2)
-        d = s[0:2] + (t - s[4]) * s[2:4]
-        held = np.abs(d) >= self.limit
-        return np.clip(d, -self.limit, self.limit), np.where(held, 0.0, s[2:4])
+        out = np.empty((2, 2))
+        shift_kernel(self.state, float(t), out)
+        return out[0], out[1]
 
     def steer(self, t: float, rate: np.ndarray) -> None:
         """From time t [s], move d at ``rate`` (2,) [m/s]."""
