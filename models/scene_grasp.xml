@@ -24,8 +24,11 @@
       <geom name="cylinder_geom" type="cylinder" size="0.04 0.06" mass="0.2"
             contype="1" conaffinity="1" friction="0.5 0.005 0.0001" material="object"/>
       <!-- The arm touches the cylinder's side through a coaxial capsule of the same radius
-           (an analytic capsule-capsule contact: one contact per arm segment, fast). -->
-      <geom name="cylinder_grip" type="capsule" size="0.04 0.02"
+           (an analytic capsule-capsule contact: one contact per arm segment, fast). Its
+           segment spans the cylinder's whole height, so that wherever the arm's plane
+           meets the side the contact normal is horizontal: a squeeze cannot lift the
+           cylinder off the table through the capsule's rounded end. -->
+      <geom name="cylinder_grip" type="capsule" size="0.04 0.06"
             mass="0" contype="0" conaffinity="2" group="3" friction="0.8 0.01 0.001"
             solref="0.004 1" solimp="0.95 0.99 0.0005" rgba="0.2 0.45 0.8 0.3"/>
       <site name="cylinder_site" size="0.005"/>

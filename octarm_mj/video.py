@@ -1,12 +1,16 @@
 """Offscreen MP4 rendering in a second process: MuJoCo's Renderer (EGL, falling back to
 OSMesa) -> ffmpeg.
 
-The simulation only copies each frame's ``qpos`` and overlay text into a queue; a worker
-process (its own copy of the model) sets the state, renders, draws the overlay and streams
-raw RGB to ffmpeg (the binary of the ``imageio-ffmpeg`` wheel, H.264, ``yuv420p``). On a
-2-core machine rendering and simulation then run side by side, and memory stays flat on
-long runs. The frames are rendered without shadows and reflections (software rendering
-costs about 3.7x more with them; the top view needs neither).
+The simulation only copies each frame's ``qpos`` and overlay text; a worker process (its
+own copy of the model) sets the state, renders, draws the overlay and streams raw RGB to
+ffmpeg (the binary of the ``imageio-ffmpeg`` wheel, H.264, ``yuv420p``). On a 2-core
+machine rendering and simulation then run side by side. At most ``IN_FLIGHT`` frames wait
+in the worker's queue; the rest wait as states in the simulating process, so that when
+the simulation ends the backlog can be split: the worker renders its first half, this
+process the second half into a segment of its own, on both cores, and ffmpeg's concat
+demuxer joins the two segments without re-encoding. The frames are rendered without
+shadows and reflections (software rendering costs about 3.7x more with them; the top view
+needs neither).
 
 Signals: the worker ignores SIGINT/SIGTERM and ffmpeg runs in its own process group, so
 a Ctrl-C reaches only the simulation, which then stops the worker; the worker closes the
@@ -20,11 +24,13 @@ import os
 import queue
 import signal
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
 import mujoco
-import numpy as np
+
+from .encoder import RENDER_FLAGS_OFF, Encoder, concat_mp4, make_renderer
 
 __all__ = ["make_renderer", "VideoRecorder", "RENDER_FLAGS_OFF"]
 
@@ -32,138 +38,11 @@ __all__ = ["make_renderer", "VideoRecorder", "RENDER_FLAGS_OFF"]
 #: [s] (at least one, so that the MP4 plays), then closes the file.
 ABORT_BUDGET_S = 2.0
 
-#: Scene flags switched off in every frame (their cost, not their look, decided it).
-RENDER_FLAGS_OFF = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION)
+#: Frames queued to the worker at most; the rest of the backlog waits in this process.
+IN_FLIGHT = 32
 
-
-def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
-    """An offscreen renderer: the backend mujoco was imported with (EGL when octarm_mj
-    was imported first), falling back from EGL to OSMesa.
-
-    Raises:
-        RuntimeError: one line naming every failure if no backend works.
-    """
-    import importlib
-
-    errors = []
-    try:
-        return mujoco.Renderer(model, height=height, width=width)
-    except Exception as exc:  # noqa: BLE001 - any backend failure falls through
-        errors.append(f"{os.environ.get('MUJOCO_GL', 'default')}: {exc}")
-    if os.environ.get("MUJOCO_GL", "").lower() != "egl":
-        raise RuntimeError(
-            "offscreen rendering failed (" + errors[0] + "); set MUJOCO_GL=egl (or osmesa) "
-            "before importing mujoco, or use --no-video"
-        )
-    gl_context = importlib.import_module("mujoco.rendering.classic.gl_context")
-    for name in ("osmesa",):
-        try:
-            backend = importlib.import_module(f"mujoco.{name}")
-            gl_context.GLContext = backend.GLContext  # type: ignore[attr-defined]
-            os.environ["MUJOCO_GL"] = name
-            return mujoco.Renderer(model, height=height, width=width)
-        except Exception as exc:  # noqa: BLE001
-            errors.append(f"{name}: {exc}")
-    raise RuntimeError(
-        "offscreen rendering failed (" + "; ".join(errors) + "); install Mesa's EGL or OSMesa "
-        "(libegl1 / libosmesa6) or use --no-video"
-    )
-
-
-def _font(size: int):
-    from PIL import ImageFont
-
-    try:
-        return ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1
-        return ImageFont.load_default()
-
-
-def _overlay(img: np.ndarray, text: Sequence[str], font: Any) -> np.ndarray:
-    from PIL import Image, ImageDraw
-
-    im = Image.fromarray(img)
-    dr = ImageDraw.Draw(im)
-    y = 8
-    for line in text:
-        dr.rectangle([6, y - 2, 14 + 10 * len(line), y + 22], fill=(0, 0, 0))
-        dr.text((10, y), line, fill=(255, 255, 255), font=font)
-        y += 26
-    return np.asarray(im)
-
-
-def _ffmpeg(path: str, width: int, height: int, fps: int):
-    import subprocess
-
-    import imageio_ffmpeg
-
-    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "rawvideo"]
-    cmd += ["-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", str(fps), "-i", "-"]
-    cmd += ["-c:v", "libx264", "-preset", "veryfast", "-pix_fmt", "yuv420p"]
-    cmd += ["-movflags", "+faststart", path]
-    return subprocess.Popen(
-        cmd,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        preexec_fn=os.setpgrp,  # its own process group: a Ctrl-C reaches only Python
-    )
-
-
-class _Encoder:
-    """Renderer + overlay + ffmpeg pipe, in whichever process renders."""
-
-    def __init__(self, model: mujoco.MjModel, path: str, width: int, height: int, fps: int, camera: str):
-        self.model, self.path, self.camera = model, path, camera
-        self.data = mujoco.MjData(model)
-        self.renderer = make_renderer(model, height, width)
-        self.font = _font(18)
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        self.writer = _ffmpeg(path, width, height, fps)
-        self.n_frames = 0
-        self.render_s = 0.0
-        self.snapshots: list[str] = []
-
-    def frame(self, t: float, qpos: np.ndarray, text: Sequence[str], snapshot: str | None) -> None:
-        t0 = time.perf_counter()
-        d = self.data
-        d.qpos[:] = qpos
-        d.time = t
-        mujoco.mj_forward(self.model, d)
-        self.renderer.update_scene(d, camera=self.camera)
-        for f in RENDER_FLAGS_OFF:
-            self.renderer.scene.flags[f] = 0
-        img = _overlay(self.renderer.render(), text, self.font)
-        assert self.writer.stdin is not None
-        self.writer.stdin.write(np.ascontiguousarray(img[:, :, :3], dtype=np.uint8).tobytes())
-        if snapshot:
-            from PIL import Image
-
-            p = os.path.join(os.path.dirname(os.path.abspath(self.path)), snapshot)
-            Image.fromarray(img).save(p)
-            self.snapshots.append(p)
-        self.n_frames += 1
-        self.render_s += time.perf_counter() - t0
-
-    def close(self) -> str | None:
-        """Finish the MP4; an error line, or None."""
-        err_line = None
-        w = self.writer
-        assert w.stdin is not None and w.stderr is not None
-        try:
-            w.stdin.close()
-        except BrokenPipeError:
-            pass
-        err = w.stderr.read().decode(errors="replace").strip()
-        if w.wait() != 0 and self.n_frames > 0:
-            err_line = f"ffmpeg failed writing {self.path}: {err.splitlines()[-1] if err else w.returncode}"
-        self.renderer.close()
-        if self.n_frames == 0:  # nothing rendered: no file rather than one that does not play
-            try:
-                os.remove(self.path)
-            except FileNotFoundError:
-                pass
-        return err_line
+#: A backlog of at least this many frames at the end is rendered by both processes.
+SPLIT_MIN = 60
 
 
 def _worker(model: mujoco.MjModel, args: tuple, frames: Any, results: Any, stop: Any) -> None:
@@ -173,7 +52,7 @@ def _worker(model: mujoco.MjModel, args: tuple, frames: Any, results: Any, stop:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     parent = os.getppid()
     try:
-        enc = _Encoder(model, *args)
+        enc = Encoder(model, *args)
     except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
         results.put({"error": str(exc).splitlines()[0] if str(exc) else type(exc).__name__})
         return
@@ -195,7 +74,7 @@ def _worker(model: mujoco.MjModel, args: tuple, frames: Any, results: Any, stop:
             if msg is None:
                 break
             enc.frame(*msg)
-            if enc.n_frames % 15 == 0:
+            if enc.n_frames % 4 == 0:
                 results.put({"progress": enc.n_frames})
     except Exception as exc:  # noqa: BLE001
         error = f"rendering failed: {exc}"
@@ -246,16 +125,22 @@ class VideoRecorder:
         self.error: str | None = None
         self._snap = sorted(float(x) for x in snapshots)
         self.snapshot_files: list[str] = []
-        self._enc: _Encoder | None = None
+        self._enc: Encoder | None = None
         self._proc: Any = None
         self._sent = 0
         self._closed = False
+        self._backlog: deque = deque()  # frames not yet given to the worker
+        self._queued = 0  # frames given to the worker
+        self._rendered = 0  # frames the worker reported rendered
+        self._final: dict[str, Any] | None = None  # the worker's final report
+        self._model: mujoco.MjModel | None = None
 
     def _start(self, model: mujoco.MjModel) -> None:
+        self._model = model
         args = (self.path, self.width, self.height, self.fps, self.camera)
         if not self.background:
             try:
-                self._enc = _Encoder(model, *args)
+                self._enc = Encoder(model, *args)
             except RuntimeError as exc:
                 self.error = str(exc)
             return
@@ -292,8 +177,30 @@ class VideoRecorder:
         if self._enc is not None:
             self._enc.frame(t, data.qpos, tuple(text), snap)
         else:
-            self._frames.put((t, data.qpos.copy(), tuple(text), snap))
+            self._poll()
+            if self._final is not None:  # the worker has stopped: close() reports why
+                return
+            self._backlog.append((t, data.qpos.copy(), tuple(text), snap))
+            self._feed()
         self._sent += 1
+
+    def _poll(self) -> None:
+        """Read the worker's messages without waiting (progress; its final report)."""
+        while self._final is None:
+            try:
+                r = self._results.get_nowait()
+            except queue.Empty:
+                return
+            if "progress" in r:
+                self._rendered = int(r["progress"])
+            elif "ready" not in r:
+                self._final = r
+
+    def _feed(self) -> None:
+        """Move frames from the backlog to the worker while fewer than IN_FLIGHT wait there."""
+        while self._backlog and self._queued - self._rendered < IN_FLIGHT:
+            self._frames.put(self._backlog.popleft())
+            self._queued += 1
 
     def frame_hook(self, phases: Sequence[str]):
         """An ``on_frame(t, model, data, phase)`` callback for :func:`run_mujoco`."""
@@ -308,7 +215,8 @@ class VideoRecorder:
         """Finish the MP4. ``abort`` (an interrupted run): render the frames already queued
         for at most :data:`ABORT_BUDGET_S` (at least one), not all of them. Sets ``error``
         instead of raising. No frame rendered: no file. ``progress``: a bar of the frames
-        rendered while waiting.
+        rendered while waiting. A backlog of at least :data:`SPLIT_MIN` frames is rendered
+        by the worker and this process, half each, and joined.
 
         Raises:
             KeyboardInterrupt: a signal arrived while waiting; the MP4 is closed first
@@ -324,47 +232,105 @@ class VideoRecorder:
             self.snapshot_files = self._enc.snapshots
             self._enc = None
         elif self._proc is not None:
-            if abort:
-                self._stop.set()
-            self._frames.put(None)
-            final: dict[str, Any] = {}
-            interrupted = False
-            bar = None
-            if progress and not abort:
-                from tqdm import tqdm
-
-                bar = tqdm(total=self._sent, unit="frame", mininterval=1.0, desc="video")
-            while self._proc.is_alive() or not self._results.empty():
-                try:
-                    r = self._results.get(timeout=0.5)
-                except queue.Empty:
-                    continue
-                except KeyboardInterrupt:  # finish what is rendered, then pass it on
-                    interrupted = True
-                    self._stop.set()
-                    continue
-                if "progress" in r:
-                    if bar is not None:
-                        bar.update(r["progress"] - bar.n)
-                    continue
-                if "ready" not in r:
-                    final = r
-                    break
-            if bar is not None:
-                bar.update(int(final.get("n_frames", bar.n)) - bar.n)
-                bar.close()
-            self._proc.join(timeout=10)
-            self.error = final.get("error") if final else "the rendering process died"
-            self.n_frames = int(final.get("n_frames", 0))
-            self.render_s = float(final.get("render_s", 0.0))
-            self.snapshot_files = list(final.get("snapshots", []))
-            # Frames the worker did not take (an abort) are dropped: without this the
-            # queue's feeder thread would block the exit trying to flush them.
-            self._frames.cancel_join_thread()
-            self._frames.close()
-            self._results.close()
-            self._proc = None
-            self.wait_s = time.perf_counter() - t0
-            if interrupted:
-                raise KeyboardInterrupt
+            self._finish_worker(abort, progress)
         self.wait_s = time.perf_counter() - t0
+
+    def _finish_worker(self, abort: bool, progress: bool) -> None:
+        bar = None
+        if progress and not abort:
+            from tqdm import tqdm
+
+            bar = tqdm(total=self._sent, unit="frame", mininterval=1.0, desc="video")
+        interrupted = False
+        tail: Encoder | None = None
+        tail_path = ""
+        if abort:
+            self._stop.set()
+            self._backlog.clear()  # never rendered: an abort keeps what the worker has
+        else:
+            self._poll()
+            pending = len(self._backlog) + self._queued - self._rendered
+            if self._final is None and len(self._backlog) >= SPLIT_MIN:
+                # The worker renders up to half the backlog, this process the rest.
+                head = self._queued + max(0, pending // 2 - (self._queued - self._rendered))
+                d, name = os.path.split(os.path.abspath(self.path))
+                tail_path = os.path.join(d, f".{name}.tail.mp4")
+                try:
+                    tail = Encoder(self._model, tail_path, self.width, self.height, self.fps, self.camera)
+                except Exception:  # noqa: BLE001 - no second renderer: the worker renders it all
+                    tail = None
+                if tail is not None:
+                    try:
+                        self._render_tail(head, tail, bar)
+                    except KeyboardInterrupt:
+                        interrupted = True
+                        self._stop.set()
+        final, stopped = self._drain(bar, ended=tail is not None)
+        interrupted = interrupted or stopped
+        if bar is not None:
+            bar.update(max(0, int(final.get("n_frames", 0)) + (tail.n_frames if tail else 0) - bar.n))
+            bar.close()
+        self._proc.join(timeout=10)
+        self.error = final.get("error") if final else "the rendering process died"
+        self.n_frames = int(final.get("n_frames", 0))
+        self.render_s = float(final.get("render_s", 0.0))
+        self.snapshot_files = list(final.get("snapshots", []))
+        if tail is not None:
+            tail_error = tail.close()
+            if not interrupted and self.error is None and tail_error is None and tail.n_frames:
+                self.error = concat_mp4(self.path, tail_path, self.path + ".joined.mp4")
+                if self.error is None:
+                    os.replace(self.path + ".joined.mp4", self.path)
+                    self.n_frames += tail.n_frames
+                    self.render_s += tail.render_s
+                    self.snapshot_files += tail.snapshots
+            elif tail_error is not None and self.error is None:
+                self.error = tail_error
+            for f in (tail_path, self.path + ".joined.mp4"):
+                if f and os.path.exists(f):
+                    os.remove(f)
+        # Frames the worker did not take (an abort) are dropped: without this the
+        # queue's feeder thread would block the exit trying to flush them.
+        self._frames.cancel_join_thread()
+        self._frames.close()
+        self._results.close()
+        self._proc = None
+        if interrupted:
+            raise KeyboardInterrupt
+
+    def _end_queue(self) -> None:
+        """Give the worker the rest of the backlog and the end mark."""
+        while self._backlog:
+            self._frames.put(self._backlog.popleft())
+            self._queued += 1
+        self._frames.put(None)
+
+    def _render_tail(self, head: int, tail: Encoder, bar: Any) -> None:
+        """Give the worker the frames up to number ``head``; render the rest here."""
+        to_worker = deque(self._backlog.popleft() for _ in range(head - self._queued))
+        rest, self._backlog = self._backlog, to_worker
+        self._end_queue()
+        for msg in rest:
+            tail.frame(*msg)
+            self._poll()
+            if bar is not None:
+                bar.update(self._rendered + tail.n_frames - bar.n)
+
+    def _drain(self, bar: Any, ended: bool) -> tuple[dict[str, Any], bool]:
+        """Wait for the worker's final report (sending the backlog and the end mark
+        unless ``ended``). Returns it (empty if the worker died) and whether a signal
+        arrived."""
+        interrupted = False
+        if not ended:
+            self._end_queue()
+        while self._final is None and (self._proc.is_alive() or not self._results.empty()):
+            try:
+                self._poll()
+                if self._final is None:
+                    time.sleep(0.02)
+                if bar is not None:
+                    bar.update(max(0, self._rendered - bar.n))
+            except KeyboardInterrupt:  # finish what is rendered, then pass it on
+                interrupted = True
+                self._stop.set()
+        return self._final or {}, interrupted

@@ -187,6 +187,33 @@ def test_arm_geoms_do_not_collide_with_each_other(n):
     assert not [pr for pr in pairs if pr[0] in arm_set and pr[1] in arm_set], pairs
 
 
+@pytest.mark.parametrize("radius", [0.025, 0.045, 0.05, 0.055])
+@pytest.mark.parametrize("lift", [0.0, 0.02])
+def test_the_arm_presses_the_cylinder_horizontally(radius, lift):
+    # The arm (its plane 5 cm above the table) pressed 1 mm into the side of a cylinder
+    # of every supported radius, resting or lifted 2 cm: every contact normal lies in
+    # the arm's plane. A normal with an upward part would let a squeeze of tens of N
+    # lift the cylinder off the table (its weight is 0.5-3 N).
+    from octarm_mj.mjcf import Cylinder
+    from octarm_mj.planner import _arm_r
+
+    p = ArmParams()
+    u = 1.5
+    x = float(np.sum(p.rest_length[:1]) + 0.5 * p.rest_length[1])
+    y = radius + float(_arm_r(p, np.array([u]))[0]) - 0.001
+    model = mujoco.MjModel.from_xml_string(
+        build_mjcf(p, 10, "grasp", cylinder=Cylinder(pos=(x, y), radius=radius))
+    )
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
+    data.qpos[-7:-4] += (0.0, 0.0, lift)
+    mujoco.mj_forward(model, data)
+    grip = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "cylinder_grip")
+    normals = [c.frame[:3] for c in data.contact[: data.ncon] if grip in (c.geom1, c.geom2)]
+    assert normals, "the arm does not touch the cylinder"
+    assert max(abs(n[2]) for n in normals) < 1e-9, normals
+
+
 def test_readme_actuator_limits_and_world_placement():
     """README: the motors' ranges (Model and parameters: "moment m, up to 10 / 6 / 4 N m",
     "force f, up to 200 / 150 / 100 N") and the MuJoCo world (Conventions: paper X = world

@@ -1,0 +1,50 @@
+"""The video's split finish: a backlog rendered by the worker and this process, joined."""
+
+import imageio_ffmpeg
+import mujoco
+import numpy as np
+
+from octarm_mj import video
+from octarm_mj.mjcf import build_mjcf
+
+W, H, N = 160, 120, 40
+
+
+def _record(path, monkeypatch, *, background: bool, split_min: int):
+    monkeypatch.setattr(video, "SPLIT_MIN", split_min)
+    monkeypatch.setattr(video, "IN_FLIGHT", 4)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(scene="grasp"))
+    d = mujoco.MjData(m)
+    rec = video.VideoRecorder(str(path), width=W, height=H, snapshots=(1.0,), background=background)
+    for i in range(N):
+        d.time = i / 30
+        d.qpos[-7:-5] = (0.2 + 0.02 * i, -0.3 + 0.015 * i)  # the cylinder crosses the view
+        rec.add_frame(m, d, [f"frame {i}"])
+    rec.close()
+    return rec
+
+
+def _frames(path) -> np.ndarray:
+    gen = imageio_ffmpeg.read_frames(str(path))
+    meta = next(gen)
+    assert tuple(meta["size"]) == (W, H)
+    return np.stack([np.frombuffer(f, np.uint8).reshape(H, W, 3).astype(float) for f in gen])
+
+
+def test_a_split_backlog_gives_every_frame_in_order(tmp_path, monkeypatch):
+    # The reference renders every frame in this process, one encoder; the split run
+    # queues all 40 frames ahead of its worker (at most 4 in flight), so at the end the
+    # worker renders the first half and this process the rest, joined by ffmpeg. Every
+    # frame of the joined MP4 must match the reference's same frame better than its
+    # neighbours (the cylinder moves 2.5 cm, about 3 px, per frame; H.264 differences
+    # between the encodings are far smaller), and nothing may be left beside it.
+    ref = _record(tmp_path / "ref" / "v.mp4", monkeypatch, background=False, split_min=10**9)
+    rec = _record(tmp_path / "split" / "v.mp4", monkeypatch, background=True, split_min=10)
+    assert ref.error is None and rec.error is None, (ref.error, rec.error)
+    assert rec.n_frames == ref.n_frames == N
+    a, b = _frames(tmp_path / "ref" / "v.mp4"), _frames(tmp_path / "split" / "v.mp4")
+    assert len(a) == len(b) == N
+    err = np.abs(a[:, None] - b[None]).mean(axis=(2, 3, 4))  # (ref frame, split frame)
+    assert np.array_equal(err.argmin(axis=0), np.arange(N)), err.argmin(axis=0)
+    assert sorted(p.name for p in (tmp_path / "split").iterdir()) == ["frame_01.00s.png", "v.mp4"]
+    assert [p.rsplit("/", 1)[-1] for p in rec.snapshot_files] == ["frame_01.00s.png"]
