@@ -167,6 +167,7 @@ class Encoder:
         except BrokenPipeError:
             pass
         err = w.stderr.read().decode(errors="replace").strip()
+        w.stderr.close()
         if w.wait() != 0 and self.n_frames > 0:
             err_line = f"ffmpeg failed writing {self.path}: {err.splitlines()[-1] if err else w.returncode}"
         self.renderer.close()

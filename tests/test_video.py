@@ -1,5 +1,7 @@
 """The video's split finish: a backlog rendered by the worker and this process, joined."""
 
+import subprocess
+
 import imageio_ffmpeg
 import mujoco
 import numpy as np
@@ -25,10 +27,9 @@ def _record(path, monkeypatch, *, background: bool, split_min: int):
 
 
 def _frames(path) -> np.ndarray:
-    gen = imageio_ffmpeg.read_frames(str(path))
-    meta = next(gen)
-    assert tuple(meta["size"]) == (W, H)
-    return np.stack([np.frombuffer(f, np.uint8).reshape(H, W, 3).astype(float) for f in gen])
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-loglevel", "error", "-i", str(path)]
+    r = subprocess.run([*cmd, "-f", "rawvideo", "-pix_fmt", "rgb24", "-"], capture_output=True, check=True)
+    return np.frombuffer(r.stdout, np.uint8).reshape(-1, H, W, 3).astype(float)
 
 
 def test_a_split_backlog_gives_every_frame_in_order(tmp_path, monkeypatch):
