@@ -256,15 +256,16 @@ class VideoRecorder:
                 d, name = os.path.split(os.path.abspath(self.path))
                 tail_path = os.path.join(d, f".{name}.tail.mp4")
                 try:
-                    tail = Encoder(self._model, tail_path, self.width, self.height, self.fps, self.camera)
-                except Exception:  # noqa: BLE001 - no second renderer: the worker renders it all
-                    tail = None
-                if tail is not None:
                     try:
+                        tail = Encoder(self._model, tail_path, self.width, self.height, self.fps, self.camera)
+                    except Exception:  # noqa: BLE001 - no second renderer: the worker renders it all
+                        tail = None
+                    if tail is not None:
                         self._render_tail(head, tail, bar)
-                    except KeyboardInterrupt:
-                        interrupted = True
-                        self._stop.set()
+                except KeyboardInterrupt:  # keep what the worker renders within its budget
+                    interrupted = True
+                    self._stop.set()
+                    self._backlog.clear()
         final, stopped = self._drain(bar, ended=tail is not None)
         interrupted = interrupted or stopped
         if bar is not None:
@@ -278,17 +279,22 @@ class VideoRecorder:
         if tail is not None:
             tail_error = tail.close()
             if not interrupted and self.error is None and tail_error is None and tail.n_frames:
-                self.error = concat_mp4(self.path, tail_path, self.path + ".joined.mp4")
-                if self.error is None:
+                joined = False
+                try:
+                    self.error = concat_mp4(self.path, tail_path, self.path + ".joined.mp4")
+                    joined = self.error is None
+                except KeyboardInterrupt:  # the worker's part stays the video
+                    interrupted = True
+                if joined:
                     os.replace(self.path + ".joined.mp4", self.path)
                     self.n_frames += tail.n_frames
                     self.render_s += tail.render_s
                     self.snapshot_files += tail.snapshots
             elif tail_error is not None and self.error is None:
                 self.error = tail_error
-            for f in (tail_path, self.path + ".joined.mp4"):
-                if f and os.path.exists(f):
-                    os.remove(f)
+        for f in (tail_path, self.path + ".joined.mp4"):
+            if f and os.path.exists(f):
+                os.remove(f)
         # Frames the worker did not take (an abort) are dropped: without this the
         # queue's feeder thread would block the exit trying to flush them.
         self._frames.cancel_join_thread()
