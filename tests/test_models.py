@@ -195,12 +195,11 @@ def test_the_arm_presses_the_cylinder_horizontally(radius, lift):
     # the arm's plane. A normal with an upward part would let a squeeze of tens of N
     # lift the cylinder off the table (its weight is 0.5-3 N).
     from octarm_mj.mjcf import Cylinder
-    from octarm_mj.planner import _arm_r
+    from octarm_mj.scenarios.design import arm_radius
 
     p = ArmParams()
-    u = 1.5
-    x = float(np.sum(p.rest_length[:1]) + 0.5 * p.rest_length[1])
-    y = radius + float(_arm_r(p, np.array([u]))[0]) - 0.001
+    x = p.rest_length[0] + 0.5 * p.rest_length[1]  # the middle of the straight section 2
+    y = radius + arm_radius(p, 1.5) - 0.001
     model = mujoco.MjModel.from_xml_string(
         build_mjcf(p, 10, "grasp", cylinder=Cylinder(pos=(x, y), radius=radius))
     )
