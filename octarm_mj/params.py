@@ -114,6 +114,11 @@ class ArmParams:
                 raise ValueError(f"ArmParams.radius[{i}]={self.radius[i]} must be < rest_length")
 
     # --- derived arrays (cached; the dataclass itself stays immutable) ---------------
+    def __getstate__(self) -> dict:
+        # A copy or unpickled instance recomputes its cached arrays: a copied array would
+        # come back writable, a different type to the compiled kernels (one more compile).
+        return {k: v for k, v in self.__dict__.items() if k not in ("arrays", "gravity_array")}
+
     @cached_property
     def arrays(self) -> np.ndarray:
         """Packed (8, 3) float array used by the compiled kernels.

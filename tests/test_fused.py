@@ -296,3 +296,25 @@ def test_a_whole_grasp_compiled_equals_python(monkeypatch):
     assert ev.t_hold_end is not None  # the hold test ran to its end
     assert shadow.compiled_calls == shadow.calls > 10000
     assert shadow.worst <= TOL
+
+
+def _arg_types(ctrl: TaskSpaceController) -> list[tuple]:
+    return [(a.dtype.str, a.ndim, a.flags.writeable) for a in ctrl._fused.args if isinstance(a, np.ndarray)]
+
+
+def test_a_copied_controller_binds_the_same_array_types():
+    # The loop warms the compiled step up on a deep copy of the controller; the copy must
+    # pass the kernel arrays of the same types (dtype, rank, writability), or the warm-up
+    # compiles a second specialization the loop never uses.
+    ctrl = TaskSpaceController(
+        P,
+        Gains(),
+        PaperPath(),
+        WeightedSubtask(PaperPath(), 3.0, Q0),
+        adaptation=AdaptationGains(),
+    )
+    ctrl.torque(0.0, Q0, np.zeros(6))
+    for twin in (copy.deepcopy(ctrl), copy.deepcopy(copy.deepcopy(ctrl))):
+        twin.torque(0.0, Q0, np.zeros(6))
+        assert twin._fused is not ctrl._fused
+        assert _arg_types(twin) == _arg_types(ctrl)
