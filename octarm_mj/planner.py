@@ -7,11 +7,12 @@ side sigma (+1: the object on the arm's left, wrapped with positive curvature; -
 its right), the planner:
 
 1. *Sizes the wrap.* The hug's backbone radius is rho = R + r_arm(u). The arc of the tip
-   section beyond the contact, (3 - u_c) s3, must wrap ``WRAP_TARGET_RAD`` of it; u_c =
-   2 + ``CONTACT_FRACTION`` with s3 as long as that needs (at least its rest length; at
-   most ``S3_MAX_FRACTION`` of its limit), else u_c moves toward the section's base. A
-   wrap below ``WRAP_MIN_RAD`` is infeasible ("too large to wrap"); a hug curvature
-   1 / rho above the tip section's limit is ("curvature limit").
+   section beyond the contact, (3 - u_c) s3, must wrap at least ``WRAP_TARGET_RAD`` of it;
+   u_c = 2 + f with f the first of ``CONTACT_FRACTIONS`` and s3 as long as that needs (at
+   least its rest length, so a small cylinder gets a longer wrap; at most
+   ``S3_MAX_FRACTION`` of its limit, else f shrinks toward 0.02). A wrap below
+   ``WRAP_MIN_RAD`` is infeasible ("too large to wrap"); a hug curvature 1 / rho above the
+   tip section's limit is ("curvature limit").
 2. *Finds a touching configuration* q_t: the backbone point u_c lies ``GAP`` clear of the
    cylinder's surface on side sigma, its tangent along the surface: p(u_c) = c - sigma
    (rho + GAP) n(psi(u_c)), n the left normal; the tip section straight (k3 = 0) and s3
@@ -30,8 +31,14 @@ its right), the planner:
    q_0 -> q_end = q_t + ``OVERSHOOT`` (q_t - q_0) in configuration space (a
    minimum-jerk path), checked at ``PATH_SAMPLES`` points up to q_t to touch nothing
    before u_c does ("approach collides").
-5. *Sets the wrap's curvature set point* k_wrap = sigma min(squeeze / rho, 0.97 k_max).
-
+5. *Checks the wrap on the model* (:func:`wrap_path`): the curl's null-space motion from
+   q_t to the hug curvature sigma / rho, holding u_c's pose and s3 as the wrap's sub-task
+   does, must keep every coordinate within its limits. Holding u_c while the part of the
+   tip section before it curls moves sections 1-2; the deeper u_c, the more. Where the
+   wrap leaves a limit, steps 1-4 are repeated with the next, smaller fraction of
+   ``CONTACT_FRACTIONS``; past the last, the placement is infeasible ("wrap leaves the
+   limits").
+6. *Sets the wrap's curvature set point* k_wrap = sigma min(squeeze / rho, 0.97 k_max).
 Both sides are planned and the feasible one with the larger planned wrap is kept. Cost:
 a few tens of ms per plan (``python -m octarm_mj.bench`` reports it). Failure modes:
 least squares can stop in a local minimum from every start (reported as out of reach);
@@ -52,6 +59,7 @@ from scipy.optimize import least_squares
 from .kinematics import jacobian, pose
 from .mjcf import collision_radius
 from .params import ArmParams
+from .wrap import wrap_path
 
 __all__ = ["GraspObject", "GraspPlan", "InfeasiblePlacement", "clearance", "plan_grasp", "wrap_centre"]
 
@@ -64,7 +72,7 @@ TABLE_Y = (-0.6, 0.6)
 GAP = 0.002  # [m] clearance of u_c from the surface in the touching configuration
 WRAP_TARGET_RAD = 4.0  # [rad] arc of the hug beyond u_c the plan sizes for (229 deg)
 WRAP_MIN_RAD = 3.4  # [rad] below this the tip section cannot wrap the object (195 deg)
-CONTACT_FRACTION = 0.1  # u_c = 2 + this, where the arc allows
+CONTACT_FRACTIONS = (0.10, 0.07, 0.04)  # u_c - 2, tried in turn (step 5); 0.02 at least
 S3_MAX_FRACTION = 0.92  # s3 at most this fraction of its length limit in the plan
 REACH_TOL = 5e-4  # [m] largest accepted miss of the touching equations
 START_CLEAR = 0.03  # [m] every backbone point this far from the surface at the start ...
@@ -166,18 +174,19 @@ def clearance(p: ArmParams, q: np.ndarray, obj: Any, us: np.ndarray = _US) -> np
     return np.hypot(x[:, 0] - obj.x, x[:, 1] - obj.y) - obj.radius - _arm_r(p, us)
 
 
-def _size_wrap(p: ArmParams, obj: GraspObject) -> tuple[float, float, float]:
-    """(u_c, s3, rho) of the wrap; raises InfeasiblePlacement."""
+def _size_wrap(p: ArmParams, obj: GraspObject, f0: float) -> tuple[float, float, float]:
+    """(u_c, s3, rho) of the wrap with contact fraction f0 (or less, where s3 is at its
+    cap); raises InfeasiblePlacement."""
     s3_max = S3_MAX_FRACTION * p.max_length[2]
-    f = CONTACT_FRACTION
+    f = f0
     for _ in range(3):  # rho depends (weakly) on u_c
         rho = obj.radius + float(_arm_r(p, np.array([2.0 + f]))[0])
         s3 = max(p.rest_length[2], WRAP_TARGET_RAD * rho / (1.0 - f))
         if s3 > s3_max:
             s3 = s3_max
-            f = max(0.02, 1.0 - WRAP_TARGET_RAD * rho / s3)
+            f = min(f0, max(0.02, 1.0 - WRAP_TARGET_RAD * rho / s3))
         else:
-            f = min(0.6, 1.0 - WRAP_TARGET_RAD * rho / s3)
+            f = f0
     rho = obj.radius + float(_arm_r(p, np.array([2.0 + f]))[0])
     if 1.0 / rho > p.max_curvature[2]:
         raise InfeasiblePlacement(
@@ -192,6 +201,20 @@ def _size_wrap(p: ArmParams, obj: GraspObject) -> tuple[float, float, float]:
             f"the tip section wraps {math.degrees(wrap):.0f} deg of R = {1e3 * obj.radius:.0f} mm",
         )
     return 2.0 + f, s3, rho
+
+
+_NAMES = ("s1", "s2", "s3", "k1", "k2", "k3")
+
+
+def _outside(p: ArmParams, path: np.ndarray) -> str | None:
+    """None if every configuration of ``path`` is within the limits, else which one leaves."""
+    lo, hi = p.q_lower(), p.q_upper()
+    over = np.maximum(lo - path, path - hi)  # > 0 outside
+    i, j = np.unravel_index(int(np.argmax(over)), over.shape)
+    if over[i, j] <= 0.0:
+        return None
+    unit = "m" if j < 3 else "1/m"
+    return f"{_NAMES[j]} reaches {path[i, j]:.3f} {unit} (limits {lo[j]:g} to {hi[j]:g})"
 
 
 def _touching(p: ArmParams, obj: GraspObject, side: int, u: float, s3: float, rho: float) -> np.ndarray:
@@ -276,9 +299,30 @@ def _path_clearance(p: ArmParams, obj: GraspObject, q0: np.ndarray, qt: np.ndarr
     return min(gaps)
 
 
+# How close a failed plan came: later stages rank higher (others, e.g. collisions, highest).
+_ORDER = ("curvature limit", "too large to wrap", "out of reach", "wrap leaves the limits", "start not clear")
+
+
+def _rank(exc: InfeasiblePlacement) -> int:
+    return _ORDER.index(exc.reason) if exc.reason in _ORDER else len(_ORDER)
+
+
 def _plan_side(p: ArmParams, obj: GraspObject, side: int, squeeze: float) -> GraspPlan:
-    u, s3, rho = _size_wrap(p, obj)
-    qt = _touching(p, obj, side, u, s3, rho)
+    last: InfeasiblePlacement | None = None
+    for f0 in CONTACT_FRACTIONS:
+        try:
+            u, s3, rho = _size_wrap(p, obj, f0)
+            qt = _touching(p, obj, side, u, s3, rho)
+            out = _outside(p, wrap_path(qt, u, side / rho))
+            if out is not None:
+                raise InfeasiblePlacement("wrap leaves the limits", f"wrapping from u = {u:.2f}, {out}")
+            break
+        except InfeasiblePlacement as exc:
+            if last is None or _rank(exc) > _rank(last):
+                last = exc  # the reason of the attempt that came closest
+    else:
+        assert last is not None
+        raise last
     q0, gap0 = _start(p, obj, side, u, qt)
     path = _path_clearance(p, obj, q0, qt)
     if path < 0.0:
@@ -316,7 +360,13 @@ def plan_grasp(
         except InfeasiblePlacement as exc:
             errors.append(exc)
     if not plans:
-        order = ["curvature limit", "too large to wrap", "out of reach", "start not clear"]
+        order = [
+            "curvature limit",
+            "too large to wrap",
+            "out of reach",
+            "wrap leaves the limits",
+            "start not clear",
+        ]
         errors.sort(key=lambda e: order.index(e.reason) if e.reason in order else len(order))
         raise errors[-1]
     best = max(plans, key=lambda pl: (pl.path_clearance_m > 0.005, pl.wrap_planned_deg, pl.path_clearance_m))

@@ -25,6 +25,7 @@ from octarm_mj.planner import (
     wrap_centre,
 )
 from octarm_mj.run import main as run_main
+from octarm_mj.wrap import wrap_path
 
 P = ArmParams()
 
@@ -50,6 +51,9 @@ def _check(plan, obj):
     assert clearance(P, q0, obj).min() >= START_CLEAR_MIN
     assert plan.path_clearance_m >= 0.0
     assert plan.wrap_planned_deg > 180.0
+    # the model's wrap (the curl from q_t to the hug curvature) stays within the limits
+    path = wrap_path(qt, plan.u_touch, plan.side / plan.rho)
+    assert np.all(path >= lo - 1e-12) and np.all(path <= hi + 1e-12)
 
 
 REGION = [
@@ -91,6 +95,38 @@ def test_infeasible_placements_say_why(obj, reason):
     with pytest.raises(InfeasiblePlacement) as exc:
         plan_grasp(P, obj)
     assert exc.value.reason == reason
+
+
+@pytest.mark.parametrize("k_end", [19.0, -12.0])
+def test_wrap_path_holds_the_contact_pose_and_s3(k_end):
+    # The curl's integral curve: u's pose and s3 stay, k3 ends at k_end; the classical
+    # Runge-Kutta steps (0.5 1/m) agree with steps 8 times smaller to 1e-7 (4th order).
+    q0 = np.array([0.28, 0.27, 0.26, 0.5, 4.0, 0.0])
+    path = wrap_path(q0, 2.1, k_end)
+    assert path[-1, 5] == pytest.approx(k_end, abs=1e-12)
+    np.testing.assert_allclose(
+        pose(path, 2.1) if path.ndim == 1 else [pose(q, 2.1) for q in path],
+        np.tile(pose(q0, 2.1), (len(path), 1)),
+        rtol=0,
+        atol=1e-7,
+    )
+    np.testing.assert_allclose(path[:, 2], q0[2], rtol=0, atol=1e-12)
+    fine = wrap_path(q0, 2.1, k_end, step=0.0625)
+    np.testing.assert_allclose(path[-1], fine[-1], rtol=0, atol=1e-7)
+    assert np.ptp(path[:, :2]) > 0.01  # sections 1-2 do move to hold u's pose
+
+
+def test_a_wrap_that_leaves_the_limits_moves_the_contact_toward_the_base():
+    # R 25 mm at (0.448, 0.061): holding u_c = 2.10 while the tip section curls to the hug
+    # would take s2 to 0.185 m (limit 0.21 m); from u_c = 2.07 the wrap stays inside.
+    obj = GraspObject(0.448, 0.061, 0.025)
+    plan = plan_grasp(P, obj)
+    assert plan.u_touch == pytest.approx(2.07)
+    _check(plan, obj)
+    # with section 2 no shorter than 0.25 m no contact fraction keeps the wrap inside
+    with pytest.raises(InfeasiblePlacement, match="wrap leaves the limits") as exc:
+        plan_grasp(ArmParams(min_length=(0.22, 0.25, 0.2)), GraspObject(0.5, 0.05, 0.03))
+    assert "s2 reaches" in str(exc.value)
 
 
 def test_curvature_limit_is_detected():

@@ -30,6 +30,7 @@ from ..params import ArmParams
 from ..plant_io import _pairwise_sum
 from ..subtasks import CurlSubtask
 from ..trajectory import HoldPose
+from ..wrap import CURL_FIXED, CURL_WEIGHTS
 from .contact import (
     ContactFilter,
     ContactWindow,
@@ -212,8 +213,8 @@ class GraspEvents:
             gain=tn.curl_gain,
             max_rate=tn.curl_max_rate,
             ramp=tn.curl_ramp,
-            fixed=(2,),
-            weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+            fixed=CURL_FIXED,
+            weights=CURL_WEIGHTS,
             hold=(tuple(qh), tuple(tn.wrap_hold_gains) + (0.0, 0.0, 0.0)),
         )
         self.t_wrap_end = t + tn.wrap_s
