@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import threading
 from collections.abc import Iterator
 
-__all__ = ["interruptible", "last_signal", "exit_code"]
+__all__ = ["interruptible", "last_signal", "exit_code", "sigint_ignored"]
 
 _last: list[int] = []
 
@@ -42,3 +43,20 @@ def last_signal() -> int | None:
 def exit_code() -> int:
     """128 + the signal number (130 for SIGINT, 143 for SIGTERM)."""
     return 128 + (last_signal() or signal.SIGINT)
+
+
+@contextlib.contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """Within the block SIGINT is ignored (main thread only; elsewhere a no-op).
+
+    Processes started within inherit the ignored SIGINT: a terminal's Ctrl-C reaches the
+    whole process group, and only the parent, which shuts its children down, should
+    handle it (e.g. a sweep's Dask workers).
+    """
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        yield
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, old)

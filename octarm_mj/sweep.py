@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from .sweep_store import ResultsStore, SweepError
+from .interrupt import sigint_ignored
+from .sweep_store import ResultsStore, SweepError, count_rows
 from .sweep_summary import summarize, wilson_interval
 
 __all__ = [
@@ -270,7 +271,10 @@ def run_sweep(
                 ) from None
         else:
             n = workers or os.cpu_count() or 1
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+            with sigint_ignored():  # the workers inherit it; this process handles Ctrl-C
+                cluster = LocalCluster(
+                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
+                )
             client = Client(cluster)
         t0 = time.perf_counter()
         futures = [
@@ -297,29 +301,20 @@ def run_sweep(
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .interrupt import exit_code, interruptible
     from .run import _number, _Parser
     from .scenarios import names
 
     ap = _Parser(prog="python -m octarm_mj.sweep", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--scenario", choices=names(), default="grasp", help="scenario (default grasp)")
-    ap.add_argument(
-        "--samples",
-        type=_number("--samples", integer=True, minimum=1, strict=False),
-        default=200,
-        help=f"episodes to draw (default 200, at most {MAX_SAMPLES})",
-    )
-    ap.add_argument(
-        "--seed",
-        type=_number("--seed", integer=True, minimum=0, strict=False),
-        default=0,
-        help="design seed of the Latin hypercube (default 0, the tuning set; report on another)",
-    )
-    ap.add_argument(
-        "--segments",
-        type=_number("--segments", integer=True, minimum=1, strict=False),
-        default=10,
-        help="MuJoCo segments per section N (default 10)",
-    )
+    for flag, default, minimum, what in (
+        ("--samples", 200, 1, f"episodes to draw (default 200, at most {MAX_SAMPLES})"),
+        ("--seed", 0, 0, "design seed of the Latin hypercube (default 0, the tuning set; report on another)"),
+        ("--segments", 10, 1, "MuJoCo segments per section N (default 10)"),
+    ):
+        ap.add_argument(
+            flag, type=_number(flag, integer=True, minimum=minimum, strict=False), default=default, help=what
+        )
     ap.add_argument(
         "--duration",
         type=_number("--duration", minimum=0),
@@ -377,17 +372,22 @@ def main(argv: list[str] | None = None) -> int:
             "duration": a.duration,
             "ranges": DESIGNS[a.design],
         }
-        path = run_sweep(
-            eps,
-            out,
-            scheduler=a.scheduler,
-            workers=a.workers,
-            resume=a.resume,
-            overwrite=a.overwrite,
-            design=design,
-        )
+        with interruptible():
+            path = run_sweep(
+                eps,
+                out,
+                scheduler=a.scheduler,
+                workers=a.workers,
+                resume=a.resume,
+                overwrite=a.overwrite,
+                design=design,
+            )
     except SweepError as exc:
         ap.error(str(exc))
+    except KeyboardInterrupt:
+        n, csv_path = count_rows(os.path.join(out, "results.csv")), os.path.join(out, "results.csv")
+        print(f"sweep interrupted: {n} of {len(eps)} episodes are in {csv_path}; --resume runs the rest")
+        return exit_code()
     s = summarize(path, out, ranges=DESIGNS[a.design], design_seed=a.seed)
     print(
         f"{s['successes']}/{s['episodes']} succeeded ({100 * s['success_rate']:.1f} %, 95 % CI "

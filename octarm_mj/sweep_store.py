@@ -15,7 +15,7 @@ import json
 import os
 from typing import Any
 
-__all__ = ["ResultsStore", "SweepError"]
+__all__ = ["ResultsStore", "SweepError", "count_rows"]
 
 
 class SweepError(ValueError):
@@ -164,3 +164,12 @@ class ResultsStore:
             if fd is not None:
                 os.close(fd)
                 setattr(self, name, None)
+
+
+def count_rows(path: str) -> int:
+    """Whole rows (header excluded) in a results file; 0 if there is none."""
+    try:
+        with open(path) as f:
+            return max(0, sum(1 for line in f if line.endswith("\n")) - 1)
+    except OSError:
+        return 0

@@ -153,3 +153,33 @@ def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     assert after.startswith(before)
     episodes = [line.split(",")[0] for line in after.splitlines()[1:]]
     assert sorted(episodes, key=int) == [str(i) for i in range(10)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupted_sweep_says_what_it_kept(tmp_path, sig):
+    # A signal to the sweep's process group mid-sweep: exit 128 + signal, no traceback or
+    # warning, one line naming the rows kept and how to resume; the rows are on disk.
+    out = tmp_path / "s"
+    argv = ["--scenario", "tip", "--samples", "10", "--duration", "2", "--workers", "1", "--out", str(out)]
+    p = subprocess.Popen(
+        [sys.executable, "-m", "octarm_mj.sweep", *argv],
+        cwd=ROOT,
+        preexec_fn=os.setpgrp,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    csv_path = out / "results.csv"
+    t0 = time.perf_counter()
+    while not (csv_path.exists() and csv_path.read_text().count("\n") >= 2):  # header + 1 row
+        assert p.poll() is None, p.stderr.read() if p.stderr else ""
+        assert time.perf_counter() - t0 < 120, "no rows within 120 s"
+        time.sleep(0.05)
+    os.killpg(p.pid, sig)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 128 + sig, (p.returncode, stderr)
+    assert "Traceback" not in stderr and "Warning" not in stderr, stderr
+    n = csv_path.read_text().count("\n") - 1
+    assert 1 <= n < 10
+    assert f"sweep interrupted: {n} of 10 episodes are in {out}/results.csv" in stdout, stdout
+    assert "--resume" in stdout
