@@ -24,23 +24,24 @@ its right), the planner:
 3. *Checks the touching configuration is clear*: every other backbone point is at least
    ``GAP`` minus 0.5 mm from the surface ("collision with the arm's base sections" when
    the offending point is in sections 1-2, else "collision").
-4. *Finds a start configuration* q_0 clear of the cylinder: k1 and k2 moved (a 2x2
+4. *Checks the wrap on the model* (:func:`wrap_path`): the curl's null-space motion from
+   q_t to the hug curvature sigma / rho, holding u_c's pose and s3 as the wrap's sub-task
+   does, must keep every coordinate within its limits. Holding u_c while the part of the
+   tip section before it curls moves sections 1-2; the deeper u_c, the more. Where the
+   wrap leaves a limit, steps 1-3 are repeated with the next, smaller fraction of
+   ``CONTACT_FRACTIONS``; past the last, the placement is infeasible ("wrap leaves the
+   limits").
+5. *Finds a start configuration* q_0 clear of the cylinder: k1 and k2 moved (a 2x2
    Jacobian solve at u_c) so that u_c backs off along the normal, scaled until every
    backbone point is ``START_CLEAR`` from the surface (or as far as it gets, at least
    ``START_CLEAR_MIN``); the approach is the straight line
    q_0 -> q_end = q_t + ``OVERSHOOT`` (q_t - q_0) in configuration space (a
    minimum-jerk path), checked at ``PATH_SAMPLES`` points up to q_t to touch nothing
    before u_c does ("approach collides").
-5. *Checks the wrap on the model* (:func:`wrap_path`): the curl's null-space motion from
-   q_t to the hug curvature sigma / rho, holding u_c's pose and s3 as the wrap's sub-task
-   does, must keep every coordinate within its limits. Holding u_c while the part of the
-   tip section before it curls moves sections 1-2; the deeper u_c, the more. Where the
-   wrap leaves a limit, steps 1-4 are repeated with the next, smaller fraction of
-   ``CONTACT_FRACTIONS``; past the last, the placement is infeasible ("wrap leaves the
-   limits").
 6. *Sets the wrap's curvature set point* k_wrap = sigma min(squeeze / rho, 0.97 k_max).
+
 Both sides are planned and the feasible one with the larger planned wrap is kept. Cost:
-a few tens of ms per plan (``python -m octarm_mj.bench`` reports it). Failure modes:
+a fraction of a second per plan (``python -m octarm_mj.bench`` reports it). Failure modes:
 least squares can stop in a local minimum from every start (reported as out of reach);
 the clearance checks use the rest-geometry collision radius; the approach is checked on
 the model, not on MuJoCo's discretized, contact-deformed arm.
@@ -72,7 +73,7 @@ TABLE_Y = (-0.6, 0.6)
 GAP = 0.002  # [m] clearance of u_c from the surface in the touching configuration
 WRAP_TARGET_RAD = 4.0  # [rad] arc of the hug beyond u_c the plan sizes for (229 deg)
 WRAP_MIN_RAD = 3.4  # [rad] below this the tip section cannot wrap the object (195 deg)
-CONTACT_FRACTIONS = (0.10, 0.07, 0.04)  # u_c - 2, tried in turn (step 5); 0.02 at least
+CONTACT_FRACTIONS = (0.10, 0.07, 0.04)  # u_c - 2, tried in turn (step 4); 0.02 at least
 S3_MAX_FRACTION = 0.92  # s3 at most this fraction of its length limit in the plan
 REACH_TOL = 5e-4  # [m] largest accepted miss of the touching equations
 START_CLEAR = 0.03  # [m] every backbone point this far from the surface at the start ...
@@ -360,15 +361,7 @@ def plan_grasp(
         except InfeasiblePlacement as exc:
             errors.append(exc)
     if not plans:
-        order = [
-            "curvature limit",
-            "too large to wrap",
-            "out of reach",
-            "wrap leaves the limits",
-            "start not clear",
-        ]
-        errors.sort(key=lambda e: order.index(e.reason) if e.reason in order else len(order))
-        raise errors[-1]
+        raise sorted(errors, key=_rank)[-1]  # the side that came closest
     best = max(plans, key=lambda pl: (pl.path_clearance_m > 0.005, pl.wrap_planned_deg, pl.path_clearance_m))
     return GraspPlan(**{**best.as_dict(), "plan_ms": 1e3 * (time.perf_counter() - t0)})
 
