@@ -385,8 +385,8 @@ def main(argv: list[str] | None = None) -> int:
     except SweepError as exc:
         ap.error(str(exc))
     except KeyboardInterrupt:
-        n, csv_path = count_rows(os.path.join(out, "results.csv")), os.path.join(out, "results.csv")
-        print(f"sweep interrupted: {n} of {len(eps)} episodes are in {csv_path}; --resume runs the rest")
+        f = os.path.join(out, "results.csv")
+        print(f"sweep interrupted: {count_rows(f)} of {len(eps)} episodes are in {f}; --resume runs the rest")
         return exit_code()
     s = summarize(path, out, ranges=DESIGNS[a.design], design_seed=a.seed)
     print(

@@ -101,8 +101,7 @@ class ResultsStore:
             self._write_line(self.fields)
 
     def _has_rows(self) -> bool:
-        with open(self.path, "rb") as f:
-            return f.read().count(b"\n") > 1  # a header line and at least one row
+        return count_rows(self.path) > 0
 
     def discard_if_empty(self, *companions: str) -> None:
         """Remove what this store created (results.csv, manifest.json and ``companions``,

@@ -115,26 +115,39 @@ print(rec.n_frames, rec.error)
     assert "Video: h264" in probe.stderr, probe.stderr
 
 
+SWEEP_ARGV = ["--scenario", "tip", "--samples", "10", "--duration", "2", "--workers", "1"]
+
+
+def _start_sweep(out: Path, *, stdout: int) -> subprocess.Popen:
+    """The 10-episode tip sweep into ``out``, in a process group of its own."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "octarm_mj.sweep", *SWEEP_ARGV, "--out", str(out)],
+        cwd=ROOT,
+        preexec_fn=os.setpgrp,
+        stdout=stdout,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for_rows(p: subprocess.Popen, out: Path, n: int) -> Path:
+    """Wait (at most 120 s) until ``out/results.csv`` holds a header and ``n`` rows."""
+    csv_path = out / "results.csv"
+    t0 = time.perf_counter()
+    while not (csv_path.exists() and csv_path.read_text().count("\n") >= n + 1):
+        assert p.poll() is None, p.stderr.read() if p.stderr else ""
+        assert time.perf_counter() - t0 < 120, "no rows within 120 s"
+        time.sleep(0.05)
+    return csv_path
+
+
 def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     # SIGKILL (no handler can run) of the sweep and its Dask workers mid-sweep, then
     # --resume: every row written before the kill is kept byte for byte, the missing
     # episodes run, none twice.
     out = tmp_path / "s"
-    argv = ["--scenario", "tip", "--samples", "10", "--duration", "2", "--workers", "1", "--out", str(out)]
-    p = subprocess.Popen(
-        [sys.executable, "-m", "octarm_mj.sweep", *argv],
-        cwd=ROOT,
-        preexec_fn=os.setpgrp,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    csv_path = out / "results.csv"
-    t0 = time.perf_counter()
-    while not (csv_path.exists() and csv_path.read_text().count("\n") >= 3):  # header + 2 rows
-        assert p.poll() is None, p.stderr.read() if p.stderr else ""
-        assert time.perf_counter() - t0 < 120, "no rows within 120 s"
-        time.sleep(0.05)
+    p = _start_sweep(out, stdout=subprocess.DEVNULL)
+    csv_path = _wait_for_rows(p, out, 2)
     os.killpg(p.pid, signal.SIGKILL)
     p.wait(timeout=30)
     before = csv_path.read_text()
@@ -142,7 +155,7 @@ def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     n_before = before.count("\n") - 1
     assert 2 <= n_before < 10, before
     r = subprocess.run(
-        [sys.executable, "-m", "octarm_mj.sweep", *argv, "--resume"],
+        [sys.executable, "-m", "octarm_mj.sweep", *SWEEP_ARGV, "--out", str(out), "--resume"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -160,21 +173,8 @@ def test_an_interrupted_sweep_says_what_it_kept(tmp_path, sig):
     # A signal to the sweep's process group mid-sweep: exit 128 + signal, no traceback or
     # warning, one line naming the rows kept and how to resume; the rows are on disk.
     out = tmp_path / "s"
-    argv = ["--scenario", "tip", "--samples", "10", "--duration", "2", "--workers", "1", "--out", str(out)]
-    p = subprocess.Popen(
-        [sys.executable, "-m", "octarm_mj.sweep", *argv],
-        cwd=ROOT,
-        preexec_fn=os.setpgrp,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    csv_path = out / "results.csv"
-    t0 = time.perf_counter()
-    while not (csv_path.exists() and csv_path.read_text().count("\n") >= 2):  # header + 1 row
-        assert p.poll() is None, p.stderr.read() if p.stderr else ""
-        assert time.perf_counter() - t0 < 120, "no rows within 120 s"
-        time.sleep(0.05)
+    p = _start_sweep(out, stdout=subprocess.PIPE)
+    csv_path = _wait_for_rows(p, out, 1)
     os.killpg(p.pid, sig)
     stdout, stderr = p.communicate(timeout=60)
     assert p.returncode == 128 + sig, (p.returncode, stderr)
