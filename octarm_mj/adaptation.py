@@ -85,7 +85,7 @@ class AdaptationGains:
         object.__setattr__(self, "force_scale", fs)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _adapt_step(b, q, r, w, eps, gain, frozen, lo, hi, rho):  # pragma: no cover - compiled
     """rho -= gain Y^T W r / (eps + tr(Y^T W Y)) per section, clipped to [lo, hi]."""
     for i in range(3):

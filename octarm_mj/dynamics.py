@@ -52,7 +52,7 @@ GAUSS_NODES = 0.5 * (_GX + 1.0)
 GAUSS_WEIGHTS = 0.5 * _GW
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cover - compiled
     """Accumulate M (6,6), V (6,6) (if want_v) and G (6,) by quadrature."""
     buf = np.empty((7, 6))
@@ -60,7 +60,9 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
     Pdb = np.empty(4, dtype=np.complex128)
     psb = np.empty(4)
     psdb = np.empty(4)
-    section_frames(q, qd, want_v, Pb, Pdb, psb, psdb)
+    # The rates are computed even without V (want_dot = True, the one specialization
+    # of the kinematics kernels that the controller compiles too).
+    section_frames(q, qd, True, Pb, Pdb, psb, psdb)
     for a in range(6):
         G[a] = 0.0
         for b in range(6):
@@ -70,7 +72,7 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
         m = arr[0, i]
         rho = arr[1, i]
         for g in range(nodes.shape[0]):
-            point_from_frames(q, qd, i, nodes[g], want_v, Pb, Pdb, psb, psdb, buf)
+            point_from_frames(q, qd, i, nodes[g], True, Pb, Pdb, psb, psdb, buf)
             w = weights[g] * m
             for a in range(6):
                 jxa = buf[1, a]

@@ -240,7 +240,7 @@ def material_pose_gather(xpos, qpos, point_body, hinge_qpos, us, out):  # pragma
     _material_pose_kernel(pts, phi, us, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _material_pose_kernel(pts, phi, us, out):  # pragma: no cover - compiled
     """pts (3, N+2, 3) polyline body positions, phi (3, N) hinge angles, us (m,)."""
     n = phi.shape[1]

@@ -211,14 +211,14 @@ def split_u(u):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _many(q, qd, us, want_dot):  # pragma: no cover - compiled
+def _many(q, qd, us):  # pragma: no cover - compiled
+    # Always with the rates (Jdot = 0 for qd = 0): the controller's kernels call
+    # point_kin with want_dot = True, and one specialization of it compiles once.
     n = us.shape[0]
-    buf = np.empty((7, 6))
     res = np.empty((n, 7, 6))
     for a in range(n):
         sec, f = split_u(us[a])
-        point_kin(q, qd, sec, f, want_dot, buf)
-        res[a] = buf
+        point_kin(q, qd, sec, f, True, res[a])
     return res
 
 
@@ -230,7 +230,7 @@ def _eval(q, u, qd=_NO_QD):
     uv, scalar = check_u(u)
     want = qd is not _NO_QD
     qdv = check_qd(qd) if want else np.zeros(6)
-    res = _many(qv, qdv, uv, want)
+    res = _many(qv, qdv, uv)
     return res, scalar
 
 

@@ -30,7 +30,7 @@ from .kinematics import point_kin
 __all__ = ["law_kernel", "pinv_terms"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
     """J+ (6,3), d/dt J+ (6,3), smallest singular value, damping lambda^2 used."""
     A = J @ J.T

@@ -94,7 +94,7 @@ class ObserverGains:
         return bool(np.any(self.gains6 > 0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _observer_step(dt, first, k, p, h, tau, p0, integral, h_prev, r_prev, r):  # pragma: no cover
     """integral += dt (tau + h_prev + r_prev); r = K (p - p0 - integral); h_prev = h."""
     for i in range(6):

@@ -72,8 +72,9 @@ def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # 
         _awgn_kernel(q, 2, ratio, z[:6], qm)
         _awgn_kernel(qd, 2, ratio, z[6:], qdm)
     else:
-        qm[:] = q
-        qdm[:] = qd
+        for i in range(6):  # element by element: no broadcasting (and its error path) to compile
+            qm[i] = q[i]
+            qdm[i] = qd[i]
 
 
 @njit(cache=True)

@@ -17,7 +17,7 @@ SUB_NP = 64  # length of a sub-task part's parameter array
 MAX_PARTS = 3  # parts of a sum the compiled step evaluates
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover - compiled
     """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6)."""
     buf = np.empty((7, 6))
@@ -31,11 +31,14 @@ def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover
     Si = np.linalg.inv(S)
     Jw = JW.T.copy() @ Si
     Jwd = JdW.T.copy() @ Si - Jw @ (Sd @ Si)
-    out[0] = Jw @ v + y - Jw @ (J @ y)
-    out[1] = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
+    g = Jw @ v + y - Jw @ (J @ y)
+    gd = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
+    for i in range(6):
+        out[0, i] = g[i]
+        out[1, i] = gd[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - compiled
     """Null-space direction n and its rate of CurlSubtask into out (2, 6)."""
     buf = np.empty((7, 6))
@@ -68,7 +71,7 @@ def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - com
         out[1, free[c]] = yd[c]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def posture_kernel(p, q, qd, out):  # pragma: no cover - compiled
     """PostureSubtask: p = [q_target (6), gain (6), max_rate (6)]; g, g_dot into out (2, 6)."""
     for i in range(6):
@@ -79,7 +82,7 @@ def posture_kernel(p, q, qd, out):  # pragma: no cover - compiled
         out[1, i] = -k * qd[i] if abs(raw) < lim else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def curl_kernel(p, state, t, q, qd, out):  # pragma: no cover - compiled
     """CurlSubtask: p = [drive (6), n_free, free (6), 1/w_free (6), sec, f, lead, target,
     gain, max_rate, ramp (NaN: none), q_hold (6), hold gain (6)]; state = [t0 (NaN: not
@@ -120,7 +123,7 @@ def curl_kernel(p, state, t, q, qd, out):  # pragma: no cover - compiled
         out[1, i] = rd * nn[0, i] + r * nn[1, i] - lam * qd[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def weighted_rest_kernel(p, t, q, qd, v, a, out):  # pragma: no cover - compiled
     """WeightedSubtask given its trajectory's xdot_d, xddot_d (3,): p = [sec, f, 1/w (6),
     gain (6), q_target (6), has_path, trajectory kind (-1: Python), trajectory (TRAJ_NP),
@@ -138,7 +141,7 @@ def weighted_rest_kernel(p, t, q, qd, v, a, out):  # pragma: no cover - compiled
     _weighted_kernel(q, qd, int(p[0]), p[1], v, a, p[2:8].copy(), y, yd, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def weighted_kernel(p, t, q, qd, out):  # pragma: no cover - compiled
     """WeightedSubtask whose trajectory is compiled (p[21] >= 0) or absent (-2)."""
     if p[21] >= 0.0:

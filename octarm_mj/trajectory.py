@@ -54,7 +54,7 @@ def min_jerk_kernel(a, b, t, t0, T, out):  # pragma: no cover - compiled
         out[2, i] = sdd * d
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shift_kernel(shift, t, out):  # pragma: no cover - compiled
     """A ShiftedPath's d(t) and d_dot(t) (2,) into out (2, 2) from its state ``shift``
     (6,) [d0 (2) m, rate (2) m/s, t0 s (NaN: never steered, d = 0), limit m]: d = d0 +
