@@ -6,6 +6,7 @@ its worker process and, for the second half of a backlog, in the simulating proc
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from collections.abc import Sequence
@@ -14,10 +15,17 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["RENDER_FLAGS_OFF", "Encoder", "concat_mp4", "make_renderer"]
+__all__ = ["RENDER_FLAGS_OFF", "RENDER_QUALITY", "Encoder", "concat_mp4", "make_renderer"]
 
 #: Scene flags switched off in every frame (their cost, not their look, decided it).
 RENDER_FLAGS_OFF = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION)
+
+#: The video's rendering quality (``model.vis.quality``, set on the encoder's own copy of
+#: the model): no multisampling and capsules of 16 x 10 facets instead of MuJoCo's 4x
+#: multisampling and 28 x 16. In software rendering this cuts the cost of a 640x480 frame
+#: of the grasp scene about 3x (docs/performance.md); at this size the difference shows
+#: only as slightly jagged outlines.
+RENDER_QUALITY = {"offsamples": 0, "numslices": 16, "numstacks": 10}
 
 
 def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
@@ -126,6 +134,9 @@ class Encoder:
     """
 
     def __init__(self, model: mujoco.MjModel, path: str, width: int, height: int, fps: int, camera: str):
+        model = copy.copy(model)  # (a deep copy: its quality settings are the video's own)
+        for k, v in RENDER_QUALITY.items():
+            setattr(model.vis.quality, k, v)
         self.model, self.path, self.camera = model, path, camera
         self.data = mujoco.MjData(model)
         self.renderer = make_renderer(model, height, width)
