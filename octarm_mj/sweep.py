@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .interrupt import sigint_ignored
+from .cluster import close_quietly, start_local_cluster
 from .sweep_store import ResultsStore, SweepError, count_rows
 from .sweep_summary import summarize, wilson_interval
 
@@ -244,7 +244,7 @@ def run_sweep(
     records (default: the episodes themselves). Raises SweepError for a sweep that must
     not start, before any episode runs.
     """
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     store = ResultsStore(out, design or {"episodes": eps}, FIELDS, resume=resume, overwrite=overwrite)
     cluster = client = None
@@ -270,12 +270,7 @@ def run_sweep(
                     f"({type(exc).__name__})"
                 ) from None
         else:
-            n = workers or os.cpu_count() or 1
-            with sigint_ignored():  # the workers inherit it; this process handles Ctrl-C
-                cluster = LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
-                )
-            client = Client(cluster)
+            cluster, client = start_local_cluster(workers or os.cpu_count() or 1)
         t0 = time.perf_counter()
         futures = [
             client.submit(episode_row, e, key=f"episode-{e['episode']}-{time.time_ns()}", pure=False)
@@ -292,11 +287,10 @@ def run_sweep(
                     flush=True,
                 )
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-        store.close()
+        try:
+            close_quietly(client, cluster)
+        finally:
+            store.close()
     return store.path
 
 

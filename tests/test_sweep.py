@@ -86,3 +86,43 @@ def test_an_unreachable_scheduler_fails_fast_with_one_line(tmp_path, capsys):
 )
 def test_bad_sweep_options_give_one_line(argv, needle, capsys):
     assert needle in refused(main, [*TIP, *argv], capsys)
+
+
+def test_the_cluster_teardown_is_quiet_and_complete():
+    """close_quietly: the workers are asked to silence ``distributed`` first, its logger
+    here sits at CRITICAL while client and cluster close, then returns to its level; a
+    worker that cannot answer does not keep the cluster open."""
+    import logging
+
+    from octarm_mj.cluster import close_quietly
+
+    log = logging.getLogger("distributed")
+    seen = []
+
+    class Fake:
+        def __init__(self, name, fail=False):
+            self.name, self.fail = name, fail
+
+        def run(self, fn):
+            seen.append(("run", self.name))
+            if self.fail:
+                raise OSError("worker gone")
+
+        def close(self):
+            seen.append(("close", self.name, log.level))
+
+    before = log.level
+    log.setLevel(logging.INFO)
+    try:
+        close_quietly(Fake("client", fail=True), Fake("cluster"))
+        assert seen == [
+            ("run", "client"),
+            ("close", "client", logging.CRITICAL),
+            ("close", "cluster", logging.CRITICAL),
+        ]
+        assert log.level == logging.INFO
+        seen.clear()
+        close_quietly(Fake("client"), None)  # an external scheduler's workers are not ours
+        assert seen == [("close", "client", logging.CRITICAL)]
+    finally:
+        log.setLevel(before)
