@@ -60,9 +60,7 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
     Pdb = np.empty(4, dtype=np.complex128)
     psb = np.empty(4)
     psdb = np.empty(4)
-    # The rates are computed even without V (want_dot = True, the one specialization
-    # of the kinematics kernels that the controller compiles too).
-    section_frames(q, qd, True, Pb, Pdb, psb, psdb)
+    section_frames(q, qd, Pb, Pdb, psb, psdb)  # (the rates too, used only with want_v)
     for a in range(6):
         G[a] = 0.0
         for b in range(6):
@@ -72,7 +70,7 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
         m = arr[0, i]
         rho = arr[1, i]
         for g in range(nodes.shape[0]):
-            point_from_frames(q, qd, i, nodes[g], True, Pb, Pdb, psb, psdb, buf)
+            point_from_frames(q, qd, i, nodes[g], Pb, Pdb, psb, psdb, buf)
             w = weights[g] * m
             for a in range(6):
                 jxa = buf[1, a]

@@ -63,7 +63,7 @@ def _cis(a: float) -> complex:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def section_frames(q, qd, want_dot, Pb, Pdb, psb, psdb):  # pragma: no cover - compiled
+def section_frames(q, qd, Pb, Pdb, psb, psdb):  # pragma: no cover - compiled
     """Base position Pb[j] (complex), its rate Pdb[j], tangent angle psb[j] and its rate
     psdb[j] of every section j = 0..2 and of the tip (index 3). Arrays of length 4."""
     psi_b = 0.0
@@ -80,12 +80,11 @@ def section_frames(q, qd, want_dot, Pb, Pdb, psb, psdb):  # pragma: no cover - c
         th = s * k
         e0, e1, _ = _efun(th)
         rot = _cis(psi_b)
-        if want_dot:
-            sd = qd[j]
-            kd = qd[3 + j]
-            thd = sd * k + s * kd
-            Pd = Pd + rot * (1j * psid_b * s * e0 + sd * e0 + s * e1 * thd)
-            psid_b += thd
+        sd = qd[j]
+        kd = qd[3 + j]
+        thd = sd * k + s * kd
+        Pd = Pd + rot * (1j * psid_b * s * e0 + sd * e0 + s * e1 * thd)
+        psid_b += thd
         P = P + rot * s * e0
         psi_b += th
     Pb[3] = P
@@ -95,26 +94,25 @@ def section_frames(q, qd, want_dot, Pb, Pdb, psb, psdb):  # pragma: no cover - c
 
 
 @njit(cache=True)
-def point_kin(q, qd, sec, f, want_dot, out):  # pragma: no cover - compiled
+def point_kin(q, qd, sec, f, out):  # pragma: no cover - compiled
     """Pose, Jacobian and Jacobian rate of one material point.
 
     Args:
         q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
         sec: section index 0..2; f: fraction in [0, 1] of that section.
-        want_dot: also compute Jdot (uses qd).
-        out: (7, 6) buffer. Row 0[:3] = [X, Z, psi] and row 0[3:] = [Xdot, Zdot, psidot]
-            (if want_dot); rows 1-3 = J (3, 6); rows 4-6 = Jdot (3, 6).
+        out: (7, 6) buffer. Row 0[:3] = [X, Z, psi] and row 0[3:] = [Xdot, Zdot, psidot];
+            rows 1-3 = J (3, 6); rows 4-6 = Jdot (3, 6) (zero for qd = 0).
     """
     Pb = np.empty(4, dtype=np.complex128)
     Pdb = np.empty(4, dtype=np.complex128)
     psb = np.empty(4)
     psdb = np.empty(4)
-    section_frames(q, qd, want_dot, Pb, Pdb, psb, psdb)
-    point_from_frames(q, qd, sec, f, want_dot, Pb, Pdb, psb, psdb, out)
+    section_frames(q, qd, Pb, Pdb, psb, psdb)
+    point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out)
 
 
 @njit(cache=True)
-def point_from_frames(q, qd, sec, f, want_dot, Pb, Pdb, psb, psdb, out):  # pragma: no cover
+def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cover
     """:func:`point_kin` given the section frames of :func:`section_frames`."""
     for r in range(7):
         for c in range(6):
@@ -135,18 +133,15 @@ def point_from_frames(q, qd, sec, f, want_dot, Pb, Pdb, psb, psdb, out):  # prag
     out[0, 0] = z.real
     out[0, 1] = z.imag
     out[0, 2] = psi
-    zd = 0.0 + 0.0j
-    psid = 0.0
-    if want_dot:
-        sd = qd[sec]
-        kd = qd[3 + sec]
-        lld = f * sd
-        phid = f * (sd * k + s * kd)
-        zd = Pd + rot * (1j * psid_b * ll * e0 + lld * e0 + ll * e1 * phid)
-        psid = psid_b + phid
-        out[0, 3] = zd.real
-        out[0, 4] = zd.imag
-        out[0, 5] = psid
+    sd = qd[sec]
+    kd = qd[3 + sec]
+    lld = f * sd
+    phid = f * (sd * k + s * kd)
+    zd = Pd + rot * (1j * psid_b * ll * e0 + lld * e0 + ll * e1 * phid)
+    psid = psid_b + phid
+    out[0, 3] = zd.real
+    out[0, 4] = zd.imag
+    out[0, 5] = psid
     # Columns of the own section.
     cs = f * _cis(psi)  # dz/ds_i
     ck = rot * ll * ll * e1  # dz/dk_i
@@ -156,15 +151,14 @@ def point_from_frames(q, qd, sec, f, want_dot, Pb, Pdb, psb, psdb, out):  # prag
     out[1, 3 + sec] = ck.real
     out[2, 3 + sec] = ck.imag
     out[3, 3 + sec] = ll
-    if want_dot:
-        dcs = 1j * f * psid * _cis(psi)
-        dck = rot * (1j * psid_b * ll * ll * e1 + 2.0 * ll * lld * e1 + ll * ll * e2 * phid)
-        out[4, sec] = dcs.real
-        out[5, sec] = dcs.imag
-        out[6, sec] = f * kd
-        out[4, 3 + sec] = dck.real
-        out[5, 3 + sec] = dck.imag
-        out[6, 3 + sec] = lld
+    dcs = 1j * f * psid * _cis(psi)
+    dck = rot * (1j * psid_b * ll * ll * e1 + 2.0 * ll * lld * e1 + ll * ll * e2 * phid)
+    out[4, sec] = dcs.real
+    out[5, sec] = dcs.imag
+    out[6, sec] = f * kd
+    out[4, 3 + sec] = dck.real
+    out[5, 3 + sec] = dck.imag
+    out[6, 3 + sec] = lld
     # Columns of upstream sections j < sec.
     for j in range(sec):
         s = q[j]
@@ -181,24 +175,23 @@ def point_from_frames(q, qd, sec, f, want_dot, Pb, Pdb, psb, psdb, out):  # prag
         out[1, 3 + j] = ck.real
         out[2, 3 + j] = ck.imag
         out[3, 3 + j] = s
-        if want_dot:
-            sd = qd[j]
-            kd = qd[3 + j]
-            thd = sd * k + s * kd
-            reld = zd - Pdb[j + 1]
-            psid_end = psdb[j] + thd
-            dcs = 1j * psid_end * _cis(psb[j] + th) + 1j * kd * rel + 1j * k * reld
-            dck = (
-                rb * (1j * psdb[j] * s * s * e1 + 2.0 * s * sd * e1 + s * s * e2 * thd)
-                + 1j * sd * rel
-                + 1j * s * reld
-            )
-            out[4, j] = dcs.real
-            out[5, j] = dcs.imag
-            out[6, j] = kd
-            out[4, 3 + j] = dck.real
-            out[5, 3 + j] = dck.imag
-            out[6, 3 + j] = sd
+        sd = qd[j]
+        kd = qd[3 + j]
+        thd = sd * k + s * kd
+        reld = zd - Pdb[j + 1]
+        psid_end = psdb[j] + thd
+        dcs = 1j * psid_end * _cis(psb[j] + th) + 1j * kd * rel + 1j * k * reld
+        dck = (
+            rb * (1j * psdb[j] * s * s * e1 + 2.0 * s * sd * e1 + s * s * e2 * thd)
+            + 1j * sd * rel
+            + 1j * s * reld
+        )
+        out[4, j] = dcs.real
+        out[5, j] = dcs.imag
+        out[6, j] = kd
+        out[4, 3 + j] = dck.real
+        out[5, 3 + j] = dck.imag
+        out[6, 3 + j] = sd
 
 
 @njit(cache=True)
@@ -212,13 +205,12 @@ def split_u(u):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _many(q, qd, us):  # pragma: no cover - compiled
-    # Always with the rates (Jdot = 0 for qd = 0): the controller's kernels call
-    # point_kin with want_dot = True, and one specialization of it compiles once.
+    # The rates come with every point (Jdot = 0 for qd = 0).
     n = us.shape[0]
     res = np.empty((n, 7, 6))
     for a in range(n):
         sec, f = split_u(us[a])
-        point_kin(q, qd, sec, f, True, res[a])
+        point_kin(q, qd, sec, f, res[a])
     return res
 
 

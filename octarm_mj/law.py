@@ -81,7 +81,7 @@ def law_kernel(
     |G| + |B| + |E| + |D|] (see :mod:`octarm_mj.observer`).
     """
     buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, True, buf)
+    point_kin(q, qd, sec, f, buf)
     x = buf[0, :3]
     xv = buf[0, 3:]
     J = buf[1:4, :].copy()

@@ -21,7 +21,7 @@ MAX_PARTS = 3  # parts of a sum the compiled step evaluates
 def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover - compiled
     """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6)."""
     buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, True, buf)
+    point_kin(q, qd, sec, f, buf)
     J = buf[1:4, :].copy()
     Jd = buf[4:7, :].copy()
     JW = J * winv
@@ -42,7 +42,7 @@ def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover
 def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - compiled
     """Null-space direction n and its rate of CurlSubtask into out (2, 6)."""
     buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, True, buf)
+    point_kin(q, qd, sec, f, buf)
     nf = free.shape[0]
     A = np.empty((3, nf))
     Ad = np.empty((3, nf))

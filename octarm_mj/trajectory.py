@@ -88,7 +88,7 @@ def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
         cfg = np.empty((3, 6))
         min_jerk_kernel(p[0:6], p[6:12], t, p[12], p[13], cfg)
         buf = np.empty((7, 6))
-        point_kin(cfg[0], cfg[1], int(p[14]), p[15], True, buf)
+        point_kin(cfg[0], cfg[1], int(p[14]), p[15], buf)
         J = buf[1:4, :].copy()
         Jd = buf[4:7, :].copy()
         qsd = cfg[1].copy()
