@@ -154,13 +154,12 @@ class TaskSpaceController:
         self._kn = np.asarray(gains.kn)
         self.integral: TaskIntegral | None = None  # task-space integral action (off)
 
-    def set_integral(self, ki: Any, *, limit: Any, measured: bool = False, proportional: float = 0.0) -> None:
+    def set_integral(self, ki: Any, *, limit: Any, measured: bool = False) -> None:
         """Add integral action on the task-space error to eq. (10) (not in the paper;
         README, "Deviations"), or remove it with ``ki = 0``: see
         :class:`~octarm_mj.integral.TaskIntegral` (ki [1/s^3], limit [m, m, rad];
-        ``measured``: on the measured pose the MuJoCo loop supplies; ``proportional``:
-        the fraction of the proportional term on it too)."""
-        integ = TaskIntegral(ki, limit, self._kp, self._kv, measured=measured, proportional=proportional)
+        ``measured``: on the measured pose the MuJoCo loop supplies)."""
+        integ = TaskIntegral(ki, limit, self._kp, self._kv, measured=measured)
         self.integral = integ if integ.active else None
 
     def set_vent(self, section: int | None, *, bend_s: float = 1.5, axial_s: float = 1.5) -> None:

@@ -28,7 +28,7 @@ from numba import njit
 
 from .adaptation import adaptation_kernel, adapted_arrays_kernel
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS
-from .integral import integral_shift_kernel, integral_update_kernel
+from .integral import integral_update_kernel
 from .law import law_kernel
 from .observer import observer_error, observer_kernel
 from .subtask_kernels import MAX_PARTS, SUB_NP, SUB_ZERO, subtask_kernel
@@ -76,7 +76,7 @@ def fused_kernel(
     x_set = xd[0].copy()
     if has_integ:
         for i in range(3):
-            x_set[i] = xd[0, i] + integral_shift_kernel(ip, ist, i)
+            x_set[i] = xd[0, i] + ip[i] * ist[i]
     gg = np.empty((2, 6))
     subtask_kernel(sk, sp0, sp1, sp2, s0, s1, s2, t, qv, qdv, gg)
     if has_adapt:
@@ -109,7 +109,7 @@ def fused_kernel(
     for i in range(6):
         qdd_cmd[i] = info[17 + i]
     for i in range(3):
-        e[i] = info[6 + i] - integral_shift_kernel(ip, ist, i) if has_integ else info[6 + i]
+        e[i] = info[6 + i] - ip[i] * ist[i] if has_integ else info[6 + i]
     if has_integ:
         integral_update_kernel(ip, ist, t, e)
     if not all_finite(tau):

@@ -15,7 +15,7 @@ __all__ = ["TaskIntegral"]
 
 @njit(cache=True)
 def integral_update_kernel(p, s, t, e):  # pragma: no cover - compiled
-    """TaskIntegral.update: p = [K_p^-1 K_I (3), z_max (3), beta]; s = [z (3), t of the last
+    """TaskIntegral.update: p = [K_p^-1 K_I (3), z_max (3)]; s = [z (3), t of the last
     update (NaN: none), offset (3), offset0 (3), has offset]; e (3,) the call's error."""
     ee = np.empty(3)
     for i in range(3):
@@ -25,14 +25,6 @@ def integral_update_kernel(p, s, t, e):  # pragma: no cover - compiled
         for i in range(3):
             s[i] = min(max(s[i] + dt * ee[i], -p[3 + i]), p[3 + i])
     s[3] = t
-
-
-@njit(cache=True, inline="always")
-def integral_shift_kernel(p, s, i):  # pragma: no cover - compiled
-    """TaskIntegral.shift[i]: K_p^-1 K_I z + beta (offset - offset0) (the latter once measured)."""
-    if s[10] != 0.0 and p[6] != 0.0:
-        return p[i] * s[i] + p[6] * (s[4 + i] - s[7 + i])
-    return p[i] * s[i]
 
 
 class TaskIntegral:
@@ -55,22 +47,10 @@ class TaskIntegral:
             where it was (relative to the trajectory) when the integral began, which also
             removes the model's own error under load: the MuJoCo arm deforms within a
             section under contact forces, which the constant-curvature pose cannot see.
-        proportional: with ``measured``, the fraction beta in [0, 1] of the measured
-            pose's offset change also added to the set point: the proportional and
-            integral terms then act on x_model - beta (offset - offset0), i.e. with
-            beta = 1 on the measured pose itself (PI on the measured pose, the
-            derivative term on the model's velocity). 0: only the integral is measured.
     """
 
     def __init__(
-        self,
-        ki: Any,
-        limit: Any,
-        kp: np.ndarray,
-        kv: np.ndarray,
-        *,
-        measured: bool = False,
-        proportional: float = 0.0,
+        self, ki: Any, limit: Any, kp: np.ndarray, kv: np.ndarray, *, measured: bool = False
     ) -> None:
         k = np.broadcast_to(np.asarray(ki, float), (3,)).copy()
         lim = np.broadcast_to(np.asarray(limit, float), (3,)).copy()
@@ -80,15 +60,10 @@ class TaskIntegral:
             raise ValueError(f"limit must be finite and > 0, got {limit!r}")
         if np.any(k >= kv * kp):
             raise ValueError(f"ki {k.tolist()} must be below kv kp {(kv * kp).tolist()} (stability)")
-        beta = float(proportional)
-        if not (0.0 <= beta <= 1.0):
-            raise ValueError(f"proportional must be in [0, 1], got {proportional!r}")
-        if beta > 0 and not measured:
-            raise ValueError("proportional > 0 needs measured=True (it acts on the measured pose)")
         self.active = bool(np.any(k > 0))
         gain = k / kp  # K_p^-1 K_I
         z_max = np.where(k > 0, lim / np.where(k > 0, gain, 1.0), 0.0)
-        self.params = np.concatenate([gain, z_max, [beta]])
+        self.params = np.concatenate([gain, z_max])
         self.state = np.zeros(11)  # [z (3), t, offset (3), offset0 (3), has offset]
         self.state[3] = np.nan
         self.measured = bool(measured)
@@ -114,12 +89,8 @@ class TaskIntegral:
 
     @property
     def shift(self) -> np.ndarray:
-        """The set-point shift (3,) [m, m, rad]: K_p^-1 K_I z, plus beta (offset - offset0)
-        once measured (``proportional``)."""
-        sh = self.params[0:3] * self.state[0:3]
-        if self.state[10] and self.params[6] != 0.0:
-            sh = sh + self.params[6] * (self.state[4:7] - self.state[7:10])
-        return sh
+        """The set-point shift K_p^-1 K_I z (3,) [m, m, rad]."""
+        return self.params[0:3] * self.state[0:3]
 
     def measure(self, offset: np.ndarray) -> None:
         """The measured pose's offset x_model - x_measured (3,) [m, m, rad] (``measured``)."""

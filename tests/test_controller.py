@@ -778,46 +778,6 @@ def test_measured_integral_brings_the_measured_pose_to_the_trajectory():
     assert np.abs(x_model - x_d).max() > 1e-3  # the model's pose really moved
 
 
-@pytest.mark.parametrize("beta", [0.5, 1.0])
-def test_measured_proportional_acts_on_the_measured_pose(beta):
-    """``proportional = beta``: the set point gains beta (offset - offset0) at once, so
-    the law's proportional term acts on x_model - beta d. With a negligible K_I the loop
-    is then a PD on that pose (closed form at rest: x_model = x_d - beta d, the measured
-    pose x_model + d ends (1 - beta) d off the trajectory)."""
-    traj = HoldPose(tuple(pose(Q_REF, 3.0)))
-    ctrl = _hold_ctrl(traj)
-    ctrl.set_integral(1e-6, limit=(0.05, 0.05, 0.5), measured=True, proportional=beta)
-    from octarm_mj.simulate import rk4_step
-
-    d = np.array([0.002, -0.001, 0.01])  # [m, m, rad] x_measured - x_model from t = 0.5 s
-    q, qd, h = Q_REF.copy(), np.zeros(6), 1e-3
-    for k in range(4000):
-        t = k * h
-        tau = ctrl.torque(t, q, qd)
-        ctrl.integral.measure(-d if t >= 0.5 else np.zeros(3))
-        if k == 600:
-            np.testing.assert_allclose(ctrl.integral.shift, -beta * d, atol=1e-9)  # z ~ 1e-6 s
-        q, qd = rk4_step(P, q, qd, tau, h)
-    x_model = pose(q, 3.0)
-    x_d = np.asarray(traj(0.0)[0])
-    # 1e-5: the integral of 1e-6 1/s^3 contributes ~1e-9; the PD has settled by 3.5 s
-    assert np.abs(x_model + d - x_d - (1.0 - beta) * d).max() < 1e-5
-
-
-@pytest.mark.parametrize(
-    ("kw", "pattern"),
-    [
-        ({"proportional": 1.5, "measured": True}, "proportional must be in"),
-        ({"proportional": -0.1, "measured": True}, "proportional must be in"),
-        ({"proportional": 0.5}, "needs measured=True"),
-    ],
-)
-def test_measured_proportional_validation(kw, pattern):
-    ctrl = _hold_ctrl(HoldPose(tuple(pose(Q_REF, 3.0))))
-    with pytest.raises(ValueError, match=pattern):
-        ctrl.set_integral(100.0, limit=0.01, **kw)
-
-
 def test_mujoco_loop_feeds_the_measured_integral():
     """run_mujoco gives a measured integral pose(q_hat, u) - MuJoCo's pose of u each step
     (the same noise as the controller's own pose); the first one is its reference."""

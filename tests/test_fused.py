@@ -92,14 +92,6 @@ def _case(name: str):
                 ctrl.set_vent(2, bend_s=0.1, axial_s=0.1)
 
         return c, vent, 0.6
-    if name == "hold+measured PI":
-        c = TaskSpaceController(P, Gains(), HoldPose(tuple(pose(Q0, 2.5))), u=2.5)
-        c.set_integral(20.0, limit=0.05, measured=True, proportional=0.7)
-
-        def measure(t, q, qd, ctrl):
-            ctrl.integral.measure(np.array([0.002, -0.001, 0.01]) * np.sin(20.0 * t))
-
-        return c, measure, 0.6
     if name == "shifted+sum(curl, weighted, posture)":
         path = ShiftedPath(MinJerk(tuple(x0), tuple(x0 + [0.01, 0.02, 0.0]), 0.0, 0.5), 0.005)
         curl = CurlSubtask(3.0, (0, 0, 0, 0, 0, 1.0), -1.5, fixed=(2,))
@@ -124,7 +116,6 @@ CASES = [
     "paper+weighted+observer",
     "config+weighted+adaptation",
     "hold+curl+integral+vent",
-    "hold+measured PI",
     "shifted+sum(curl, weighted, posture)",
     "paper+posture+lookahead",
 ]

@@ -66,9 +66,7 @@ class GraspTuning:
             point's pose (:meth:`TaskSpaceController.set_integral`; 0 = off), the set
             point shifted by at most ``hold_ki_limit`` [m, m, rad]; with
             ``hold_ki_measured`` on the held point's measured (MuJoCo) pose, held where
-            it was at the end of the wrap (:class:`~octarm_mj.integral.TaskIntegral`);
-            ``hold_measured_p`` [-] the fraction of the proportional term on that
-            measured pose too (``proportional``; 0 = the model's pose).
+            it was at the end of the wrap (:class:`~octarm_mj.integral.TaskIntegral`).
         hold_kp: from the end of the wrap, this Kp [1/s^2] on all three task axes (Kv and
             K_N unchanged; None = the episode's gains throughout).
         calibrate: with the identification on, first identify the stiffness on a free
@@ -98,7 +96,6 @@ class GraspTuning:
     hold_kp: float | None = None
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
     hold_ki_measured: bool = False
-    hold_measured_p: float = 0.0
     calibrate: bool = False
 
 

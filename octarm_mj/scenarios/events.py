@@ -174,10 +174,7 @@ class GraspEvents:
             ctrl.set_gains(replace(ctrl.gains, kp=(self.tuning.hold_kp,) * 3))
         if self.tuning.hold_ki > 0:
             ctrl.set_integral(
-                self.tuning.hold_ki,
-                limit=self.tuning.hold_ki_limit,
-                measured=self.tuning.hold_ki_measured,
-                proportional=self.tuning.hold_measured_p,
+                self.tuning.hold_ki, limit=self.tuning.hold_ki_limit, measured=self.tuning.hold_ki_measured
             )
         self.hold_ref = center.copy()
         self.t_hold0 = t
