@@ -77,3 +77,40 @@ def test_shifted_path_moves_at_its_rate_and_holds_at_its_limit():
     np.testing.assert_allclose(x, bx + [0.02, -0.025, 0.0], atol=1e-15)
     np.testing.assert_allclose(xd, bxd + [0.0, 0.01, 0.0], atol=1e-15)
     np.testing.assert_array_equal(xdd, bxdd)
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_measured_centre_reads_the_wrap_and_ignores_a_loose_tip(side):
+    """measured_centre on the MuJoCo arm (N = 10): set to a constant-curvature hug it
+    gives the hug's centre (the model's wrap_centre of the same configuration) within
+    1.5 mm (the arm is built untapered, so that the arc is an exact hug of one cylinder;
+    the hinges of a chain of equal links turning theta = k s / N each lie on a circle of
+    radius (s / 2N) / sin(theta / 2), about 1 % larger than 1 / k here); with the last three links of the tip
+    section straightened (a loose tip) it stays within 2 mm, while the constant-curvature
+    estimate of that shape is thrown off by more than 5 mm."""
+    from dataclasses import replace
+
+    import mujoco
+    import numpy as np
+
+    from octarm_mj.hardware import arm_index, estimate, qpos_from_q
+    from octarm_mj.mjcf import build_mjcf
+    from octarm_mj.params import ArmParams
+    from octarm_mj.planner import _arm_r, wrap_centre
+    from octarm_mj.scenarios.carry_events import measured_centre
+
+    P, R, u_c = replace(ArmParams(), radius=(0.024, 0.03, 0.03)), 0.04, 2.1  # r_arm 24 mm throughout
+    rho = R + float(_arm_r(P, np.array([0.5 * (u_c + 3.0)]))[0])
+    q = np.array([0.30, 0.27, 0.33, 1.2, -2.5, side / rho])
+    model = mujoco.MjModel.from_xml_string(build_mjcf(P, 10, "arm"))
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_from_q(model, q, qpos=data.qpos)
+    mujoco.mj_kinematics(model, data)
+    want = wrap_centre(P, q, u_c, R, side)
+    assert np.linalg.norm(measured_centre(model, data, P, u_c, R, side) - want) < 1.5e-3
+    hinges = arm_index(model).hinge_qpos[2]  # the tip section's hinges, base to tip
+    data.qpos[hinges[-3:]] = 0.0
+    mujoco.mj_kinematics(model, data)
+    assert np.linalg.norm(measured_centre(model, data, P, u_c, R, side) - want) < 2e-3
+    qh, _ = estimate(model, data)
+    assert np.linalg.norm(wrap_centre(P, qh, u_c, R, side) - want) > 5e-3

@@ -4,8 +4,8 @@
 2. *Carry*: the held point u_c, the task point of eq. (10) since contact, follows a
    minimum-jerk path that translates its pose at contact by the goal's offset from the
    object. The held point is what eq. (10) controls (its pose and Jacobian are the
-   model's). The object's centre as the model sees it (``planner.wrap_centre``: rho
-   from the middle of the wrap along its normal) is fed back: the path is shifted so
+   model's). The object's centre as the arm's measured shape shows it
+   (:func:`~octarm_mj.scenarios.carry_events.measured_centre`) is fed back: the path is shifted so
    that this centre follows the object's path to the goal, then holds there for
    ``CARRY_SETTLE_S``. The object slides on the table with its friction; the arm holds
    it against that load.

@@ -1,8 +1,8 @@
 """The carry's state machine (``on_step`` of run_mujoco): the grasp's approach and wrap,
 then carry, release and retract; records the object's path, slip, tilt and release.
 
-While carried, the object's centre as the model sees it (:func:`~octarm_mj.planner.wrap_centre`
-of the estimated configuration) is fed back: the held point's path is shifted so that
+While carried, the object's centre as the arm's measured shape shows it (:func:`measured_centre`)
+is fed back: the held point's path is shifted so that
 this centre follows the object's path to the goal, where it holds ``CARRY_SETTLE_S``
 before the release. The release holds the held point where the model sees it and vents the tip
 section (:meth:`~octarm_mj.controller.TaskSpaceController.set_vent`)."""
@@ -19,13 +19,13 @@ from ..hardware import arm_index, estimate, material_pose
 from ..kinematics import pose
 from ..mjcf import Cylinder
 from ..params import ArmParams
-from ..planner import GraspObject, clearance, plan_grasp, wrap_centre
+from ..planner import GraspObject, _arm_r, clearance, plan_grasp
 from ..subtasks import PostureSubtask, SumSubtask, WeightedSubtask
 from ..trajectory import ConfigPath, HoldPose, MinJerk, ShiftedPath
 from .design import GraspTuning
 from .events import GraspEvents
 
-__all__ = ["CARRY_PHASES", "CarryEvents", "surface_gap"]
+__all__ = ["CARRY_PHASES", "CarryEvents", "measured_centre", "surface_gap"]
 
 CARRY_PHASES = ("approach", "wrap", "carry", "release", "retract", "done")
 APPROACH, WRAP, CARRY, RELEASE, RETRACT, DONE = range(6)
@@ -42,6 +42,26 @@ RETRACT_S = 3.0  # [s] the configuration path to the retract's end
 RETRACT_GRID = 13  # (k1, k2) grid points per axis searched for the retract's end
 RETRACT_CLEAR = 0.07  # [m] the arm's clearance from the object there, on the model
 RETRACT_PATH_CLEAR = 0.01  # [m] ... and on the way
+
+
+def measured_centre(
+    model: mujoco.MjModel, data: mujoco.MjData, params: ArmParams, u_c: float, radius: float, side: int
+) -> np.ndarray:
+    """The wrapped cylinder's centre [m] (2,) from the arm's measured shape (MuJoCo's
+    backbone, :func:`~octarm_mj.hardware.material_pose`, the sensor the measured integral
+    also reads): each hinge of the tip section beyond u_c (where the links meet; between
+    hinges a link is a chord of the arc) proposes p(u) + side (R + r_arm(u)) n(psi(u)),
+    n the left normal, and the median of the proposals is the centre. Where the arc hugs
+    the cylinder the proposals agree; the median ignores a loose tip. The
+    constant-curvature estimate of the same relation (:func:`~octarm_mj.planner.wrap_centre`)
+    is off by the wrap's uneven curvature (docs/planner.md)."""
+    n = arm_index(model).hinge_qpos.shape[1]
+    us = 2.0 + (np.arange(n) + 0.5) / n
+    us = us[us > u_c] if np.any(us > u_c) else us[-1:]
+    x = material_pose(model, data, us)
+    rho = radius + _arm_r(params, us)
+    props = np.c_[x[:, 0] - side * rho * np.sin(x[:, 2]), x[:, 1] + side * rho * np.cos(x[:, 2])]
+    return np.median(props, axis=0)
 
 
 def _rot(a: float) -> np.ndarray:
@@ -132,7 +152,7 @@ class CarryEvents(GraspEvents):
                 self._feed_back_centre(t, s, model, data)
             if t >= self.t_carry_end:
                 qh, _ = estimate(model, data)
-                c_est = self._centre(qh)
+                c_est = self._centre(model, data)
                 self.centre_error = float(np.linalg.norm(c_est - center))
                 self._c_release = c_est
                 self._start_release(t, qh, ctrl)
@@ -151,7 +171,8 @@ class CarryEvents(GraspEvents):
 
     def _start_carry(self, t, model, data, ctrl) -> None:
         """The carry's path, from what the controller knows (its model, the plan and the
-        estimator; never MuJoCo's truth): the object is believed where it was planned,
+        estimator and the arm's measured shape; never the object's true pose): the object
+        is believed where it was planned,
         fixed in the frame of the held point's pose at contact. The held point's end pose
         is the one the planner gives for a grasp (same side) at the goal, psi included,
         shifted so that the believed object centre lands on the goal."""
@@ -180,7 +201,7 @@ class CarryEvents(GraspEvents):
         )
         self._path = ShiftedPath(MinJerk(tuple(x0), tuple(x1), t, self.carry_T), CENTRE_SHIFT_MAX)
         ctrl.trajectory = self._path
-        self._c_est0 = self._centre(qh)
+        self._c_est0 = self._centre(model, data)
         # The curl keeps squeezing; the moving task point is resolved with the lengths
         # weighted (as in the approach), the posture drifting toward the goal's plan.
         ctrl.subtask = SumSubtask(
@@ -217,9 +238,9 @@ class CarryEvents(GraspEvents):
                     best, best_cost = q, cost
         return best if best is not None else clearest
 
-    def _centre(self, q: np.ndarray) -> np.ndarray:
+    def _centre(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         assert self.contact_u is not None
-        return wrap_centre(self.params, q, self.contact_u, self.cyl.radius, self.tuning.side)
+        return measured_centre(model, data, self.params, self.contact_u, self.cyl.radius, self.tuning.side)
 
     def _feed_back_centre(self, t: float, s: float, model, data) -> None:
         """Shift the held point's path so that the believed centre follows the object's
@@ -227,9 +248,8 @@ class CarryEvents(GraspEvents):
         minimum-jerk profile s): d_dot = CENTRE_GAIN (c_path - c_believed), each component
         of d held within +-``CENTRE_SHIFT_MAX``."""
         assert self._path is not None and self._c_est0 is not None
-        qh, _ = estimate(model, data)
         c_path = self._c_est0 + s * (self.goal - self._c_est0)
-        self._path.steer(t, CENTRE_GAIN * (c_path - self._centre(qh)))
+        self._path.steer(t, CENTRE_GAIN * (c_path - self._centre(model, data)))
 
     def _start_release(self, t: float, qh: np.ndarray, ctrl: TaskSpaceController) -> None:
         """Let go: the held point stays where the model sees it now (no set-point jump),
