@@ -34,9 +34,9 @@ its right), the planner:
 5. *Finds a start configuration* q_0 clear of the cylinder: k1 and k2 moved (a 2x2
    Jacobian solve at u_c) so that u_c backs off along the normal, scaled until every
    backbone point is ``START_CLEAR`` from the surface (or as far as it gets, at least
-   ``START_CLEAR_MIN``); the approach is the straight line
-   q_0 -> q_end = q_t + ``OVERSHOOT`` (q_t - q_0) in configuration space (a
-   minimum-jerk path), checked at ``PATH_SAMPLES`` points up to q_t to touch nothing
+   ``START_CLEAR_MIN``), |k1| and |k2| within ``START_BEND_MAX`` of their limits; the
+   approach is the straight line q_0 -> q_end = q_t + ``OVERSHOOT`` (q_t - q_0) in
+   configuration space (a minimum-jerk path), checked at ``PATH_SAMPLES`` points up to q_t to touch nothing
    before u_c does ("approach collides").
 6. *Sets the wrap's curvature set point* k_wrap = sigma min(squeeze / rho, 0.97 k_max).
 
@@ -78,6 +78,7 @@ S3_MAX_FRACTION = 0.92  # s3 at most this fraction of its length limit in the pl
 REACH_TOL = 5e-4  # [m] largest accepted miss of the touching equations
 START_CLEAR = 0.03  # [m] every backbone point this far from the surface at the start ...
 START_CLEAR_MIN = 0.015  # [m] ... or, where no back-off reaches that, at least this far
+START_BEND_MAX = 0.8  # |k1|, |k2| of the start within this fraction of their limits (docs/planner.md)
 OVERSHOOT = 0.35  # the approach's end past q_t, as a fraction of q_t - q_0
 PATH_SAMPLES = 60
 SQUEEZE = 1.15  # k_wrap = squeeze / rho: the curl asks for a little tighter than the hug
@@ -278,11 +279,12 @@ def _start(p: ArmParams, obj: GraspObject, side: int, u: float, qt: np.ndarray) 
     except np.linalg.LinAlgError:
         raise InfeasiblePlacement("out of reach", "singular at the touching pose") from None
     lo, hi = p.q_lower(), p.q_upper()
+    bend = START_BEND_MAX * np.asarray(p.max_curvature[:2])
     best: tuple[float, np.ndarray | None] = (-math.inf, None)
     for back in np.arange(0.02, 0.30, 0.01):
         q0 = qt.copy()
         q0[3:5] += back * dk
-        if np.any(q0 < lo) or np.any(q0 > hi):
+        if np.any(q0 < lo) or np.any(q0 > hi) or np.any(np.abs(q0[3:5]) > bend):
             break
         gap = float(clearance(p, q0, obj).min())
         if gap >= START_CLEAR:

@@ -16,6 +16,7 @@ from octarm_mj.planner import (
     GAP,
     R_RANGE,
     REACH_TOL,
+    START_BEND_MAX,
     START_CLEAR_MIN,
     GraspObject,
     InfeasiblePlacement,
@@ -49,6 +50,8 @@ def _check(plan, obj):
     # nothing else of the arm is closer; the start is clear; the approach touches nothing first
     assert clearance(P, qt, obj).min() >= GAP - 5e-4
     assert clearance(P, q0, obj).min() >= START_CLEAR_MIN
+    # ... and not strongly bent (such starts blow up on MuJoCo, docs/planner.md)
+    assert np.all(np.abs(q0[3:5]) <= START_BEND_MAX * np.asarray(P.max_curvature[:2]) + 1e-12)
     assert plan.path_clearance_m >= 0.0
     assert plan.wrap_planned_deg > 180.0
     # the model's wrap (the curl from q_t to the hug curvature) stays within the limits
