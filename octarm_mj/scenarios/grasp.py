@@ -22,6 +22,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from types import SimpleNamespace
 from typing import Any
 
 import mujoco
@@ -32,7 +33,7 @@ from ..config import EpisodeConfig
 from ..hardware import qpos_from_q
 from ..mjcf import Cylinder, build_mjcf
 from ..mjsim import MjLog, run_mujoco
-from ..planner import GraspObject, GraspPlan, InfeasiblePlacement, plan_grasp
+from ..planner import GraspObject, GraspPlan, InfeasiblePlacement, clearance, plan_grasp
 from ..trajectory import ConfigPath
 from .base import ScenarioResult, checkpointer, gains_of, infeasible_result, path_controller, timing
 from .design import GRASP_GAINS, GraspTuning, design_grasp
@@ -61,10 +62,6 @@ def plan_of(cfg: EpisodeConfig) -> GraspPlan | None:
 def check(cfg: EpisodeConfig) -> None:
     """Raise ValueError naming why ``cfg``'s placement cannot be grasped (before simulating):
     the planner's reason, or a cylinder that overlaps the arm's start pose."""
-    from types import SimpleNamespace
-
-    from ..planner import clearance
-
     try:
         plan = plan_of(cfg)
         if plan is None:
