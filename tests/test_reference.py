@@ -23,7 +23,7 @@ REF = Path(__file__).resolve().parents[1] / "renders" / "reference"
 # (file stem, scenario, design, episodes drawn, design seed)
 SWEEPS = [
     ("sweep200_heldout_seed7", "grasp", "mismatch", 200, 7),
-    ("sweep200_objects_seed12", "grasp", "objects", 200, 12),
+    ("sweep200_objects_seed14", "grasp", "objects", 200, 14),
     ("sweep100_carry_seed11", "carry", "carry", 100, 11),
 ]
 
