@@ -24,7 +24,7 @@ REF = Path(__file__).resolve().parents[1] / "renders" / "reference"
 SWEEPS = [
     ("sweep200_heldout_seed7", "grasp", "mismatch", 200, 7),
     ("sweep200_objects_seed14", "grasp", "objects", 200, 14),
-    ("sweep100_carry_seed11", "carry", "carry", 100, 11),
+    ("sweep100_carry_seed14", "carry", "carry", 100, 14),
 ]
 
 
