@@ -2,12 +2,18 @@
 thread, and the signal is remembered so that the command line exits 130 (SIGINT) or 143
 (SIGTERM). The loops catch the interruption and return the log so far with status
 "interrupted"; the command line writes what it has and says so.
+
+Python swallows an exception raised where it cannot propagate (a fork's at-fork
+callbacks, ``__del__``): a signal landing there is still remembered (``last_signal``) and
+its report is kept off stderr, so the command line can tell the run was interrupted even
+when the run itself went on to its end.
 """
 
 from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 
@@ -25,14 +31,22 @@ def _handler(signum: int, frame: object) -> None:
 def interruptible() -> Iterator[None]:
     """Within the block, SIGINT and SIGTERM raise KeyboardInterrupt (main thread only)."""
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    old_hook = sys.unraisablehook
     _last.clear()
+
+    def hook(u: object) -> None:
+        if not (isinstance(getattr(u, "exc_value", None), KeyboardInterrupt) and _last):
+            old_hook(u)  # type: ignore[arg-type]
+
     for s in old:
         signal.signal(s, _handler)
+    sys.unraisablehook = hook
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        sys.unraisablehook = old_hook
 
 
 def last_signal() -> int | None:

@@ -296,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(exc))
     if removed and not args.quiet:
         print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
-    from .interrupt import exit_code, interruptible
+    from .interrupt import exit_code, interruptible, last_signal
     from .scenarios.base import CHUNK_GLOB, write_metrics
 
     try:
@@ -311,6 +311,12 @@ def main(argv: list[str] | None = None) -> int:
         write_metrics(out, m)
         print(f"{cfg.scenario}: interrupted; outputs so far in {out}")
         return exit_code()
+    if m.get("status") != "interrupted" and last_signal() is not None:
+        # The signal landed where Python swallows the exception (e.g. a fork's callbacks)
+        # and the run went on to its end: its outputs are complete, but it was interrupted.
+        m.update(status="interrupted", reason="interrupted", success=False)
+        m["message"] = f"interrupted (signal {last_signal()}) after the simulation; its outputs are complete"
+        write_metrics(out, m)
     if m.get("status") == "interrupted":
         print(f"{cfg.scenario}: {m.get('message') or 'interrupted'}; the log so far is in {out}")
         return exit_code()

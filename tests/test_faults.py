@@ -183,3 +183,25 @@ def test_an_interrupted_sweep_says_what_it_kept(tmp_path, sig):
     assert 1 <= n < 10
     assert f"sweep interrupted: {n} of 10 episodes are in {out}/results.csv" in stdout, stdout
     assert "--resume" in stdout
+
+
+def test_a_signal_python_swallows_is_still_remembered():
+    # A signal whose KeyboardInterrupt is raised where Python cannot propagate it (here
+    # in __del__; in a run, in a fork's at-fork callbacks) is swallowed; the interruption
+    # is still recorded, so the command line exits 130, and no report reaches stderr.
+    code = """
+import os, signal
+from octarm_mj.interrupt import interruptible, last_signal
+class Bomb:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100000):  # the handler runs here, inside __del__
+            pass
+with interruptible():
+    b = Bomb()
+    del b  # no KeyboardInterrupt here: it was raised, and swallowed, in __del__
+print(last_signal())
+"""
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.split() == [str(int(signal.SIGINT))], (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
