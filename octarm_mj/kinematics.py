@@ -111,6 +111,14 @@ def point_kin(q, qd, sec, f, out):  # pragma: no cover - compiled
     point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out)
 
 
+@njit(cache=True, inline="always")
+def _put(out, r, c, z, w):  # pragma: no cover - compiled
+    """out[r, c], out[r + 1, c], out[r + 2, c] = Re z, Im z, w (a planar column)."""
+    out[r, c] = z.real
+    out[r + 1, c] = z.imag
+    out[r + 2, c] = w
+
+
 @njit(cache=True)
 def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cover
     """:func:`point_kin` given the section frames of :func:`section_frames`."""
@@ -145,20 +153,12 @@ def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cov
     # Columns of the own section.
     cs = f * _cis(psi)  # dz/ds_i
     ck = rot * ll * ll * e1  # dz/dk_i
-    out[1, sec] = cs.real
-    out[2, sec] = cs.imag
-    out[3, sec] = f * k
-    out[1, 3 + sec] = ck.real
-    out[2, 3 + sec] = ck.imag
-    out[3, 3 + sec] = ll
+    _put(out, 1, sec, cs, f * k)
+    _put(out, 1, 3 + sec, ck, ll)
     dcs = 1j * f * psid * _cis(psi)
     dck = rot * (1j * psid_b * ll * ll * e1 + 2.0 * ll * lld * e1 + ll * ll * e2 * phid)
-    out[4, sec] = dcs.real
-    out[5, sec] = dcs.imag
-    out[6, sec] = f * kd
-    out[4, 3 + sec] = dck.real
-    out[5, 3 + sec] = dck.imag
-    out[6, 3 + sec] = lld
+    _put(out, 4, sec, dcs, f * kd)
+    _put(out, 4, 3 + sec, dck, lld)
     # Columns of upstream sections j < sec.
     for j in range(sec):
         s = q[j]
@@ -169,12 +169,8 @@ def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cov
         rel = z - Pb[j + 1]
         cs = _cis(psb[j] + th) + 1j * k * rel
         ck = rb * s * s * e1 + 1j * s * rel
-        out[1, j] = cs.real
-        out[2, j] = cs.imag
-        out[3, j] = k
-        out[1, 3 + j] = ck.real
-        out[2, 3 + j] = ck.imag
-        out[3, 3 + j] = s
+        _put(out, 1, j, cs, k)
+        _put(out, 1, 3 + j, ck, s)
         sd = qd[j]
         kd = qd[3 + j]
         thd = sd * k + s * kd
@@ -186,12 +182,8 @@ def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cov
             + 1j * sd * rel
             + 1j * s * reld
         )
-        out[4, j] = dcs.real
-        out[5, j] = dcs.imag
-        out[6, j] = kd
-        out[4, 3 + j] = dck.real
-        out[5, 3 + j] = dck.imag
-        out[6, 3 + j] = sd
+        _put(out, 4, j, dcs, kd)
+        _put(out, 4, 3 + j, dck, sd)
 
 
 @njit(cache=True)
