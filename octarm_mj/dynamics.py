@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kinematics import point_from_frames, section_frames
+from .kinematics import point_from_consts, section_consts, section_frames
 from .params import ArmParams
 from .validation import check_q, check_qd, check_vec
 
@@ -54,13 +54,20 @@ GAUSS_WEIGHTS = 0.5 * _GW
 
 @njit(cache=True, inline="always")
 def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cover - compiled
-    """Accumulate M (6,6), V (6,6) (if want_v) and G (6,) by quadrature."""
+    """Accumulate M (6,6), V (6,6) (if want_v) and G (6,) by quadrature.
+
+    A point of section i moves only with the lengths and curvatures of sections 0..i, so
+    only those columns of its Jacobian are non-zero and only they are accumulated (the
+    others would add exact zeros)."""
     buf = np.empty((7, 6))
     Pb = np.empty(4, dtype=np.complex128)
     Pdb = np.empty(4, dtype=np.complex128)
     psb = np.empty(4)
     psdb = np.empty(4)
+    C = np.empty((3, 4), dtype=np.complex128)
+    cols = np.empty(6, dtype=np.int64)
     section_frames(q, qd, Pb, Pdb, psb, psdb)  # (the rates too, used only with want_v)
+    section_consts(q, psb, 2, C)
     for a in range(6):
         G[a] = 0.0
         for b in range(6):
@@ -69,15 +76,21 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
     for i in range(3):
         m = arr[0, i]
         rho = arr[1, i]
+        nc = 2 * (i + 1)
+        for j in range(i + 1):
+            cols[j] = j
+            cols[i + 1 + j] = 3 + j
         for g in range(nodes.shape[0]):
-            point_from_frames(q, qd, i, nodes[g], Pb, Pdb, psb, psdb, buf)
+            point_from_consts(q, qd, i, nodes[g], Pb, Pdb, psb, psdb, C, buf)
             w = weights[g] * m
-            for a in range(6):
+            for ia in range(nc):
+                a = cols[ia]
                 jxa = buf[1, a]
                 jza = buf[2, a]
                 jpa = buf[3, a]
                 G[a] -= w * (jxa * grav[0] + jza * grav[1])
-                for b in range(6):
+                for ib in range(nc):
+                    b = cols[ib]
                     M[a, b] += w * (jxa * buf[1, b] + jza * buf[2, b] + rho * jpa * buf[3, b])
                     if want_v:
                         V[a, b] += w * (jxa * buf[4, b] + jza * buf[5, b] + rho * jpa * buf[6, b])

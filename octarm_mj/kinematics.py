@@ -120,8 +120,31 @@ def _put(out, r, c, z, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def section_consts(q, psb, nsec, C):  # pragma: no cover - compiled
+    """The factors of the upstream columns that do not depend on the point: for each
+    section j < nsec, C[j] = [E'(theta_j), E''(theta_j), exp(i psi_{j-1}), exp(i psi_j)]
+    (psb from :func:`section_frames`). C is (3, 4) complex."""
+    for j in range(nsec):
+        th = q[j] * q[3 + j]
+        _, e1, e2 = _efun(th)
+        C[j, 0] = e1
+        C[j, 1] = e2
+        C[j, 2] = _cis(psb[j])
+        C[j, 3] = _cis(psb[j] + th)
+
+
+@njit(cache=True)
 def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cover
     """:func:`point_kin` given the section frames of :func:`section_frames`."""
+    C = np.empty((3, 4), dtype=np.complex128)
+    section_consts(q, psb, sec, C)
+    point_from_consts(q, qd, sec, f, Pb, Pdb, psb, psdb, C, out)
+
+
+@njit(cache=True)
+def point_from_consts(q, qd, sec, f, Pb, Pdb, psb, psdb, C, out):  # pragma: no cover
+    """:func:`point_from_frames` given also the upstream factors of :func:`section_consts`
+    (computed once for many points, as the quadrature of :mod:`octarm_mj.dynamics` does)."""
     for r in range(7):
         for c in range(6):
             out[r, c] = 0.0
@@ -163,11 +186,12 @@ def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cov
     for j in range(sec):
         s = q[j]
         k = q[3 + j]
-        th = s * k
-        e0, e1, e2 = _efun(th)
-        rb = _cis(psb[j])
+        e1 = C[j, 0]
+        e2 = C[j, 1]
+        rb = C[j, 2]
+        cj = C[j, 3]
         rel = z - Pb[j + 1]
-        cs = _cis(psb[j] + th) + 1j * k * rel
+        cs = cj + 1j * k * rel
         ck = rb * s * s * e1 + 1j * s * rel
         _put(out, 1, j, cs, k)
         _put(out, 1, 3 + j, ck, s)
@@ -176,7 +200,7 @@ def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cov
         thd = sd * k + s * kd
         reld = zd - Pdb[j + 1]
         psid_end = psdb[j] + thd
-        dcs = 1j * psid_end * _cis(psb[j] + th) + 1j * kd * rel + 1j * k * reld
+        dcs = 1j * psid_end * cj + 1j * kd * rel + 1j * k * reld
         dck = (
             rb * (1j * psdb[j] * s * s * e1 + 2.0 * s * sd * e1 + s * s * e2 * thd)
             + 1j * sd * rel
