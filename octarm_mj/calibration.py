@@ -11,7 +11,12 @@ configuration space under the same controller and noise, holds there, and the es
 it ends with starts the task (:meth:`StiffnessAdaptation.start_from`).
 
 Only the directions the move excites are identified: the bending of a section that stays
-straight (e.g. the tip section of a planned start, k3 = 0) keeps the prior.
+straight (e.g. the tip section of a planned start, k3 = 0) keeps the prior. A grasp
+therefore calibrates on the way through its touching configuration (``via``): a start
+that barely bends a section its approach then bends strongly would otherwise leave that
+section's estimate at the prior, and the approach, short of that bending moment, lags
+its planned path in the null space (the lengths drifting by several cm to keep the task
+point on its path) into a wrap that starts from the wrong shape.
 """
 
 from __future__ import annotations
@@ -62,6 +67,9 @@ def calibrate_stiffness(
     move_s: float = 2.0,
     hold_s: float = 3.0,
     rate: float | None = None,
+    via: np.ndarray | None = None,
+    via_hold_s: float = 1.5,
+    via_move_s: float = 1.5,
 ) -> Calibration:
     """Identify the stiffness of ``cfg``'s MuJoCo arm on a free move from rest to
     ``q_target`` (6,) [m, m, m, 1/m, 1/m, 1/m].
@@ -75,6 +83,10 @@ def calibrate_stiffness(
         move_s: duration of the move [s]. hold_s: time held at ``q_target`` [s].
         rate: the identification's rate gamma [1/s] during the calibration (default
             ``CALIBRATION_RATE``; the task's own rate is unchanged).
+        via: a configuration (6,) visited on the way: rest -> ``via`` in ``move_s``,
+            held ``via_hold_s`` [s], then -> ``q_target`` in ``via_move_s`` [s] and held
+            ``hold_s``. A grasp passes its touching configuration, so that the bends its
+            approach will make are identified too, not only those of its start.
 
     Returns:
         :class:`Calibration`; its ``rho`` is the identification's estimate at the end.
@@ -83,13 +95,17 @@ def calibrate_stiffness(
     from .mjcf import build_mjcf
     from .mjsim import run_mujoco
     from .scenarios.base import path_controller, timing
+    from .subtasks import WeightedSubtask
     from .trajectory import ConfigPath
 
     ad = cfg.adaptation_gains()
     if ad is None:
         raise ValueError("calibrate_stiffness needs the stiffness identification on (cfg.adaptation)")
-    if not (move_s > 0 and hold_s >= 0):
-        raise ValueError(f"need move_s > 0 and hold_s >= 0, got {move_s!r}, {hold_s!r}")
+    if not (move_s > 0 and hold_s >= 0 and via_move_s > 0 and via_hold_s >= 0):
+        raise ValueError(
+            f"need move_s, via_move_s > 0 and hold_s, via_hold_s >= 0, got {move_s!r}, "
+            f"{via_move_s!r}, {hold_s!r}, {via_hold_s!r}"
+        )
     ad = replace(ad, rate=CALIBRATION_RATE if rate is None else rate)
     t0 = time.perf_counter()
     tm = timing(cfg)
@@ -102,13 +118,28 @@ def calibrate_stiffness(
     q_rest = cfg.plant.q_rest  # the arm at rest: its own (the plant's) rest shape
     data.qpos[:] = qpos_from_q(model, q_rest, qpos=data.qpos)
     mujoco.mj_forward(model, data)
-    path = ConfigPath(tuple(q_rest), tuple(np.asarray(q_target, float)), 0.0, move_s)
+    q_goal = tuple(np.asarray(q_target, float))
+    first = q_goal if via is None else tuple(np.asarray(via, float))
+    path = ConfigPath(tuple(q_rest), first, 0.0, move_s)
     ctrl = path_controller(cfg, gains, path, mass_prior=mass_prior, posture_gain=posture_gain, adaptation=ad)
+    duration = move_s + hold_s
+    on_step = None
+    if via is not None:
+        t_switch = move_s + via_hold_s
+        duration = t_switch + via_move_s + hold_s
+        leg = ConfigPath(first, q_goal, t_switch, via_move_s)
+
+        def on_step(t: float, model: Any, data: Any, c: Any) -> None:
+            if c.trajectory is not leg and t >= t_switch - 1e-9:
+                c.trajectory = leg
+                c.subtask = WeightedSubtask(leg, 3.0, leg, gain=posture_gain)
+
     log = run_mujoco(
         model,
         data,
         ctrl,
-        duration=move_s + hold_s,
+        duration=duration,
+        on_step=on_step,
         control_dt=tm.control_dt,
         delay_steps=tm.delay_steps,
         snr_db=cfg.snr_db,

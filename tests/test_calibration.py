@@ -42,6 +42,32 @@ def test_calibration_finds_the_plants_bending_stiffness(scale, q_start):
     assert abs(cal.rho[0, 2] - AdaptationGains().prior) < 0.1
 
 
+def test_a_via_configuration_identifies_the_bending_the_start_lacks():
+    """A start that barely bends section 2 (k2 = 0.15 1/m, as a planned start can) leaves
+    its bending estimate poorly identified; passing through a configuration that bends it
+    (as a grasp passes its touching configuration) identifies it. Model EI of section 2
+    x 0.9: the plant / model ratio is 1.11."""
+    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3, model_bending_scale=(1.0, 0.9, 1.0))
+    start = np.array([0.29, 0.28, 0.26, 1.5, 0.15, 0.0])
+    plain = calibrate_stiffness(cfg, start, gains=GRASP_GAINS, mass_prior=0.85)
+    via = calibrate_stiffness(
+        cfg,
+        start,
+        gains=GRASP_GAINS,
+        mass_prior=0.85,
+        via=Q_START,
+        via_hold_s=1.5,
+        via_move_s=1.5,
+        hold_s=2.0,
+    )
+    assert plain.status == via.status == "ok"
+    assert via.sim_s == pytest.approx(7.0, abs=2e-3)  # 2 s, 1.5 s at Q_START, 1.5 s, 2 s
+    truth = 1.0 / 0.9
+    # Measured (seed 3, 60 dB): 0.95 without the via (14 % low), 1.115 with it (0.4 %).
+    assert plain.rho[0, 1] < 0.9 * truth
+    assert via.rho[0, 1] == pytest.approx(truth, rel=0.01)
+
+
 def test_calibration_at_the_tasks_rate_runs_off_in_a_strongly_bent_start():
     """Why the calibration identifies at CALIBRATION_RATE (3 1/s), not at the task's
     15 1/s: in the strongly bent start, with an exact model, the estimates at 15 1/s run

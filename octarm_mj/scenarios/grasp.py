@@ -3,8 +3,7 @@
 1. *Approach* (phase 0): the arm starts clear of the cylinder, swung to the right of it;
    under tip control (u = 3) it follows a minimum-jerk path in configuration space
    (tracked as its tip image) toward, and a little past, the configuration at which the
-   proximal part of the tip section (u ~ 2.1) touches the cylinder
-   (:mod:`octarm_mj.scenarios.design`).
+   proximal part of the tip section (u ~ 2.1) touches the cylinder (:mod:`.design`).
 2. *Contact* (event): the first arm-cylinder contact MuJoCo reports ends the approach
    (``switch_at`` replaces the event by the paper's timed switch).
 3. *Wrap* (phase 1, the paper's grasping mode, structure and gains unchanged): the task
@@ -81,8 +80,9 @@ def check(cfg: EpisodeConfig) -> None:
 
 
 # A planned grasp's choices where they differ from the demonstration's (docs/planner.md):
-# - the stiffness is calibrated on a free move to the (often strongly bent) start before
-#   the object is placed: the prior's missing elastic force would throw it off its path;
+# - the stiffness is calibrated on a free move before the object is placed, from rest
+#   through the touching configuration to the start (CALIBRATION_TIMES [s]): the prior's
+#   missing elastic force would throw the approach off its path;
 # - in contact only the tip section's bending estimate keeps adapting: the planned
 #   touching configurations load sections 1-2, whose estimates otherwise absorb the
 #   contact forces and rise above the plant's, a negative spring that flips the arm;
@@ -95,6 +95,7 @@ PLANNED_ADAPT_IN_CONTACT = (2,)
 PLANNED_HOLD_KP = 800.0
 PLANNED_HOLD_KI = 2000.0
 PLANNED_CALIBRATE = True
+CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_s": 2.0}
 
 
 def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
@@ -204,6 +205,8 @@ def run_grasp(
             gains=ctrl.gains,
             mass_prior=tn.adaptive_mass_prior,
             posture_gain=tn.approach_posture_gain,
+            via=np.asarray(tn.q_touch, float),
+            **CALIBRATION_TIMES,
         )
         if cal.status == "ok":
             ctrl.adaptation.start_from(cal.rho)
