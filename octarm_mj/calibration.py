@@ -94,8 +94,7 @@ def calibrate_stiffness(
     from .hardware import qpos_from_q
     from .mjcf import build_mjcf
     from .mjsim import run_mujoco
-    from .scenarios.base import path_controller, timing
-    from .subtasks import WeightedSubtask
+    from .scenarios.base import follow_path, path_controller, timing
     from .trajectory import ConfigPath
 
     ad = cfg.adaptation_gains()
@@ -131,8 +130,7 @@ def calibrate_stiffness(
 
         def on_step(t: float, model: Any, data: Any, c: Any) -> None:
             if c.trajectory is not leg and t >= t_switch - 1e-9:
-                c.trajectory = leg
-                c.subtask = WeightedSubtask(leg, 3.0, leg, gain=posture_gain)
+                follow_path(c, leg, posture_gain=posture_gain)
 
     log = run_mujoco(
         model,

@@ -28,6 +28,7 @@ __all__ = [
     "Timing",
     "checkpointer",
     "gains_of",
+    "follow_path",
     "gains_name",
     "infeasible_result",
     "path_controller",
@@ -144,9 +145,8 @@ def path_controller(
     task, the path itself as the weighted null-space sub-task with ``posture_gain``
     [1/s]), with the episode's observer and identification (``adaptation``: other
     :class:`~octarm_mj.adaptation.AdaptationGains` than the episode's); with the
-    identification on, its model's masses scaled by ``mass_prior`` [-]."""
-    from ..subtasks import WeightedSubtask
-
+    identification on, its model's masses scaled by ``mass_prior`` [-]. A running one is
+    moved onto another path by :func:`follow_path`."""
     if adaptation is None:
         adaptation = cfg.adaptation_gains()
     model_p = cfg.model_params()
@@ -156,10 +156,23 @@ def path_controller(
         model_p,
         gains,
         path,
-        WeightedSubtask(path, 3.0, path, gain=posture_gain),
+        _path_subtask(path, posture_gain),
         observer=cfg.observer(),
         adaptation=adaptation,
     )
+
+
+def _path_subtask(path: Any, posture_gain: float) -> Any:
+    from ..subtasks import WeightedSubtask
+
+    return WeightedSubtask(path, 3.0, path, gain=posture_gain)
+
+
+def follow_path(ctrl: TaskSpaceController, path: Any, *, posture_gain: float) -> None:
+    """Set a :func:`path_controller`'s path: its tip image as the task and the path as
+    the weighted sub-task, as that function builds them."""
+    ctrl.trajectory = path
+    ctrl.subtask = _path_subtask(path, posture_gain)
 
 
 def gains_name(g: Gains) -> str:
