@@ -21,6 +21,7 @@ point on its path) into a wrap that starts from the wrong shape.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -94,7 +95,7 @@ def calibrate_stiffness(
     from .hardware import qpos_from_q
     from .mjcf import build_mjcf
     from .mjsim import run_mujoco
-    from .scenarios.base import follow_path, path_controller, timing
+    from .scenarios.base import path_controller, timing
     from .trajectory import ConfigPath
 
     ad = cfg.adaptation_gains()
@@ -128,9 +129,7 @@ def calibrate_stiffness(
         duration = t_switch + via_move_s + hold_s
         leg = ConfigPath(first, q_goal, t_switch, via_move_s)
 
-        def on_step(t: float, model: Any, data: Any, c: Any) -> None:
-            if c.trajectory is not leg and t >= t_switch - 1e-9:
-                follow_path(c, leg, posture_gain=posture_gain)
+        on_step = _SecondLeg(leg, t_switch - 1e-9, posture_gain)
 
     log = run_mujoco(
         model,
@@ -150,6 +149,23 @@ def calibrate_stiffness(
         sim_s=float(log.t[-1]) if len(log.t) else 0.0,
         wall_s=time.perf_counter() - t0,
     )
+
+
+class _SecondLeg:
+    """The calibration's ``on_step`` hook: at ``t_switch`` [s] the controller takes the
+    second leg of its path; quiet before and after (:class:`~octarm_mj.loop.QuietHook`)."""
+
+    def __init__(self, leg: Any, t_switch: float, posture_gain: float) -> None:
+        self.leg, self.t_switch, self.posture_gain = leg, t_switch, posture_gain
+
+    def __call__(self, t: float, model: Any, data: Any, c: Any) -> None:
+        if c.trajectory is not self.leg and t >= self.t_switch:
+            from .scenarios.base import follow_path
+
+            follow_path(c, self.leg, posture_gain=self.posture_gain)
+
+    def quiet_until(self, t: float) -> float:
+        return self.t_switch if t < self.t_switch else math.inf
 
 
 CALIBRATION_SEED_OFFSET = 7919  # noise seed of the calibration run: the task's + this

@@ -27,6 +27,8 @@ import numpy as np
 from .controller import TaskSpaceController
 from .hardware import arm_index, estimate, material_pose, material_pose_gather
 from .kinematics import pose
+from .loop import NON_FINITE_STATE, WARNING
+from .loop import Blocks as _Blocks
 from .plant_io import PlantIO
 from .simulate import save_log, warm_up
 from .validation import all_finite
@@ -198,6 +200,7 @@ def run_mujoco(
             wall_s=time.perf_counter() - wall0,
             warnings=mujoco_warnings(data),
             physics_s=physics_s,
+            extra={"compiled_rows": compiled_rows} if compiled_rows else {},
             **{kk: v[:m] for kk, v in L.items()},
         )
 
@@ -205,14 +208,67 @@ def run_mujoco(
     xpos, qpos = data.xpos, data.qpos  # views of MuJoCo's arrays, updated in place
     point_body, hinge_qpos = np.ascontiguousarray(ix.point_body), np.ascontiguousarray(ix.hinge_qpos)
     l_qhat, l_qdhat, l_qmeas, l_tau = L["q_hat"], L["qd_hat"], L["q_meas"], L["tau"]
-    k = -1
+    k = 0
     # MuJoCo's warnings (printed to stdout by default) are collected instead: the loop
     # reports them as its divergence, with the text.
     texts: list[str] = []
     prev_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(texts.append)
+    blocks = _Blocks.make(model, data, controller, io, L, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
+    blocks_on = blocks is not None and delay_steps == 0 and on_frame is None and stop is None
+    quiet_until = getattr(on_step, "quiet_until", None)
+    t_quiet = math.inf if on_step is None else -math.inf
+    compiled_rows = 0
     try:
-        for k in range(n + 1):
+        while k <= n:
+            if blocks_on and blocks is not None and data.time < t_quiet:
+                k_next = ((k // every) + 1) * every if on_checkpoint is not None else n + 1
+                res = blocks.run(k, min(k_next, n + 1), t_quiet)
+                if res is not None:
+                    rows, code = res
+                    compiled_rows += rows
+                    phase_arr[k : k + rows] = phase
+                    tau = controller._tau.copy() if controller is not None else tau
+                    if bar is not None:
+                        bar.update(min(rows, n - k))
+                    k += rows
+                    r = k - 1  # the last row logged
+                    if code >= 0:  # the controller's error at row k (not logged)
+                        assert controller is not None
+                        status, last = "diverged", k - 1
+                        message = f"t={float(data.time):.4f} s: {blocks.message(code)}"
+                        break
+                    if code == NON_FINITE_STATE:
+                        status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", r
+                        break
+                    if code == WARNING:
+                        # The row's step changed a warning counter: the Python loop's checks
+                        # decide, and the rest of the run stays in Python.
+                        blocks_on = False
+                        t_expect = blocks.t_after
+                        suspicious = abs(data.time - t_expect) > 1e-6 or r % 50 == 0
+                        new_warn = {}
+                        if suspicious:
+                            new_warn = {
+                                mujoco.mjtWarning(i).name: int(data.warning[i].number) - base_warn[i]
+                                for i in range(len(data.warning))
+                                if int(data.warning[i].number) > base_warn[i]
+                            }
+                        if new_warn or abs(data.time - t_expect) > 1e-6:
+                            status, last = "diverged", r
+                            message = f"t={blocks.t_row:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
+                            if texts:
+                                message += f" ({texts[-1].split('. The simulation')[0]})"
+                            break
+                        if not (all_finite(data.qpos) and all_finite(data.qvel)):
+                            status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", r
+                            break
+                    if k > n:
+                        break
+                    if on_checkpoint is not None and k % every == 0:
+                        on_checkpoint(_make_log(k, "running", ""))
+                    if rows > 0:
+                        continue
             t = float(data.time)
             io.sense(data)
             qh, qdh = io.q, io.qd
@@ -221,6 +277,8 @@ def run_mujoco(
                     ph = on_step(t, model, data, controller)
                     if ph is not None:
                         phase = int(ph)
+                    if quiet_until is not None:
+                        t_quiet = quiet_until(t)
                 if controller is not None:
                     qm, qdm = io.qm, io.qdm
                     tau = controller.torque(t - t0_sim, qm, qdm)
@@ -290,6 +348,7 @@ def run_mujoco(
                 on_checkpoint(_make_log(k + 1, "running", ""))
             if bar is not None:
                 bar.update(1)
+            k += 1
     except KeyboardInterrupt:
         status, last = "interrupted", max(k - 1, -1)
         message = f"t={float(data.time):.4f} s: interrupted"

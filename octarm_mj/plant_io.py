@@ -123,6 +123,7 @@ class PlantIO:
         self._ratio = 10.0 ** (-snr_db / 10.0) if self.noise and snr_db is not None else 0.0
         self._rng = np.random.default_rng(seed)
         self._z = np.zeros((0, 12))
+        self._z_none = np.zeros((1, 12))
         self._k = 0
         self.q, self.qd, self.qm, self.qdm = (np.zeros(6) for _ in range(4))
         self.ctrl = np.zeros(6)
@@ -156,6 +157,22 @@ class PlantIO:
             self.qm,
             self.qdm,
         )
+
+    def noise_rows(self) -> tuple[np.ndarray, int, int]:
+        """For a compiled stretch of steps: the noise block (k, 12), the index of the next
+        row and how many rows are left (drawing the next block first if none is). The
+        caller advances ``consume`` by the rows it used."""
+        if self.noise and self._k >= len(self._z):
+            self._z = self._rng.standard_normal((_BLOCK, 12))
+            self._k = 0
+        if not self.noise:
+            return self._z_none, 0, 1 << 30
+        return self._z, self._k, len(self._z) - self._k
+
+    def consume(self, rows: int) -> None:
+        """Mark ``rows`` noise rows of :meth:`noise_rows` as used."""
+        if self.noise:
+            self._k += rows
 
     def actuate(self, tau: np.ndarray) -> np.ndarray:
         """Clipped motor controls (6,) [N, N m] of tau (6,) at the measured q (a reused

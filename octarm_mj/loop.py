@@ -1,0 +1,287 @@
+"""The MuJoCo loop's compiled stretches: many control steps, ``mj_step`` included, per call.
+
+Where no Python code has to run between two control steps (no event hook, or a hook that
+says it is quiet until a time, :attr:`QuietHook.quiet_until`), :func:`run_mujoco
+<octarm_mj.mjsim.run_mujoco>` runs whole stretches of steps in one compiled call,
+:func:`block_kernel`: estimator and sensor noise (:mod:`octarm_mj.plant_io`'s kernels),
+the controller's compiled step (:func:`~octarm_mj.fused.fused_kernel`), the actuator map,
+the observer's applied torque, the log row, the MuJoCo pose of the task point and
+``mj_step`` itself, called through ``ctypes`` on the same ``libmujoco`` the Python
+bindings loaded. The arithmetic and its order are those of the Python loop, and MuJoCo is
+deterministic, so a run gives the same log bit for bit either way
+(``tests/test_loop.py``).
+
+A stretch returns to Python at its end (a hook's next call, a frame, a checkpoint, the
+next noise block, at most :data:`MAX_BLOCK` steps), when the controller reports an error,
+and when any MuJoCo warning counter changes; the Python loop then does what it always
+does (messages, divergence, the hook). Only Linux, where the loaded library can be found
+in ``/proc/self/maps``, gets the compiled stretches; elsewhere the loop stays in Python.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from .fused import NON_FINITE_TORQUE, STATUS_OK, fused_kernel
+from .hardware import material_pose_gather
+from .plant_io import _actuate, _applied, _sense
+from .validation import all_finite
+
+__all__ = ["MAX_BLOCK", "Blocks", "QuietHook", "block_kernel", "mj_step_function"]
+
+MAX_BLOCK = 50  # control steps per compiled call at most (Ctrl-C and progress stay responsive)
+# block_kernel's stop codes (>= 0: the controller's status of the step it stopped at)
+DONE, WARNING, NON_FINITE_STATE = -1, -2, -3
+
+
+class QuietHook(Protocol):
+    """An ``on_step`` hook that can say how long it has nothing to do."""
+
+    def __call__(self, t: float, model: Any, data: Any, controller: Any) -> int | None: ...
+
+    def quiet_until(self, t: float) -> float:
+        """The earliest time [s] (MuJoCo's clock) at which the hook must be called again,
+        given it was just called at ``t``; calls before then would do nothing."""
+        ...
+
+
+_STEP: Any = None
+_STEP_SEARCHED = False
+
+
+def mj_step_function() -> Any:
+    """``mj_step`` of the ``libmujoco`` the bindings loaded, as a ctypes function taking
+    (mjModel*, mjData*), or None where that library cannot be found (not Linux)."""
+    global _STEP, _STEP_SEARCHED
+    if not _STEP_SEARCHED:
+        _STEP_SEARCHED = True
+        path = None
+        try:
+            with open(f"/proc/{os.getpid()}/maps") as f:
+                for line in f:
+                    name = line.rsplit(None, 1)[-1]
+                    if os.path.basename(name).startswith("libmujoco.so"):
+                        path = name
+                        break
+        except OSError:
+            path = None
+        if path is not None:
+            fn = ctypes.CDLL(path).mj_step
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            fn.restype = None
+            _STEP = fn
+    return _STEP
+
+
+def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
+    """The raw mjModel* and mjData* of the bindings' objects."""
+    return int(model._address), int(data._address)
+
+
+@njit(cache=True)
+def block_kernel(
+    step, m_ptr, d_ptr, n_sub, h, k0, k1, n, t_stop, t_now, t0_sim,
+    qpos, qvel, ctrl_all, act, warn, warn0,
+    hq, sq, hd, sd, L0, noise, ratio, z, zk,
+    q, qd, qm, qdm, lo, hi, c, tau_app, obs_state, ad_state,
+    xpos, point_body, hinge_qpos, u_pose,
+    l_qpos, l_qvel, l_ctrl, l_qhat, l_qdhat, l_qmeas, l_tau, l_x, l_xd, l_e, l_eN, l_xmj, l_u, l_sing,
+    cp, arr, grav, nodes, weights, kp, kv, kn,
+    tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
+    ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
+    tau, info, obs, xd, qdd_cmd, e, out,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Control steps k0 .. k1 - 1 of run_mujoco, fewer where one stops it: no row at or
+    after MuJoCo time ``t_stop`` [s], and row n gets no physics step. Each row: sense, the
+    compiled control step, actuate, log, ``n_sub`` calls ``step(m_ptr, d_ptr)``.
+    ``t_now``: MuJoCo's time at row k0 [s] (advanced by ``h`` per physics step, as MuJoCo
+    does). ``obs_state`` / ``ad_state``: the observers' states told the applied torque
+    (size 1: none). ``warn0``: the counters at the run's start. Writes out = [rows
+    logged, MuJoCo time after them, singular steps]; returns DONE, WARNING (a counter
+    differs from warn0 after the row's physics step), NON_FINITE_STATE (the step left
+    qpos or qvel non-finite) or the controller's status at the row it stopped at (that
+    row not logged)."""
+    n_sing = 0
+    k = k0
+    t = t_now
+    code = DONE
+    while k < k1 and t < t_stop:
+        if noise:
+            row = z[zk + (k - k0)]
+        else:
+            row = q
+        _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, row, q, qd, qm, qdm)
+        if k > k0:
+            cp[1] = 1.0  # the previous step succeeded: lookahead may use its acceleration
+        status = fused_kernel(
+            t - t0_sim, qm, qdm, cp, arr, grav, nodes, weights, kp, kv, kn,
+            tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
+            ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
+            tau, info, obs, xd, qdd_cmd, e,
+        )  # fmt: skip
+        if status != STATUS_OK:
+            if status == NON_FINITE_TORQUE and info[16] > 0.0:
+                n_sing += 1
+            code = status
+            break
+        if info[16] > 0.0:
+            n_sing += 1
+        _actuate(qm, tau, lo, hi, c)
+        for i in range(act.shape[0]):
+            ctrl_all[act[i]] = c[i]
+        _applied(qm, c, tau_app)
+        if obs_state.shape[0] > 1:
+            for i in range(6):
+                obs_state[20 + i] = tau_app[i]
+        if ad_state.shape[0] > 1:
+            for i in range(6):
+                ad_state[20 + i] = tau_app[i]
+        for i in range(3):
+            l_x[k, i] = info[i]
+            l_xd[k, i] = xd[0, i]
+            l_e[k, i] = e[i]
+        for i in range(6):
+            l_eN[k, i] = info[9 + i]
+        material_pose_gather(xpos, qpos, point_body, hinge_qpos, u_pose, l_xmj[k : k + 1])
+        l_u[k] = u_pose[0]
+        l_sing[k] = info[16] > 0.0
+        for i in range(qpos.shape[0]):
+            l_qpos[k, i] = qpos[i]
+        for i in range(qvel.shape[0]):
+            l_qvel[k, i] = qvel[i]
+        for i in range(ctrl_all.shape[0]):
+            l_ctrl[k, i] = ctrl_all[i]
+        for i in range(6):
+            l_qhat[k, i] = q[i]
+            l_qdhat[k, i] = qd[i]
+            l_qmeas[k, i] = qm[i]
+            l_tau[k, i] = tau[i]
+        if k == n:
+            k += 1
+            break
+        for _ in range(n_sub):
+            step(m_ptr, d_ptr)
+            t += h
+        k += 1
+        changed = False
+        for i in range(warn.shape[0]):
+            if warn[i] != warn0[i]:
+                changed = True
+        if changed:
+            code = WARNING
+            break
+        if not (all_finite(qpos) and all_finite(qvel)):
+            code = NON_FINITE_STATE
+            break
+    out[0] = k - k0
+    out[1] = t
+    out[2] = n_sing
+    return code
+
+
+class Blocks:
+    """One run_mujoco run's compiled stretches: the arrays :func:`block_kernel` works on,
+    bound once; :meth:`run` runs one stretch from row k."""
+
+    def __init__(self, model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> None:  # type: ignore[no-untyped-def]
+        self.step = mj_step_function()
+        self.ptrs = addresses(model, data)
+        self.data, self.controller, self.io = data, controller, io
+        self.n_sub, self.h, self.n, self.t0_sim = n_sub, float(model.opt.timestep), n, t0_sim
+        self.act = np.ascontiguousarray(ix.act, dtype=np.int64)
+        self.warn = data.warning.number  # a view of MuJoCo's counters
+        self.warn0 = self.warn.copy()  # the run's own start: any change hands over to Python
+        self.point_body = np.ascontiguousarray(ix.point_body)
+        self.hinge_qpos = np.ascontiguousarray(ix.hinge_qpos)
+        self.u_pose = np.zeros(1)
+        self.logs = tuple(log[key] for key in _LOG_KEYS) + (u_arr, sing)
+        self.out = np.zeros(3)
+        self.t_row = self.t_after = 0.0
+        self._status_args: tuple = ()
+
+    @staticmethod
+    def make(model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> Blocks | None:  # type: ignore[no-untyped-def]
+        """The run's stretches, or None where they cannot run (no controller, no library)."""
+        if controller is None or mj_step_function() is None or not hasattr(controller, "_plan"):
+            return None
+        return Blocks(model, data, controller, io, log, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
+
+    def run(self, k: int, k1: int, t_stop: float) -> tuple[int, int] | None:
+        """Rows k .. k1 - 1 (fewer: see :func:`block_kernel`); returns (rows logged, code),
+        or None when the controller's components need the Python path (a component of
+        the user's own, a steered trajectory shift, an integral on the measured pose)."""
+        c = self.controller
+        plan = c._plan() if c.compiled else None
+        integ = c.integral
+        if plan is None or plan._shifts or (integ is not None and integ.measured):
+            return None
+        io = self.io
+        z, zk, avail = io.noise_rows()
+        k1 = min(k1, k + MAX_BLOCK, k + avail)
+        plan.cp[1] = 1.0 if c.n_calls > 0 else 0.0
+        self.u_pose[0] = c.u
+        ob, ad = c.observer, c.adaptation
+        t_now = float(self.data.time)
+        hq, sq, hd, sd = io._idx
+        d = self.data
+        code = block_kernel(  # type: ignore[call-arg]
+            self.step, self.ptrs[0], self.ptrs[1], self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
+            self.t0_sim, d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
+            hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
+            io.q, io.qd, io.qm, io.qdm, io.lo, io.hi, io.ctrl, io.tau_applied,
+            ob.state if ob is not None else _NONE, ad.observer.state if ad is not None else _NONE,
+            d.xpos, self.point_body, self.hinge_qpos, self.u_pose, *self.logs, *plan.args, self.out,
+        )  # fmt: skip
+        rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
+        code = int(code)
+        io.consume(rows + (1 if code >= 0 else 0))
+        c.used_compiled = True
+        if code >= 0 and code != NON_FINITE_TORQUE:  # the failed call kept no record
+            c.n_calls += rows
+            c.n_singular += n_sing
+        elif rows or code == NON_FINITE_TORQUE:
+            # One record per call, as torque() keeps it: the counts, and the state of the last.
+            called = rows + (1 if code == NON_FINITE_TORQUE else 0)
+            singular_last = bool(c._info[16] > 0.0)
+            c.n_calls += called - 1
+            c.n_singular += n_sing - int(singular_last)
+            t_last = t_end if code == NON_FINITE_TORQUE else self._last_row_time(k, rows, t_end)
+            t_ctrl = t_last - self.t0_sim
+            if c.lookahead > 0.0 and c.n_calls > 0:
+                t_ctrl += c.lookahead
+            c._bookkeep(t_ctrl, plan.xd[0], plan.e)
+        self.t_row = self._last_row_time(k, rows, t_end)
+        self.t_after = t_end
+        if code >= 0:
+            self._status_args = (code, t_end - self.t0_sim, io.qm.copy(), io.qdm.copy())
+        return rows, code
+
+    def _last_row_time(self, k: int, rows: int, t_end: float) -> float:
+        """MuJoCo's time at the last row logged (before its physics step)."""
+        if rows == 0:
+            return t_end
+        if k + rows - 1 == self.n:
+            return t_end  # row n has no step
+        t = t_end
+        for _ in range(self.n_sub):
+            t -= self.h
+        return t
+
+    def message(self, code: int) -> str:
+        """The text of the controller's error the last stretch stopped at."""
+        from .fused import status_message
+
+        status, t, q, qd = self._status_args
+        if status == NON_FINITE_TORQUE and self.controller.lookahead > 0.0 and self.controller.n_calls > 1:
+            t += self.controller.lookahead
+        return status_message(self.controller, status, t, q, qd)
+
+
+_LOG_KEYS = ("qpos", "qvel", "ctrl", "q_hat", "qd_hat", "q_meas", "tau", "x", "x_d", "e", "e_N", "x_mj")
+_NONE = np.zeros(1)

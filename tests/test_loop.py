@@ -1,0 +1,128 @@
+"""The MuJoCo loop's compiled stretches (octarm_mj.loop) against the Python loop.
+
+The reference is the same run with the stretches switched off: every step then goes
+through the Python loop (the estimator, the controller's torque(), the actuator map and
+mj_step called one by one). MuJoCo is deterministic and both paths do the same
+arithmetic in the same order, so the logs must agree bit for bit, not to a tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+import pytest
+
+from octarm_mj import loop, mjsim
+from octarm_mj.calibration import calibrate_stiffness
+from octarm_mj.config import EpisodeConfig
+from octarm_mj.hardware import qpos_from_q
+from octarm_mj.mjcf import build_mjcf
+from octarm_mj.scenarios.base import follow_path, path_controller
+from octarm_mj.scenarios.design import GRASP_GAINS
+from octarm_mj.trajectory import ConfigPath
+
+pytestmark = pytest.mark.skipif(loop.mj_step_function() is None, reason="no libmujoco found (not Linux)")
+
+Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])
+Q_VIA = np.array([0.30, 0.27, 0.25, 2.0, -4.0, 3.0])
+LOG_FIELDS = (
+    "t", "qpos", "qvel", "ctrl", "q_hat", "qd_hat", "q_meas", "tau",
+    "x", "x_d", "e", "x_mj", "u", "e_N", "singular", "phase",
+)  # fmt: skip
+
+
+class _Switch:
+    """A quiet hook: the controller takes a second path at t_switch."""
+
+    def __init__(self, leg: Any, t_switch: float) -> None:
+        self.leg, self.t_switch, self.calls = leg, t_switch, 0
+
+    def __call__(self, t: float, model: Any, data: Any, c: Any) -> int:
+        self.calls += 1
+        if c.trajectory is not self.leg and t >= self.t_switch:
+            follow_path(c, self.leg, posture_gain=30.0)
+        return 1 if t >= self.t_switch else 0
+
+    def quiet_until(self, t: float) -> float:
+        return self.t_switch if t < self.t_switch else math.inf
+
+
+def _run(
+    monkeypatch: pytest.MonkeyPatch, compiled: bool, *, motor_scale: float = 1.0, **kw: Any
+) -> tuple[mjsim.MjLog, Any, Any]:
+    if not compiled:
+        monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
+    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=5)
+    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, cfg.segments, "arm"))
+    model.actuator_ctrlrange[:] *= motor_scale
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_from_q(model, cfg.plant.q_rest, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    path = ConfigPath(tuple(cfg.plant.q_rest), tuple(Q_VIA), 0.0, 0.3)
+    ctrl = path_controller(cfg, GRASP_GAINS, path, mass_prior=0.85, posture_gain=30.0)
+    hook = _Switch(ConfigPath(tuple(Q_VIA), tuple(Q_START), 0.35, 0.3), 0.35 - 1e-9)
+    log = mjsim.run_mujoco(model, data, ctrl, duration=0.8, snr_db=60.0, seed=5, on_step=hook, **kw)
+    monkeypatch.undo()
+    return log, ctrl, hook
+
+
+def test_a_compiled_stretch_logs_what_the_python_loop_logs(monkeypatch):
+    """Noise, identification, observer and a path switch by a quiet hook: the same log,
+    controller record and identified stiffness bit for bit, with most rows compiled and
+    the hook called only where it has something to do."""
+    cp: list[Any] = []
+    py: list[Any] = []
+    log_c, ctrl_c, hook_c = _run(
+        monkeypatch, True, on_checkpoint=lambda lg: cp.append(len(lg.t)), checkpoint_dt=0.1
+    )
+    log_p, ctrl_p, hook_p = _run(
+        monkeypatch, False, on_checkpoint=lambda lg: py.append(len(lg.t)), checkpoint_dt=0.1
+    )
+    assert log_c.status == log_p.status == "ok"
+    for name in LOG_FIELDS:
+        np.testing.assert_array_equal(getattr(log_c, name), getattr(log_p, name), err_msg=name)
+    assert log_c.extra["compiled_rows"] >= 790  # all but the rows the hook is called at
+    assert "compiled_rows" not in log_p.extra
+    assert hook_p.calls == 801 and hook_c.calls <= 3
+    assert cp == py == [100 * i for i in range(1, 9)]
+    assert ctrl_c.n_calls == ctrl_p.n_calls == 801
+    assert ctrl_c.n_singular == ctrl_p.n_singular
+    np.testing.assert_array_equal(ctrl_c.adaptation.rho, ctrl_p.adaptation.rho)
+    np.testing.assert_array_equal(ctrl_c.state.x, ctrl_p.state.x)
+    assert ctrl_c.state.t == ctrl_p.state.t
+
+
+def test_a_diverging_run_ends_the_same_way(monkeypatch):
+    """A controller far too stiff for the 1 ms period, on motors 10^4 times too strong:
+    the run diverges at the same row, with the same status and message, compiled or not."""
+    from dataclasses import replace
+
+    def stiff(compiled: bool) -> mjsim.MjLog:
+        orig = path_controller
+
+        def make(cfg, gains, *a, **k):  # type: ignore[no-untyped-def]
+            return orig(cfg, replace(gains, kp=(4.0e6,) * 3, kv=(4.0e3,) * 3), *a, **k)
+
+        monkeypatch.setattr(f"{__name__}.path_controller", make)
+        log, _, _ = _run(monkeypatch, compiled, motor_scale=1e4)
+        return log
+
+    log_c, log_p = stiff(True), stiff(False)
+    assert log_p.status == "diverged"
+    assert (log_c.status, log_c.message, len(log_c.t)) == (log_p.status, log_p.message, len(log_p.t))
+    np.testing.assert_array_equal(log_c.qpos, log_p.qpos)
+
+
+def test_the_calibration_runs_compiled_and_identifies_the_same(monkeypatch):
+    """The calibration's hook is quiet but at its switch: the identified stiffness is the
+    Python loop's, bit for bit."""
+    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3, model_bending_scale=(1.0, 1.1, 1.0))
+    times = dict(move_s=0.4, via_hold_s=0.2, via_move_s=0.3, hold_s=0.2)
+    a = calibrate_stiffness(cfg, Q_START, gains=GRASP_GAINS, mass_prior=0.85, via=Q_VIA, **times)
+    monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
+    b = calibrate_stiffness(cfg, Q_START, gains=GRASP_GAINS, mass_prior=0.85, via=Q_VIA, **times)
+    assert a.status == b.status == "ok"
+    np.testing.assert_array_equal(a.rho, b.rho)
