@@ -207,8 +207,12 @@ class Blocks:
 
     @staticmethod
     def make(model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> Blocks | None:  # type: ignore[no-untyped-def]
-        """The run's stretches, or None where they cannot run (no controller, no library)."""
-        if controller is None or mj_step_function() is None or not hasattr(controller, "_plan"):
+        """The run's stretches, or None where they cannot run: no library, or a controller
+        other than a :class:`~octarm_mj.controller.TaskSpaceController` itself (a subclass
+        may change what a step does, so it keeps the Python loop)."""
+        from .controller import TaskSpaceController
+
+        if mj_step_function() is None or type(controller) is not TaskSpaceController:
             return None
         return Blocks(model, data, controller, io, log, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
 
