@@ -21,6 +21,7 @@ in ``/proc/self/maps``, gets the compiled stretches; elsewhere the loop stays in
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 from typing import Any, Protocol
 
@@ -30,14 +31,16 @@ from numba import njit
 
 from .fused import NON_FINITE_TORQUE, STATUS_OK, fused_kernel
 from .hardware import material_pose_gather
+from .kinematics import _many
 from .plant_io import _actuate, _applied, _sense
+from .scenarios.events_compiled import grasp_row
 from .validation import all_finite
 
 __all__ = ["MAX_BLOCK", "Blocks", "QuietHook", "block_kernel", "mj_step_function"]
 
 MAX_BLOCK = 50  # control steps per compiled call at most (Ctrl-C and progress stay responsive)
 # block_kernel's stop codes (>= 0: the controller's status of the step it stopped at)
-DONE, WARNING, NON_FINITE_STATE = -1, -2, -3
+DONE, WARNING, NON_FINITE_STATE, HANDBACK, AT_STOP_TIME, MEASURE_ERROR = -1, -2, -3, -4, -5, -6
 
 
 class QuietHook(Protocol):
@@ -86,7 +89,7 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
 
 @njit(cache=True)
 def block_kernel(
-    step, m_ptr, d_ptr, n_sub, h, k0, k1, n, t_stop, t_now, t0_sim,
+    step, m_ptr, d_ptr, n_sub, h, k0, k1, n, t_stop, t_now, t0_sim, measured,
     qpos, qvel, ctrl_all, act, warn, warn0,
     hq, sq, hd, sd, L0, noise, ratio, z, zk,
     q, qd, qm, qdm, lo, hi, c, tau_app, obs_state, ad_state,
@@ -96,6 +99,8 @@ def block_kernel(
     tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
     ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
     tau, info, obs, xd, qdd_cmd, e, out,
+    ev_on, st, ncon, cptr, eptr, lay, cid, mask, elliptic, spos, sf, sidx,
+    wpos, wf, wcnt, wmeta, cf, xfrc, cyl,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Control steps k0 .. k1 - 1 of run_mujoco, fewer where one stops it: no row at or
     after MuJoCo time ``t_stop`` [s], and row n gets no physics step. Each row: sense, the
@@ -106,12 +111,42 @@ def block_kernel(
     logged, MuJoCo time after them, singular steps]; returns DONE, WARNING (a counter
     differs from warn0 after the row's physics step), NON_FINITE_STATE (the step left
     qpos or qvel non-finite) or the controller's status at the row it stopped at (that
-    row not logged)."""
+    row not logged). With ``ev_on``, the grasp's hook runs first in each row
+    (:func:`~octarm_mj.scenarios.events_compiled.grasp_row`, its arrays the last
+    arguments); HANDBACK: it handed the row (not logged) to Python; AT_STOP_TIME: the
+    row is at or after ``t_stop``."""
     n_sing = 0
     k = k0
     t = t_now
     code = DONE
-    while k < k1 and t < t_stop:
+    while k < k1:
+        if not (t < t_stop):
+            code = AT_STOP_TIME
+            break
+        if ev_on and grasp_row(
+            t,
+            st,
+            ncon,
+            cptr,
+            eptr,
+            lay,
+            cid,
+            mask,
+            elliptic,
+            spos,
+            sf,
+            sidx,
+            wpos,
+            wf,
+            wcnt,
+            wmeta,
+            cf,
+            xpos,
+            xfrc,
+            cyl,
+        ):
+            code = HANDBACK
+            break
         if noise:
             row = z[zk + (k - k0)]
         else:
@@ -149,6 +184,29 @@ def block_kernel(
         for i in range(6):
             l_eN[k, i] = info[9 + i]
         material_pose_gather(xpos, qpos, point_body, hinge_qpos, u_pose, l_xmj[k : k + 1])
+        if measured:
+            # The integral's measured pose: MuJoCo's, plus the sensor noise as the
+            # controller's own pose carries it (TaskIntegral.measure of pose(q) - x_mj).
+            bad = False
+            for i in range(3):
+                if not (q[i] > 0.0):
+                    bad = True
+            if not bad:
+                res = _many(q, np.zeros(6), u_pose)
+                o = np.empty(3)
+                for i in range(3):
+                    o[i] = res[0, 0, i] - l_xmj[k, i]
+                    if not math.isfinite(o[i]):
+                        bad = True
+            if bad:
+                code = MEASURE_ERROR
+                break
+            if ist[10] == 0.0:
+                for i in range(3):
+                    ist[7 + i] = o[i]
+                ist[10] = 1.0
+            for i in range(3):
+                ist[4 + i] = o[i]
         l_u[k] = u_pose[0]
         l_sing[k] = info[16] > 0.0
         for i in range(qpos.shape[0]):
@@ -204,6 +262,7 @@ class Blocks:
         self.out = np.zeros(3)
         self.t_row = self.t_after = 0.0
         self._status_args: tuple = ()
+        self._measure_row = 0
 
     @staticmethod
     def make(model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> Blocks | None:  # type: ignore[no-untyped-def]
@@ -216,14 +275,15 @@ class Blocks:
             return None
         return Blocks(model, data, controller, io, log, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
 
-    def run(self, k: int, k1: int, t_stop: float) -> tuple[int, int] | None:
+    def run(self, k: int, k1: int, t_stop: float, events: tuple | None = None) -> tuple[int, int] | None:
         """Rows k .. k1 - 1 (fewer: see :func:`block_kernel`); returns (rows logged, code),
         or None when the controller's components need the Python path (a component of
-        the user's own, a steered trajectory shift, an integral on the measured pose)."""
+        the user's own, a steered trajectory shift).
+        ``events``: the grasp hook's arrays (GraspEvents.compiled_events) or None."""
         c = self.controller
         plan = c._plan() if c.compiled else None
         integ = c.integral
-        if plan is None or plan._shifts or (integ is not None and integ.measured):
+        if plan is None or plan._shifts:
             return None
         io = self.io
         z, zk, avail = io.noise_rows()
@@ -236,26 +296,29 @@ class Blocks:
         d = self.data
         code = block_kernel(  # type: ignore[call-arg]
             self.step, self.ptrs[0], self.ptrs[1], self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
-            self.t0_sim, d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
+            self.t0_sim, integ is not None and integ.measured,
+            d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
             hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
             io.q, io.qd, io.qm, io.qdm, io.lo, io.hi, io.ctrl, io.tau_applied,
             ob.state if ob is not None else _NONE, ad.observer.state if ad is not None else _NONE,
             d.xpos, self.point_body, self.hinge_qpos, self.u_pose, *self.logs, *plan.args, self.out,
+            events is not None, *(events if events is not None else _NO_EVENTS),
         )  # fmt: skip
         rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
         code = int(code)
-        io.consume(rows + (1 if code >= 0 else 0))
+        io.consume(rows + (1 if code >= 0 or code == MEASURE_ERROR else 0))
         c.used_compiled = True
         if code >= 0 and code != NON_FINITE_TORQUE:  # the failed call kept no record
             c.n_calls += rows
             c.n_singular += n_sing
-        elif rows or code == NON_FINITE_TORQUE:
+        elif rows or code in (NON_FINITE_TORQUE, MEASURE_ERROR):
             # One record per call, as torque() keeps it: the counts, and the state of the last.
-            called = rows + (1 if code == NON_FINITE_TORQUE else 0)
+            extra = code in (NON_FINITE_TORQUE, MEASURE_ERROR)
+            called = rows + (1 if extra else 0)
             singular_last = bool(c._info[16] > 0.0)
             c.n_calls += called - 1
             c.n_singular += n_sing - int(singular_last)
-            t_last = t_end if code == NON_FINITE_TORQUE else self._last_row_time(k, rows, t_end)
+            t_last = t_end if extra else self._last_row_time(k, rows, t_end)
             t_ctrl = t_last - self.t0_sim
             if c.lookahead > 0.0 and c.n_calls > 0:
                 t_ctrl += c.lookahead
@@ -264,6 +327,8 @@ class Blocks:
         self.t_after = t_end
         if code >= 0:
             self._status_args = (code, t_end - self.t0_sim, io.qm.copy(), io.qdm.copy())
+        if code == MEASURE_ERROR:
+            self._measure_row = k + rows
         return rows, code
 
     def _last_row_time(self, k: int, rows: int, t_end: float) -> float:
@@ -277,6 +342,17 @@ class Blocks:
             t -= self.h
         return t
 
+    def measure_message(self) -> str:
+        """The text of the error the integral's measured pose raised (the Python path's)."""
+        from .kinematics import pose
+
+        k, c = self._measure_row, self.controller
+        try:
+            c.integral.measure(pose(self.io.q, c.u) - self.logs[_LOG_KEYS.index("x_mj")][k])
+        except ValueError as exc:
+            return str(exc)
+        return "the measured pose could not be computed"
+
     def message(self, code: int) -> str:
         """The text of the controller's error the last stretch stopped at."""
         from .fused import status_message
@@ -289,3 +365,9 @@ class Blocks:
 
 _LOG_KEYS = ("qpos", "qvel", "ctrl", "q_hat", "qd_hat", "q_meas", "tau", "x", "x_d", "e", "e_N", "x_mj")
 _NONE = np.zeros(1)
+_NO_EVENTS = (
+    np.zeros(1), np.zeros(1, np.int32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(6, np.int64),
+    0, np.zeros(1, bool), False, np.zeros((1, 3)), np.zeros(1), np.zeros(1, np.int64),
+    np.zeros((1, 1, 3)), np.zeros((1, 1)), np.zeros(1, np.int64), np.zeros(2, np.int64), np.zeros(1),
+    np.zeros((1, 6)), 0,
+)  # fmt: skip

@@ -27,7 +27,7 @@ import numpy as np
 from .controller import TaskSpaceController
 from .hardware import arm_index, estimate, material_pose, material_pose_gather
 from .kinematics import pose
-from .loop import NON_FINITE_STATE, WARNING
+from .loop import DONE, MEASURE_ERROR, NON_FINITE_STATE, WARNING
 from .loop import Blocks as _Blocks
 from .plant_io import PlantIO
 from .simulate import save_log, warm_up
@@ -215,15 +215,26 @@ def run_mujoco(
     prev_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(texts.append)
     blocks = _Blocks.make(model, data, controller, io, L, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
-    blocks_on = blocks is not None and delay_steps == 0 and on_frame is None and stop is None
+    # A hook with compiled events (the grasp's) decides per step inside the stretch; the
+    # run's stop() may then change only where the hook runs in Python (its transitions).
+    compiled_events = getattr(on_step, "compiled_events", None)
+    blocks_on = blocks is not None and delay_steps == 0 and (stop is None or compiled_events is not None)
     quiet_until = getattr(on_step, "quiet_until", None)
-    t_quiet = math.inf if on_step is None else -math.inf
+    t_quiet = math.inf if (on_step is None or compiled_events is not None) else -math.inf
     compiled_rows = 0
     try:
         while k <= n:
             if blocks_on and blocks is not None and data.time < t_quiet:
                 k_next = ((k // every) + 1) * every if on_checkpoint is not None else n + 1
-                res = blocks.run(k, min(k_next, n + 1), t_quiet)
+                t_stop = t_quiet
+                if on_frame is not None and frame_dt is not None:
+                    t_stop = min(t_stop, next_frame - 1e-9)  # the frame's row runs in Python
+                events = compiled_events(data) if compiled_events is not None else None
+                res = None
+                if compiled_events is None or events is not None:
+                    res = blocks.run(k, min(k_next, n + 1), t_stop, events)
+                    if events is not None:
+                        on_step.compiled_done()  # type: ignore[union-attr]
                 if res is not None:
                     rows, code = res
                     compiled_rows += rows
@@ -237,6 +248,10 @@ def run_mujoco(
                         assert controller is not None
                         status, last = "diverged", k - 1
                         message = f"t={float(data.time):.4f} s: {blocks.message(code)}"
+                        break
+                    if code == MEASURE_ERROR:  # the integral's measured pose at row k
+                        status, last = "diverged", k - 1
+                        message = f"t={float(data.time):.4f} s: {blocks.measure_message()}"
                         break
                     if code == NON_FINITE_STATE:
                         status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", r
@@ -267,7 +282,7 @@ def run_mujoco(
                         break
                     if on_checkpoint is not None and k % every == 0:
                         on_checkpoint(_make_log(k, "running", ""))
-                    if rows > 0:
+                    if rows > 0 and code in (DONE, WARNING):
                         continue
             t = float(data.time)
             io.sense(data)

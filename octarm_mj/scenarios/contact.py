@@ -14,7 +14,6 @@ the wrap are used:
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import mujoco
 import numpy as np
@@ -25,6 +24,7 @@ from ..hardware import arm_index, material_pose
 __all__ = [
     "ContactFilter",
     "ContactWindow",
+    "window_add",
     "arm_contacts",
     "contact_arrays",
     "contact_u",
@@ -125,21 +125,60 @@ def arm_contacts(
 
 
 class ContactWindow:
-    """The force-carrying contact points of the last ``steps`` control steps."""
+    """The force-carrying contact points of the last ``steps`` control steps.
 
-    def __init__(self, steps: int = 20) -> None:
-        self._pts: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=steps)
+    A ring of ``steps`` slots of up to ``cap`` contacts each (grown as needed): ``pos``
+    (steps, cap, 3), ``f`` (steps, cap), ``cnt`` (steps,) and ``meta`` = [next slot,
+    slots filled], arrays that the loop's compiled stretches fill too
+    (:func:`window_add`)."""
+
+    def __init__(self, steps: int = 20, cap: int = 64) -> None:
+        self.pos = np.zeros((steps, cap, 3))
+        self.f = np.zeros((steps, cap))
+        self.cnt = np.zeros(steps, dtype=np.int64)
+        self.meta = np.zeros(2, dtype=np.int64)
+
+    @property
+    def cap(self) -> int:
+        return self.f.shape[1]
 
     def add(self, pos: np.ndarray, force: np.ndarray) -> None:
         """One step's contact positions (m, 3) and normal forces (m,) (copied; the
         force-carrying ones are selected when :meth:`points` is read)."""
-        self._pts.append((pos.copy(), force.copy()))
+        m = len(force)
+        if m > self.cap:
+            steps, cap = self.f.shape[0], max(m, 2 * self.cap)
+            pos2, f2 = np.zeros((steps, cap, 3)), np.zeros((steps, cap))
+            pos2[:, : self.cap], f2[:, : self.cap] = self.pos, self.f
+            self.pos, self.f = pos2, f2
+        window_add(self.pos, self.f, self.cnt, self.meta, pos, force, m)
 
     def points(self) -> np.ndarray:
-        """(k, 2) in-plane points [m]."""
-        if not self._pts:
+        """(k, 2) in-plane points [m], oldest step first."""
+        steps, size = self.f.shape[0], int(self.meta[1])
+        if size == 0:
             return np.zeros((0, 2))
-        return np.concatenate([p[f > FORCE_MIN, :2] for p, f in self._pts])
+        start = (int(self.meta[0]) - size) % steps
+        parts = []
+        for j in range(size):
+            s = (start + j) % steps
+            c = int(self.cnt[s])
+            p, f = self.pos[s, :c], self.f[s, :c]
+            parts.append(p[f > FORCE_MIN, :2])
+        return np.concatenate(parts)
+
+
+@njit(cache=True)
+def window_add(wpos, wf, wcnt, wmeta, pos, force, m):  # pragma: no cover - compiled
+    """Store m contacts (pos (>= m, 3), force (>= m,)) in the ring's next slot."""
+    slot = wmeta[0]
+    for i in range(m):
+        for j in range(3):
+            wpos[slot, i, j] = pos[i, j]
+        wf[slot, i] = force[i]
+    wcnt[slot] = m
+    wmeta[0] = (slot + 1) % wf.shape[0]
+    wmeta[1] = min(wmeta[1] + 1, wf.shape[0])
 
 
 def touching_points(model: mujoco.MjModel, data: mujoco.MjData, tol: float = TOUCH_TOL) -> np.ndarray:

@@ -17,7 +17,9 @@ Phases: 0 approach, 1 wrap, 2 hold test, 3 grip test, 4 done.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -40,7 +42,7 @@ from .contact import (
     wrap_gaps_deg,
 )
 from .design import GraspTuning, arm_radius
-from .hold import G, GripTest, hold_force, push
+from .hold import G, GripTest, hold_force, planar_distance, push
 
 __all__ = ["APPROACH", "DONE", "GRIP", "HOLD", "PHASES", "WRAP", "GraspEvents"]
 
@@ -90,7 +92,8 @@ class GraspEvents:
         self.wrap_touch_deg = 0.0
         self.wrap_min_during_hold = 360.0
         self.n_contacts = 0
-        self.contact_force: list[float] = []
+        self._cf = np.zeros(4096)  # contact_force, grown as needed
+        self._ncf = 0
         self.t_done: float | None = None
         self._filter = ContactFilter(model)
         self._pos, self._f = np.zeros((64, 3)), np.zeros(64)  # contact scratch, grown as needed
@@ -99,6 +102,79 @@ class GraspEvents:
         self._k = 0
         self._obj0: np.ndarray | None = None
         self.moved_before_wrap = 0.0
+        self._raw: Any = None  # mjraw.RawContacts (False: not readable), for compiled stretches
+        self._st: np.ndarray | None = None
+
+    @property
+    def contact_force(self) -> np.ndarray:
+        """Total arm-cylinder normal force [N] per call (per control step)."""
+        return self._cf[: self._ncf]
+
+    def _cf_room(self, rows: int) -> None:
+        if self._ncf + rows > len(self._cf):
+            cf = np.zeros(max(2 * len(self._cf), self._ncf + rows))
+            cf[: self._ncf] = self._cf[: self._ncf]
+            self._cf = cf
+
+    def compiled_events(self, data: mujoco.MjData) -> tuple | None:
+        """The arrays of :func:`~octarm_mj.scenarios.events_compiled.grasp_row` for one
+        compiled stretch of the loop (the state packed into them), or None where the
+        stretch cannot take this hook's steps (a subclass, e.g. the carry's, or MuJoCo's
+        struct not readable). Call :meth:`compiled_done` after the stretch."""
+        if type(self) is not GraspEvents:
+            return None
+        if self._raw is None:
+            from ..mjraw import RawContacts
+
+            self._raw = RawContacts.make(data) or False
+        raw = self._raw
+        if not raw or not raw.check():
+            return None
+        from .events_compiled import STATE_SIZE
+
+        st = self._st if self._st is not None else np.zeros(STATE_SIZE)
+        self._st = st
+        nan = math.nan
+        g = self.grip
+        st[:] = (
+            self.phase,
+            nan if self.switch_at is None else self.switch_at,
+            nan if self.t_wrap_end is None else self.t_wrap_end,
+            self.t_hold0,
+            self.force,
+            *(self._obj0 if self._obj0 is not None else (nan, nan)),
+            *(self.hold_ref if self.hold_ref is not None else (nan, nan)),
+            self.max_penetration,
+            self.moved_before_wrap,
+            self.hold_max_disp,
+            self._k,
+            self._ncf,
+            g.k,
+            nan if g._t0 is None else g._t0,
+            *(g._ref if g._ref is not None else (nan, nan)),
+            nan if g._settle_until is None else g._settle_until,
+            g.friction_limit,
+        )
+        from ..loop import MAX_BLOCK
+
+        self._cf_room(MAX_BLOCK + 1)
+        f, w = self._filter, self._window
+        return (
+            st, raw.ncon, raw.contact, raw.efc_force, raw.lay, f.cylinder, f.arm, f.elliptic,
+            self._pos, self._f, self._idx, w.pos, w.f, w.cnt, w.meta, self._cf,
+            data.xfrc_applied, self.cyl_body,
+        )  # fmt: skip
+
+    def compiled_done(self) -> None:
+        """Take back the state a compiled stretch advanced."""
+        from .events_compiled import HOLD_MAX, MAX_PEN, MOVED, NCF, K
+
+        st = self._st
+        assert st is not None
+        self.max_penetration = float(st[MAX_PEN])
+        self.moved_before_wrap = float(st[MOVED])
+        self.hold_max_disp = float(st[HOLD_MAX])
+        self._k, self._ncf = int(st[K]), int(st[NCF])
 
     @property
     def done(self) -> bool:
@@ -115,7 +191,9 @@ class GraspEvents:
             self.max_penetration = max(self.max_penetration, -dmin)
         self._window.add(pos, f)
         # f.sum() in numpy's own order, without numpy's per-call cost (<= 128 contacts)
-        self.contact_force.append(float(_pairwise_sum(self._f, self._idx[:m]) if m <= 128 else f.sum()))
+        self._cf_room(1)
+        self._cf[self._ncf] = float(_pairwise_sum(self._f, self._idx[:m]) if m <= 128 else f.sum())
+        self._ncf += 1
         return pos
 
     def __call__(
@@ -127,7 +205,7 @@ class GraspEvents:
         if self._obj0 is None:
             self._obj0 = center.copy()
         if self.phase == APPROACH:
-            self.moved_before_wrap = max(self.moved_before_wrap, float(np.linalg.norm(center - self._obj0)))
+            self.moved_before_wrap = max(self.moved_before_wrap, planar_distance(center, self._obj0))
             hit = (self.switch_at is None and len(cs) > 0) or (
                 self.switch_at is not None and t >= self.switch_at - 1e-9
             )
@@ -137,7 +215,7 @@ class GraspEvents:
             if self.t_wrap_end is not None and t >= self.t_wrap_end:
                 self._end_wrap(t, model, data, ctrl, center)
         elif self.phase == HOLD:
-            self.hold_max_disp = max(self.hold_max_disp, float(np.linalg.norm(center - self.hold_ref)))
+            self.hold_max_disp = max(self.hold_max_disp, planar_distance(center, self.hold_ref))  # type: ignore[arg-type]
             if self._k % 10 == 0:
                 w, _ = wrap_gaps_deg(center, self._window.points())
                 self.wrap_min_during_hold = min(self.wrap_min_during_hold, w)

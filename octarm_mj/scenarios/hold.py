@@ -31,6 +31,7 @@ __all__ = [
     "SETTLE_S",
     "hold_duration",
     "hold_force",
+    "planar_distance",
     "push",
     "slide_without_arm",
     "GRIP_SETTLE_S",
@@ -46,6 +47,13 @@ RAMP_RATE = 5.0  # [N/s] growth of the grip test's net push
 GRIP_MAX_NET = 3.0  # [N] the grip test's largest net push (a grip this strong is reported as >=)
 GRIP_SETTLE_S = 0.5  # [s] release between the grip test's ramps (the wrap's rebound settles)
 GRIP_SLIP_M = 0.01  # [m] a direction's grip is the net force at which the cylinder has moved this far
+
+
+def planar_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """|a - b| of two in-plane points (2,) [m], as sqrt(dx^2 + dy^2) in this order (the
+    loop's compiled stretches compute it the same way)."""
+    dx, dy = float(a[0]) - float(b[0]), float(a[1]) - float(b[1])
+    return math.sqrt(dx * dx + dy * dy)
 
 
 def hold_force(cyl: Cylinder) -> float:
@@ -122,7 +130,7 @@ class GripTest:
             self._t0, self._ref = t, center.copy()
         assert self._ref is not None
         net = RAMP_RATE * (t - self._t0)
-        slipped = float(np.linalg.norm(center - self._ref)) > GRIP_SLIP_M
+        slipped = planar_distance(center, self._ref) > GRIP_SLIP_M
         if slipped or net >= GRIP_MAX_NET:
             self.grip_net_N[self.k] = min(net, GRIP_MAX_NET)
             self.capped[self.k] = not slipped
