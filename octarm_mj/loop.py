@@ -89,7 +89,7 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
 
 @njit(cache=True)
 def block_kernel(
-    step, m_ptr, d_ptr, n_sub, h, k0, k1, n, t_stop, t_now, t0_sim, measured,
+    step, m_ptr, d_ptr, n_sub, h, k0, k1, n, t_stop, t_now, t0_sim, measured, step_last, sensed,
     qpos, qvel, ctrl_all, act, warn, warn0,
     hq, sq, hd, sd, L0, noise, ratio, z, zk,
     q, qd, qm, qdm, lo, hi, c, tau_app, obs_state, ad_state,
@@ -106,18 +106,24 @@ def block_kernel(
     after MuJoCo time ``t_stop`` [s], and row n gets no physics step. Each row: sense, the
     compiled control step, actuate, log, ``n_sub`` calls ``step(m_ptr, d_ptr)``.
     ``t_now``: MuJoCo's time at row k0 [s] (advanced by ``h`` per physics step, as MuJoCo
-    does). ``obs_state`` / ``ad_state``: the observers' states told the applied torque
-    (size 1: none). ``warn0``: the counters at the run's start. Writes out = [rows
-    logged, MuJoCo time after them, singular steps]; returns DONE, WARNING (a counter
-    differs from warn0 after the row's physics step), NON_FINITE_STATE (the step left
-    qpos or qvel non-finite) or the controller's status at the row it stopped at (that
-    row not logged). With ``ev_on``, the grasp's hook runs first in each row
+    does). ``measured``: the integral's measured pose is updated. ``step_last``: step
+    after row k1 - 1 too. ``sensed``: the caller has sensed row k0 (q, qd, qm, qdm hold
+    it; the noise rows start at row k0 + 1). ``obs_state`` / ``ad_state``: the observers'
+    states told the applied torque (size 1: none). ``warn0``: the counters at the run's
+    start. With ``ev_on``, the grasp's hook runs first in each row
     (:func:`~octarm_mj.scenarios.events_compiled.grasp_row`, its arrays the last
-    arguments); HANDBACK: it handed the row (not logged) to Python; AT_STOP_TIME: the
-    row is at or after ``t_stop``."""
+    arguments).
+
+    Writes out = [rows logged, MuJoCo time after them, singular steps, MuJoCo time of the
+    last row begun]. Returns DONE; WARNING (a counter differs from warn0 after the row's
+    physics step); NON_FINITE_STATE (the step left qpos or qvel non-finite); HANDBACK
+    (the grasp's hook handed the row, not logged, to Python); AT_STOP_TIME (the row is at
+    or after ``t_stop``); MEASURE_ERROR (the measured pose failed; the row not logged);
+    or the controller's status at the row it stopped at (that row not logged)."""
     n_sing = 0
     k = k0
     t = t_now
+    t_row = t_now
     code = DONE
     while k < k1:
         if not (t < t_stop):
@@ -147,11 +153,13 @@ def block_kernel(
         ):
             code = HANDBACK
             break
-        if noise:
-            row = z[zk + (k - k0)]
-        else:
-            row = q
-        _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, row, q, qd, qm, qdm)
+        t_row = t
+        if not (sensed and k == k0):  # (else the caller has sensed row k0)
+            if noise:
+                row = z[zk + (k - k0) - (1 if sensed else 0)]
+            else:
+                row = q
+            _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, row, q, qd, qm, qdm)
         if k > k0:
             cp[1] = 1.0  # the previous step succeeded: lookahead may use its acceleration
         status = fused_kernel(
@@ -220,7 +228,7 @@ def block_kernel(
             l_qdhat[k, i] = qd[i]
             l_qmeas[k, i] = qm[i]
             l_tau[k, i] = tau[i]
-        if k == n:
+        if k == n or (k == k1 - 1 and not step_last):
             k += 1
             break
         for _ in range(n_sub):
@@ -240,6 +248,7 @@ def block_kernel(
     out[0] = k - k0
     out[1] = t
     out[2] = n_sing
+    out[3] = t_row
     return code
 
 
@@ -259,7 +268,7 @@ class Blocks:
         self.hinge_qpos = np.ascontiguousarray(ix.hinge_qpos)
         self.u_pose = np.zeros(1)
         self.logs = tuple(log[key] for key in _LOG_KEYS) + (u_arr, sing)
-        self.out = np.zeros(3)
+        self.out = np.zeros(4)
         self.t_row = self.t_after = 0.0
         self._status_args: tuple = ()
         self._measure_row = 0
@@ -275,7 +284,16 @@ class Blocks:
             return None
         return Blocks(model, data, controller, io, log, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
 
-    def run(self, k: int, k1: int, t_stop: float, events: tuple | None = None) -> tuple[int, int] | None:
+    def run(
+        self,
+        k: int,
+        k1: int,
+        t_stop: float,
+        events: tuple | None = None,
+        *,
+        step: bool = True,
+        sensed: bool = False,
+    ) -> tuple[int, int] | None:
         """Rows k .. k1 - 1 (fewer: see :func:`block_kernel`); returns (rows logged, code),
         or None when the controller's components need the Python path (a component of
         the user's own, a steered trajectory shift).
@@ -287,7 +305,7 @@ class Blocks:
             return None
         io = self.io
         z, zk, avail = io.noise_rows()
-        k1 = min(k1, k + MAX_BLOCK, k + avail)
+        k1 = min(k1, k + MAX_BLOCK, k + avail + (1 if sensed else 0))
         plan.cp[1] = 1.0 if c.n_calls > 0 else 0.0
         self.u_pose[0] = c.u
         ob, ad = c.observer, c.adaptation
@@ -296,7 +314,7 @@ class Blocks:
         d = self.data
         code = block_kernel(  # type: ignore[call-arg]
             self.step, self.ptrs[0], self.ptrs[1], self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
-            self.t0_sim, integ is not None and integ.measured,
+            self.t0_sim, integ is not None and integ.measured, step, sensed,
             d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
             hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
             io.q, io.qd, io.qm, io.qdm, io.lo, io.hi, io.ctrl, io.tau_applied,
@@ -306,7 +324,8 @@ class Blocks:
         )  # fmt: skip
         rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
         code = int(code)
-        io.consume(rows + (1 if code >= 0 or code == MEASURE_ERROR else 0))
+        touched = rows + (1 if code >= 0 or code == MEASURE_ERROR else 0)
+        io.consume(touched - (1 if sensed and touched > 0 else 0))
         c.used_compiled = True
         if code >= 0 and code != NON_FINITE_TORQUE:  # the failed call kept no record
             c.n_calls += rows
@@ -331,16 +350,13 @@ class Blocks:
             self._measure_row = k + rows
         return rows, code
 
+    def warm(self) -> None:
+        """Compile the kernel (a stretch of no rows) before the run is timed."""
+        self.run(0, 0, 0.0, None, step=False)
+
     def _last_row_time(self, k: int, rows: int, t_end: float) -> float:
         """MuJoCo's time at the last row logged (before its physics step)."""
-        if rows == 0:
-            return t_end
-        if k + rows - 1 == self.n:
-            return t_end  # row n has no step
-        t = t_end
-        for _ in range(self.n_sub):
-            t -= self.h
-        return t
+        return t_end if rows == 0 else float(self.out[3])
 
     def measure_message(self) -> str:
         """The text of the error the integral's measured pose raised (the Python path's)."""

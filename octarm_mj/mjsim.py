@@ -177,9 +177,17 @@ def run_mujoco(
 
         bar = tqdm(total=n, unit="step", mininterval=1.0, desc="mujoco")
     base_warn = {i: int(data.warning[i].number) for i in range(len(data.warning))}
+    blocks = _Blocks.make(model, data, controller, io, L, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
+    if blocks is not None and delay_steps:
+        blocks = None
     if controller is not None:
-        # Compile the numba kernels (first call only) on a copy, outside the timed loop.
-        warm_up(controller, *estimate(model, data))
+        # Compile the numba kernels (first call only), outside the timed loop: the
+        # compiled stretches' kernel, which also runs the control of the steps that need
+        # Python, or else torque() on a copy of the controller.
+        if blocks is not None:
+            blocks.warm()
+        else:
+            warm_up(controller, *estimate(model, data))
         spare = PlantIO(model, snr_db=snr_db, seed=0)  # the same for the loop's own kernels
         spare.sense(data)
         spare.applied(spare.actuate(np.zeros(6)))
@@ -214,11 +222,10 @@ def run_mujoco(
     texts: list[str] = []
     prev_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(texts.append)
-    blocks = _Blocks.make(model, data, controller, io, L, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
     # A hook with compiled events (the grasp's) decides per step inside the stretch; the
     # run's stop() may then change only where the hook runs in Python (its transitions).
     compiled_events = getattr(on_step, "compiled_events", None)
-    blocks_on = blocks is not None and delay_steps == 0 and (stop is None or compiled_events is not None)
+    blocks_on = blocks is not None and (stop is None or compiled_events is not None)
     quiet_until = getattr(on_step, "quiet_until", None)
     t_quiet = math.inf if (on_step is None or compiled_events is not None) else -math.inf
     compiled_rows = 0
@@ -294,7 +301,15 @@ def run_mujoco(
                         phase = int(ph)
                     if quiet_until is not None:
                         t_quiet = quiet_until(t)
-                if controller is not None:
+                fast = None
+                if blocks is not None:  # this step's control through the compiled kernel
+                    fast = blocks.run(k, k + 1, math.inf, None, step=False, sensed=True)
+                if fast is not None and blocks is not None:
+                    if fast[1] >= 0 or fast[1] == MEASURE_ERROR:
+                        err = blocks.message(fast[1]) if fast[1] >= 0 else blocks.measure_message()
+                        raise ValueError(err)
+                    tau, qm = controller._tau.copy(), io.qm  # type: ignore[union-attr]
+                elif controller is not None:
                     qm, qdm = io.qm, io.qdm
                     tau = controller.torque(t - t0_sim, qm, qdm)
                     c = io.actuate(tau)

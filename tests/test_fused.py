@@ -286,11 +286,14 @@ def test_a_whole_grasp_compiled_equals_python(monkeypatch):
     # The default grasp on MuJoCo (approach with the stiffness identification, contact,
     # wrap with the curl, integral action on the measured pose, the hold test), every
     # control step checked.
+    from octarm_mj import loop
     from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios.grasp import run_grasp
 
     shadow = Shadow()
     monkeypatch.setattr(TaskSpaceController, "torque", lambda self, t, q, qd: shadow(self, t, q, qd))
+    # every step through torque(): the loop without its compiled stretches
+    monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
     log, ev, _, _ = run_grasp(EpisodeConfig(scenario="grasp", grip_test=False))
     assert log.status in ("ok", "stopped"), log.message
     assert ev.t_hold_end is not None  # the hold test ran to its end

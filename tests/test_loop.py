@@ -126,3 +126,84 @@ def test_the_calibration_runs_compiled_and_identifies_the_same(monkeypatch):
     b = calibrate_stiffness(cfg, Q_START, gains=GRASP_GAINS, mass_prior=0.85, via=Q_VIA, **times)
     assert a.status == b.status == "ok"
     np.testing.assert_array_equal(a.rho, b.rho)
+
+
+def _grasp(monkeypatch: pytest.MonkeyPatch, compiled: bool, cfg: EpisodeConfig) -> tuple[mjsim.MjLog, Any]:
+    from octarm_mj.scenarios.grasp import run_grasp
+
+    if not compiled:
+        monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
+    log, ev, _, _ = run_grasp(cfg)
+    monkeypatch.undo()
+    return log, ev
+
+
+def _same_grasp(a: tuple[mjsim.MjLog, Any], b: tuple[mjsim.MjLog, Any]) -> None:
+    (log_a, ev_a), (log_b, ev_b) = a, b
+    assert log_a.status == log_b.status
+    for name in LOG_FIELDS:
+        np.testing.assert_array_equal(getattr(log_a, name), getattr(log_b, name), err_msg=name)
+    np.testing.assert_array_equal(ev_a.contact_force, ev_b.contact_force)
+    for name in (
+        "phase", "contact_time", "contact_u", "wrap_deg", "wrap_touch_deg", "wrap_min_during_hold",
+        "moved_before_wrap", "hold_max_disp", "max_penetration", "n_contacts",
+    ):  # fmt: skip
+        assert getattr(ev_a, name) == getattr(ev_b, name), name
+    np.testing.assert_array_equal(ev_a.grip.grip_net_N, ev_b.grip.grip_net_N)
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        # a planned grasp (calibration, the integral on the measured pose) into its hold
+        EpisodeConfig(scenario="grasp", object_x=0.45, object_y=-0.15, cylinder_radius=0.035, duration=8.0),
+        # the default grasp, whole: contact, wrap, hold test, the grip test's ramps
+        EpisodeConfig(scenario="grasp", duration=None),
+    ],
+    ids=["planned", "default"],
+)
+def test_a_compiled_grasp_is_the_python_grasp(monkeypatch, cfg):
+    """The grasp's event hook inside the compiled stretches: the same log and the same
+    event record (contacts, window, wrap, pushes, grip ramps) as the Python loop."""
+    comp = _grasp(monkeypatch, True, cfg)
+    py = _grasp(monkeypatch, False, cfg)
+    _same_grasp(comp, py)
+    assert comp[0].extra["compiled_rows"] > 0.9 * len(comp[0].t)
+
+
+def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
+    """mjraw's reader of mjData agrees with the bindings' views (data.contact, efc_force)
+    at every step of the default grasp's approach and wrap, contacts or none, and its
+    compiled count, positions and forces equal scenarios.contact.arm_contacts'."""
+    from octarm_mj.mjraw import LAYOUTS, RawContacts, raw_arm_contacts
+    from octarm_mj.scenarios import events
+    from octarm_mj.scenarios.contact import arm_contacts
+
+    seen = {"rows": 0, "contacts": 0}
+    orig = events.GraspEvents._update_contacts
+
+    def check(self, data):  # type: ignore[no-untyped-def]
+        raw = RawContacts.make(data)
+        if mujoco.__version__ not in LAYOUTS:
+            assert raw is None
+            return orig(self, data)
+        assert raw is not None and raw.check()
+        n, f = max(data.ncon, 1), self._filter
+        p1, f1, p2, f2 = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(n)
+        m1, d1 = raw_arm_contacts(
+            raw.ncon, raw.contact, raw.efc_force, raw.lay, f.cylinder, f.arm, f.elliptic, p1, f1
+        )
+        m2, d2 = arm_contacts(self.model, data, f, p2, f2)
+        assert (m1, d1) == (m2, d2)
+        np.testing.assert_array_equal(p1[:m1], p2[:m2])
+        np.testing.assert_array_equal(f1[:m1], f2[:m2])
+        seen["rows"] += 1
+        seen["contacts"] += m1 > 0
+        return orig(self, data)
+
+    monkeypatch.setattr(events.GraspEvents, "_update_contacts", check)
+    monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
+    from octarm_mj.scenarios.grasp import run_grasp
+
+    run_grasp(EpisodeConfig(scenario="grasp", duration=4.0))
+    assert seen["rows"] == 4001 and seen["contacts"] > 100  # 236 rows with contacts

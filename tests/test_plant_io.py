@@ -250,7 +250,7 @@ def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     # 4 s of the default grasp (approach, contact at 2.4 s, wrap) with noise, the
     # stiffness identification and the contact events: every logged torque, control
     # and state equal to the Python path's, exactly.
-    from octarm_mj import plant_io
+    from octarm_mj import loop, plant_io
     from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios import events
     from octarm_mj.scenarios.grasp import run_grasp
@@ -268,6 +268,8 @@ def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     monkeypatch.setattr(plant_io.PlantIO, "actuate", _ref_actuate)
     monkeypatch.setattr(plant_io.PlantIO, "applied", _ref_applied)
     monkeypatch.setattr(events, "arm_contacts", _ref_arm_contacts)
+    # the reference runs the Python loop, step by step (no compiled stretches)
+    monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
     slow, ev_slow, _, _ = run_grasp(cfg)
     assert ev_fast.contact_time is not None and ev_fast.contact_time == ev_slow.contact_time
     for name in ("tau", "ctrl", "qpos", "qvel", "q_meas", "x_mj"):
