@@ -82,6 +82,26 @@ def mj_step_function() -> Any:
     return _STEP
 
 
+_CLOCK: Any = None
+
+
+def clock_function() -> Any:
+    """libc's ``clock_gettime`` as a ctypes function (clock id, timespec*), or None."""
+    global _CLOCK
+    if _CLOCK is None:
+        try:
+            fn = ctypes.CDLL(None).clock_gettime
+        except (OSError, AttributeError):
+            return None
+        fn.argtypes = [ctypes.c_int, ctypes.c_void_p]
+        fn.restype = ctypes.c_int
+        _CLOCK = fn
+    return _CLOCK
+
+
+CLOCK_MONOTONIC = 1  # Linux's id; time.perf_counter's clock
+
+
 def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
     """The raw mjModel* and mjData* of the bindings' objects."""
     return int(model._address), int(data._address)
@@ -89,7 +109,8 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
 
 @njit(cache=True)
 def block_kernel(
-    step, m_ptr, d_ptr, n_sub, h, k0, k1, n, t_stop, t_now, t0_sim, measured, step_last, sensed,
+    step, clock, tspec, tspec_ptr, m_ptr, d_ptr, n_sub, h, k0, k1, n,
+    t_stop, t_now, t0_sim, measured, step_last, sensed,
     qpos, qvel, ctrl_all, act, warn, warn0,
     hq, sq, hd, sd, L0, noise, ratio, z, zk,
     q, qd, qm, qdm, lo, hi, c, tau_app, obs_state, ad_state,
@@ -115,15 +136,18 @@ def block_kernel(
     arguments).
 
     Writes out = [rows logged, MuJoCo time after them, singular steps, MuJoCo time of the
-    last row begun]. Returns DONE; WARNING (a counter differs from warn0 after the row's
-    physics step); NON_FINITE_STATE (the step left qpos or qvel non-finite); HANDBACK
-    (the grasp's hook handed the row, not logged, to Python); AT_STOP_TIME (the row is at
-    or after ``t_stop``); MEASURE_ERROR (the measured pose failed; the row not logged);
-    or the controller's status at the row it stopped at (that row not logged)."""
+    last row begun, wall time in ``step`` [s]] (``clock(CLOCK_MONOTONIC, tspec_ptr)``
+    fills ``tspec``, the timespec at that address). Returns DONE; WARNING (a counter
+    differs from warn0 after the row's physics step); NON_FINITE_STATE (the step left
+    qpos or qvel non-finite); HANDBACK (the grasp's hook handed the row, not logged, to
+    Python); AT_STOP_TIME (the row is at or after ``t_stop``); MEASURE_ERROR (the
+    measured pose failed; the row not logged); or the controller's status at the row it
+    stopped at (that row not logged)."""
     n_sing = 0
     k = k0
     t = t_now
     t_row = t_now
+    phys = 0.0
     code = DONE
     while k < k1:
         if not (t < t_stop):
@@ -231,9 +255,13 @@ def block_kernel(
         if k == n or (k == k1 - 1 and not step_last):
             k += 1
             break
+        clock(CLOCK_MONOTONIC, tspec_ptr)
+        c0 = tspec[0] + 1e-9 * tspec[1]
         for _ in range(n_sub):
             step(m_ptr, d_ptr)
             t += h
+        clock(CLOCK_MONOTONIC, tspec_ptr)
+        phys += (tspec[0] + 1e-9 * tspec[1]) - c0
         k += 1
         changed = False
         for i in range(warn.shape[0]):
@@ -249,6 +277,7 @@ def block_kernel(
     out[1] = t
     out[2] = n_sing
     out[3] = t_row
+    out[4] = phys
     return code
 
 
@@ -268,7 +297,11 @@ class Blocks:
         self.hinge_qpos = np.ascontiguousarray(ix.hinge_qpos)
         self.u_pose = np.zeros(1)
         self.logs = tuple(log[key] for key in _LOG_KEYS) + (u_arr, sing)
-        self.out = np.zeros(4)
+        self.out = np.zeros(5)
+        self.clock = clock_function()
+        self.ts = np.zeros(2, dtype=np.int64)
+        self.ts_ptr = int(self.ts.ctypes.data)
+        self.physics_s = 0.0
         self.t_row = self.t_after = 0.0
         self._status_args: tuple = ()
         self._measure_row = 0
@@ -280,7 +313,11 @@ class Blocks:
         may change what a step does, so it keeps the Python loop)."""
         from .controller import TaskSpaceController
 
-        if mj_step_function() is None or type(controller) is not TaskSpaceController:
+        if (
+            mj_step_function() is None
+            or clock_function() is None
+            or type(controller) is not TaskSpaceController
+        ):
             return None
         return Blocks(model, data, controller, io, log, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
 
@@ -313,7 +350,8 @@ class Blocks:
         hq, sq, hd, sd = io._idx
         d = self.data
         code = block_kernel(  # type: ignore[call-arg]
-            self.step, self.ptrs[0], self.ptrs[1], self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
+            self.step, self.clock, self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1],
+            self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
             self.t0_sim, integ is not None and integ.measured, step, sensed,
             d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
             hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
@@ -323,6 +361,7 @@ class Blocks:
             events is not None, *(events if events is not None else _NO_EVENTS),
         )  # fmt: skip
         rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
+        self.physics_s += float(self.out[4])
         code = int(code)
         touched = rows + (1 if code >= 0 or code == MEASURE_ERROR else 0)
         io.consume(touched - (1 if sensed and touched > 0 else 0))

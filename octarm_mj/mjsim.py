@@ -207,7 +207,7 @@ def run_mujoco(
             message=msg,
             wall_s=time.perf_counter() - wall0,
             warnings=mujoco_warnings(data),
-            physics_s=physics_s,
+            physics_s=physics_s + (blocks.physics_s if blocks is not None else 0.0),
             extra={"compiled_rows": compiled_rows} if compiled_rows else {},
             **{kk: v[:m] for kk, v in L.items()},
         )

@@ -306,12 +306,15 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
             raise RuntimeError("simulated crash")
         return orig(self, t, *a)
 
+    orig_compiled = GraspEvents.compiled_events
     GraspEvents.__call__ = boom
+    GraspEvents.compiled_events = lambda self, data: None  # type: ignore[method-assign]  # every step in Python
     try:
         with pytest.raises(RuntimeError, match="simulated crash"):
             run_episode(EpisodeConfig(scenario="grasp", duration=3.0), out=str(tmp_path))
     finally:
         GraspEvents.__call__ = orig
+        GraspEvents.compiled_events = orig_compiled  # type: ignore[method-assign]
     from octarm_mj.scenarios.base import load_partial_log
 
     assert not (tmp_path / "log.npz").exists() and len(list(tmp_path.glob("log.part*.npz"))) == 1
