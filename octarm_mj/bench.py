@@ -1,11 +1,8 @@
-"""Benchmark: ``python -m octarm_mj.bench [--quick]``.
+"""Benchmark: ``python -m octarm_mj.bench [--quick]`` (docs/performance.md).
 
-Prints the median time per call of the analytic model's functions and of one whole
-controller step (model terms + control law + sub-task), the MuJoCo costs per control and
-per physics step, and the real-time factor of the ``grasp`` scenario without video for
-N = 5, 10, 20, 40 segments per section. Timings are medians over repeats of
-``timeit`` batches on this machine; the first call of each compiled kernel is excluded.
-"""
+Medians over repeated ``timeit`` batches (first calls of compiled kernels excluded) of the
+analytic model, the controller step and the MuJoCo steps; the grasp's real-time factor for
+N = 5-40; its loop against the same physics replayed open-loop; video and sweep costs."""
 
 from __future__ import annotations
 
@@ -19,6 +16,7 @@ import numpy as np
 
 from . import ArmParams, Gains, TaskSpaceController, coriolis, jacobian, mass_matrix, pose
 from .adaptation import AdaptationGains
+from .bench_loop import loop_ratios
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
 from .law import law_kernel as _law
 from .observer import ObserverGains
@@ -211,77 +209,6 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
     return out
 
 
-def loop_ratios(*, control_hz: tuple[float, ...] = (1000.0, 500.0)) -> list[dict]:
-    """The default grasp (N = 10, no video, no checkpoints) per control rate: the loop's
-    wall time against the same physics replayed open-loop (the logged controls and
-    external forces through bare ``mj_step``, which reproduces the run exactly), the
-    physics cost per step by phase, and the real-time factor."""
-    import mujoco
-
-    from .config import EpisodeConfig
-    from .hardware import qpos_from_q
-    from .scenarios.design import GraspTuning
-    from .scenarios.events import PHASES, GraspEvents
-    from .scenarios.grasp import build_grasp_model, run_grasp
-
-    out = []
-    for hz in control_hz:
-        cfg = EpisodeConfig(scenario="grasp", control_hz=hz)
-        forces: list[np.ndarray] = []
-
-        class Recorded(GraspEvents):
-            forces: list[np.ndarray]
-
-            def __call__(self, t, model, data, ctrl):  # type: ignore[no-untyped-def]
-                ph = super().__call__(t, model, data, ctrl)
-                self.forces.append(data.xfrc_applied.copy())
-                return ph
-
-        Recorded.forces = forces
-
-        def events(model, params, tuning, cyl, c=cfg):  # type: ignore[no-untyped-def]
-            return Recorded(model, params, tuning, cyl, switch_at=c.switch_at, grip_test=c.grip_test)
-
-        log, ev, _, model = run_grasp(cfg, events=events)
-        _, _, _, q0, _ = build_grasp_model(cfg, GraspTuning())
-        data = mujoco.MjData(model)
-        mujoco.mj_resetDataKeyframe(model, data, 0)
-        data.qpos[:] = qpos_from_q(model, q0, qpos=data.qpos)
-        mujoco.mj_forward(model, data)
-        n_sub = int(round(1.0 / hz / model.opt.timestep))
-        steps = len(log.t) - 1
-        per_step = np.zeros(steps)
-        wall0 = time.perf_counter()
-        for k in range(steps):
-            t0 = time.perf_counter()
-            data.ctrl[:] = log.ctrl[k]
-            data.xfrc_applied[:] = forces[k]
-            mujoco.mj_step(model, data, n_sub)
-            per_step[k] = time.perf_counter() - t0
-        replay = time.perf_counter() - wall0
-        same = bool(np.array_equal(data.qpos, log.qpos[steps]))
-        phase = log.phase[:steps]
-        by_phase = {
-            PHASES[i]: float(np.median(per_step[phase == i]) / n_sub * 1e6)
-            for i in range(len(PHASES))
-            if np.any(phase == i)
-        }
-        out.append(
-            {
-                "control_hz": hz,
-                "sim_s": float(log.t[-1] - log.t[0]),
-                "loop_s": log.wall_s,
-                "physics_in_loop_s": log.physics_s,
-                "replay_s": replay,
-                "replay_identical": same,
-                "physics_us_by_phase": by_phase,
-                "outcome": f"wrap {ev.wrap_deg:.0f} deg, hold {1e3 * ev.hold_max_disp:.2f} mm, "
-                f"penetration {1e3 * ev.max_penetration:.2f} mm",
-            }
-        )
-    return out
-
-
 def video_cost(frames: int = 60) -> float:
     """Seconds of rendering (in this process, EGL/OSMesa, with overlay and encoding) per
     simulated second of a 30 fps grasp video."""
@@ -369,10 +296,11 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
         print(
-            "\n| control rate | loop / open-loop replay | loop / physics in the loop | "
-            "physics us per 1 ms step: approach (free), wrap, hold test, grip test | grasp RTF | outcome |"
+            "\n| control rate | loop / open-loop replay | Python loop / replay | loop / physics in the "
+            "loop | physics us per 1 ms step: approach (free), wrap, hold test, grip test | grasp RTF "
+            "| outcome |"
         )
-        print("|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|")
         for r in loop_ratios():
             ph = r["physics_us_by_phase"]
             cells = ", ".join(
@@ -381,7 +309,8 @@ def main(argv: list[str] | None = None) -> int:
             same = "" if r["replay_identical"] else " (replay differs!)"
             print(
                 f"| {r['control_hz']:.0f} Hz | {r['loop_s'] / r['replay_s']:.2f}{same} | "
-                f"{r['loop_s'] / r['physics_in_loop_s']:.2f} | {cells} | {r['sim_s'] / r['loop_s']:.2f} | "
+                f"{r['python_loop_s'] / r['replay_s']:.2f} | {r['loop_s'] / r['physics_in_loop_s']:.2f} | "
+                f"{cells} | {r['sim_s'] / r['loop_s']:.2f} | "
                 f"{r['outcome']} |",
                 flush=True,
             )
