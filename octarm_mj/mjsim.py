@@ -181,13 +181,13 @@ def run_mujoco(
     if blocks is not None and delay_steps:
         blocks = None
     if controller is not None:
-        # Compile the numba kernels (first call only), outside the timed loop: the
-        # compiled stretches' kernel, which also runs the control of the steps that need
-        # Python, or else torque() on a copy of the controller.
+        # Compile the numba kernels (first call only), outside the timed loop: torque()
+        # on a copy of the controller, then the compiled stretches' kernel, which calls
+        # the same compiled step (compiling that step first and linking it takes a
+        # third less time than compiling it as the stretches' callee).
+        warm_up(controller, *estimate(model, data))
         if blocks is not None:
             blocks.warm()
-        else:
-            warm_up(controller, *estimate(model, data))
         spare = PlantIO(model, snr_db=snr_db, seed=0)  # the same for the loop's own kernels
         spare.sense(data)
         spare.applied(spare.actuate(np.zeros(6)))
