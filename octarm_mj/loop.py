@@ -20,23 +20,21 @@ in ``/proc/self/maps``, gets the compiled stretches; elsewhere the loop stays in
 
 from __future__ import annotations
 
-import ctypes
 import math
-import os
 from typing import Any, Protocol
 
-import mujoco
 import numpy as np
 from numba import njit
 
 from .fused import NON_FINITE_TORQUE, STATUS_OK, fused_kernel
 from .hardware import material_pose_gather
 from .kinematics import _many
+from .mjraw import CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
 from .plant_io import _actuate, _applied, _sense
 from .scenarios.events_compiled import grasp_row
 from .validation import all_finite
 
-__all__ = ["MAX_BLOCK", "Blocks", "QuietHook", "block_kernel", "mj_step_function"]
+__all__ = ["MAX_BLOCK", "Blocks", "QuietHook", "block_kernel"]
 
 MAX_BLOCK = 50  # control steps per compiled call at most (Ctrl-C and progress stay responsive)
 # block_kernel's stop codes (>= 0: the controller's status of the step it stopped at)
@@ -52,59 +50,6 @@ class QuietHook(Protocol):
         """The earliest time [s] (MuJoCo's clock) at which the hook must be called again,
         given it was just called at ``t``; calls before then would do nothing."""
         ...
-
-
-_STEP: Any = None
-_STEP_SEARCHED = False
-
-
-def mj_step_function() -> Any:
-    """``mj_step`` of the ``libmujoco`` the bindings loaded, as a ctypes function taking
-    (mjModel*, mjData*), or None where that library cannot be found (not Linux)."""
-    global _STEP, _STEP_SEARCHED
-    if not _STEP_SEARCHED:
-        _STEP_SEARCHED = True
-        path = None
-        try:
-            with open(f"/proc/{os.getpid()}/maps") as f:
-                for line in f:
-                    name = line.rsplit(None, 1)[-1]
-                    if os.path.basename(name).startswith("libmujoco.so"):
-                        path = name
-                        break
-        except OSError:
-            path = None
-        if path is not None:
-            fn = ctypes.CDLL(path).mj_step
-            fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-            fn.restype = None
-            _STEP = fn
-    return _STEP
-
-
-_CLOCK: Any = None
-
-
-def clock_function() -> Any:
-    """libc's ``clock_gettime`` as a ctypes function (clock id, timespec*), or None."""
-    global _CLOCK
-    if _CLOCK is None:
-        try:
-            fn = ctypes.CDLL(None).clock_gettime
-        except (OSError, AttributeError):
-            return None
-        fn.argtypes = [ctypes.c_int, ctypes.c_void_p]
-        fn.restype = ctypes.c_int
-        _CLOCK = fn
-    return _CLOCK
-
-
-CLOCK_MONOTONIC = 1  # Linux's id; time.perf_counter's clock
-
-
-def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
-    """The raw mjModel* and mjData* of the bindings' objects."""
-    return int(model._address), int(data._address)
 
 
 @njit(cache=True)

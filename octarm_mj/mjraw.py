@@ -1,4 +1,10 @@
-"""MuJoCo's contacts read inside compiled code, straight from ``mjData``.
+"""MuJoCo from compiled code: ``mj_step`` and a clock as ctypes functions, and the
+contacts read straight from ``mjData``.
+
+:func:`mj_step_function` is the ``mj_step`` of the ``libmujoco`` the Python bindings loaded
+(the same library, so the same global state: warning handlers, plugins), found in
+``/proc/self/maps``; :func:`clock_function` is libc's ``clock_gettime``. Compiled code
+takes both as arguments (first-class functions), so it stays cacheable.
 
 The Python bindings build their views of ``data.contact`` and ``data.efc_force`` anew on
 every access, and ``data.ncon`` is not an array, so compiled code cannot follow them from
@@ -14,6 +20,7 @@ the loop stays in Python.
 from __future__ import annotations
 
 import ctypes
+import os
 from typing import Any
 
 import mujoco
@@ -21,7 +28,15 @@ import numpy as np
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
-__all__ = ["LAYOUTS", "RawContacts", "raw_arm_contacts"]
+__all__ = [
+    "CLOCK_MONOTONIC",
+    "LAYOUTS",
+    "RawContacts",
+    "addresses",
+    "clock_function",
+    "mj_step_function",
+    "raw_arm_contacts",
+]
 
 # offsetof(mjData, field) and the mjContact layout [bytes], x86_64 / aarch64 Linux
 LAYOUTS: dict[str, dict[str, int]] = {
@@ -37,6 +52,59 @@ LAYOUTS: dict[str, dict[str, int]] = {
         "c_efc_address": 312,
     },
 }
+
+
+_STEP: Any = None
+_STEP_SEARCHED = False
+
+
+def mj_step_function() -> Any:
+    """``mj_step`` of the ``libmujoco`` the bindings loaded, as a ctypes function taking
+    (mjModel*, mjData*), or None where that library cannot be found (not Linux)."""
+    global _STEP, _STEP_SEARCHED
+    if not _STEP_SEARCHED:
+        _STEP_SEARCHED = True
+        path = None
+        try:
+            with open(f"/proc/{os.getpid()}/maps") as f:
+                for line in f:
+                    name = line.rsplit(None, 1)[-1]
+                    if os.path.basename(name).startswith("libmujoco.so"):
+                        path = name
+                        break
+        except OSError:
+            path = None
+        if path is not None:
+            fn = ctypes.CDLL(path).mj_step
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            fn.restype = None
+            _STEP = fn
+    return _STEP
+
+
+_CLOCK: Any = None
+
+
+def clock_function() -> Any:
+    """libc's ``clock_gettime`` as a ctypes function (clock id, timespec*), or None."""
+    global _CLOCK
+    if _CLOCK is None:
+        try:
+            fn = ctypes.CDLL(None).clock_gettime
+        except (OSError, AttributeError):
+            return None
+        fn.argtypes = [ctypes.c_int, ctypes.c_void_p]
+        fn.restype = ctypes.c_int
+        _CLOCK = fn
+    return _CLOCK
+
+
+CLOCK_MONOTONIC = 1  # Linux's id; time.perf_counter's clock
+
+
+def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
+    """The raw mjModel* and mjData* of the bindings' objects."""
+    return int(model._address), int(data._address)
 
 
 @intrinsic

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from octarm_mj import loop, mjsim
+from octarm_mj import loop, mjraw, mjsim
 from octarm_mj.calibration import calibrate_stiffness
 from octarm_mj.config import EpisodeConfig
 from octarm_mj.hardware import qpos_from_q
@@ -24,7 +24,7 @@ from octarm_mj.scenarios.base import follow_path, path_controller
 from octarm_mj.scenarios.design import GRASP_GAINS
 from octarm_mj.trajectory import ConfigPath
 
-pytestmark = pytest.mark.skipif(loop.mj_step_function() is None, reason="no libmujoco found (not Linux)")
+pytestmark = pytest.mark.skipif(mjraw.mj_step_function() is None, reason="no libmujoco found (not Linux)")
 
 Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])
 Q_VIA = np.array([0.30, 0.27, 0.25, 2.0, -4.0, 3.0])
