@@ -250,6 +250,12 @@ class Blocks:
         self.t_row = self.t_after = 0.0
         self._status_args: tuple = ()
         self._measure_row = 0
+        self.k_start, self.in_call = 0, False
+
+    def rows_logged_by(self, k: int) -> int:
+        """The rows logged before row k, counting those of a compiled call that returned
+        but whose rows the caller has not recorded yet (``in_call``; a Ctrl-C)."""
+        return max(k, self.k_start + int(self.out[0])) if self.in_call else k
 
     @staticmethod
     def make(model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> Blocks | None:  # type: ignore[no-untyped-def]
@@ -294,6 +300,9 @@ class Blocks:
         t_now = float(self.data.time)
         hq, sq, hd, sd = io._idx
         d = self.data
+        self.out[0] = 0.0
+        # until the caller has recorded the rows (clears in_call), a Ctrl-C keeps them too
+        self.k_start, self.in_call = k, True
         code = block_kernel(  # type: ignore[call-arg]
             self.step, self.clock, self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1],
             self.n_sub, self.h, k, k1, self.n, t_stop, t_now,

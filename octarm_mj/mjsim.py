@@ -250,6 +250,7 @@ def run_mujoco(
                     if bar is not None:
                         bar.update(min(rows, n - k))
                     k += rows
+                    blocks.in_call = False
                     r = k - 1  # the last row logged
                     if code >= 0:  # the controller's error at row k (not logged)
                         assert controller is not None
@@ -304,6 +305,7 @@ def run_mujoco(
                 fast = None
                 if blocks is not None:  # this step's control through the compiled kernel
                     fast = blocks.run(k, k + 1, math.inf, None, step=False, sensed=True)
+                    blocks.in_call = False  # (the row is this step's; its record follows)
                 if fast is not None and blocks is not None:
                     if fast[1] >= 0 or fast[1] == MEASURE_ERROR:
                         err = blocks.message(fast[1]) if fast[1] >= 0 else blocks.measure_message()
@@ -380,6 +382,10 @@ def run_mujoco(
                 bar.update(1)
             k += 1
     except KeyboardInterrupt:
+        if blocks is not None:  # a stretch's rows already logged when the Ctrl-C landed
+            k_done = blocks.rows_logged_by(k)
+            phase_arr[k:k_done] = phase
+            k = k_done
         status, last = "interrupted", max(k - 1, -1)
         message = f"t={float(data.time):.4f} s: interrupted"
     finally:

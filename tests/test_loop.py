@@ -207,3 +207,29 @@ def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
 
     run_grasp(EpisodeConfig(scenario="grasp", duration=4.0))
     assert seen["rows"] == 4001 and seen["contacts"] > 100  # 236 rows with contacts
+
+
+def test_a_ctrl_c_at_a_stretchs_return_keeps_its_rows(monkeypatch):
+    """A Ctrl-C that lands as a compiled call returns (where it lands: the call itself
+    cannot be interrupted) keeps the rows that call logged: the log ends at MuJoCo's
+    last logged row, not a stretch earlier."""
+    real = loop.block_kernel
+    calls = {"n": 0}
+
+    def interrupting(*args):  # type: ignore[no-untyped-def]
+        code = real(*args)
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return code
+
+    monkeypatch.setattr(loop, "block_kernel", interrupting)
+    log, ctrl, _ = _run(monkeypatch, True)
+    assert log.status == "interrupted"
+    # calls: the warm-up (no rows), row 0 (the hook's), then stretches of 50 rows: the
+    # 4th call ends at row 100 (without keeping its rows the log would end at row 50)
+    assert len(log.t) == 1 + 2 * loop.MAX_BLOCK
+    # every row kept was logged: finite, and the last one is the state MuJoCo stepped from
+    for name in ("qpos", "qvel", "ctrl", "tau", "x_mj"):
+        assert np.all(np.isfinite(getattr(log, name))), name
+    assert np.all(np.diff(log.t) > 0)
