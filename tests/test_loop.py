@@ -233,3 +233,34 @@ def test_a_ctrl_c_at_a_stretchs_return_keeps_its_rows(monkeypatch):
     for name in ("qpos", "qvel", "ctrl", "tau", "x_mj"):
         assert np.all(np.isfinite(getattr(log, name))), name
     assert np.all(np.diff(log.t) > 0)
+
+
+def test_a_compiled_carry_is_the_python_carry(monkeypatch):
+    """The carry's approach and wrap run compiled (its COMPILED_PHASES), the carry itself
+    step by step: the same log and metrics as the loop stepping in Python throughout."""
+    from octarm_mj.scenarios import grasp
+    from octarm_mj.scenarios.base import run_episode
+
+    def run(compiled: bool) -> tuple[mjsim.MjLog, dict]:
+        logs: list[mjsim.MjLog] = []
+        orig = mjsim.run_mujoco
+
+        def capture(*a: Any, **k: Any) -> mjsim.MjLog:
+            logs.append(orig(*a, **k))
+            return logs[-1]
+
+        monkeypatch.setattr(grasp, "run_mujoco", capture)
+        if not compiled:
+            monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
+        m = run_episode(EpisodeConfig(scenario="carry", duration=9.0))
+        monkeypatch.undo()
+        return logs[-1], m
+
+    (log_c, m_c), (log_p, m_p) = run(True), run(False)
+    for name in LOG_FIELDS:
+        np.testing.assert_array_equal(getattr(log_c, name), getattr(log_p, name), err_msg=name)
+    assert 0.2 * len(log_c.t) < log_c.extra["compiled_rows"] < len(log_c.t)
+    timing = ("wall", "realtime", "video", "plan")
+    assert {k: str(v) for k, v in m_c.items() if not any(s in k for s in timing)} == {
+        k: str(v) for k, v in m_p.items() if not any(s in k for s in timing)
+    }

@@ -82,6 +82,10 @@ class CarryEvents(GraspEvents):
     """The carry's state machine: the grasp's approach and wrap, then carry, release and
     retract (phases ``CARRY_PHASES``). Records the object's path, slip, tilt and release."""
 
+    # The approach and the wrap are the grasp's steps (plus the free arm's estimate, which
+    # only the contact's step, a Python one, leaves behind): the compiled stretches take them.
+    COMPILED_PHASES = (APPROACH, WRAP)
+
     def __init__(
         self,
         model: mujoco.MjModel,

@@ -61,6 +61,9 @@ class GraspEvents:
     force (the hold test's push) [N].
     """
 
+    # the phases whose steps the compiled stretches may take (events_compiled.grasp_row)
+    COMPILED_PHASES: tuple[int, ...] = (APPROACH, WRAP, HOLD, GRIP)
+
     def __init__(
         self,
         model: mujoco.MjModel,
@@ -119,9 +122,14 @@ class GraspEvents:
     def compiled_events(self, data: mujoco.MjData) -> tuple | None:
         """The arrays of :func:`~octarm_mj.scenarios.events_compiled.grasp_row` for one
         compiled stretch of the loop (the state packed into them), or None where the
-        stretch cannot take this hook's steps (a subclass, e.g. the carry's, or MuJoCo's
-        struct not readable). Call :meth:`compiled_done` after the stretch."""
-        if type(self) is not GraspEvents:
+        stretch cannot take this hook's steps (a phase outside ``COMPILED_PHASES``, a
+        subclass that does not declare them, MuJoCo's struct not readable). Call
+        :meth:`compiled_done` after the stretch."""
+        # A subclass (which may change what a step does) runs compiled only in the phases
+        # it declares its steps to be the grasp's own (COMPILED_PHASES in its class body).
+        if type(self) is not GraspEvents and "COMPILED_PHASES" not in type(self).__dict__:
+            return None
+        if self.phase not in self.COMPILED_PHASES:
             return None
         if self._raw is None:
             from ..mjraw import RawContacts
