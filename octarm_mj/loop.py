@@ -29,7 +29,7 @@ from numba import njit
 from .fused import NON_FINITE_TORQUE, STATUS_OK, fused_kernel
 from .hardware import material_pose_gather
 from .kinematics import _many
-from .mjraw import CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
+from .mjraw import ARENA_GUARD, CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
 from .plant_io import _actuate, _applied, _sense
 from .scenarios.events_compiled import grasp_row
 from .validation import all_finite
@@ -232,6 +232,7 @@ class Blocks:
 
     def __init__(self, model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> None:  # type: ignore[no-untyped-def]
         self.step = mj_step_function()
+        self.narena = int(model.narena)
         self.ptrs = addresses(model, data)
         self.data, self.controller, self.io = data, controller, io
         self.n_sub, self.h, self.n, self.t0_sim = n_sub, float(model.opt.timestep), n, t0_sim
@@ -291,6 +292,9 @@ class Blocks:
         integ = c.integral
         if plan is None or plan._shifts:
             return None
+        d = self.data
+        if d.maxuse_arena + d.maxuse_stack > ARENA_GUARD * self.narena:
+            return None  # (see mjraw.mj_step_function: a fatal error must reach Python)
         io = self.io
         z, zk, avail = io.noise_rows()
         k1 = min(k1, k + MAX_BLOCK, k + avail + (1 if sensed else 0))

@@ -29,6 +29,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 __all__ = [
+    "ARENA_GUARD",
     "CLOCK_MONOTONIC",
     "LAYOUTS",
     "RawContacts",
@@ -54,31 +55,39 @@ LAYOUTS: dict[str, dict[str, int]] = {
 }
 
 
+# The loop's compiled stretches run while MuJoCo's arena use (its peak, stack included)
+# stays below this fraction of the model's arena; beyond, the Python loop (where a fatal
+# error is a mujoco.FatalError) takes over.
+ARENA_GUARD = 0.5
+
 _STEP: Any = None
 _STEP_SEARCHED = False
 
 
 def mj_step_function() -> Any:
     """``mj_step`` of the ``libmujoco`` the bindings loaded, as a ctypes function taking
-    (mjModel*, mjData*), or None where that library cannot be found (not Linux)."""
+    (mjModel*, mjData*), or None where that library cannot be found (not Linux).
+
+    Called this way, a MuJoCo *fatal* error (``mju_error``, e.g. the arena out of memory)
+    is not turned into ``mujoco.FatalError``: MuJoCo's default handler ends the process.
+    The loop therefore leaves the compiled stretches once the arena has been half full
+    (:data:`ARENA_GUARD`)."""
     global _STEP, _STEP_SEARCHED
     if not _STEP_SEARCHED:
         _STEP_SEARCHED = True
-        path = None
         try:
             with open(f"/proc/{os.getpid()}/maps") as f:
                 for line in f:
-                    name = line.rsplit(None, 1)[-1]
+                    fields = line.split(None, 5)  # the path (6th field) may hold spaces
+                    name = fields[5].strip() if len(fields) == 6 else ""
                     if os.path.basename(name).startswith("libmujoco.so"):
-                        path = name
+                        fn = ctypes.CDLL(name).mj_step
+                        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+                        fn.restype = None
+                        _STEP = fn
                         break
-        except OSError:
-            path = None
-        if path is not None:
-            fn = ctypes.CDLL(path).mj_step
-            fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-            fn.restype = None
-            _STEP = fn
+        except (OSError, AttributeError):
+            _STEP = None
     return _STEP
 
 

@@ -124,7 +124,9 @@ def run_mujoco(
         on_frame: ``g(t, model, data, phase)`` called every ``frame_dt`` [s] (video).
         progress: show a progress bar.
         stop: ``h() -> reason | None`` checked after every control step; a reason ends
-            the run early with status "stopped" (e.g. an early success criterion).
+            the run early with status "stopped" (e.g. an early success criterion). With
+            a hook that has compiled events (the grasp's), only after the steps the hook
+            makes in Python: stop() may change only there.
         delay_steps: actuator delay in control periods (the controls computed at step k
             reach the motors at step k + delay_steps; zeros before).
         on_checkpoint: called with the log so far (status "running") every
@@ -288,7 +290,7 @@ def run_mujoco(
                             break
                     if k > n:
                         break
-                    if on_checkpoint is not None and k % every == 0:
+                    if on_checkpoint is not None and rows > 0 and k % every == 0:
                         on_checkpoint(_make_log(k, "running", ""))
                     if rows > 0 and code in (DONE, WARNING):
                         continue

@@ -131,7 +131,7 @@ class GraspEvents:
             return None
         if self.phase not in self.COMPILED_PHASES:
             return None
-        if self._raw is None:
+        if self._raw is None or (self._raw and self._raw.data is not data):
             from ..mjraw import RawContacts
 
             self._raw = RawContacts.make(data) or False
