@@ -116,26 +116,22 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
     return int(model._address), int(data._address)
 
 
-@intrinsic
-def _f64_ptr(typingctx: Any, addr: Any) -> Any:
-    """An int64 address as a float64 pointer (for numba.carray)."""
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_cast(dtype: Any) -> Any:
+    """An intrinsic casting an int64 address to a pointer to ``dtype`` (for numba.carray)."""
 
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    def cast(typingctx: Any, addr: Any) -> Any:
+        sig = types.CPointer(dtype)(types.int64)
 
-    return sig, codegen
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+        return sig, codegen
+
+    return intrinsic(cast)
 
 
-@intrinsic
-def _i32_ptr(typingctx: Any, addr: Any) -> Any:
-    """An int64 address as an int32 pointer (for numba.carray)."""
-    sig = types.CPointer(types.int32)(types.int64)
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return sig, codegen
+_f64_ptr = _pointer_cast(types.float64)
+_i32_ptr = _pointer_cast(types.int32)
 
 
 class RawContacts:

@@ -214,6 +214,29 @@ def run_mujoco(
             **{kk: v[:m] for kk, v in L.items()},
         )
 
+    def _after_step(r: int, t_row: float, t_expect: float) -> str | None:
+        """Why the physics step after row r (at MuJoCo time t_row, expected to end at
+        t_expect) ends the run, or None. MuJoCo resets the state (time too) on a bad
+        acceleration; the counters are read every 50 steps and at any sign of trouble
+        (they are slow to read)."""
+        reset = abs(data.time - t_expect) > 1e-6
+        new_warn = {}
+        if reset or r % 50 == 0:
+            new_warn = {
+                mujoco.mjtWarning(i).name: int(data.warning[i].number) - base_warn[i]
+                for i in range(len(data.warning))
+                if int(data.warning[i].number) > base_warn[i]
+            }
+        if new_warn or reset:
+            # (MuJoCo has reset data.time on a bad acceleration: report the row's time.)
+            msg = f"t={t_row:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
+            if texts:
+                msg += f" ({texts[-1].split('. The simulation')[0]})"
+            return msg
+        if not (all_finite(data.qpos) and all_finite(data.qvel)):
+            return f"t={data.time:.4f} s: non-finite state"
+        return None
+
     l_qpos, l_qvel, l_ctrl = L["qpos"], L["qvel"], L["ctrl"]
     xpos, qpos = data.xpos, data.qpos  # views of MuJoCo's arrays, updated in place
     point_body, hinge_qpos = np.ascontiguousarray(ix.point_body), np.ascontiguousarray(ix.hinge_qpos)
@@ -270,23 +293,9 @@ def run_mujoco(
                         # The row's step changed a warning counter: the Python loop's checks
                         # decide, and the rest of the run stays in Python.
                         blocks_on = False
-                        t_expect = blocks.t_after
-                        suspicious = abs(data.time - t_expect) > 1e-6 or r % 50 == 0
-                        new_warn = {}
-                        if suspicious:
-                            new_warn = {
-                                mujoco.mjtWarning(i).name: int(data.warning[i].number) - base_warn[i]
-                                for i in range(len(data.warning))
-                                if int(data.warning[i].number) > base_warn[i]
-                            }
-                        if new_warn or abs(data.time - t_expect) > 1e-6:
-                            status, last = "diverged", r
-                            message = f"t={blocks.t_row:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
-                            if texts:
-                                message += f" ({texts[-1].split('. The simulation')[0]})"
-                            break
-                        if not (all_finite(data.qpos) and all_finite(data.qvel)):
-                            status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", r
+                        why = _after_step(r, blocks.t_row, blocks.t_after)
+                        if why is not None:
+                            status, message, last = "diverged", why, r
                             break
                     if k > n:
                         break
@@ -353,25 +362,9 @@ def run_mujoco(
             tp = time.perf_counter()
             mujoco.mj_step(model, data, n_sub)
             physics_s += time.perf_counter() - tp
-            # MuJoCo resets the state (time too) on a bad acceleration; the counters are
-            # read every 50 steps and at any sign of trouble (they are slow to read).
-            suspicious = abs(data.time - t_expect) > 1e-6 or k % 50 == 0
-            new_warn = {}
-            if suspicious:
-                new_warn = {
-                    mujoco.mjtWarning(i).name: int(data.warning[i].number) - base_warn[i]
-                    for i in range(len(data.warning))
-                    if int(data.warning[i].number) > base_warn[i]
-                }
-            if new_warn or abs(data.time - t_expect) > 1e-6:
-                status, last = "diverged", k
-                # (MuJoCo has reset data.time on a bad acceleration: report the step's time.)
-                message = f"t={t:.4f} s: MuJoCo warning {new_warn or 'state reset'}"
-                if texts:
-                    message += f" ({texts[-1].split('. The simulation')[0]})"
-                break
-            if not (all_finite(data.qpos) and all_finite(data.qvel)):
-                status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", k
+            why = _after_step(k, t, t_expect)
+            if why is not None:
+                status, message, last = "diverged", why, k
                 break
             if stop is not None:
                 reason = stop()

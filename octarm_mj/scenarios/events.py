@@ -27,7 +27,9 @@ import numpy as np
 from ..controller import TaskSpaceController
 from ..hardware import estimate
 from ..kinematics import pose
+from ..loop import MAX_BLOCK
 from ..mjcf import Cylinder
+from ..mjraw import RawContacts
 from ..params import ArmParams
 from ..plant_io import _pairwise_sum
 from ..subtasks import CurlSubtask
@@ -42,6 +44,7 @@ from .contact import (
     wrap_gaps_deg,
 )
 from .design import GraspTuning, arm_radius
+from .events_compiled import HOLD_MAX, MAX_PEN, MOVED, NCF, STATE_SIZE, K
 from .hold import G, GripTest, hold_force, planar_distance, push
 
 __all__ = ["APPROACH", "DONE", "GRIP", "HOLD", "PHASES", "WRAP", "GraspEvents"]
@@ -132,14 +135,10 @@ class GraspEvents:
         if self.phase not in self.COMPILED_PHASES:
             return None
         if self._raw is None or (self._raw and self._raw.data is not data):
-            from ..mjraw import RawContacts
-
             self._raw = RawContacts.make(data) or False
         raw = self._raw
         if not raw or not raw.check():
             return None
-        from .events_compiled import STATE_SIZE
-
         st = self._st if self._st is not None else np.zeros(STATE_SIZE)
         self._st = st
         nan = math.nan
@@ -163,8 +162,6 @@ class GraspEvents:
             nan if g._settle_until is None else g._settle_until,
             g.friction_limit,
         )
-        from ..loop import MAX_BLOCK
-
         self._cf_room(MAX_BLOCK + 1)
         f, w = self._filter, self._window
         return (
@@ -175,8 +172,6 @@ class GraspEvents:
 
     def compiled_done(self) -> None:
         """Take back the state a compiled stretch advanced."""
-        from .events_compiled import HOLD_MAX, MAX_PEN, MOVED, NCF, K
-
         st = self._st
         assert st is not None
         self.max_penetration = float(st[MAX_PEN])

@@ -23,7 +23,7 @@ from numba import njit
 from ..mjraw import raw_arm_contacts
 from ..plant_io import _pairwise_sum
 from .contact import window_add
-from .hold import GRIP_MAX_NET, GRIP_SLIP_M, N_PUSHES, PUSH_S, RAMP_RATE, SETTLE_S
+from .hold import GRIP_MAX_NET, GRIP_SLIP_M, N_PUSHES, PUSH_S, RAMP_RATE, SETTLE_S, planar_distance_xy
 
 __all__ = ["STATE_SIZE", "grasp_row"]
 
@@ -32,12 +32,6 @@ PHASE, SWITCH_AT, T_WRAP_END, T_HOLD0, FORCE, OBJ0, REF = 0, 1, 2, 3, 4, 5, 7
 MAX_PEN, MOVED, HOLD_MAX, K, NCF = 9, 10, 11, 12, 13
 G_K, G_T0, G_REF, G_SETTLE, G_FL = 14, 15, 16, 18, 19
 STATE_SIZE = 20
-
-
-@njit(cache=True)
-def _dist(ax, ay, bx, by):  # pragma: no cover - compiled
-    dx, dy = ax - bx, ay - by
-    return math.sqrt(dx * dx + dy * dy)
 
 
 @njit(cache=True)
@@ -86,7 +80,7 @@ def grasp_row(
             if st[G_T0] != st[G_T0]:
                 return True
             net = RAMP_RATE * (t - st[G_T0])
-            slipped = _dist(cx, cy, st[G_REF], st[G_REF + 1]) > GRIP_SLIP_M
+            slipped = planar_distance_xy(cx, cy, st[G_REF], st[G_REF + 1]) > GRIP_SLIP_M
             if slipped or net >= GRIP_MAX_NET:
                 return True
             a = gk * math.pi / 4
@@ -99,9 +93,9 @@ def grasp_row(
     st[NCF] += 1.0
     st[K] = k_new
     if ph == 0:
-        st[MOVED] = max(st[MOVED], _dist(cx, cy, st[OBJ0], st[OBJ0 + 1]))
+        st[MOVED] = max(st[MOVED], planar_distance_xy(cx, cy, st[OBJ0], st[OBJ0 + 1]))
     elif ph == 2:
-        st[HOLD_MAX] = max(st[HOLD_MAX], _dist(cx, cy, st[REF], st[REF + 1]))
+        st[HOLD_MAX] = max(st[HOLD_MAX], planar_distance_xy(cx, cy, st[REF], st[REF + 1]))
     if apply:
         for j in range(6):
             xfrc[cyl, j] = 0.0

@@ -20,6 +20,7 @@ import math
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from ..hardware import arm_index
 from ..mjcf import Cylinder
@@ -32,6 +33,7 @@ __all__ = [
     "hold_duration",
     "hold_force",
     "planar_distance",
+    "planar_distance_xy",
     "push",
     "slide_without_arm",
     "GRIP_SETTLE_S",
@@ -49,11 +51,17 @@ GRIP_SETTLE_S = 0.5  # [s] release between the grip test's ramps (the wrap's reb
 GRIP_SLIP_M = 0.01  # [m] a direction's grip is the net force at which the cylinder has moved this far
 
 
-def planar_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """|a - b| of two in-plane points (2,) [m], as sqrt(dx^2 + dy^2) in this order (the
-    loop's compiled stretches compute it the same way)."""
-    dx, dy = float(a[0]) - float(b[0]), float(a[1]) - float(b[1])
+@njit(cache=True)
+def planar_distance_xy(ax, ay, bx, by):  # pragma: no cover - compiled
+    """|(ax, ay) - (bx, by)| [m] as sqrt(dx^2 + dy^2), in this order (the grasp's hook
+    and its compiled counterpart compute every distance with it)."""
+    dx, dy = ax - bx, ay - by
     return math.sqrt(dx * dx + dy * dy)
+
+
+def planar_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """|a - b| of two in-plane points (2,) [m] (:func:`planar_distance_xy`)."""
+    return float(planar_distance_xy(float(a[0]), float(a[1]), float(b[0]), float(b[1])))
 
 
 def hold_force(cyl: Cylinder) -> float:
