@@ -24,7 +24,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, typeof, types
 
 from .adaptation import adaptation_kernel, adapted_arrays_kernel
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS
@@ -37,7 +37,9 @@ from .trajectory import NO_SHIFT, trajectory_kernel, trajectory_spec
 from .validation import all_finite, bad_state
 from .vent import vent_kernel
 
-__all__ = ["FusedPlan", "fused_kernel", "status_message", "STATUS_OK", "NON_FINITE_TORQUE"]
+__all__ = [
+    "FusedPlan", "fused_kernel", "fused_step_address", "status_message", "STATUS_OK", "NON_FINITE_TORQUE",
+]  # fmt: skip
 
 STATUS_OK = 0
 # status codes of fused_kernel
@@ -186,6 +188,43 @@ class FusedPlan:
         for par, shift in self._shifts:
             par[38:44] = shift  # a weighted part's trajectory shift, as steered
         return int(fused_kernel(t, q, qd, *self.args))
+
+
+class StepAddress(types.WrapperAddressProtocol):
+    """One compiled overload of :func:`fused_kernel` as a first-class function: the
+    address of its C wrapper and its signature (numba's wrapper address protocol)."""
+
+    def __init__(self, address: int, signature: Any) -> None:
+        self._address, self._signature = address, signature
+
+    def __wrapper_address__(self) -> int:
+        return self._address
+
+    def signature(self) -> Any:
+        return self._signature
+
+
+_ADDRESSES: dict[tuple, StepAddress] = {}
+
+
+def fused_step_address(args: tuple) -> StepAddress:
+    """:func:`fused_kernel` for the types of ``args`` (t, q, qd, then
+    :attr:`FusedPlan.args`), compiled or loaded from numba's cache once per process, as
+    a first-class function. A compiled caller that takes it as an argument calls it
+    through its address; calling the kernel by name would link a copy of it into the
+    caller's module, which numba optimizes again (seconds of compile time). An exception
+    raised inside a call made this way does not propagate: numba hands it to
+    ``sys.unraisablehook`` and the call returns 0 (:class:`~octarm_mj.loop.Blocks`
+    catches it there)."""
+    tys = tuple(typeof(a) for a in args)
+    found = _ADDRESSES.get(tys)
+    if found is None:
+        if tys not in fused_kernel.overloads:
+            fused_kernel.compile(tys)
+        cres: Any = fused_kernel.overloads[tys]
+        address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
+        found = _ADDRESSES[tys] = StepAddress(address, cres.signature)
+    return found
 
 
 def status_message(ctrl: Any, status: int, t: float, q: np.ndarray, qd: np.ndarray) -> str:

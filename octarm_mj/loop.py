@@ -21,12 +21,13 @@ in ``/proc/self/maps``, gets the compiled stretches; elsewhere the loop stays in
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any, Protocol
 
 import numpy as np
 from numba import njit
 
-from .fused import NON_FINITE_TORQUE, STATUS_OK, fused_kernel
+from .fused import NON_FINITE_TORQUE, STATUS_OK, fused_step_address
 from .hardware import material_pose_gather
 from .kinematics import _many
 from .mjraw import ARENA_GUARD, CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
@@ -38,7 +39,7 @@ __all__ = ["MAX_BLOCK", "Blocks", "QuietHook", "block_kernel"]
 
 MAX_BLOCK = 50  # control steps per compiled call at most (Ctrl-C and progress stay responsive)
 # block_kernel's stop codes (>= 0: the controller's status of the step it stopped at)
-DONE, WARNING, NON_FINITE_STATE, HANDBACK, AT_STOP_TIME, MEASURE_ERROR = -1, -2, -3, -4, -5, -6
+DONE, WARNING, NON_FINITE_STATE, HANDBACK, AT_STOP_TIME, MEASURE_ERROR, RAISED = -1, -2, -3, -4, -5, -6, -7
 
 
 class QuietHook(Protocol):
@@ -54,7 +55,7 @@ class QuietHook(Protocol):
 
 @njit(cache=True)
 def block_kernel(
-    step, clock, tspec, tspec_ptr, m_ptr, d_ptr, n_sub, h, k0, k1, n,
+    step, fstep, clock, tspec, tspec_ptr, m_ptr, d_ptr, n_sub, h, k0, k1, n,
     t_stop, t_now, t0_sim, measured, step_last, sensed,
     qpos, qvel, ctrl_all, act, warn, warn0,
     hq, sq, hd, sd, L0, noise, ratio, z, zk,
@@ -86,8 +87,9 @@ def block_kernel(
     differs from warn0 after the row's physics step); NON_FINITE_STATE (the step left
     qpos or qvel non-finite); HANDBACK (the grasp's hook handed the row, not logged, to
     Python); AT_STOP_TIME (the row is at or after ``t_stop``); MEASURE_ERROR (the
-    measured pose failed; the row not logged); or the controller's status at the row it
-    stopped at (that row not logged)."""
+    measured pose failed; the row not logged); RAISED (``fstep``, the controller's
+    compiled step as a first-class function, raised at that row, not logged); or the
+    controller's status at the row it stopped at (that row not logged)."""
     n_sing = 0
     k = k0
     t = t_now
@@ -131,12 +133,16 @@ def block_kernel(
             _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, row, q, qd, qm, qdm)
         if k > k0:
             cp[1] = 1.0  # the previous step succeeded: lookahead may use its acceleration
-        status = fused_kernel(
+        e[0] = math.nan  # fstep writes e last: still NaN after a return of 0, it raised
+        status = fstep(
             t - t0_sim, qm, qdm, cp, arr, grav, nodes, weights, kp, kv, kn,
             tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
             ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
             tau, info, obs, xd, qdd_cmd, e,
         )  # fmt: skip
+        if status == STATUS_OK and not (e[0] == e[0]):
+            code = RAISED
+            break
         if status != STATUS_OK:
             if status == NON_FINITE_TORQUE and info[16] > 0.0:
                 n_sing += 1
@@ -218,11 +224,7 @@ def block_kernel(
         if not (all_finite(qpos) and all_finite(qvel)):
             code = NON_FINITE_STATE
             break
-    out[0] = k - k0
-    out[1] = t
-    out[2] = n_sing
-    out[3] = t_row
-    out[4] = phys
+    out[0], out[1], out[2], out[3], out[4] = k - k0, t, n_sing, t_row, phys
     return code
 
 
@@ -247,11 +249,12 @@ class Blocks:
         self.clock = clock_function()
         self.ts = np.zeros(2, dtype=np.int64)
         self.ts_ptr = int(self.ts.ctypes.data)
-        self.physics_s = 0.0
-        self.t_row = self.t_after = 0.0
+        self.physics_s, self.t_row, self.t_after = 0.0, 0.0, 0.0
         self._status_args: tuple = ()
-        self._measure_row = 0
-        self.k_start, self.in_call = 0, False
+        self._measure_row, self.k_start, self.in_call = 0, 0, False
+        self._plan: Any = None
+        self._fstep: Any = None  # the plan's fused_kernel as a first-class function
+        self.raised: BaseException = RuntimeError()  # what it raised (code RAISED)
 
     def rows_logged_by(self, k: int) -> int:
         """The rows logged before row k, counting those of a compiled call that returned
@@ -307,21 +310,30 @@ class Blocks:
         self.out[0] = 0.0
         # until the caller has recorded the rows (clears in_call), a Ctrl-C keeps them too
         self.k_start, self.in_call = k, True
-        code = block_kernel(  # type: ignore[call-arg]
-            self.step, self.clock, self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1],
-            self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
-            self.t0_sim, integ is not None and integ.measured, step, sensed,
-            d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
-            hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
-            io.q, io.qd, io.qm, io.qdm, io.lo, io.hi, io.ctrl, io.tau_applied,
-            ob.state if ob is not None else _NONE, ad.observer.state if ad is not None else _NONE,
-            d.xpos, self.point_body, self.hinge_qpos, self.u_pose, *self.logs, *plan.args, self.out,
-            events is not None, *(events if events is not None else _NO_EVENTS),
-        )  # fmt: skip
+        if plan is not self._plan:
+            self._plan, self._fstep = plan, fused_step_address((0.0, io.qm, io.qdm, *plan.args))
+        raised: list[BaseException | None] = []  # (see fused.fused_step_address)
+        hook, sys.unraisablehook = sys.unraisablehook, lambda u: raised.append(u.exc_value)
+        try:
+            code = block_kernel(  # type: ignore[call-arg]
+                self.step, self._fstep, self.clock, self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1],
+                self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
+                self.t0_sim, integ is not None and integ.measured, step, sensed,
+                d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
+                hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
+                io.q, io.qd, io.qm, io.qdm, io.lo, io.hi, io.ctrl, io.tau_applied,
+                ob.state if ob is not None else _NONE, ad.observer.state if ad is not None else _NONE,
+                d.xpos, self.point_body, self.hinge_qpos, self.u_pose, *self.logs, *plan.args, self.out,
+                events is not None, *(events if events is not None else _NO_EVENTS),
+            )  # fmt: skip
+        finally:
+            sys.unraisablehook = hook
         rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
         self.physics_s += float(self.out[4])
         code = int(code)
-        touched = rows + (1 if code >= 0 or code == MEASURE_ERROR else 0)
+        if code == RAISED:
+            self.raised = raised[0] if raised and raised[0] is not None else RuntimeError("the step failed")
+        touched = rows + (1 if code >= 0 or code in (MEASURE_ERROR, RAISED) else 0)
         io.consume(touched - (1 if sensed and touched > 0 else 0))
         c.used_compiled = True
         if code >= 0 and code != NON_FINITE_TORQUE:  # the failed call kept no record

@@ -27,7 +27,7 @@ import numpy as np
 from .controller import TaskSpaceController
 from .hardware import arm_index, estimate, material_pose, material_pose_gather
 from .kinematics import pose
-from .loop import DONE, MEASURE_ERROR, NON_FINITE_STATE, WARNING
+from .loop import DONE, MEASURE_ERROR, NON_FINITE_STATE, RAISED, WARNING
 from .loop import Blocks as _Blocks
 from .plant_io import PlantIO
 from .simulate import save_log, warm_up
@@ -282,9 +282,10 @@ def run_mujoco(
                         status, last = "diverged", k - 1
                         message = f"t={float(data.time):.4f} s: {blocks.message(code)}"
                         break
-                    if code == MEASURE_ERROR:  # the integral's measured pose at row k
+                    if code in (MEASURE_ERROR, RAISED):  # the measured pose, or the step, at row k
                         status, last = "diverged", k - 1
-                        message = f"t={float(data.time):.4f} s: {blocks.measure_message()}"
+                        err = blocks.measure_message() if code == MEASURE_ERROR else blocks.raised
+                        message = f"t={float(data.time):.4f} s: {err}"
                         break
                     if code == NON_FINITE_STATE:
                         status, message, last = "diverged", f"t={data.time:.4f} s: non-finite state", r
@@ -318,6 +319,8 @@ def run_mujoco(
                     fast = blocks.run(k, k + 1, math.inf, None, step=False, sensed=True)
                     blocks.in_call = False  # (the row is this step's; its record follows)
                 if fast is not None and blocks is not None:
+                    if fast[1] == RAISED:
+                        raise blocks.raised
                     if fast[1] >= 0 or fast[1] == MEASURE_ERROR:
                         err = blocks.message(fast[1]) if fast[1] >= 0 else blocks.measure_message()
                         raise ValueError(err)
@@ -347,7 +350,7 @@ def run_mujoco(
                         L["x_mj"][k] = material_pose(model, data, 3.0)
                 else:
                     qm = qh
-            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
                 status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
                 break
             l_qpos[k], l_qvel[k], l_ctrl[k] = data.qpos, data.qvel, data.ctrl

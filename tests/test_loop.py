@@ -116,6 +116,52 @@ def test_a_diverging_run_ends_the_same_way(monkeypatch):
     np.testing.assert_array_equal(log_c.qpos, log_p.qpos)
 
 
+class _ToSingular(_Switch):
+    """A quiet hook: at t_switch the task point moves to u = 0.5 and the sub-task curls
+    with three free coordinates that do not move that point (s2, s3, k2): the curl's
+    3 x 3 system is exactly zero and its inverse raises LinAlgError."""
+
+    def __call__(self, t: float, model: Any, data: Any, c: Any) -> int:
+        from octarm_mj.subtasks import CurlSubtask
+
+        self.calls += 1
+        if t >= self.t_switch and c.u != 0.5:
+            c.set_task_point(0.5)
+            c.subtask = CurlSubtask(0.5, (0, 0, 0, 0, 0, 1.0), 5.0, fixed=(0, 3))
+        return 1 if t >= self.t_switch else 0
+
+
+@pytest.mark.parametrize("hooked", [True, False], ids=["python-step", "stretch"])
+def test_a_raising_controller_step_ends_the_run_as_in_python(monkeypatch, capfd, hooked):
+    """The compiled step raises in a Python step's control (the hook switches at 0.35 s)
+    or in a stretch (no hook, the singular sub-task from the start): the run ends
+    diverged at the same row with the Python loop's message, every row before kept, and
+    nothing printed."""
+    logs = []
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
+        cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=5)
+        model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, cfg.segments, "arm"))
+        data = mujoco.MjData(model)
+        data.qpos[:] = qpos_from_q(model, cfg.plant.q_rest, qpos=data.qpos)
+        mujoco.mj_forward(model, data)
+        path = ConfigPath(tuple(cfg.plant.q_rest), tuple(Q_VIA), 0.0, 0.3)
+        ctrl = path_controller(cfg, GRASP_GAINS, path, mass_prior=0.85, posture_gain=30.0)
+        hook = _ToSingular(None, 0.35 - 1e-9 if hooked else 0.0)
+        if not hooked:
+            hook(0.0, model, data, ctrl)
+        on_step = hook if hooked else None
+        logs.append(mjsim.run_mujoco(model, data, ctrl, duration=0.5, snr_db=60.0, seed=5, on_step=on_step))
+        monkeypatch.undo()
+    log_c, log_p = logs
+    assert log_p.status == "diverged" and "singular" in log_p.message
+    assert (log_c.status, log_c.message, len(log_c.t)) == (log_p.status, log_p.message, len(log_p.t))
+    assert len(log_c.t) == (350 if hooked else 0)  # the rows before the one that raised
+    np.testing.assert_array_equal(log_c.qpos, log_p.qpos)
+    assert capfd.readouterr().err == ""
+
+
 def test_the_calibration_runs_compiled_and_identifies_the_same(monkeypatch):
     """The calibration's hook is quiet but at its switch: the identified stiffness is the
     Python loop's, bit for bit."""
