@@ -190,7 +190,7 @@ def test_cli_refuses_bad_objects_before_simulating(argv, needle, capsys, tmp_pat
 def test_planned_grasps_hold_on_mujoco(obj):
     # End to end on the MuJoCo plant (60 dB, seed 0, stiffness calibrated, then identified
     # online): a large object wrapped on the arm's left, a small one on its right
-    # (measured: wrap 254 / 280 deg, hold 6.3 / 1.9 mm, penetration 0.43 / 0.56 mm). Every
+    # (measured: wrap 255 / 280 deg, hold 2.0 / 1.1 mm, penetration 0.43 / 0.46 mm). Every
     # grasp criterion must pass (wrap >= 180 deg, hold <= 10 mm, penetration <= 2 mm), and
     # the object must not move more than 5 mm before the wrap starts.
     from octarm_mj.config import EpisodeConfig
@@ -201,6 +201,27 @@ def test_planned_grasps_hold_on_mujoco(obj):
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
     assert m["plan"]["side"] == (1 if obj[1] > 0 else -1)
     assert m["object_moved_before_wrap_m"] <= 0.005
+
+
+def test_the_objects_centre_fed_back_holds_a_grasp_that_slips_without_it(monkeypatch):
+    # A heavy cylinder on a mid-friction table (0.29 kg, friction 0.40: the hold test
+    # pushes with 1.43 N) wrapped on the arm's right. The centre fed back onto the held
+    # point's set point (GraspTuning.hold_centre_gain, planned grasps: 2) stiffens the
+    # hold against the wrap's own give: measured 4.9 mm against 13.5 mm without it.
+    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.scenarios import design, run_episode
+
+    cfg = EpisodeConfig(
+        object_x=0.506, object_y=-0.115, cylinder_radius=0.046, cylinder_mass=0.29, cylinder_friction=0.40,
+        grip_test=False,
+    )  # fmt: skip
+    on = run_episode(cfg)
+    monkeypatch.setattr(design, "PLANNED_HOLD_CENTRE_GAIN", 0.0)
+    off = run_episode(cfg)
+    assert on["reason"] == "ok", (on["reason"], on["criteria"])
+    assert off["reason"] == "slipped"
+    assert on["hold_test_max_displacement_m"] < 0.6 * off["hold_test_max_displacement_m"]
+    assert on["wrap_angle_deg"] == off["wrap_angle_deg"]  # the same grasp until the hold
 
 
 @pytest.mark.parametrize("side", [1, -1])

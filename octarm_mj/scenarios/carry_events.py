@@ -19,9 +19,10 @@ from ..hardware import arm_index, estimate, material_pose
 from ..kinematics import pose
 from ..mjcf import Cylinder
 from ..params import ArmParams
-from ..planner import GraspObject, _arm_r, clearance, plan_grasp
+from ..planner import GraspObject, clearance, plan_grasp
 from ..subtasks import PostureSubtask, SumSubtask, WeightedSubtask
 from ..trajectory import ConfigPath, HoldPose, MinJerk, ShiftedPath
+from .contact import measured_centre
 from .design import GraspTuning
 from .events import GraspEvents
 
@@ -42,26 +43,6 @@ RETRACT_S = 3.0  # [s] the configuration path to the retract's end
 RETRACT_GRID = 13  # (k1, k2) grid points per axis searched for the retract's end
 RETRACT_CLEAR = 0.07  # [m] the arm's clearance from the object there, on the model
 RETRACT_PATH_CLEAR = 0.01  # [m] ... and on the way
-
-
-def measured_centre(
-    model: mujoco.MjModel, data: mujoco.MjData, params: ArmParams, u_c: float, radius: float, side: int
-) -> np.ndarray:
-    """The wrapped cylinder's centre [m] (2,) from the arm's measured shape (MuJoCo's
-    backbone, :func:`~octarm_mj.hardware.material_pose`, the sensor the measured integral
-    also reads): each hinge of the tip section beyond u_c (where the links meet; between
-    hinges a link is a chord of the arc) proposes p(u) + side (R + r_arm(u)) n(psi(u)),
-    n the left normal, and the median of the proposals is the centre. Where the arc hugs
-    the cylinder the proposals agree; the median ignores a loose tip. The
-    constant-curvature estimate of the same relation (:func:`~octarm_mj.planner.wrap_centre`)
-    is off by the wrap's uneven curvature (docs/planner.md)."""
-    n = arm_index(model).hinge_qpos.shape[1]
-    us = 2.0 + (np.arange(n) + 0.5) / n
-    us = us[us > u_c] if np.any(us > u_c) else us[-1:]
-    x = material_pose(model, data, us)
-    rho = radius + _arm_r(params, us)
-    props = np.c_[x[:, 0] - side * rho * np.sin(x[:, 2]), x[:, 1] + side * rho * np.cos(x[:, 2])]
-    return np.median(props, axis=0)
 
 
 def _rot(a: float) -> np.ndarray:

@@ -20,6 +20,8 @@ import numpy as np
 from numba import njit
 
 from ..hardware import arm_index, material_pose
+from ..params import ArmParams
+from ..planner import _arm_r
 
 __all__ = [
     "ContactFilter",
@@ -28,6 +30,7 @@ __all__ = [
     "arm_contacts",
     "contact_arrays",
     "contact_u",
+    "measured_centre",
     "touching_points",
     "wrap_angle_deg",
     "wrap_gaps_deg",
@@ -229,3 +232,23 @@ def contact_u(model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray) -> fl
     fine = np.linspace(lo, hi, 41)
     pf = material_pose(model, data, fine)
     return float(fine[int(np.argmin(np.hypot(pf[:, 0] - pos[0], pf[:, 1] - pos[1])))])
+
+
+def measured_centre(
+    model: mujoco.MjModel, data: mujoco.MjData, params: ArmParams, u_c: float, radius: float, side: int
+) -> np.ndarray:
+    """The wrapped cylinder's centre [m] (2,) from the arm's measured shape (MuJoCo's
+    backbone, :func:`~octarm_mj.hardware.material_pose`, the sensor the measured integral
+    also reads): each hinge of the tip section beyond u_c (where the links meet; between
+    hinges a link is a chord of the arc) proposes p(u) + side (R + r_arm(u)) n(psi(u)),
+    n the left normal, and the median of the proposals is the centre. Where the arc hugs
+    the cylinder the proposals agree; the median ignores a loose tip. The
+    constant-curvature estimate of the same relation (:func:`~octarm_mj.planner.wrap_centre`)
+    is off by the wrap's uneven curvature (docs/planner.md)."""
+    n = arm_index(model).hinge_qpos.shape[1]
+    us = 2.0 + (np.arange(n) + 0.5) / n
+    us = us[us > u_c] if np.any(us > u_c) else us[-1:]
+    x = material_pose(model, data, us)
+    rho = radius + _arm_r(params, us)
+    props = np.c_[x[:, 0] - side * rho * np.sin(x[:, 2]), x[:, 1] + side * rho * np.cos(x[:, 2])]
+    return np.median(props, axis=0)

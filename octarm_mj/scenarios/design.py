@@ -9,7 +9,7 @@ wrap's curl and the contact-time adaptation choices.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,8 +18,11 @@ from ..controller import Gains
 from ..kinematics import pose
 from ..mjcf import Cylinder, collision_radius
 from ..params import ArmParams
+from ..planner import GraspPlan
 
-__all__ = ["GRASP_GAINS", "GraspTuning", "arm_radius", "design_grasp"]
+__all__ = [
+    "CALIBRATION_TIMES", "GRASP_GAINS", "GraspTuning", "arm_radius", "design_grasp", "planned_tuning",
+]  # fmt: skip
 
 # Kp = 400 with Kv = 20 (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on
 # MuJoCo, and the grip's stiffness grows with Kp), K_N = 10; the same in every phase.
@@ -72,6 +75,12 @@ class GraspTuning:
         calibrate: with the identification on, first identify the stiffness on a free
             move from rest to the start configuration (:mod:`octarm_mj.calibration`)
             and start the grasp's identification from that estimate.
+        hold_centre_gain: from the end of the wrap, feedback of the object's centre onto
+            the held point's set point [-] (0 = off): every ``CENTRE_EVERY`` control
+            steps its planar shift is steered to reach hold_centre_gain x (c_0 - c) by
+            the next update, c the centre as the arm's measured shape shows it
+            (:func:`~octarm_mj.scenarios.contact.measured_centre`), c_0 its value at
+            the end of the wrap; each component within +-``HOLD_CENTRE_SHIFT_MAX``.
     """
 
     u_touch: float = 2.1
@@ -97,6 +106,7 @@ class GraspTuning:
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
     hold_ki_measured: bool = False
     calibrate: bool = False
+    hold_centre_gain: float = 0.0
 
 
 def design_grasp(
@@ -128,3 +138,43 @@ def arm_radius(p: ArmParams, u: float) -> float:
     """Collision radius [m] of the arm at material coordinate u (rest geometry, as in mjcf)."""
     sec = min(int(u), 2)
     return collision_radius(p, sum(p.rest_length[:sec]) + (u - sec) * p.rest_length[sec])
+
+
+# A planned grasp's choices where they differ from the demonstration's (docs/planner.md):
+# - the stiffness is calibrated on a free move before the object is placed, from rest
+#   through the touching configuration to the start (CALIBRATION_TIMES [s]): the prior's
+#   missing elastic force would throw the approach off its path;
+# - in contact only the tip section's bending estimate keeps adapting: the planned
+#   touching configurations load sections 1-2, whose estimates otherwise absorb the
+#   contact forces and rise above the plant's, a negative spring that flips the arm;
+# - the hold is stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p
+#   times its task-space inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time
+#   constant K_p / K_I of 0.4 s) on the held point's measured pose: neither the table's
+#   friction (keeping the object where a push left it) nor the arm's deformation within a
+#   section under load (unseen by the constant-curvature estimate) lets the point give way;
+#   the object's centre (the arm's measured shape) is fed back onto the held point's set
+#   point, against the wrap's own give under a push.
+PLANNED_ADAPT_IN_CONTACT = (2,)
+PLANNED_HOLD_KP = 800.0
+PLANNED_HOLD_KI = 2000.0
+PLANNED_HOLD_CENTRE_GAIN = 2.0
+PLANNED_CALIBRATE = True
+CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_s": 2.0}
+
+
+def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
+    """``tuning`` with the plan's touching configuration, contact, side and wrap set point,
+    and the planned grasp's calibration, contact adaptation and hold gains."""
+    return replace(
+        tuning,
+        q_touch=plan.q_touch,
+        u_touch=plan.u_touch,
+        side=plan.side,
+        k_wrap=plan.k_wrap,
+        adapt_in_contact=PLANNED_ADAPT_IN_CONTACT,
+        hold_kp=PLANNED_HOLD_KP,
+        hold_ki=PLANNED_HOLD_KI,
+        calibrate=PLANNED_CALIBRATE,
+        hold_ki_measured=True,
+        hold_centre_gain=PLANNED_HOLD_CENTRE_GAIN,
+    )

@@ -33,22 +33,24 @@ from ..mjraw import RawContacts
 from ..params import ArmParams
 from ..plant_io import _pairwise_sum
 from ..subtasks import CurlSubtask
-from ..trajectory import HoldPose
+from ..trajectory import HoldPose, ShiftedPath
 from ..wrap import CURL_FIXED, CURL_WEIGHTS
 from .contact import (
     ContactFilter,
     ContactWindow,
     arm_contacts,
     contact_u,
+    measured_centre,
     touching_points,
     wrap_gaps_deg,
 )
 from .design import GraspTuning, arm_radius
-from .events_compiled import HOLD_MAX, MAX_PEN, MOVED, NCF, STATE_SIZE, K
+from .events_compiled import HOLD_EVERY, HOLD_MAX, MAX_PEN, MOVED, NCF, STATE_SIZE, K
 from .hold import G, GripTest, hold_force, planar_distance, push
 
 __all__ = ["APPROACH", "DONE", "GRIP", "HOLD", "PHASES", "WRAP", "GraspEvents"]
 
+HOLD_CENTRE_SHIFT_MAX = 0.03  # [m] largest shift of the held point's set point by the centre
 PHASES = ("approach", "wrap", "hold test", "grip test", "done")
 APPROACH, WRAP, HOLD, GRIP, DONE = range(5)
 
@@ -110,6 +112,9 @@ class GraspEvents:
         self.moved_before_wrap = 0.0
         self._raw: Any = None  # mjraw.RawContacts (False: not readable), for compiled stretches
         self._st: np.ndarray | None = None
+        self._hold_path: ShiftedPath | None = None  # the held point's set point, shifted
+        self._centre0: np.ndarray | None = None
+        self._t_steer = 0.0
 
     @property
     def contact_force(self) -> np.ndarray:
@@ -132,8 +137,8 @@ class GraspEvents:
         # it declares its steps to be the grasp's own (COMPILED_PHASES in its class body).
         if type(self) is not GraspEvents and "COMPILED_PHASES" not in type(self).__dict__:
             return None
-        if self.phase not in self.COMPILED_PHASES:
-            return None
+        if self.phase not in self.COMPILED_PHASES or (self.phase == GRIP and self._hold_path is not None):
+            return None  # (the grip test's steps steer the held point: Python's)
         if self._raw is None or (self._raw and self._raw.data is not data):
             self._raw = RawContacts.make(data) or False
         raw = self._raw
@@ -219,23 +224,30 @@ class GraspEvents:
                 self._end_wrap(t, model, data, ctrl, center)
         elif self.phase == HOLD:
             self.hold_max_disp = max(self.hold_max_disp, planar_distance(center, self.hold_ref))  # type: ignore[arg-type]
-            if self._k % 10 == 0:
+            if self._k % HOLD_EVERY == 0:
                 w, _ = wrap_gaps_deg(center, self._window.points())
                 self.wrap_min_during_hold = min(self.wrap_min_during_hold, w)
+                self._steer_hold(t, model, data)
             data.xfrc_applied[self.cyl_body] = 0.0
             f = push(t - self.t_hold0, self.force)
             if f is None:
                 self.t_hold_end = t
                 self.phase = GRIP if self.grip_test else DONE
                 self.t_done = None if self.grip_test else t
+                if self.phase == DONE and self._hold_path is not None:
+                    self._hold_path.steer(t, np.zeros(2))  # the set point stays where it is
             else:
                 data.xfrc_applied[self.cyl_body, :2] = f
         elif self.phase == GRIP:
+            if self._k % HOLD_EVERY == 0:
+                self._steer_hold(t, model, data)
             data.xfrc_applied[self.cyl_body] = 0.0
             data.xfrc_applied[self.cyl_body, :2] = self.grip.step(t, center)
             if self.grip.done:
                 self.phase = DONE
                 self.t_done = t
+                if self._hold_path is not None:
+                    self._hold_path.steer(t, np.zeros(2))
         return self.phase
 
     def _end_wrap(self, t, model, data, ctrl, center) -> None:
@@ -258,8 +270,31 @@ class GraspEvents:
                 self.tuning.hold_ki, limit=self.tuning.hold_ki_limit, measured=self.tuning.hold_ki_measured
             )
         self.hold_ref = center.copy()
+        if self.tuning.hold_centre_gain > 0 and self.contact_u is not None:
+            self._hold_path = ShiftedPath(ctrl.trajectory, HOLD_CENTRE_SHIFT_MAX)
+            ctrl.trajectory = self._hold_path
+            self._centre0 = self._centre(model, data)
+            self._t_steer = t
         self.t_hold0 = t
         self.phase = HOLD
+
+    def _centre(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """The object's centre [m] (2,) as the arm's measured shape shows it."""
+        assert self.contact_u is not None
+        return measured_centre(model, data, self.params, self.contact_u, self.cyl.radius, self.tuning.side)
+
+    def _steer_hold(self, t: float, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """The object's centre fed back onto the held point's set point
+        (``GraspTuning.hold_centre_gain``): its shift moves to reach gain x (c_0 - c),
+        clipped, by the next update (HOLD_EVERY control steps on, as long as since the
+        last; the first update: since the hold began)."""
+        path, c0 = self._hold_path, self._centre0
+        if path is None or c0 is None:
+            return
+        gain = self.tuning.hold_centre_gain
+        target = np.clip(gain * (c0 - self._centre(model, data)), -path.limit, path.limit)
+        path.steer(t, (target - path.shift(t)[0]) / (t - self._t_steer))
+        self._t_steer = t
 
     def _start_wrap(self, t, model, data, ctrl, cs) -> None:
         qh, _ = estimate(model, data)

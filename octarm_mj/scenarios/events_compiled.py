@@ -25,7 +25,9 @@ from ..plant_io import _pairwise_sum
 from .contact import window_add
 from .hold import GRIP_MAX_NET, GRIP_SLIP_M, N_PUSHES, PUSH_S, RAMP_RATE, SETTLE_S, planar_distance_xy
 
-__all__ = ["STATE_SIZE", "grasp_row"]
+__all__ = ["HOLD_EVERY", "STATE_SIZE", "grasp_row"]
+
+HOLD_EVERY = 10  # in the hold test, every this many calls the hook runs in Python
 
 # indices into the state array (nan: "None" of the Python hook)
 PHASE, SWITCH_AT, T_WRAP_END, T_HOLD0, FORCE, OBJ0, REF = 0, 1, 2, 3, 4, 5, 7
@@ -59,7 +61,7 @@ def grasp_row(
         if st[T_WRAP_END] == st[T_WRAP_END] and t >= st[T_WRAP_END]:
             return True
     elif ph == 2:
-        if k_new % 10 == 0:
+        if k_new % HOLD_EVERY == 0:
             return True
         t_in = t - st[T_HOLD0]
         kk = int(t_in // (PUSH_S + SETTLE_S))

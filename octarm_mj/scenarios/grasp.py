@@ -20,7 +20,6 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from types import SimpleNamespace
 from typing import Any
 
@@ -35,7 +34,7 @@ from ..mjsim import MjLog, run_mujoco
 from ..planner import GraspObject, GraspPlan, InfeasiblePlacement, clearance, plan_grasp
 from ..trajectory import ConfigPath
 from .base import ScenarioResult, checkpointer, gains_of, infeasible_result, path_controller, timing
-from .design import GRASP_GAINS, GraspTuning, design_grasp
+from .design import CALIBRATION_TIMES, GRASP_GAINS, GraspTuning, design_grasp, planned_tuning
 from .events import PHASES, GraspEvents
 from .hold import GRIP_MAX_NET, GRIP_SETTLE_S, N_PUSHES, RAMP_RATE, hold_duration, slide_without_arm
 from .metrics import adaptation_metrics, fmt_mm, grasp_metrics, limit_line, record_adaptation
@@ -77,42 +76,6 @@ def check(cfg: EpisodeConfig) -> None:
         raise ValueError(
             f"the object at ({cfg.object_x:g}, {cfg.object_y:g}) m cannot be grasped: {exc}"
         ) from None
-
-
-# A planned grasp's choices where they differ from the demonstration's (docs/planner.md):
-# - the stiffness is calibrated on a free move before the object is placed, from rest
-#   through the touching configuration to the start (CALIBRATION_TIMES [s]): the prior's
-#   missing elastic force would throw the approach off its path;
-# - in contact only the tip section's bending estimate keeps adapting: the planned
-#   touching configurations load sections 1-2, whose estimates otherwise absorb the
-#   contact forces and rise above the plant's, a negative spring that flips the arm;
-# - the hold is stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p
-#   times its task-space inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time
-#   constant K_p / K_I of 0.4 s) on the held point's measured pose: neither the table's
-#   friction (keeping the object where a push left it) nor the arm's deformation within a
-#   section under load (unseen by the constant-curvature estimate) lets the point give way.
-PLANNED_ADAPT_IN_CONTACT = (2,)
-PLANNED_HOLD_KP = 800.0
-PLANNED_HOLD_KI = 2000.0
-PLANNED_CALIBRATE = True
-CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_s": 2.0}
-
-
-def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
-    """``tuning`` with the plan's touching configuration, contact, side and wrap set point,
-    and the planned grasp's calibration, contact adaptation and hold gains."""
-    return replace(
-        tuning,
-        q_touch=plan.q_touch,
-        u_touch=plan.u_touch,
-        side=plan.side,
-        k_wrap=plan.k_wrap,
-        adapt_in_contact=PLANNED_ADAPT_IN_CONTACT,
-        hold_kp=PLANNED_HOLD_KP,
-        hold_ki=PLANNED_HOLD_KI,
-        calibrate=PLANNED_CALIBRATE,
-        hold_ki_measured=True,
-    )
 
 
 def build_grasp_model(
