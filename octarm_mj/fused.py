@@ -21,6 +21,10 @@ place, so a controller may switch between the paths at any call.
 
 from __future__ import annotations
 
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -38,7 +42,8 @@ from .validation import all_finite, bad_state
 from .vent import vent_kernel
 
 __all__ = [
-    "FusedPlan", "fused_kernel", "fused_step_address", "status_message", "STATUS_OK", "NON_FINITE_TORQUE",
+    "FusedPlan", "capture_unraisable", "fused_kernel", "fused_step_address", "status_message", "STATUS_OK",
+    "NON_FINITE_TORQUE",
 ]  # fmt: skip
 
 STATUS_OK = 0
@@ -225,6 +230,37 @@ def fused_step_address(args: tuple) -> StepAddress:
         address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
         found = _ADDRESSES[tys] = StepAddress(address, cres.signature)
     return found
+
+
+_CAPTURE = threading.local()  # this thread's list while capture_unraisable is active
+_PREVIOUS_HOOK: Any = None
+
+
+def _unraisable(u: Any) -> None:
+    """sys.unraisablehook while installed: into this thread's capture list, if any; else
+    to the hook it replaced."""
+    into = getattr(_CAPTURE, "into", None)
+    if into is not None:
+        into.append(u.exc_value)
+    elif _PREVIOUS_HOOK is not None:
+        _PREVIOUS_HOOK(u)
+
+
+@contextmanager
+def capture_unraisable(into: list) -> Iterator[None]:
+    """Within the block, exceptions handed to ``sys.unraisablehook`` on this thread (those
+    raised inside a call through :func:`fused_step_address`) are appended to ``into``
+    instead of printed; other threads' go to the hook as before. The first use installs a
+    hook that forwards everything else to the one it replaced."""
+    global _PREVIOUS_HOOK
+    if sys.unraisablehook is not _unraisable:
+        _PREVIOUS_HOOK, sys.unraisablehook = sys.unraisablehook, _unraisable
+    outer = getattr(_CAPTURE, "into", None)
+    _CAPTURE.into = into
+    try:
+        yield
+    finally:
+        _CAPTURE.into = outer
 
 
 def status_message(ctrl: Any, status: int, t: float, q: np.ndarray, qd: np.ndarray) -> str:

@@ -21,13 +21,12 @@ in ``/proc/self/maps``, gets the compiled stretches; elsewhere the loop stays in
 from __future__ import annotations
 
 import math
-import sys
 from typing import Any, Protocol
 
 import numpy as np
 from numba import njit
 
-from .fused import NON_FINITE_TORQUE, STATUS_OK, fused_step_address
+from .fused import NON_FINITE_TORQUE, STATUS_OK, capture_unraisable, fused_step_address
 from .hardware import material_pose_gather
 from .kinematics import _many
 from .mjraw import ARENA_GUARD, CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
@@ -313,8 +312,7 @@ class Blocks:
         if plan is not self._plan:
             self._plan, self._fstep = plan, fused_step_address((0.0, io.qm, io.qdm, *plan.args))
         raised: list[BaseException | None] = []  # (see fused.fused_step_address)
-        hook, sys.unraisablehook = sys.unraisablehook, lambda u: raised.append(u.exc_value)
-        try:
+        with capture_unraisable(raised):
             code = block_kernel(  # type: ignore[call-arg]
                 self.step, self._fstep, self.clock, self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1],
                 self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
@@ -326,17 +324,17 @@ class Blocks:
                 d.xpos, self.point_body, self.hinge_qpos, self.u_pose, *self.logs, *plan.args, self.out,
                 events is not None, *(events if events is not None else _NO_EVENTS),
             )  # fmt: skip
-        finally:
-            sys.unraisablehook = hook
         rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
         self.physics_s += float(self.out[4])
         code = int(code)
+        if raised and code != RAISED:
+            code = RAISED  # (a raise the kernel's marker missed: caught at the stretch's end)
         if code == RAISED:
             self.raised = raised[0] if raised and raised[0] is not None else RuntimeError("the step failed")
         touched = rows + (1 if code >= 0 or code in (MEASURE_ERROR, RAISED) else 0)
         io.consume(touched - (1 if sensed and touched > 0 else 0))
         c.used_compiled = True
-        if code >= 0 and code != NON_FINITE_TORQUE:  # the failed call kept no record
+        if (code >= 0 and code != NON_FINITE_TORQUE) or code == RAISED:  # the failed call kept no record
             c.n_calls += rows
             c.n_singular += n_sing
         elif rows or code in (NON_FINITE_TORQUE, MEASURE_ERROR):

@@ -321,3 +321,34 @@ def test_a_copied_controller_binds_the_same_array_types():
         twin.torque(0.0, Q0, np.zeros(6))
         assert twin._fused is not ctrl._fused
         assert _arg_types(twin) == _arg_types(ctrl)
+
+
+def test_capture_unraisable_keeps_this_threads_and_forwards_the_rest():
+    """The compiled stretches catch what the step raises through sys.unraisablehook
+    (fused.capture_unraisable): only the capturing thread's exceptions are kept; another
+    thread's, and any after the block, reach the hook that was there before."""
+    import sys
+    import threading
+    from types import SimpleNamespace
+
+    from octarm_mj.fused import capture_unraisable
+
+    seen: list = []
+    before = sys.unraisablehook
+    sys.unraisablehook = lambda u: seen.append(u.exc_value)
+    try:
+
+        def fire(msg: str) -> None:
+            sys.unraisablehook(SimpleNamespace(exc_value=ValueError(msg)))
+
+        mine: list = []
+        with capture_unraisable(mine):
+            fire("inside")
+            other = threading.Thread(target=fire, args=("other thread",))
+            other.start()
+            other.join()
+        fire("after")
+    finally:
+        sys.unraisablehook = before
+    assert [str(e) for e in mine] == ["inside"]
+    assert [str(e) for e in seen] == ["other thread", "after"]

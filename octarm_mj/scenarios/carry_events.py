@@ -223,10 +223,6 @@ class CarryEvents(GraspEvents):
                     best, best_cost = q, cost
         return best if best is not None else clearest
 
-    def _centre(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-        assert self.contact_u is not None
-        return measured_centre(model, data, self.params, self.contact_u, self.cyl.radius, self.tuning.side)
-
     def _feed_back_centre(self, t: float, s: float, model, data) -> None:
         """Shift the held point's path so that the believed centre follows the object's
         path (from the believed centre at the carry's start to the goal, on the path's

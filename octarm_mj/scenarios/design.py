@@ -76,7 +76,7 @@ class GraspTuning:
             move from rest to the start configuration (:mod:`octarm_mj.calibration`)
             and start the grasp's identification from that estimate.
         hold_centre_gain: from the end of the wrap, feedback of the object's centre onto
-            the held point's set point [-] (0 = off): every ``CENTRE_EVERY`` control
+            the held point's set point [-] (0 = off): every ``events_compiled.HOLD_EVERY`` control
             steps its planar shift is steered to reach hold_centre_gain x (c_0 - c) by
             the next update, c the centre as the arm's measured shape shows it
             (:func:`~octarm_mj.scenarios.contact.measured_centre`), c_0 its value at

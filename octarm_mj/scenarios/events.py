@@ -131,7 +131,8 @@ class GraspEvents:
         """The arrays of :func:`~octarm_mj.scenarios.events_compiled.grasp_row` for one
         compiled stretch of the loop (the state packed into them), or None where the
         stretch cannot take this hook's steps (a phase outside ``COMPILED_PHASES``, a
-        subclass that does not declare them, MuJoCo's struct not readable). Call
+        subclass that does not declare them, MuJoCo's struct not readable, the grip test
+        while the centre feedback steers the held point). Call
         :meth:`compiled_done` after the stretch."""
         # A subclass (which may change what a step does) runs compiled only in the phases
         # it declares its steps to be the grasp's own (COMPILED_PHASES in its class body).
@@ -287,7 +288,9 @@ class GraspEvents:
         """The object's centre fed back onto the held point's set point
         (``GraspTuning.hold_centre_gain``): its shift moves to reach gain x (c_0 - c),
         clipped, by the next update (HOLD_EVERY control steps on, as long as since the
-        last; the first update: since the hold began)."""
+        last). The first update's rate is set over the time since the hold began (1 to
+        HOLD_EVERY steps) and runs for a whole interval: it overshoots its target, a
+        fraction of a millimetre then, by up to HOLD_EVERY times."""
         path, c0 = self._hold_path, self._centre0
         if path is None or c0 is None:
             return
