@@ -303,9 +303,8 @@ class Blocks:
         plan.cp[1] = 1.0 if c.n_calls > 0 else 0.0
         self.u_pose[0] = c.u
         ob, ad = c.observer, c.adaptation
-        t_now = float(self.data.time)
+        t_now = float(d.time)
         hq, sq, hd, sd = io._idx
-        d = self.data
         self.out[0] = 0.0
         # until the caller has recorded the rows (clears in_call), a Ctrl-C keeps them too
         self.k_start, self.in_call = k, True

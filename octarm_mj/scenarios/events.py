@@ -233,10 +233,10 @@ class GraspEvents:
             f = push(t - self.t_hold0, self.force)
             if f is None:
                 self.t_hold_end = t
-                self.phase = GRIP if self.grip_test else DONE
-                self.t_done = None if self.grip_test else t
-                if self.phase == DONE and self._hold_path is not None:
-                    self._hold_path.steer(t, np.zeros(2))  # the set point stays where it is
+                if self.grip_test:
+                    self.phase = GRIP
+                else:
+                    self._finish(t)
             else:
                 data.xfrc_applied[self.cyl_body, :2] = f
         elif self.phase == GRIP:
@@ -245,11 +245,14 @@ class GraspEvents:
             data.xfrc_applied[self.cyl_body] = 0.0
             data.xfrc_applied[self.cyl_body, :2] = self.grip.step(t, center)
             if self.grip.done:
-                self.phase = DONE
-                self.t_done = t
-                if self._hold_path is not None:
-                    self._hold_path.steer(t, np.zeros(2))
+                self._finish(t)
         return self.phase
+
+    def _finish(self, t: float) -> None:
+        """The schedule is over at t: the centre feedback's set point stays where it is."""
+        self.phase, self.t_done = DONE, t
+        if self._hold_path is not None:
+            self._hold_path.steer(t, np.zeros(2))
 
     def _end_wrap(self, t, model, data, ctrl, center) -> None:
         touch = touching_points(model, data)
