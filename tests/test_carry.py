@@ -3,6 +3,7 @@ default carry on MuJoCo, which meets every criterion."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
@@ -114,3 +115,46 @@ def test_measured_centre_reads_the_wrap_and_ignores_a_loose_tip(side):
     assert np.linalg.norm(measured_centre(model, data, P, u_c, R, side) - want) < 2e-3
     qh, _ = estimate(model, data)
     assert np.linalg.norm(wrap_centre(P, qh, u_c, R, side) - want) > 5e-3
+
+
+def release_chatter_steps(log, t_release0: float) -> int:
+    """Control steps from ``t_release0`` [s] on where a bending moment's control of
+    section 1 or 2 turns by more than 4 units within two steps (|second difference|):
+    the loop oscillating at half the control rate."""
+    t = np.asarray(log.t)
+    u = np.asarray(log.ctrl)[np.searchsorted(t, t_release0) :, 3:5]
+    return int(np.sum(np.abs(np.diff(u, 2, axis=0)) > 4.0))
+
+
+def test_the_release_does_not_oscillate_at_half_the_control_rate():
+    """A carry (a tuning-set placement) whose vented arm, with the hold's K_v = 20, turns
+    the moments of sections 1-2 between their limits step after step (12633 such steps):
+    with ``RELEASE_KV`` the release's moments stay smooth (5). The object still moves
+    9 mm in this release (11 mm with the oscillation)."""
+    from octarm_mj.scenarios.carry import object_and_goal, with_object
+    from octarm_mj.scenarios.carry_events import CarryEvents
+    from octarm_mj.scenarios.grasp import plan_of, run_grasp
+
+    cfg = with_object(
+        EpisodeConfig(
+            scenario="carry",
+            object_x=0.4425,
+            object_y=0.2965,
+            cylinder_radius=0.0394,
+            cylinder_mass=0.156,
+            cylinder_friction=0.424,
+            goal_x=0.499,
+            goal_y=0.5375,
+        )
+    )
+    obj, goal = object_and_goal(cfg)
+    log, ev, _, _ = run_grasp(
+        cfg,
+        plan=plan_of(cfg),
+        events=lambda model, params, tuning, cyl: CarryEvents(
+            model, params, tuning, cyl, goal=goal, planned_center=(obj.x, obj.y)
+        ),
+        goal=goal,
+    )
+    assert log.status == "stopped" and ev.t_release0 > 0, log.message
+    assert release_chatter_steps(log, ev.t_release0) < 50

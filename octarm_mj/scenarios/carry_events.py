@@ -10,6 +10,7 @@ section (:meth:`~octarm_mj.controller.TaskSpaceController.set_vent`)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -39,6 +40,9 @@ CENTRE_EVERY = 10  # control steps between centre updates
 VENT_BEND_S = 1.5  # [s] the tip section's moment ramps to zero over this, its axial force held,
 VENT_AXIAL_S = 1.5  # [s] then its axial force over this
 RELEASE_POSTURE_GAIN = 2.0  # [1/s] sections 1-2 held at their posture during the release
+# [1/s] the law's K_v from the release on: with the hold's K_v = 20 the vented arm's 1 kHz
+# loop oscillates at half the control rate, the moments slamming between their limits
+RELEASE_KV = 10.0
 RETRACT_S = 3.0  # [s] the configuration path to the retract's end
 RETRACT_GRID = 13  # (k1, k2) grid points per axis searched for the retract's end
 RETRACT_CLEAR = 0.07  # [m] the arm's clearance from the object there, on the model
@@ -234,7 +238,8 @@ class CarryEvents(GraspEvents):
 
     def _start_release(self, t: float, qh: np.ndarray, ctrl: TaskSpaceController) -> None:
         """Let go: the held point stays where the model sees it now (no set-point jump),
-        the integral is removed, sections 1-2 hold their posture, and the tip section is
+        the integral is removed, K_v drops to ``RELEASE_KV``, sections 1-2 hold their
+        posture, and the tip section is
         vented (its moment, then its axial force ramp to zero): it uncurls and shortens
         on its own elasticity instead of being driven open against the object's friction.
         qh: the estimated configuration now (6,)."""
@@ -242,8 +247,9 @@ class CarryEvents(GraspEvents):
         ctrl.trajectory = HoldPose(tuple(float(v) for v in pose(qh, self.contact_u)))
         g = RELEASE_POSTURE_GAIN
         ctrl.subtask = PostureSubtask(tuple(qh), (g, g, 0.0, g, g, 0.0))
-        if self.tuning.hold_ki > 0:
-            ctrl.set_integral(0.0, limit=1.0)  # letting go: no integral pulling the object
+        # Less damping (RELEASE_KV); set_gains also removes the integral: letting go, no
+        # integral pulls the object.
+        ctrl.set_gains(replace(ctrl.gains, kv=(RELEASE_KV,) * 3))
         ad = getattr(ctrl, "adaptation", None)
         if ad is not None:
             # In contact the bending estimates absorbed the object's resistance (the
