@@ -128,9 +128,9 @@ def release_chatter_steps(log, t_release0: float) -> int:
 
 def test_the_release_does_not_oscillate_at_half_the_control_rate():
     """A carry (a tuning-set placement) whose vented arm, with the hold's K_v = 20, turns
-    the moments of sections 1-2 between their limits step after step (12633 such steps):
-    with ``RELEASE_KV`` the release's moments stay smooth (5). The object still moves
-    9 mm in this release (11 mm with the oscillation)."""
+    the moments of sections 1-2 between their limits step after step (12656 such steps):
+    with ``RELEASE_KV`` the release's moments stay smooth (4). The object still moves
+    11 mm in this release, as with the oscillation."""
     from octarm_mj.scenarios.carry import object_and_goal, with_object
     from octarm_mj.scenarios.carry_events import CarryEvents
     from octarm_mj.scenarios.grasp import plan_of, run_grasp

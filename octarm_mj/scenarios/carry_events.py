@@ -21,7 +21,7 @@ from ..kinematics import pose
 from ..mjcf import Cylinder
 from ..params import ArmParams
 from ..planner import GraspObject, clearance, plan_grasp
-from ..subtasks import PostureSubtask, SumSubtask, WeightedSubtask
+from ..subtasks import CurlSubtask, PostureSubtask, SumSubtask, WeightedSubtask
 from ..trajectory import ConfigPath, HoldPose, MinJerk, ShiftedPath
 from .contact import measured_centre
 from .design import GraspTuning
@@ -191,8 +191,12 @@ class CarryEvents(GraspEvents):
         self._path = ShiftedPath(MinJerk(tuple(x0), tuple(x1), t, self.carry_T), CENTRE_SHIFT_MAX)
         ctrl.trajectory = self._path
         self._c_est0 = self._centre(model, data)
-        # The curl keeps squeezing; the moving task point is resolved with the lengths
-        # weighted (as in the approach), the posture drifting toward the goal's plan.
+        # The curl keeps squeezing, without its posture hold (the configuration at the end
+        # of the wrap: it would pull the arm back toward where the carry began, against
+        # the carry's own posture drift); the moving task point is resolved with the
+        # lengths weighted (as in the approach), the posture drifting toward the goal's plan.
+        if isinstance(ctrl.subtask, CurlSubtask):
+            ctrl.subtask.hold_gain = np.zeros(6)
         ctrl.subtask = SumSubtask(
             ctrl.subtask, WeightedSubtask(self._path, self.contact_u, qg, gain=CARRY_POSTURE_GAIN)
         )
