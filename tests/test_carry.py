@@ -131,30 +131,20 @@ def test_the_release_does_not_oscillate_at_half_the_control_rate():
     the moments of sections 1-2 between their limits step after step (12656 such steps):
     with ``RELEASE_KV`` the release's moments stay smooth (4). The object still moves
     11 mm in this release, as with the oscillation."""
-    from octarm_mj.scenarios.carry import object_and_goal, with_object
-    from octarm_mj.scenarios.carry_events import CarryEvents
+    from octarm_mj.scenarios.carry import events_for, object_and_goal
     from octarm_mj.scenarios.grasp import plan_of, run_grasp
 
-    cfg = with_object(
-        EpisodeConfig(
-            scenario="carry",
-            object_x=0.4425,
-            object_y=0.2965,
-            cylinder_radius=0.0394,
-            cylinder_mass=0.156,
-            cylinder_friction=0.424,
-            goal_x=0.499,
-            goal_y=0.5375,
-        )
+    cfg = EpisodeConfig(
+        scenario="carry",
+        object_x=0.4425,
+        object_y=0.2965,
+        cylinder_radius=0.0394,
+        cylinder_mass=0.156,
+        cylinder_friction=0.424,
+        goal_x=0.499,
+        goal_y=0.5375,
     )
     obj, goal = object_and_goal(cfg)
-    log, ev, _, _ = run_grasp(
-        cfg,
-        plan=plan_of(cfg),
-        events=lambda model, params, tuning, cyl: CarryEvents(
-            model, params, tuning, cyl, goal=goal, planned_center=(obj.x, obj.y)
-        ),
-        goal=goal,
-    )
+    log, ev, _, _ = run_grasp(cfg, plan=plan_of(cfg), events=events_for(obj, goal), goal=goal)
     assert log.status == "stopped" and ev.t_release0 > 0, log.message
     assert release_chatter_steps(log, ev.t_release0) < 50

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -46,7 +47,7 @@ from .metrics import (
     wrap_criterion,
 )
 
-__all__ = ["carry_metrics", "check", "run", "summary_lines"]
+__all__ = ["carry_metrics", "check", "events_for", "run", "summary_lines"]
 
 DEFAULT_OBJECT = (0.52, -0.12, 0.035)  # [m] x, y, R when the configuration names none
 DEFAULT_GOAL = (0.50, 0.06)  # [m]
@@ -107,6 +108,14 @@ def check_goal(cfg: EpisodeConfig, obj: GraspObject, goal: tuple[float, float], 
             raise ValueError(
                 f"the goal ({goal[0]:g}, {goal[1]:g}) m is unreachable with the object held: {exc}"
             ) from None
+
+
+def events_for(obj: GraspObject, goal: tuple[float, float]) -> Callable[..., CarryEvents]:
+    """The carry's state machine for ``obj`` and ``goal`` [m], as the builder
+    :func:`~octarm_mj.scenarios.grasp.run_grasp` takes (``events``)."""
+    return lambda model, params, tuning, cyl: CarryEvents(
+        model, params, tuning, cyl, goal=goal, planned_center=(obj.x, obj.y)
+    )
 
 
 def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, Any]:
@@ -200,9 +209,7 @@ def run(
         name="carry",
         phases=CARRY_PHASES,
         snapshots=(0.0, 4.0, 10.0, 14.0),
-        events=lambda model, params, tuning, cyl: CarryEvents(
-            model, params, tuning, cyl, goal=goal, planned_center=(obj.x, obj.y)
-        ),
+        events=events_for(obj, goal),
         goal=goal,
     )
     assert isinstance(ev, CarryEvents)
