@@ -105,6 +105,7 @@ FIELDS = [
     "placement_error_m",
     "tilt_max_deg",
     "release_motion_m",
+    "release_duration_s",
     "arm_clearance_m",
     "realtime_factor",
     "wall_s",

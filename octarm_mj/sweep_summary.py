@@ -29,6 +29,7 @@ METRICS: dict[str, tuple[str, float, str]] = {
     "placement_error_m": ("carry: placement error", 1e3, "mm"),
     "slip_during_carry_m": ("carry: slip of the object at the held point", 1e3, "mm"),
     "release_motion_m": ("carry: object motion in the release", 1e3, "mm"),
+    "release_duration_s": ("carry: release, until the arm let go", 1.0, "s"),
     "centre_estimate_error_m": ("carry: believed centre's error at the release", 1e3, "mm"),
 }
 

@@ -43,13 +43,15 @@ def test_default_carry_places_the_object():
     """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo meets
     every criterion (placed within 1 cm of the goal, moved <= 5 mm in the release, ...),
     and the model's belief of the object's centre at the release is within 5 mm of
-    MuJoCo's (the feedback places the belief, not the object, on the goal)."""
+    MuJoCo's (the feedback places the belief, not the object, on the goal). The release
+    ends when the arm has let go, before its 4 s bound."""
     from octarm_mj.scenarios import run_episode
 
     m = run_episode(EpisodeConfig(scenario="carry"))
     assert m["ran_to_end"], m["reason"]
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
     assert m["centre_estimate_error_m"] < 0.005
+    assert 0.1 <= m["release_duration_s"] < 4.0
 
 
 def test_shifted_path_moves_at_its_rate_and_holds_at_its_limit():

@@ -11,10 +11,11 @@
    it against that load.
 3. *Release*: the held point stays where the model sees it, sections 1-2 hold their
    posture, and the tip section is vented: its forces ramp to zero and it uncurls and
-   shortens on its own elasticity.
+   shortens on its own elasticity. The release ends once the arm has let go (no force
+   on the object for ``RELEASE_CLEAR_STEPS`` control steps), or 4 s in.
 4. *Retract*: a configuration path to a bending (k1, k2) that leaves the arm 7 cm clear
    of the object where the model believes it (or as clear as the grid gets), the tip
-   section still vented.
+   section still venting; it ends no earlier than the vent.
 
 Success: the object ends within 1 cm of the goal, upright (tilt <= 10 deg), moved
 <= 5 mm during the release and retract, and the arm's surface ends >= 5 cm from it; and
@@ -147,6 +148,7 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "placement_error_m": placed,
         "tilt_max_deg": ev.tilt_max_deg,
         "release_motion_m": ev.release_move if ev.phase > RELEASE else None,
+        "release_duration_s": ev.t_retract0 - ev.t_release0 if ev.phase > RELEASE else None,
         "arm_clearance_m": ev.final_gap,
         **limit_ratios(cfg.plant, log.q_hat),
         "warnings": log.warnings,

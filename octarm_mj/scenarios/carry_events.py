@@ -43,6 +43,10 @@ RELEASE_POSTURE_GAIN = 2.0  # [1/s] sections 1-2 held at their posture during th
 # [1/s] the law's K_v from the release on: with the hold's K_v = 20 the vented arm's 1 kHz
 # loop oscillates at half the control rate, the moments slamming between their limits
 RELEASE_KV = 10.0
+# control steps with no force between the arm and the object after which the release ends
+# and the retract begins (the tip section still venting): lingering, the arm's uncurling
+# tip section is chased by sections 1-2 and its base pushes the object it has let go
+RELEASE_CLEAR_STEPS = 100
 RETRACT_S = 3.0  # [s] the configuration path to the retract's end
 RETRACT_GRID = 13  # (k1, k2) grid points per axis searched for the retract's end
 RETRACT_CLEAR = 0.07  # [m] the arm's clearance from the object there, on the model
@@ -102,6 +106,8 @@ class CarryEvents(GraspEvents):
         self._rho_free: np.ndarray | None = None
         self._rho_contact: np.ndarray | None = None  # the estimate when the release began
         self.t_release0 = 0.0
+        self.t_retract0 = math.inf
+        self._n_clear = 0  # consecutive control steps without arm-object force
         self.duration = tuning.approach_s + 0.5 + tuning.wrap_s + 25.0  # upper bound [s]
 
     @property
@@ -125,6 +131,7 @@ class CarryEvents(GraspEvents):
             return self.phase
         self._update_contacts(data)
         self._k += 1
+        self._n_clear = self._n_clear + 1 if self._cf[self._ncf - 1] <= 0.0 else 0
         center = data.xpos[self.cyl_body][:2].copy()
         self.tilt_max_deg = max(self.tilt_max_deg, self._tilt_deg(data))
         if self.phase == CARRY:
@@ -150,7 +157,7 @@ class CarryEvents(GraspEvents):
             assert self.release_ref is not None
             self.release_move = max(self.release_move, float(np.linalg.norm(center - self.release_ref)))
             self._ramp_estimate(t, ctrl)
-            if self.phase == RELEASE and t >= self.t_release_end:
+            if self.phase == RELEASE and (t >= self.t_release_end or self._n_clear >= RELEASE_CLEAR_STEPS):
                 self._start_retract(t, model, data, ctrl)
             elif self.phase == RETRACT and t >= self.t_retract_end:
                 self.final_gap = surface_gap(model, data)
@@ -263,6 +270,7 @@ class CarryEvents(GraspEvents):
             ad.freeze(keep=())
         ctrl.set_vent(2, bend_s=VENT_BEND_S, axial_s=VENT_AXIAL_S)
         self.t_release0 = t
+        self._n_clear = 0
         self.t_release_end = t + VENT_BEND_S + VENT_AXIAL_S + 1.0
         self.phase = RELEASE
 
@@ -277,7 +285,9 @@ class CarryEvents(GraspEvents):
 
     def _start_retract(self, t, model, data, ctrl) -> None:
         """Back off along a configuration path to the retract's end (clear of the object
-        on the model), the tip section still vented."""
+        on the model), the tip section still venting. It begins once the arm has let go
+        (``RELEASE_CLEAR_STEPS`` steps without force on the object) or at the release's
+        end, and ends no earlier than the vent."""
         assert self._c_release is not None and self.contact_u is not None
         c = self._c_release
         obj = GraspObject(float(c[0]), float(c[1]), self.cyl.radius, self.cyl.mass, self.cyl.friction)
@@ -286,5 +296,6 @@ class CarryEvents(GraspEvents):
         path = ConfigPath(tuple(qh), tuple(q_back), t, RETRACT_S, self.contact_u)
         ctrl.trajectory = path
         ctrl.subtask = WeightedSubtask(path, self.contact_u, path, gain=RELEASE_POSTURE_GAIN)
-        self.t_retract_end = t + RETRACT_S + 0.5
+        self.t_retract_end = max(t + RETRACT_S, self.t_release0 + VENT_BEND_S + VENT_AXIAL_S) + 0.5
+        self.t_retract0 = t
         self.phase = RETRACT
