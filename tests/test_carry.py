@@ -130,9 +130,9 @@ def release_chatter_steps(log, t_release0: float) -> int:
 
 def test_the_release_does_not_oscillate_at_half_the_control_rate():
     """A carry (a tuning-set placement) whose vented arm, with the hold's K_v = 20, turns
-    the moments of sections 1-2 between their limits step after step (12656 such steps):
+    the moments of sections 1-2 between their limits step after step (5386 such steps):
     with ``RELEASE_KV`` the release's moments stay smooth (4). The object still moves
-    11 mm in this release, as with the oscillation."""
+    6.5 mm in this release (5.4 mm with the oscillation)."""
     from octarm_mj.scenarios.carry import events_for, object_and_goal
     from octarm_mj.scenarios.grasp import plan_of, run_grasp
 

@@ -107,7 +107,7 @@ class CarryEvents(GraspEvents):
         self._rho_contact: np.ndarray | None = None  # the estimate when the release began
         self.t_release0 = 0.0
         self.t_retract0 = math.inf
-        self._n_clear = 0  # consecutive control steps without arm-object force
+        self._n_clear = 0  # consecutive release steps without arm-object force
         self.duration = tuning.approach_s + 0.5 + tuning.wrap_s + 25.0  # upper bound [s]
 
     @property
@@ -131,7 +131,6 @@ class CarryEvents(GraspEvents):
             return self.phase
         self._update_contacts(data)
         self._k += 1
-        self._n_clear = self._n_clear + 1 if self._cf[self._ncf - 1] <= 0.0 else 0
         center = data.xpos[self.cyl_body][:2].copy()
         self.tilt_max_deg = max(self.tilt_max_deg, self._tilt_deg(data))
         if self.phase == CARRY:
@@ -157,6 +156,8 @@ class CarryEvents(GraspEvents):
             assert self.release_ref is not None
             self.release_move = max(self.release_move, float(np.linalg.norm(center - self.release_ref)))
             self._ramp_estimate(t, ctrl)
+            if self.phase == RELEASE:
+                self._n_clear = self._n_clear + 1 if self.contact_force[-1] <= 0.0 else 0
             if self.phase == RELEASE and (t >= self.t_release_end or self._n_clear >= RELEASE_CLEAR_STEPS):
                 self._start_retract(t, model, data, ctrl)
             elif self.phase == RETRACT and t >= self.t_retract_end:
