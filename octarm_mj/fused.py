@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 from numba import njit, typeof, types
+from numba.extending import typeof_impl
 
 from .adaptation import adaptation_kernel, adapted_arrays_kernel
 from .dynamics import GAUSS_NODES, GAUSS_WEIGHTS
@@ -201,12 +202,21 @@ class StepAddress(types.WrapperAddressProtocol):
 
     def __init__(self, address: int, signature: Any) -> None:
         self._address, self._signature = address, signature
+        self.numba_type = types.FunctionType(signature)
 
     def __wrapper_address__(self) -> int:
         return self._address
 
     def signature(self) -> Any:
         return self._signature
+
+
+@typeof_impl.register(StepAddress)
+def _typeof_step_address(val: StepAddress, c: Any) -> Any:
+    """Its numba type, built once: numba's own typeof for the protocol builds a
+    FunctionType from the signature at every call of a kernel that takes it (about
+    0.1 ms for this signature, once per compiled stretch of the MuJoCo loop)."""
+    return val.numba_type
 
 
 _ADDRESSES: dict[tuple, StepAddress] = {}
