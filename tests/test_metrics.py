@@ -19,7 +19,15 @@ from octarm_mj.hardware import material_pose, qpos_from_q
 from octarm_mj.kinematics import pose
 from octarm_mj.mjcf import Cylinder, build_mjcf
 from octarm_mj.params import ArmParams
-from octarm_mj.scenarios.contact import contact_u, touching_points, wrap_angle_deg, wrap_gaps_deg
+from octarm_mj.scenarios.contact import (
+    FORCE_MIN,
+    ContactWindow,
+    column_median,
+    contact_u,
+    touching_points,
+    wrap_angle_deg,
+    wrap_gaps_deg,
+)
 from octarm_mj.scenarios.design import GraspTuning, arm_radius, design_grasp
 from octarm_mj.scenarios.hold import (
     GRIP_MAX_NET,
@@ -97,6 +105,31 @@ def test_wrap_angle_is_independent_of_radius_and_order():
     a = _circle(c, [5, 100, 230], r=0.03)
     b = _circle(c, [230, 5, 100], r=0.09)
     assert wrap_gaps_deg(c, a) == pytest.approx(wrap_gaps_deg(c, b), abs=1e-12)
+
+
+def test_contact_window_points_are_the_force_carrying_ones_oldest_first():
+    """ContactWindow.points against a plain gather of its ring, after it has wrapped round
+    and grown: every contact above FORCE_MIN, in slot order from the oldest, bit for bit."""
+    rng = np.random.default_rng(3)
+    w = ContactWindow(steps=5, cap=4)
+    added = []
+    for _ in range(13):  # more steps than slots; some steps with more contacts than cap
+        m = int(rng.integers(0, 7))
+        pos = rng.normal(size=(m, 3))
+        f = rng.choice([0.0, 0.5 * FORCE_MIN, FORCE_MIN, 2 * FORCE_MIN, 1.0], size=m)
+        w.add(pos, f)
+        added.append((pos, f))
+    want = np.concatenate([p[f > FORCE_MIN, :2] for p, f in added[-5:]])
+    got = w.points()
+    assert got.shape == want.shape
+    assert np.array_equal(got, want)
+    assert ContactWindow().points().shape == (0, 2)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 10])
+def test_column_median_is_numpys_bit_for_bit(n):
+    a = np.random.default_rng(n).normal(size=(n, 2))
+    assert np.array_equal(column_median(a), np.median(a, axis=0))
 
 
 # --- geometry on a MuJoCo scene ---------------------------------------------------------

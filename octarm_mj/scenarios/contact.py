@@ -13,6 +13,7 @@ the wrap are used:
 
 from __future__ import annotations
 
+import functools
 import math
 
 import mujoco
@@ -27,7 +28,9 @@ __all__ = [
     "ContactFilter",
     "ContactWindow",
     "window_add",
+    "window_points",
     "arm_contacts",
+    "column_median",
     "contact_arrays",
     "contact_u",
     "measured_centre",
@@ -158,17 +161,26 @@ class ContactWindow:
 
     def points(self) -> np.ndarray:
         """(k, 2) in-plane points [m], oldest step first."""
-        steps, size = self.f.shape[0], int(self.meta[1])
-        if size == 0:
-            return np.zeros((0, 2))
-        start = (int(self.meta[0]) - size) % steps
-        parts = []
-        for j in range(size):
-            s = (start + j) % steps
-            c = int(self.cnt[s])
-            p, f = self.pos[s, :c], self.f[s, :c]
-            parts.append(p[f > FORCE_MIN, :2])
-        return np.concatenate(parts)
+        out = np.empty((int(self.cnt.sum()), 2))
+        k = window_points(self.pos, self.f, self.cnt, self.meta, FORCE_MIN, out)
+        return out[:k]
+
+
+@njit(cache=True)
+def window_points(wpos, wf, wcnt, wmeta, fmin, out):  # pragma: no cover - compiled
+    """ContactWindow.points into out (>= (sum of wcnt, 2)): the in-plane positions of the
+    ring's contacts with normal force above fmin, oldest slot first; returns their number."""
+    steps, size = wf.shape[0], wmeta[1]
+    start = (wmeta[0] - size) % steps
+    k = 0
+    for j in range(size):
+        s = (start + j) % steps
+        for i in range(wcnt[s]):
+            if wf[s, i] > fmin:
+                out[k, 0] = wpos[s, i, 0]
+                out[k, 1] = wpos[s, i, 1]
+                k += 1
+    return k
 
 
 @njit(cache=True)
@@ -211,10 +223,9 @@ def wrap_gaps_deg(center: np.ndarray, points: np.ndarray) -> tuple[float, float]
     if len(p) < 2:
         return 0.0, 0.0
     ang = np.sort(np.arctan2(p[:, 1] - center[1], p[:, 0] - center[0]))
-    gaps = np.degrees(np.diff(np.concatenate([ang, [ang[0] + 2 * math.pi]])))
-    j = int(np.argmax(gaps))
-    inner = np.delete(gaps, j)
-    return float(360.0 - gaps[j]), float(inner.max()) if len(inner) else 0.0
+    gaps = np.degrees(np.diff(np.append(ang, ang[0] + 2 * math.pi)))
+    gaps.sort()  # the largest is the open side; the next largest, the inner gap
+    return float(360.0 - gaps[-1]), float(gaps[-2])
 
 
 def wrap_angle_deg(center: np.ndarray, points: np.ndarray) -> float:
@@ -245,10 +256,26 @@ def measured_centre(
     the cylinder the proposals agree; the median ignores a loose tip. The
     constant-curvature estimate of the same relation (:func:`~octarm_mj.planner.wrap_centre`)
     is off by the wrap's uneven curvature (docs/planner.md)."""
-    n = arm_index(model).hinge_qpos.shape[1]
+    us, rho = _centre_geometry(params, arm_index(model).hinge_qpos.shape[1], float(u_c), float(radius))
+    x = material_pose(model, data, us)
+    props = np.empty((len(us), 2))
+    props[:, 0] = x[:, 0] - side * rho * np.sin(x[:, 2])
+    props[:, 1] = x[:, 1] + side * rho * np.cos(x[:, 2])
+    return column_median(props)
+
+
+def column_median(a: np.ndarray) -> np.ndarray:
+    """``np.median(a, axis=0)`` of an (n, k) array, bit for bit, without numpy's per-call
+    overhead: the middle value of each column, or the mean of the two middle ones."""
+    s = np.sort(a, axis=0)
+    m = len(s) // 2
+    return s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2.0
+
+
+@functools.lru_cache(maxsize=64)
+def _centre_geometry(params: ArmParams, n: int, u_c: float, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """measured_centre's hinge coordinates u beyond u_c (the tip section's n hinges) and
+    the hug's backbone radius R + r_arm(u) [m] at each (cached: not to be written)."""
     us = 2.0 + (np.arange(n) + 0.5) / n
     us = us[us > u_c] if np.any(us > u_c) else us[-1:]
-    x = material_pose(model, data, us)
-    rho = radius + _arm_r(params, us)
-    props = np.c_[x[:, 0] - side * rho * np.sin(x[:, 2]), x[:, 1] + side * rho * np.cos(x[:, 2])]
-    return np.median(props, axis=0)
+    return us, radius + _arm_r(params, us)
