@@ -124,6 +124,9 @@ def test_contact_window_points_are_the_force_carrying_ones_oldest_first():
     assert got.shape == want.shape
     assert np.array_equal(got, want)
     assert ContactWindow().points().shape == (0, 2)
+    c = np.array([0.1, -0.2])
+    assert w.wrap_deg(c) == pytest.approx(wrap_angle_deg(c, want), abs=1e-9)
+    assert ContactWindow().wrap_deg(c) == 0.0
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 10])

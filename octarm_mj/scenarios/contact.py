@@ -29,6 +29,7 @@ __all__ = [
     "ContactWindow",
     "window_add",
     "window_points",
+    "window_wrap_deg",
     "arm_contacts",
     "column_median",
     "contact_arrays",
@@ -164,6 +165,42 @@ class ContactWindow:
         out = np.empty((int(self.cnt.sum()), 2))
         k = window_points(self.pos, self.f, self.cnt, self.meta, FORCE_MIN, out)
         return out[:k]
+
+    def wrap_deg(self, center: np.ndarray) -> float:
+        """The wrap angle [deg] of :meth:`points` about ``center`` (2,) [m], compiled
+        (:func:`window_wrap_deg`; what the loop's compiled stretches compute too)."""
+        return float(
+            window_wrap_deg(
+                float(center[0]), float(center[1]), self.pos, self.f, self.cnt, self.meta, FORCE_MIN
+            )
+        )
+
+
+@njit(cache=True)
+def window_wrap_deg(cx, cy, wpos, wf, wcnt, wmeta, fmin):  # pragma: no cover - compiled
+    """:func:`wrap_angle_deg` about (cx, cy) of the ring's contacts with normal force
+    above fmin, in one compiled pass (the bearings by libm's atan2, which may differ from
+    numpy's in the last bit)."""
+    steps, size = wf.shape[0], wmeta[1]
+    start = (wmeta[0] - size) % steps
+    n = 0
+    for j in range(size):
+        n += wcnt[(start + j) % steps]
+    ang = np.empty(n)
+    k = 0
+    for j in range(size):
+        s = (start + j) % steps
+        for i in range(wcnt[s]):
+            if wf[s, i] > fmin:
+                ang[k] = math.atan2(wpos[s, i, 1] - cy, wpos[s, i, 0] - cx)
+                k += 1
+    if k < 2:
+        return 0.0
+    a = np.sort(ang[:k])
+    big = (a[0] + 2 * math.pi) - a[k - 1]
+    for i in range(k - 1):
+        big = max(big, a[i + 1] - a[i])
+    return 360.0 - big * (180.0 / math.pi)
 
 
 @njit(cache=True)

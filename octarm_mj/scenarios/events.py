@@ -45,7 +45,7 @@ from .contact import (
     wrap_gaps_deg,
 )
 from .design import GraspTuning, arm_radius
-from .events_compiled import HOLD_EVERY, HOLD_MAX, MAX_PEN, MOVED, NCF, STATE_SIZE, K
+from .events_compiled import HOLD_EVERY, HOLD_MAX, MAX_PEN, MOVED, NCF, STATE_SIZE, WRAP_MIN, K
 from .hold import G, GripTest, hold_force, planar_distance, push
 
 __all__ = ["APPROACH", "DONE", "GRIP", "HOLD", "PHASES", "WRAP", "GraspEvents"]
@@ -167,6 +167,8 @@ class GraspEvents:
             *(g._ref if g._ref is not None else (nan, nan)),
             nan if g._settle_until is None else g._settle_until,
             g.friction_limit,
+            self.wrap_min_during_hold,
+            float(self._hold_path is not None and self._centre0 is not None),
         )
         self._cf_room(MAX_BLOCK + 1)
         f, w = self._filter, self._window
@@ -183,6 +185,7 @@ class GraspEvents:
         self.max_penetration = float(st[MAX_PEN])
         self.moved_before_wrap = float(st[MOVED])
         self.hold_max_disp = float(st[HOLD_MAX])
+        self.wrap_min_during_hold = float(st[WRAP_MIN])
         self._k, self._ncf = int(st[K]), int(st[NCF])
 
     @property
@@ -226,8 +229,7 @@ class GraspEvents:
         elif self.phase == HOLD:
             self.hold_max_disp = max(self.hold_max_disp, planar_distance(center, self.hold_ref))  # type: ignore[arg-type]
             if self._k % HOLD_EVERY == 0:
-                w, _ = wrap_gaps_deg(center, self._window.points())
-                self.wrap_min_during_hold = min(self.wrap_min_during_hold, w)
+                self.wrap_min_during_hold = min(self.wrap_min_during_hold, self._window.wrap_deg(center))
                 self._steer_hold(t, model, data)
             data.xfrc_applied[self.cyl_body] = 0.0
             f = push(t - self.t_hold0, self.force)

@@ -4,12 +4,13 @@
 GraspEvents` does between its transitions: read the arm-cylinder contacts (straight from
 ``mjData``, :mod:`octarm_mj.mjraw`), keep the largest penetration, the contact window and
 the contact force, the cylinder's displacement before the wrap and in the hold test, and
-apply the hold test's pushes and the grip test's ramps. Where the hook has more to do (the
-first call, the contact that starts the wrap, the end of the wrap, every 10th call in the
-hold test with its wrap angle, the end of a push schedule, a grip ramp starting or ending,
-more contacts than its buffers take), it changes nothing and hands the step back to the
-Python hook. The arithmetic is the hook's, in its order, so a run's log and its event
-record are the same either way (``tests/test_loop.py``).
+apply the hold test's pushes and the grip test's ramps, and take the hold test's wrap
+angle every 10th call. Where the hook has more to do (the first call, the contact that
+starts the wrap, the end of the wrap, every 10th call in the hold test while the centre
+feedback steers the held point, the end of a push schedule, a grip ramp starting or
+ending, more contacts than its buffers take), it changes nothing and hands the step back
+to the Python hook. The arithmetic is the hook's, in its order, so a run's log and its
+event record are the same either way (``tests/test_loop.py``).
 
 The hook's state travels as one float array (:data:`STATE_SIZE`; indices below).
 """
@@ -22,7 +23,7 @@ from numba import njit
 
 from ..mjraw import raw_arm_contacts
 from ..plant_io import _pairwise_sum
-from .contact import window_add
+from .contact import FORCE_MIN, window_add, window_wrap_deg
 from .hold import GRIP_MAX_NET, GRIP_SLIP_M, N_PUSHES, PUSH_S, RAMP_RATE, SETTLE_S, planar_distance_xy
 
 __all__ = ["HOLD_EVERY", "STATE_SIZE", "grasp_row"]
@@ -33,7 +34,8 @@ HOLD_EVERY = 10  # in the hold test, every this many calls the hook runs in Pyth
 PHASE, SWITCH_AT, T_WRAP_END, T_HOLD0, FORCE, OBJ0, REF = 0, 1, 2, 3, 4, 5, 7
 MAX_PEN, MOVED, HOLD_MAX, K, NCF = 9, 10, 11, 12, 13
 G_K, G_T0, G_REF, G_SETTLE, G_FL = 14, 15, 16, 18, 19
-STATE_SIZE = 20
+WRAP_MIN, STEER = 20, 21  # the hold test's smallest wrap angle [deg]; 1: the centre feedback steers
+STATE_SIZE = 22
 
 
 @njit(cache=True)
@@ -53,6 +55,7 @@ def grasp_row(
     cx, cy = xpos[cyl, 0], xpos[cyl, 1]
     fx, fy = 0.0, 0.0
     apply = False
+    wrap_now = False
     if ph == 0:
         hit = (m > 0) if st[SWITCH_AT] != st[SWITCH_AT] else (t >= st[SWITCH_AT] - 1e-9)
         if hit:
@@ -61,8 +64,9 @@ def grasp_row(
         if st[T_WRAP_END] == st[T_WRAP_END] and t >= st[T_WRAP_END]:
             return True
     elif ph == 2:
-        if k_new % HOLD_EVERY == 0:
-            return True
+        wrap_now = k_new % HOLD_EVERY == 0
+        if wrap_now and st[STEER] != 0.0:
+            return True  # (the centre feedback steers the held point: Python's)
         t_in = t - st[T_HOLD0]
         kk = int(t_in // (PUSH_S + SETTLE_S))
         if kk >= N_PUSHES:
@@ -98,6 +102,8 @@ def grasp_row(
         st[MOVED] = max(st[MOVED], planar_distance_xy(cx, cy, st[OBJ0], st[OBJ0 + 1]))
     elif ph == 2:
         st[HOLD_MAX] = max(st[HOLD_MAX], planar_distance_xy(cx, cy, st[REF], st[REF + 1]))
+        if wrap_now:
+            st[WRAP_MIN] = min(st[WRAP_MIN], window_wrap_deg(cx, cy, wpos, wf, wcnt, wmeta, FORCE_MIN))
     if apply:
         for j in range(6):
             xfrc[cyl, j] = 0.0
