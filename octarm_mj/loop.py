@@ -78,7 +78,8 @@ def block_kernel(
     states told the applied torque (size 1: none). ``warn0``: the counters at the run's
     start. With ``ev_on``, the grasp's hook runs first in each row
     (:func:`~octarm_mj.scenarios.events_compiled.grasp_row`, its arrays the last
-    arguments).
+    arguments; its hold test takes the wrap angle itself every 10th row, handing the row
+    back only while the centre feedback steers).
 
     Writes out = [rows logged, MuJoCo time after them, singular steps, MuJoCo time of the
     last row begun, wall time in ``step`` [s]] (``clock(CLOCK_MONOTONIC, tspec_ptr)``

@@ -133,6 +133,8 @@ def test_contact_window_points_are_the_force_carrying_ones_oldest_first():
 def test_column_median_is_numpys_bit_for_bit(n):
     a = np.random.default_rng(n).normal(size=(n, 2))
     assert np.array_equal(column_median(a), np.median(a, axis=0))
+    a[n // 2, 1] = np.nan  # a NaN in a column makes its median NaN, as numpy's
+    assert np.array_equal(column_median(a), np.median(a, axis=0), equal_nan=True)
 
 
 # --- geometry on a MuJoCo scene ---------------------------------------------------------

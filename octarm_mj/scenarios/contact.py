@@ -179,8 +179,9 @@ class ContactWindow:
 @njit(cache=True)
 def window_wrap_deg(cx, cy, wpos, wf, wcnt, wmeta, fmin):  # pragma: no cover - compiled
     """:func:`wrap_angle_deg` about (cx, cy) of the ring's contacts with normal force
-    above fmin, in one compiled pass (the bearings by libm's atan2, which may differ from
-    numpy's in the last bit)."""
+    above fmin, in one compiled pass. The bearings come from libm's atan2, which can
+    differ from numpy's ``arctan2`` in the last bit (numpy's SIMD code, on AVX-512): the
+    angle then differs by about 1e-13 deg."""
     steps, size = wf.shape[0], wmeta[1]
     start = (wmeta[0] - size) % steps
     n = 0
@@ -294,7 +295,7 @@ def measured_centre(
     constant-curvature estimate of the same relation (:func:`~octarm_mj.planner.wrap_centre`)
     is off by the wrap's uneven curvature (docs/planner.md)."""
     us, rho = _centre_geometry(params, arm_index(model).hinge_qpos.shape[1], float(u_c), float(radius))
-    x = material_pose(model, data, us)
+    x = material_pose(model, data, us.copy())  # (a writable array: numba types read-only apart)
     props = np.empty((len(us), 2))
     props[:, 0] = x[:, 0] - side * rho * np.sin(x[:, 2])
     props[:, 1] = x[:, 1] + side * rho * np.cos(x[:, 2])
@@ -303,16 +304,22 @@ def measured_centre(
 
 def column_median(a: np.ndarray) -> np.ndarray:
     """``np.median(a, axis=0)`` of an (n, k) array, bit for bit, without numpy's per-call
-    overhead: the middle value of each column, or the mean of the two middle ones."""
-    s = np.sort(a, axis=0)
+    overhead: the middle value of each column, or the mean of the two middle ones; NaN
+    where the column has a NaN."""
+    s = np.sort(a, axis=0)  # (NaN sorts last)
     m = len(s) // 2
-    return s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2.0
+    out = s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2.0
+    out[np.isnan(s[-1])] = np.nan
+    return out
 
 
 @functools.lru_cache(maxsize=64)
 def _centre_geometry(params: ArmParams, n: int, u_c: float, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """measured_centre's hinge coordinates u beyond u_c (the tip section's n hinges) and
-    the hug's backbone radius R + r_arm(u) [m] at each (cached: not to be written)."""
+    the hug's backbone radius R + r_arm(u) [m] at each (cached, read-only)."""
     us = 2.0 + (np.arange(n) + 0.5) / n
     us = us[us > u_c] if np.any(us > u_c) else us[-1:]
-    return us, radius + _arm_r(params, us)
+    rho = radius + _arm_r(params, us)
+    us.flags.writeable = False
+    rho.flags.writeable = False
+    return us, rho

@@ -28,7 +28,7 @@ from .hold import GRIP_MAX_NET, GRIP_SLIP_M, N_PUSHES, PUSH_S, RAMP_RATE, SETTLE
 
 __all__ = ["HOLD_EVERY", "STATE_SIZE", "grasp_row"]
 
-HOLD_EVERY = 10  # in the hold test, every this many calls the hook runs in Python
+HOLD_EVERY = 10  # in the hold test, every this many calls: the wrap angle and (in Python) the centre feedback
 
 # indices into the state array (nan: "None" of the Python hook)
 PHASE, SWITCH_AT, T_WRAP_END, T_HOLD0, FORCE, OBJ0, REF = 0, 1, 2, 3, 4, 5, 7
