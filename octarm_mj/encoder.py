@@ -7,9 +7,11 @@ its worker process and, for the second half of a backlog, in the simulating proc
 from __future__ import annotations
 
 import copy
+import ctypes
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import mujoco
@@ -125,6 +127,21 @@ def concat_mp4(first: str, second: str, out: str) -> str | None:
     return None
 
 
+@contextmanager
+def interruptible_gl() -> Iterator[None]:
+    """Let a Ctrl-C through the OpenGL calls: a KeyboardInterrupt raised while ctypes
+    converts a call's arguments (EGL and OSMesa are called through ctypes) reaches the
+    caller as ``ctypes.ArgumentError("argument 1: KeyboardInterrupt: ...")``; it is
+    raised again as the KeyboardInterrupt it is, so that the run's interrupt handling
+    sees it."""
+    try:
+        yield
+    except ctypes.ArgumentError as exc:
+        if "KeyboardInterrupt" in str(exc):
+            raise KeyboardInterrupt from exc
+        raise
+
+
 class Encoder:
     """Renderer + overlay + ffmpeg pipe into ``path``, in whichever process renders.
 
@@ -139,7 +156,8 @@ class Encoder:
             setattr(model.vis.quality, k, v)
         self.model, self.path, self.camera = model, path, camera
         self.data = mujoco.MjData(model)
-        self.renderer = make_renderer(model, height, width)
+        with interruptible_gl():
+            self.renderer = make_renderer(model, height, width)
         self.font = _font(18)
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         self.writer = _ffmpeg(path, width, height, fps)
@@ -156,7 +174,9 @@ class Encoder:
         self.renderer.update_scene(d, camera=self.camera)
         for f in RENDER_FLAGS_OFF:
             self.renderer.scene.flags[f] = 0
-        img = _overlay(self.renderer.render(), text, self.font)
+        with interruptible_gl():
+            rgb = self.renderer.render()
+        img = _overlay(rgb, text, self.font)
         assert self.writer.stdin is not None
         self.writer.stdin.write(np.ascontiguousarray(img[:, :, :3], dtype=np.uint8).tobytes())
         if snapshot:
@@ -181,10 +201,17 @@ class Encoder:
         w.stderr.close()
         if w.wait() != 0 and self.n_frames > 0:
             err_line = f"ffmpeg failed writing {self.path}: {err.splitlines()[-1] if err else w.returncode}"
-        self.renderer.close()
+        interrupted = False
+        try:
+            with interruptible_gl():
+                self.renderer.close()
+        except KeyboardInterrupt:  # (raised again once the file is settled)
+            interrupted = True
         if self.n_frames == 0:  # nothing rendered: no file rather than one that does not play
             try:
                 os.remove(self.path)
             except FileNotFoundError:
                 pass
+        if interrupted:
+            raise KeyboardInterrupt
         return err_line

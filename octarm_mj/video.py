@@ -227,10 +227,12 @@ class VideoRecorder:
         self._closed = True
         t0 = time.perf_counter()
         if self._enc is not None:
-            self.error = self._enc.close()
-            self.n_frames, self.render_s = self._enc.n_frames, self._enc.render_s
-            self.snapshot_files = self._enc.snapshots
-            self._enc = None
+            enc, self._enc = self._enc, None
+            try:
+                self.error = enc.close()
+            finally:  # (a signal in the renderer's teardown: the MP4 is closed by then)
+                self.n_frames, self.render_s = enc.n_frames, enc.render_s
+                self.snapshot_files = enc.snapshots
         elif self._proc is not None:
             self._finish_worker(abort, progress)
         self.wait_s = time.perf_counter() - t0
@@ -277,7 +279,10 @@ class VideoRecorder:
         self.render_s = float(final.get("render_s", 0.0))
         self.snapshot_files = list(final.get("snapshots", []))
         if tail is not None:
-            tail_error = tail.close()
+            try:
+                tail_error = tail.close()
+            except KeyboardInterrupt:  # its frames are dropped; the worker's part stays
+                interrupted, tail_error = True, None
             if not interrupted and self.error is None and tail_error is None and tail.n_frames:
                 joined = False
                 try:

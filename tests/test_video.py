@@ -49,3 +49,21 @@ def test_a_split_backlog_gives_every_frame_in_order(tmp_path, monkeypatch):
     assert np.array_equal(err.argmin(axis=0), np.arange(N)), err.argmin(axis=0)
     assert sorted(p.name for p in (tmp_path / "split").iterdir()) == ["frame_01.00s.png", "v.mp4"]
     assert [p.rsplit("/", 1)[-1] for p in rec.snapshot_files] == ["frame_01.00s.png"]
+
+
+def test_a_signal_inside_a_ctypes_gl_call_is_a_keyboard_interrupt():
+    """A Ctrl-C landing while ctypes converts an EGL call's arguments reaches Python as
+    ctypes.ArgumentError; the encoder raises it as KeyboardInterrupt (which the run's
+    interrupt handling expects), and any other ArgumentError as it was."""
+    import ctypes
+
+    import pytest
+
+    from octarm_mj.encoder import interruptible_gl
+
+    with pytest.raises(KeyboardInterrupt):
+        with interruptible_gl():
+            raise ctypes.ArgumentError("argument 1: KeyboardInterrupt: signal 2")
+    with pytest.raises(ctypes.ArgumentError):
+        with interruptible_gl():
+            raise ctypes.ArgumentError("argument 1: TypeError: wrong type")
