@@ -158,9 +158,9 @@ class CarryEvents(GraspEvents):
             self._ramp_estimate(t, ctrl)
             if self.phase == RELEASE:
                 self._n_clear = self._n_clear + 1 if self.contact_force[-1] <= 0.0 else 0
-            if self.phase == RELEASE and (t >= self.t_release_end or self._n_clear >= RELEASE_CLEAR_STEPS):
-                self._start_retract(t, model, data, ctrl)
-            elif self.phase == RETRACT and t >= self.t_retract_end:
+                if t >= self.t_release_end or self._n_clear >= RELEASE_CLEAR_STEPS:
+                    self._start_retract(t, model, data, ctrl)
+            elif t >= self.t_retract_end:
                 self.final_gap = surface_gap(model, data)
                 self.final_center = center
                 self.phase = DONE

@@ -177,34 +177,6 @@ class ContactWindow:
 
 
 @njit(cache=True)
-def window_wrap_deg(cx, cy, wpos, wf, wcnt, wmeta, fmin):  # pragma: no cover - compiled
-    """:func:`wrap_angle_deg` about (cx, cy) of the ring's contacts with normal force
-    above fmin, in one compiled pass. The bearings come from libm's atan2, which can
-    differ from numpy's ``arctan2`` in the last bit (numpy's SIMD code, on AVX-512): the
-    angle then differs by about 1e-13 deg."""
-    steps, size = wf.shape[0], wmeta[1]
-    start = (wmeta[0] - size) % steps
-    n = 0
-    for j in range(size):
-        n += wcnt[(start + j) % steps]
-    ang = np.empty(n)
-    k = 0
-    for j in range(size):
-        s = (start + j) % steps
-        for i in range(wcnt[s]):
-            if wf[s, i] > fmin:
-                ang[k] = math.atan2(wpos[s, i, 1] - cy, wpos[s, i, 0] - cx)
-                k += 1
-    if k < 2:
-        return 0.0
-    a = np.sort(ang[:k])
-    big = (a[0] + 2 * math.pi) - a[k - 1]
-    for i in range(k - 1):
-        big = max(big, a[i + 1] - a[i])
-    return 360.0 - big * (180.0 / math.pi)
-
-
-@njit(cache=True)
 def window_points(wpos, wf, wcnt, wmeta, fmin, out):  # pragma: no cover - compiled
     """ContactWindow.points into out (>= (sum of wcnt, 2)): the in-plane positions of the
     ring's contacts with normal force above fmin, oldest slot first; returns their number."""
@@ -219,6 +191,26 @@ def window_points(wpos, wf, wcnt, wmeta, fmin, out):  # pragma: no cover - compi
                 out[k, 1] = wpos[s, i, 1]
                 k += 1
     return k
+
+
+@njit(cache=True)
+def window_wrap_deg(cx, cy, wpos, wf, wcnt, wmeta, fmin):  # pragma: no cover - compiled
+    """:func:`wrap_angle_deg` about (cx, cy) of the ring's contacts with normal force
+    above fmin, in one compiled pass. The bearings come from libm's atan2, which can
+    differ from numpy's ``arctan2`` in the last bit (numpy's SIMD code, on AVX-512): the
+    angle then differs by about 1e-13 deg."""
+    pts = np.empty((wcnt.sum(), 2))
+    k = window_points(wpos, wf, wcnt, wmeta, fmin, pts)
+    if k < 2:
+        return 0.0
+    ang = np.empty(k)
+    for i in range(k):
+        ang[i] = math.atan2(pts[i, 1] - cy, pts[i, 0] - cx)
+    a = np.sort(ang)
+    big = (a[0] + 2 * math.pi) - a[k - 1]
+    for i in range(k - 1):
+        big = max(big, a[i + 1] - a[i])
+    return 360.0 - big * (180.0 / math.pi)
 
 
 @njit(cache=True)
