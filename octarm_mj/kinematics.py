@@ -34,22 +34,49 @@ from .validation import check_q, check_qd, check_u
 __all__ = ["pose", "jacobian", "jacobian_dot", "backbone", "pose_jacobian"]
 
 _NSER = 20  # series terms for |phi| < 1: truncation < 1/21! ~ 2e-20
-_SER_E = np.array([1.0 / math.factorial(n + 1) for n in range(_NSER + 3)])
+
+
+def _series_table() -> np.ndarray:
+    """(3, 2, 11): the series of E, E'/i and -E'' in powers of i phi (degree _NSER; c_n =
+    1/(n+1)!, (n+1)/(n+2)! and (n+2)(n+1)/(n+3)!) split into real and imaginary parts,
+    each a polynomial in x = phi^2: Re = sum_m c_2m (-1)^m x^m, Im = phi sum_m c_2m+1 (-1)^m x^m."""
+    t = np.zeros((3, 2, _NSER // 2 + 1))
+    for n in range(_NSER + 1):
+        c = (
+            1.0 / math.factorial(n + 1),
+            (n + 1) / math.factorial(n + 2),
+            (n + 2) * (n + 1) / math.factorial(n + 3),
+        )
+        m = n // 2
+        for j in range(3):
+            t[j, n % 2, m] = c[j] * (-1.0) ** m
+    return t
+
+
+_SER = _series_table()
 
 
 @njit(cache=True, fastmath=False)
 def _efun(phi: float) -> tuple[complex, complex, complex]:  # pragma: no cover - compiled
-    """E(phi), E'(phi), E''(phi) for E(phi) = (exp(i phi) - 1)/(i phi), smooth at 0."""
+    """E(phi), E'(phi), E''(phi) for E(phi) = (exp(i phi) - 1)/(i phi), smooth at 0: its
+    Taylor series for |phi| < 1 (real Horner sums in phi^2), closed forms beyond."""
     if abs(phi) < 1.0:
-        w = 1j * phi
-        e0 = 0.0 + 0.0j
-        e1 = 0.0 + 0.0j
-        e2 = 0.0 + 0.0j
-        for n in range(_NSER, -1, -1):
-            e0 = e0 * w + _SER_E[n]
-            e1 = e1 * w + _SER_E[n + 1] * (n + 1)
-            e2 = e2 * w + _SER_E[n + 2] * (n + 2) * (n + 1)
-        return e0, 1j * e1, -e2
+        x = phi * phi
+        nm = _SER.shape[2]
+        r0 = _SER[0, 0, nm - 1]
+        i0 = _SER[0, 1, nm - 1]
+        r1 = _SER[1, 0, nm - 1]
+        i1 = _SER[1, 1, nm - 1]
+        r2 = _SER[2, 0, nm - 1]
+        i2 = _SER[2, 1, nm - 1]
+        for m in range(nm - 2, -1, -1):
+            r0 = r0 * x + _SER[0, 0, m]
+            i0 = i0 * x + _SER[0, 1, m]
+            r1 = r1 * x + _SER[1, 0, m]
+            i1 = i1 * x + _SER[1, 1, m]
+            r2 = r2 * x + _SER[2, 0, m]
+            i2 = i2 * x + _SER[2, 1, m]
+        return complex(r0, phi * i0), complex(-phi * i1, r1), complex(-r2, -phi * i2)
     ex = complex(math.cos(phi), math.sin(phi))
     e0 = (ex - 1.0) / (1j * phi)
     e1 = (ex - e0) / phi

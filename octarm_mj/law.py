@@ -26,26 +26,45 @@ from numba import njit
 
 from .dynamics import model_terms
 from .kinematics import point_kin
+from .linalg3 import inv3, mat_mul, mat_mul_at, mat_mul_bt, mat_t_vec, mat_vec, sym3_eig_min
 
 __all__ = ["law_kernel", "pinv_terms"]
 
 
 @njit(cache=True, inline="always")
 def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
-    """J+ (6,3), d/dt J+ (6,3), smallest singular value, damping lambda^2 used."""
-    A = J @ J.T
-    ev = np.linalg.eigvalsh(A)
-    smin = math.sqrt(max(ev[0], 0.0))
+    """J+ (6,3), d/dt J+ (6,3), smallest singular value, damping lambda^2 used.
+
+    J+ = J^T A^-1 and d/dt J+ = Jd^T A^-1 - J+ (Jd J^T + J Jd^T) A^-1, A = J J^T (+ lambda^2 I)."""
+    A = np.empty((3, 3))
+    mat_mul_bt(J, J, A)
+    smin = math.sqrt(max(sym3_eig_min(A), 0.0))
     lam2 = 0.0
     if smin < sig0:
         r = smin / sig0
         lam2 = lam_max * lam_max * (1.0 - r * r)
         for i in range(3):
             A[i, i] += lam2
-    Ai = np.linalg.inv(A)
-    Jp = J.T @ Ai
-    Ad = Jd @ J.T + J @ Jd.T
-    Jpd = Jd.T @ Ai - Jp @ Ad @ Ai
+    Ai = np.empty((3, 3))
+    inv3(A, Ai)
+    Jp = np.empty((6, 3))
+    mat_mul_at(J, Ai, Jp)
+    Ad = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(6):
+                s += Jd[i, k] * J[j, k] + J[i, k] * Jd[j, k]
+            Ad[i, j] = s
+    AdAi = np.empty((3, 3))
+    mat_mul(Ad, Ai, AdAi)
+    Jpd = np.empty((6, 3))
+    for i in range(6):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += Jd[k, i] * Ai[k, j] - Jp[i, k] * AdAi[k, j]
+            Jpd[i, j] = s
     return Jp, Jpd, smin, lam2
 
 
@@ -82,25 +101,68 @@ def law_kernel(
     """
     buf = np.empty((7, 6))
     point_kin(q, qd, sec, f, buf)
-    x = buf[0, :3]
-    xv = buf[0, 3:]
-    J = buf[1:4, :].copy()
-    Jd = buf[4:7, :].copy()
+    J = buf[1:4, :]
+    Jd = buf[4:7, :]
     M, V, G, B, E, D = model_terms(arr, grav, q, qd, nodes, weights, True)
     Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max)
-    e = x_des - x  # (7)
-    ed = v_des - xv  # (8)
-    P = np.eye(6) - Jp @ J
-    gq = g - qd
-    eN = P @ gq  # (9)
-    acc = a_des + kv * ed + kp * e - Jd @ qd
-    qdd_task = Jp @ acc
-    phiN = P @ (gd + kn * eN) - (Jp @ Jd @ Jp + Jpd) @ (J @ gq)  # (11), K_N e_N
-    out = M @ (qdd_task + phiN) + V @ qd + B + E  # (10)
-    if comp_g:
-        out += G
-    if comp_d:
-        out += D
+    w = np.empty((8, 6))  # the step's vectors, one allocation
+    x = buf[0, :3]
+    xv = buf[0, 3:]
+    e = w[0, 0:3]
+    ed = w[0, 3:6]
+    acc = w[1, 0:3]
+    jg = w[1, 3:6]
+    for i in range(3):
+        e[i] = x_des[i] - x[i]  # (7)
+        ed[i] = v_des[i] - xv[i]  # (8)
+        s = 0.0
+        for k in range(6):
+            s += Jd[i, k] * qd[k]
+        acc[i] = a_des[i] + kv[i] * ed[i] + kp[i] * e[i] - s
+    gq = w[2]
+    for i in range(6):
+        gq[i] = g[i] - qd[i]
+    mat_vec(J, gq, jg)
+    P = np.empty((6, 6))  # I - J+ J
+    mat_mul(Jp, J, P)
+    for i in range(6):
+        for j in range(6):
+            P[i, j] = (1.0 if i == j else 0.0) - P[i, j]
+    eN = w[3]
+    mat_vec(P, gq, eN)  # (9)
+    qdd_task = w[4]
+    mat_vec(Jp, acc, qdd_task)
+    # phi_N = P (gd + K_N e_N) - (J+ Jd J+ + d/dt J+) (J gq): (11), K_N e_N
+    r6 = w[5]
+    for i in range(6):
+        r6[i] = gd[i] + kn[i] * eN[i]
+    phiN = w[6]
+    mat_vec(P, r6, phiN)
+    y3 = np.empty((2, 3))
+    mat_vec(Jp, jg, r6)  # J+ (J gq)
+    mat_vec(Jd, r6, y3[0])  # Jd J+ (J gq)
+    mat_vec(Jpd, jg, r6)
+    for i in range(6):
+        s = 0.0
+        for k in range(3):
+            s += Jp[i, k] * y3[0, k]
+        phiN[i] -= s + r6[i]
+    qc = w[7]
+    for i in range(6):
+        qc[i] = qdd_task[i] + phiN[i]
+    out = np.empty(6)  # (10)
+    for i in range(6):
+        s = 0.0
+        for k in range(6):
+            s += M[i, k] * qc[k]
+        v = 0.0
+        for k in range(6):
+            v += V[i, k] * qd[k]
+        out[i] = s + v + B[i] + E[i]
+        if comp_g:
+            out[i] += G[i]
+        if comp_d:
+            out[i] += D[i]
     for i in range(6):
         tau[i] = out[i]
     for i in range(3):
@@ -113,8 +175,10 @@ def law_kernel(
     info[16] = lam2
     for i in range(6):
         info[17 + i] = qdd_task[i] + phiN[i]
-    pm = M @ qd
-    vt = V.T @ qd
+    pm = np.empty(6)
+    vt = np.empty(6)
+    mat_vec(M, qd, pm)
+    mat_t_vec(V, qd, vt)
     for i in range(6):
         obs[i] = pm[i]
         obs[6 + i] = vt[i] - G[i] - B[i] - E[i] - D[i]

@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit
 
 from .kinematics import point_kin
+from .linalg3 import inv3, mat_mul, mat_mul_at, mat_mul_bt, mat_vec
 from .trajectory import min_jerk_kernel, trajectory_kernel
 
 __all__ = ["posture_kernel", "curl_kernel", "weighted_rest_kernel", "weighted_kernel", "subtask_kernel"]
@@ -19,56 +20,109 @@ MAX_PARTS = 3  # parts of a sum the compiled step evaluates
 
 @njit(cache=True, inline="always")
 def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover - compiled
-    """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6)."""
+    """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6):
+    J_W^# = W^-1 J^T S^-1, S = J W^-1 J^T, so g = J_W^# (v - J y) + y and
+    g_dot = d/dt J_W^# (v - J y) + J_W^# (a - Jd y - J y_dot) + y_dot."""
     buf = np.empty((7, 6))
     point_kin(q, qd, sec, f, buf)
-    J = buf[1:4, :].copy()
-    Jd = buf[4:7, :].copy()
-    JW = J * winv
-    JdW = Jd * winv
-    S = JW @ J.T.copy()
-    Sd = JdW @ J.T.copy() + JW @ Jd.T.copy()
-    Si = np.linalg.inv(S)
-    Jw = JW.T.copy() @ Si
-    Jwd = JdW.T.copy() @ Si - Jw @ (Sd @ Si)
-    g = Jw @ v + y - Jw @ (J @ y)
-    gd = Jwd @ v + Jw @ a + yd - (Jwd @ J + Jw @ Jd) @ y - Jw @ (J @ yd)
+    J = buf[1:4, :]
+    Jd = buf[4:7, :]
+    JW = np.empty((2, 3, 6))  # J W^-1, Jd W^-1
+    for r in range(3):
+        for c in range(6):
+            JW[0, r, c] = J[r, c] * winv[c]
+            JW[1, r, c] = Jd[r, c] * winv[c]
+    S = np.empty((3, 3, 3))  # S, S_dot, S^-1
+    mat_mul_bt(JW[0], J, S[0])
+    for i in range(3):
+        for j in range(3):
+            sd = 0.0
+            for c in range(6):
+                sd += JW[1, i, c] * J[j, c] + JW[0, i, c] * Jd[j, c]
+            S[1, i, j] = sd
+    inv3(S[0], S[2])
+    Jw = np.empty((2, 6, 3))  # J_W^#, its rate
+    mat_mul_at(JW[0], S[2], Jw[0])
+    SdSi = np.empty((3, 3))
+    mat_mul(S[1], S[2], SdSi)
     for i in range(6):
-        out[0, i] = g[i]
-        out[1, i] = gd[i]
+        for j in range(3):
+            r = 0.0
+            for k in range(3):
+                r += JW[1, k, i] * S[2, k, j] - Jw[0, i, k] * SdSi[k, j]
+            Jw[1, i, j] = r
+    w = np.empty((2, 3))
+    for i in range(3):
+        jy = 0.0
+        jdy = 0.0
+        jyd = 0.0
+        for c in range(6):
+            jy += J[i, c] * y[c]
+            jdy += Jd[i, c] * y[c]
+            jyd += J[i, c] * yd[c]
+        w[0, i] = v[i] - jy
+        w[1, i] = a[i] - jdy - jyd
+    for i in range(6):
+        g = 0.0
+        gd = 0.0
+        for k in range(3):
+            g += Jw[0, i, k] * w[0, k]
+            gd += Jw[1, i, k] * w[0, k] + Jw[0, i, k] * w[1, k]
+        out[0, i] = g + y[i]
+        out[1, i] = gd + yd[i]
 
 
 @njit(cache=True, inline="always")
 def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - compiled
-    """Null-space direction n and its rate of CurlSubtask into out (2, 6)."""
+    """Null-space direction n and its rate of CurlSubtask into out (2, 6): n = d + y on the
+    free columns, y = W_f^-1 A^T S^-1 b the weighted least-squares correction that keeps the
+    task point still (J n = 0), A the free columns of J, S = A W_f^-1 A^T, b = -J d."""
     buf = np.empty((7, 6))
     point_kin(q, qd, sec, f, buf)
     nf = free.shape[0]
-    A = np.empty((3, nf))
-    Ad = np.empty((3, nf))
+    A = np.empty((4, 3, nf))  # A, Ad, A W^-1, Ad W^-1
     for r in range(3):
         for c in range(nf):
-            A[r, c] = buf[1 + r, free[c]]
-            Ad[r, c] = buf[4 + r, free[c]]
-    J = buf[1:4, :].copy()
-    Jd = buf[4:7, :].copy()
-    b = -(J @ d)
-    bd = -(Jd @ d)
-    AW = A * winv_f
-    AdW = Ad * winv_f
-    S = AW @ A.T.copy()
-    Sd = AdW @ A.T.copy() + AW @ Ad.T.copy()
-    Si = np.linalg.inv(S)
-    lam = Si @ b
-    lamd = Si @ (bd - Sd @ lam)
-    y = AW.T.copy() @ lam
-    yd = AdW.T.copy() @ lam + AW.T.copy() @ lamd
+            A[0, r, c] = buf[1 + r, free[c]]
+            A[1, r, c] = buf[4 + r, free[c]]
+            A[2, r, c] = A[0, r, c] * winv_f[c]
+            A[3, r, c] = A[1, r, c] * winv_f[c]
+    v = np.empty((4, 3))  # b, bd, lambda, lambda_dot
+    for r in range(3):
+        sb = 0.0
+        sbd = 0.0
+        for c in range(6):
+            sb += buf[1 + r, c] * d[c]
+            sbd += buf[4 + r, c] * d[c]
+        v[0, r] = -sb
+        v[1, r] = -sbd
+    S = np.empty((3, 3, 3))  # S, S_dot, S^-1
+    mat_mul_bt(A[2], A[0], S[0])
+    for i in range(3):
+        for j in range(3):
+            sd = 0.0
+            for c in range(nf):
+                sd += A[3, i, c] * A[0, j, c] + A[2, i, c] * A[1, j, c]
+            S[1, i, j] = sd
+    inv3(S[0], S[2])
+    mat_vec(S[2], v[0], v[2])
+    for i in range(3):
+        sd = 0.0
+        for k in range(3):
+            sd += S[1, i, k] * v[2, k]
+        v[1, i] -= sd
+    mat_vec(S[2], v[1], v[3])
     for i in range(6):
         out[0, i] = d[i]
         out[1, i] = 0.0
     for c in range(nf):
-        out[0, free[c]] += y[c]
-        out[1, free[c]] = yd[c]
+        y = 0.0
+        yd = 0.0
+        for k in range(3):
+            y += A[2, k, c] * v[2, k]
+            yd += A[3, k, c] * v[2, k] + A[2, k, c] * v[3, k]
+        out[0, free[c]] += y
+        out[1, free[c]] = yd
 
 
 @njit(cache=True, inline="always")

@@ -1,0 +1,164 @@
+"""Small dense linear algebra for the compiled kernels, written out as loops.
+
+The controller's step multiplies 3x6, 6x3 and 6x6 matrices and inverts 3x3 symmetric
+ones a few dozen times per call. Through numpy's ``@`` and ``np.linalg`` inside numba,
+each of these is a BLAS or LAPACK call with its own checks, workspace and result
+allocation, which at these sizes cost more than the arithmetic. These helpers write into
+arrays the caller provides, the 3x3 inverse is an LU factorization, the symmetric
+3x3 smallest eigenvalue a closed form. Each is tested against numpy (``tests/test_linalg3.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["mat_mul", "mat_mul_bt", "mat_mul_at", "mat_vec", "mat_t_vec", "inv3", "sym3_eig_min"]
+
+
+@njit(cache=True, inline="always")
+def mat_mul(A, B, out):  # pragma: no cover - compiled
+    """out (m, n) = A (m, k) @ B (k, n)."""
+    m, k = A.shape
+    n = B.shape[1]
+    for i in range(m):
+        for j in range(n):
+            s = 0.0
+            for m_ in range(k):
+                s += A[i, m_] * B[m_, j]
+            out[i, j] = s
+
+
+@njit(cache=True, inline="always")
+def mat_mul_bt(A, B, out):  # pragma: no cover - compiled
+    """out (m, n) = A (m, k) @ B.T, B (n, k)."""
+    m, k = A.shape
+    n = B.shape[0]
+    for i in range(m):
+        for j in range(n):
+            s = 0.0
+            for m_ in range(k):
+                s += A[i, m_] * B[j, m_]
+            out[i, j] = s
+
+
+@njit(cache=True, inline="always")
+def mat_mul_at(A, B, out):  # pragma: no cover - compiled
+    """out (m, n) = A.T @ B, A (k, m), B (k, n)."""
+    k, m = A.shape
+    n = B.shape[1]
+    for i in range(m):
+        for j in range(n):
+            s = 0.0
+            for m_ in range(k):
+                s += A[m_, i] * B[m_, j]
+            out[i, j] = s
+
+
+@njit(cache=True, inline="always")
+def mat_vec(A, x, out):  # pragma: no cover - compiled
+    """out (m,) = A (m, k) @ x (k,)."""
+    m, k = A.shape
+    for i in range(m):
+        s = 0.0
+        for m_ in range(k):
+            s += A[i, m_] * x[m_]
+        out[i] = s
+
+
+@njit(cache=True, inline="always")
+def mat_t_vec(A, x, out):  # pragma: no cover - compiled
+    """out (m,) = A.T @ x, A (k, m), x (k,)."""
+    k, m = A.shape
+    for i in range(m):
+        s = 0.0
+        for m_ in range(k):
+            s += A[m_, i] * x[m_]
+        out[i] = s
+
+
+@njit(cache=True, inline="always")
+def inv3(A, out):  # pragma: no cover - compiled
+    """out (3, 3) = inverse of A (3, 3), by LU factorization with partial pivoting (as
+    LAPACK's getrf/getri): backward stable, so A @ out - I stays near machine precision
+    relative to |A| |out| even when A is ill-conditioned. Raises LinAlgError, as
+    ``np.linalg.inv`` does, when a pivot is exactly zero."""
+    lu = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            lu[i, j] = A[i, j]
+    perm = np.empty(3, np.int64)  # row r of the factored matrix is row perm[r] of A
+    for i in range(3):
+        perm[i] = i
+    for c in range(3):
+        p = c
+        big = abs(lu[c, c])
+        for r in range(c + 1, 3):
+            if abs(lu[r, c]) > big:
+                big = abs(lu[r, c])
+                p = r
+        if big == 0.0:
+            raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+        if p != c:
+            for j in range(3):
+                tmp = lu[c, j]
+                lu[c, j] = lu[p, j]
+                lu[p, j] = tmp
+            tp = perm[c]
+            perm[c] = perm[p]
+            perm[p] = tp
+        for r in range(c + 1, 3):
+            lu[r, c] /= lu[c, c]
+            for j in range(c + 1, 3):
+                lu[r, j] -= lu[r, c] * lu[c, j]
+    for col in range(3):  # solve L U x = P e_col
+        y0 = 1.0 if perm[0] == col else 0.0
+        y1 = (1.0 if perm[1] == col else 0.0) - lu[1, 0] * y0
+        y2 = (1.0 if perm[2] == col else 0.0) - lu[2, 0] * y0 - lu[2, 1] * y1
+        x2 = y2 / lu[2, 2]
+        x1 = (y1 - lu[1, 2] * x2) / lu[1, 1]
+        x0 = (y0 - lu[0, 1] * x1 - lu[0, 2] * x2) / lu[0, 0]
+        out[0, col] = x0
+        out[1, col] = x1
+        out[2, col] = x2
+
+
+@njit(cache=True, inline="always")
+def sym3_eig_min(A):  # pragma: no cover - compiled
+    """Smallest eigenvalue of the symmetric A (3, 3) (upper triangle read).
+
+    The trigonometric closed form of the characteristic cubic (Smith 1961), then one
+    Newton step on the cubic det(A - lambda I) = 0 from it, taken only if it is below
+    1e-6 of the eigenvalues' spread p (it polishes the closed form's rounding; near a
+    double root the cubic's own rounding makes the step meaningless). Accuracy: within
+    about 1e-15 |A|^2 / gap of LAPACK's (gap: to the next eigenvalue; at most about
+    3e-7 |A| when the two smallest nearly coincide): a cubic's root moves with its
+    coefficients' rounding over its slope. The controller compares its square root
+    with sigma_min = 0.02, far above that."""
+    a00, a01, a02 = A[0, 0], A[0, 1], A[0, 2]
+    a11, a12, a22 = A[1, 1], A[1, 2], A[2, 2]
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    tr = a00 + a11 + a22
+    qm = tr / 3.0
+    d0, d1, d2 = a00 - qm, a11 - qm, a22 - qm
+    p2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1
+    if p2 == 0.0:
+        return qm
+    p = math.sqrt(p2 / 6.0)
+    b00, b11, b22 = d0 / p, d1 / p, d2 / p
+    b01, b02, b12 = a01 / p, a02 / p, a12 / p
+    r = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02))
+    r = min(max(r, -1.0), 1.0)
+    lam = qm + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0)
+    # Newton on f(x) = det(A - x I) = -x^3 + tr x^2 - c1 x + det(A).
+    c1 = a00 * a11 - a01 * a01 + a00 * a22 - a02 * a02 + a11 * a22 - a12 * a12
+    det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+    f = ((-lam + tr) * lam - c1) * lam + det
+    df = (-3.0 * lam + 2.0 * tr) * lam - c1
+    if df != 0.0:
+        step = f / df
+        if abs(step) < 1e-6 * p:
+            lam -= step
+    return lam
