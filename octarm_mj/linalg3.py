@@ -84,7 +84,9 @@ def inv3(A, out):  # pragma: no cover - compiled
     """out (3, 3) = inverse of A (3, 3), by LU factorization with partial pivoting (as
     LAPACK's getrf/getri): backward stable, so A @ out - I stays near machine precision
     relative to |A| |out| even when A is ill-conditioned. Raises LinAlgError, as
-    ``np.linalg.inv`` does, when a pivot is exactly zero."""
+    ``np.linalg.inv`` does, when a pivot is exactly zero; a matrix singular only up to
+    rounding (an exactly singular one whose elimination rounds differently from
+    LAPACK's) gives a finite inverse of huge entries instead."""
     lu = np.empty((3, 3))
     for i in range(3):
         for j in range(3):

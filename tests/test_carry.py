@@ -41,8 +41,10 @@ def test_goal_fields_apply_to_carry_only():
 
 _CARRY_SEED0 = pytest.mark.xfail(
     strict=True,
-    reason="known limitation (README): at noise seed 0 the uncurling tip section pushes the "
-    "object 5.5 mm in the release (criterion <= 5 mm), 4 mm of it within 0.5 s as k3 passes -6 1/m",
+    raises=AssertionError,
+    reason="known limitation (README): at noise seed 0 the object moves 6.1 mm in the release "
+    "and retract (criterion <= 5 mm): the tip section's base, moved by sections 1-2 as they chase "
+    "the held point in the vented, uncurling tip section, knocks it early in the retract",
 )
 
 
@@ -58,9 +60,9 @@ def test_default_carry_places_the_object(seed):
 
     m = run_episode(EpisodeConfig(scenario="carry", seed=seed))
     assert m["ran_to_end"], m["reason"]
+    assert m["reason"] == "ok", (m["reason"], m["criteria"])
     assert m["centre_estimate_error_m"] < 0.005
     assert 0.1 <= m["release_duration_s"] < 4.0
-    assert m["reason"] == "ok", (m["reason"], m["criteria"])
 
 
 def test_shifted_path_moves_at_its_rate_and_holds_at_its_limit():

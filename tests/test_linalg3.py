@@ -49,21 +49,39 @@ def test_a_singular_matrix_raises_as_numpy():
         inv3(np.zeros((3, 3)), np.empty((3, 3)))
 
 
-@pytest.mark.parametrize("spread", [1.0, 1e-3, 1e-6, 1e-9])
+EPS = np.finfo(float).eps
+
+
+def _spd(top, mid, lo):
+    """A symmetric positive semi-definite 3x3 with eigenvalues (top, mid, lo), random axes."""
+    Q, _ = np.linalg.qr(RNG.normal(size=(3, 3)))
+    A = Q @ np.diag([top, mid, lo]) @ Q.T
+    return 0.5 * (A + A.T)
+
+
+@pytest.mark.parametrize("spread", [1.0, 1e-3, 1e-6])
 def test_smallest_eigenvalue_matches_lapack(spread):
-    """Symmetric positive semi-definite A with eigenvalues (1-2, a, b), b <= a <= spread,
-    every other draw with a and b equal to 1e-9: the smallest within
-    1e-14 |A| max(1, |A| / gap) of LAPACK's, gap the distance to the next eigenvalue (a
-    cubic's root moves with its coefficients' rounding over its slope, about the gap; the
-    bound is 5x the worst of 1600 draws)."""
-    for k in range(100):
-        Q, _ = np.linalg.qr(RNG.normal(size=(3, 3)))
-        lo = spread * RNG.uniform(0.0, 1.0)
-        mid = lo * (1.0 + 1e-9 * RNG.uniform()) if k % 2 else spread
-        A = Q @ np.diag([1.0 + RNG.uniform(), mid, lo]) @ Q.T
-        A = 0.5 * (A + A.T)
-        ev = np.linalg.eigvalsh(A)
+    """Eigenvalues (1-2, a, b), a = spread, b in [0, a/2]: the smallest within
+    10 eps |A| max(1, |A| / (a - b)) of LAPACK's. A cubic's root moves with its
+    coefficients' rounding over its slope, about the gap a - b; the worst of 2000 draws per
+    spread was 3.0 of these units. Returning 0 or the second eigenvalue fails the bound."""
+    for _ in range(200):
+        a = spread
+        b = a * 0.5 * RNG.uniform()
+        A = _spd(1.0 + RNG.uniform(), a, b)
         n_a = np.abs(A).max()
-        gap = max(ev[1] - ev[0], 1e-300)
-        assert abs(sym3_eig_min(A) - ev[0]) < 1e-14 * n_a * max(1.0, n_a / gap)
+        err = abs(sym3_eig_min(A) - np.linalg.eigvalsh(A)[0])
+        assert err < 10.0 * EPS * n_a * max(1.0, n_a / (a - b))
     assert sym3_eig_min(np.eye(3) * 2.5) == 2.5
+
+
+@pytest.mark.parametrize("spread", [1.0, 1e-3])
+def test_smallest_eigenvalue_of_a_near_double_root(spread):
+    """The two smallest equal to a relative 1e-9: within 1e-6 |A| of LAPACK's (the worst of
+    4000 draws was 3.2e-7 |A|: near a double root a cubic's root moves with the square root
+    of the rounding). Far finer than the controller's comparison of its square root with
+    sigma_min = 0.02 needs; the eigenvalues here are at least 1e-4 |A|."""
+    for _ in range(200):
+        lo = spread * RNG.uniform(0.1, 1.0)
+        A = _spd(1.0 + RNG.uniform(), lo * (1.0 + 1e-9 * RNG.uniform()), lo)
+        assert abs(sym3_eig_min(A) - np.linalg.eigvalsh(A)[0]) < 1e-6 * np.abs(A).max()

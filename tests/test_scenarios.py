@@ -95,7 +95,7 @@ def test_tip_stiffness_mismatch_paper_law(stiffness):
 @pytest.mark.parametrize("stiffness", [0.8, 1.2])
 def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
     # +-20 % model stiffness -> tip RMS error <= 1 cm. With the online stiffness
-    # identification: measured 0.29 / 0.23 mm RMS over 5-8 s (0.69 mm with an exact model).
+    # identification: measured 0.30 / 0.25 mm RMS (0.63 mm with an exact model).
     m = _tip(stiffness=stiffness, adaptation=True)
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
     est = m["stiffness_estimate_over_model"]["bending"]
@@ -145,8 +145,8 @@ def test_grasp_succeeds_under_mismatch(case):
     strict=True,
     reason="known failure (README, limitations): with the identification the grasp's "
     "controller takes its masses as 0.85 x its model's, so a model 20 % light is 0.68 x the "
-    "plant; with a model 20 % stiff on top the wrap holds (~297 deg) but the hold test moves "
-    "the cylinder 10.4 mm, over the 10 mm criterion",
+    "plant; with a model 20 % stiff on top the wrap holds (~296 deg at the touching points) "
+    "but the hold test moves the cylinder 10.5 mm, over the 10 mm criterion",
 )
 def test_grasp_light_and_stiff_model():
     m = run_episode(
