@@ -18,7 +18,7 @@ from numba import njit
 __all__ = ["mat_mul", "mat_mul_bt", "mat_mul_at", "mat_vec", "mat_t_vec", "inv3", "sym3_eig_min"]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mat_mul(A, B, out):  # pragma: no cover - compiled
     """out (m, n) = A (m, k) @ B (k, n)."""
     m, k = A.shape
@@ -31,7 +31,7 @@ def mat_mul(A, B, out):  # pragma: no cover - compiled
             out[i, j] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mat_mul_bt(A, B, out):  # pragma: no cover - compiled
     """out (m, n) = A (m, k) @ B.T, B (n, k)."""
     m, k = A.shape
@@ -44,7 +44,7 @@ def mat_mul_bt(A, B, out):  # pragma: no cover - compiled
             out[i, j] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mat_mul_at(A, B, out):  # pragma: no cover - compiled
     """out (m, n) = A.T @ B, A (k, m), B (k, n)."""
     k, m = A.shape
@@ -57,7 +57,7 @@ def mat_mul_at(A, B, out):  # pragma: no cover - compiled
             out[i, j] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mat_vec(A, x, out):  # pragma: no cover - compiled
     """out (m,) = A (m, k) @ x (k,)."""
     m, k = A.shape
@@ -68,7 +68,7 @@ def mat_vec(A, x, out):  # pragma: no cover - compiled
         out[i] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mat_t_vec(A, x, out):  # pragma: no cover - compiled
     """out (m,) = A.T @ x, A (k, m), x (k,)."""
     k, m = A.shape
@@ -79,7 +79,7 @@ def mat_t_vec(A, x, out):  # pragma: no cover - compiled
         out[i] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def inv3(A, out):  # pragma: no cover - compiled
     """out (3, 3) = inverse of A (3, 3), by LU factorization with partial pivoting (as
     LAPACK's getrf/getri): backward stable, so A @ out - I stays near machine precision
@@ -127,7 +127,7 @@ def inv3(A, out):  # pragma: no cover - compiled
         out[2, col] = x2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sym3_eig_min(A):  # pragma: no cover - compiled
     """Smallest eigenvalue of the symmetric A (3, 3) (upper triangle read).
 
