@@ -26,7 +26,7 @@ from numba import njit
 
 from .dynamics import model_terms
 from .kinematics import point_kin
-from .linalg3 import inv3, mat_mul, mat_mul_at, mat_mul_bt, mat_t_vec, mat_vec, sym3_eig_min
+from .linalg3 import inv3, mat_mul, mat_vec, right_inverse, sym3_eig_min
 
 __all__ = ["law_kernel", "pinv_terms"]
 
@@ -37,7 +37,7 @@ def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
 
     J+ = J^T A^-1 and d/dt J+ = Jd^T A^-1 - J+ (Jd J^T + J Jd^T) A^-1, A = J J^T (+ lambda^2 I)."""
     A = np.empty((3, 3))
-    mat_mul_bt(J, J, A)
+    mat_mul(J, J.T, A)
     smin = math.sqrt(max(sym3_eig_min(A), 0.0))
     lam2 = 0.0
     if smin < sig0:
@@ -48,23 +48,8 @@ def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
     Ai = np.empty((3, 3))
     inv3(A, Ai)
     Jp = np.empty((6, 3))
-    mat_mul_at(J, Ai, Jp)
-    Ad = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            s = 0.0
-            for k in range(6):
-                s += Jd[i, k] * J[j, k] + J[i, k] * Jd[j, k]
-            Ad[i, j] = s
-    AdAi = np.empty((3, 3))
-    mat_mul(Ad, Ai, AdAi)
     Jpd = np.empty((6, 3))
-    for i in range(6):
-        for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += Jd[k, i] * Ai[k, j] - Jp[i, k] * AdAi[k, j]
-            Jpd[i, j] = s
+    right_inverse(J, Jd, J, Jd, Ai, Jp, Jpd)
     return Jp, Jpd, smin, lam2
 
 
@@ -147,24 +132,22 @@ def law_kernel(
         for k in range(3):
             s += Jp[i, k] * y3[0, k]
         phiN[i] -= s + r6[i]
-    qc = w[7]
+    qc = w[7]  # the commanded qdd
     for i in range(6):
         qc[i] = qdd_task[i] + phiN[i]
-    out = np.empty(6)  # (10)
-    for i in range(6):
+    for i in range(6):  # (10)
         s = 0.0
         for k in range(6):
             s += M[i, k] * qc[k]
         v = 0.0
         for k in range(6):
             v += V[i, k] * qd[k]
-        out[i] = s + v + B[i] + E[i]
+        t = s + v + B[i] + E[i]
         if comp_g:
-            out[i] += G[i]
+            t += G[i]
         if comp_d:
-            out[i] += D[i]
-    for i in range(6):
-        tau[i] = out[i]
+            t += D[i]
+        tau[i] = t
     for i in range(3):
         info[i] = x[i]
         info[3 + i] = xv[i]
@@ -174,11 +157,11 @@ def law_kernel(
     info[15] = smin
     info[16] = lam2
     for i in range(6):
-        info[17 + i] = qdd_task[i] + phiN[i]
+        info[17 + i] = qc[i]
     pm = np.empty(6)
     vt = np.empty(6)
     mat_vec(M, qd, pm)
-    mat_t_vec(V, qd, vt)
+    mat_vec(V.T, qd, vt)
     for i in range(6):
         obs[i] = pm[i]
         obs[6 + i] = vt[i] - G[i] - B[i] - E[i] - D[i]

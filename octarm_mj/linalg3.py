@@ -15,12 +15,12 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["mat_mul", "mat_mul_bt", "mat_mul_at", "mat_vec", "mat_t_vec", "inv3", "sym3_eig_min"]
+__all__ = ["mat_mul", "mat_vec", "mat_mul_bt_rate", "right_inverse", "inv3", "sym3_eig_min"]
 
 
 @njit(cache=True)
 def mat_mul(A, B, out):  # pragma: no cover - compiled
-    """out (m, n) = A (m, k) @ B (k, n)."""
+    """out (m, n) = A (m, k) @ B (k, n); a transpose is passed as a view (``B.T``)."""
     m, k = A.shape
     n = B.shape[1]
     for i in range(m):
@@ -32,34 +32,8 @@ def mat_mul(A, B, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def mat_mul_bt(A, B, out):  # pragma: no cover - compiled
-    """out (m, n) = A (m, k) @ B.T, B (n, k)."""
-    m, k = A.shape
-    n = B.shape[0]
-    for i in range(m):
-        for j in range(n):
-            s = 0.0
-            for m_ in range(k):
-                s += A[i, m_] * B[j, m_]
-            out[i, j] = s
-
-
-@njit(cache=True)
-def mat_mul_at(A, B, out):  # pragma: no cover - compiled
-    """out (m, n) = A.T @ B, A (k, m), B (k, n)."""
-    k, m = A.shape
-    n = B.shape[1]
-    for i in range(m):
-        for j in range(n):
-            s = 0.0
-            for m_ in range(k):
-                s += A[m_, i] * B[m_, j]
-            out[i, j] = s
-
-
-@njit(cache=True)
 def mat_vec(A, x, out):  # pragma: no cover - compiled
-    """out (m,) = A (m, k) @ x (k,)."""
+    """out (m,) = A (m, k) @ x (k,); a transpose is passed as a view (``A.T``)."""
     m, k = A.shape
     for i in range(m):
         s = 0.0
@@ -69,14 +43,33 @@ def mat_vec(A, x, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def mat_t_vec(A, x, out):  # pragma: no cover - compiled
-    """out (m,) = A.T @ x, A (k, m), x (k,)."""
-    k, m = A.shape
+def mat_mul_bt_rate(X, Xd, J, Jd, out):  # pragma: no cover - compiled
+    """out (m, n) = d/dt (X J^T) = Xd J^T + X Jd^T; X, Xd (m, k), J, Jd (n, k)."""
+    m, k = X.shape
+    n = J.shape[0]
     for i in range(m):
-        s = 0.0
-        for m_ in range(k):
-            s += A[m_, i] * x[m_]
-        out[i] = s
+        for j in range(n):
+            s = 0.0
+            for c in range(k):
+                s += Xd[i, c] * J[j, c] + X[i, c] * Jd[j, c]
+            out[i, j] = s
+
+
+@njit(cache=True)
+def right_inverse(X, Xd, J, Jd, Ai, Xp, Xpd):  # pragma: no cover - compiled
+    """The right inverse Xp (k, 3) = X^T Ai of J (3, k) and its rate Xpd (k, 3) =
+    Xd^T Ai - Xp (Xd J^T + X Jd^T) Ai, given Ai (3, 3) = (X J^T + lambda^2 I)^-1. X = J
+    gives the pseudo-inverse J+ of eq. (27), X = J W^-1 the weighted one of a sub-task."""
+    mat_mul(X.T, Ai, Xp)
+    Ad = np.empty((2, 3, 3))  # d/dt (X J^T), then that times Ai
+    mat_mul_bt_rate(X, Xd, J, Jd, Ad[0])
+    mat_mul(Ad[0], Ai, Ad[1])
+    for i in range(Xp.shape[0]):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += Xd[k, i] * Ai[k, j] - Xp[i, k] * Ad[1, k, j]
+            Xpd[i, j] = s
 
 
 @njit(cache=True)

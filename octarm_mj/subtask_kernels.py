@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from .kinematics import point_kin
-from .linalg3 import inv3, mat_mul, mat_mul_at, mat_mul_bt, mat_vec
+from .linalg3 import inv3, mat_mul, mat_mul_bt_rate, mat_vec, right_inverse
 from .trajectory import min_jerk_kernel, trajectory_kernel
 
 __all__ = ["posture_kernel", "curl_kernel", "weighted_rest_kernel", "weighted_kernel", "subtask_kernel"]
@@ -32,25 +32,12 @@ def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover
         for c in range(6):
             JW[0, r, c] = J[r, c] * winv[c]
             JW[1, r, c] = Jd[r, c] * winv[c]
-    S = np.empty((3, 3, 3))  # S, S_dot, S^-1
-    mat_mul_bt(JW[0], J, S[0])
-    for i in range(3):
-        for j in range(3):
-            sd = 0.0
-            for c in range(6):
-                sd += JW[1, i, c] * J[j, c] + JW[0, i, c] * Jd[j, c]
-            S[1, i, j] = sd
-    inv3(S[0], S[2])
+    S = np.empty((3, 3))  # J W^-1 J^T
+    mat_mul(JW[0], J.T, S)
+    Si = np.empty((3, 3))
+    inv3(S, Si)
     Jw = np.empty((2, 6, 3))  # J_W^#, its rate
-    mat_mul_at(JW[0], S[2], Jw[0])
-    SdSi = np.empty((3, 3))
-    mat_mul(S[1], S[2], SdSi)
-    for i in range(6):
-        for j in range(3):
-            r = 0.0
-            for k in range(3):
-                r += JW[1, k, i] * S[2, k, j] - Jw[0, i, k] * SdSi[k, j]
-            Jw[1, i, j] = r
+    right_inverse(JW[0], JW[1], J, Jd, Si, Jw[0], Jw[1])
     w = np.empty((2, 3))
     for i in range(3):
         jy = 0.0
@@ -97,13 +84,8 @@ def _curl_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - com
         v[0, r] = -sb
         v[1, r] = -sbd
     S = np.empty((3, 3, 3))  # S, S_dot, S^-1
-    mat_mul_bt(A[2], A[0], S[0])
-    for i in range(3):
-        for j in range(3):
-            sd = 0.0
-            for c in range(nf):
-                sd += A[3, i, c] * A[0, j, c] + A[2, i, c] * A[1, j, c]
-            S[1, i, j] = sd
+    mat_mul(A[2], A[0].T, S[0])
+    mat_mul_bt_rate(A[2], A[3], A[0], A[1], S[1])
     inv3(S[0], S[2])
     mat_vec(S[2], v[0], v[2])
     for i in range(3):

@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from octarm_mj.linalg3 import inv3, mat_mul, mat_mul_at, mat_mul_bt, mat_t_vec, mat_vec, sym3_eig_min
+from octarm_mj.linalg3 import inv3, mat_mul, mat_mul_bt_rate, mat_vec, right_inverse, sym3_eig_min
 
 RNG = np.random.default_rng(20261223)
 
 
 def test_products_match_numpy():
-    """Each product equals numpy's to a few ulps of |A| |B| (summation order differs)."""
+    """Each product equals numpy's to a few ulps of |A| |B| (summation order differs),
+    transposes passed as views."""
     for m, k, n in ((3, 6, 6), (6, 3, 3), (6, 6, 6), (3, 2, 3)):
         A, B = RNG.normal(size=(m, k)), RNG.normal(size=(k, n))
         x = RNG.normal(size=k)
@@ -17,16 +18,40 @@ def test_products_match_numpy():
         out = np.empty((m, n))
         mat_mul(A, B, out)
         assert np.abs(out - A @ B).max() < tol
-        mat_mul_bt(A, np.ascontiguousarray(B.T), out)
+        mat_mul(A, np.ascontiguousarray(B.T).T, out)
         assert np.abs(out - A @ B).max() < tol
-        out_t = np.empty((m, n))
-        mat_mul_at(np.ascontiguousarray(A.T), B, out_t)
-        assert np.abs(out_t - A @ B).max() < tol
         v = np.empty(m)
         mat_vec(A, x, v)
         assert np.abs(v - A @ x).max() < tol
-        mat_t_vec(np.ascontiguousarray(A.T), x, v)
+        mat_vec(np.ascontiguousarray(A.T).T, x, v)
         assert np.abs(v - A @ x).max() < tol
+
+
+def test_rate_of_a_product_and_the_right_inverse_match_numpy():
+    """d/dt (X J^T) = Xd J^T + X Jd^T; the right inverse X^T (X J^T)^-1 of J and its rate
+    Xd^T Ai - Xp (Xd J^T + X Jd^T) Ai, which for X = J is numpy's pseudo-inverse and for
+    X = J W^-1 the weighted one; the rate also against a central difference of J + t Jd
+    (step 1e-6, truncation O(1e-12))."""
+    for _ in range(20):
+        J, Jd = RNG.normal(size=(3, 6)), RNG.normal(size=(3, 6))
+        winv = RNG.uniform(0.5, 2.0, 6)
+        for X, Xd in ((J, Jd), (J * winv, Jd * winv)):
+            ad = np.empty((3, 3))
+            mat_mul_bt_rate(X, Xd, J, Jd, ad)
+            assert np.abs(ad - (Xd @ J.T + X @ Jd.T)).max() < 1e-13
+            ai = np.linalg.inv(X @ J.T)
+            xp, xpd = np.empty((6, 3)), np.empty((6, 3))
+            right_inverse(X, Xd, J, Jd, ai, xp, xpd)
+            assert np.abs(xp - X.T @ ai).max() < 1e-12 * np.abs(xp).max()
+            if X is J:
+                np.testing.assert_allclose(xp, np.linalg.pinv(J), atol=1e-12)
+
+            def right(t, X=X, Xd=Xd, J=J, Jd=Jd):
+                Jt, Xt = J + t * Jd, X + t * Xd
+                return Xt.T @ np.linalg.inv(Xt @ Jt.T)
+
+            fd = (right(1e-6) - right(-1e-6)) / 2e-6
+            assert np.abs(xpd - fd).max() < 1e-6 * max(1.0, np.abs(fd).max())
 
 
 @pytest.mark.parametrize("cond", [1.0, 1e4, 1e8, 1e12])
