@@ -82,6 +82,7 @@ START_BEND_MAX = 0.8  # |k1|, |k2| of the start within this fraction of their li
 OVERSHOOT = 0.35  # the approach's end past q_t, as a fraction of q_t - q_0
 PATH_SAMPLES = 60
 SQUEEZE = 1.15  # k_wrap = squeeze / rho: the curl asks for a little tighter than the hug
+WRAP_CURVATURE_CAP = 0.97  # ... but at most this fraction of the tip section's curvature limit
 
 
 class InfeasiblePlacement(ValueError):
@@ -332,7 +333,7 @@ def _plan_side(p: ArmParams, obj: GraspObject, side: int, squeeze: float) -> Gra
         raise InfeasiblePlacement("approach collides", f"the arm passes {1e3 * -path:.1f} mm into it")
     q_end = qt + OVERSHOOT * (qt - q0)
     q_end = np.clip(q_end, p.q_lower(), p.q_upper())
-    k_wrap = side * min(squeeze / rho, 0.97 * p.max_curvature[2])
+    k_wrap = side * min(squeeze / rho, WRAP_CURVATURE_CAP * p.max_curvature[2])
     return GraspPlan(
         side=side,
         u_touch=float(u),

@@ -263,3 +263,32 @@ def test_wrap_centre_of_a_squeezing_tip_section_by_hand(side):
     want = p + side * rho * np.array([-math.sin(phi), math.cos(phi)])
     got = wrap_centre(P, [s1, s2, s3, 0.0, 0.0, k3], u_c, R, side)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("R", [0.025, 0.028, 0.030, 0.031, 0.036, 0.045, 0.055])
+def test_the_curl_gain_is_raised_where_the_curvature_limit_caps_the_wrap(R):
+    # Where the wrap's set point is capped at WRAP_CURVATURE_CAP k_max (R <= 31 mm here),
+    # the curl's gain K is raised so that the rate it asks for at the hug half-way along
+    # the arc, K (|k_wrap| - k_hug), is the rate clip r_max, within [the tuning's K,
+    # CAPPED_CURL_GAIN_MAX]; uncapped wraps keep the tuning's K (and ask for 25-29 1/(m s)
+    # there). k_hug = 1 / (R + r_arm(u_m)), u_m = (u_c + 3) / 2, by hand here.
+    from octarm_mj.mjcf import collision_radius
+    from octarm_mj.planner import WRAP_CURVATURE_CAP
+    from octarm_mj.scenarios.design import CAPPED_CURL_GAIN_MAX, GraspTuning, capped_curl_gain, planned_tuning
+
+    p, tn = ArmParams(), GraspTuning()
+    plan = plan_grasp(p, GraspObject(0.48, -0.05, R, 0.1, 0.5))
+    k_hug = 1.0 / (R + collision_radius(p, 0.58 + 0.5 * (plan.u_touch - 2.0 + 1.0) * 0.26))
+    excess = abs(plan.k_wrap) - k_hug
+    gain = capped_curl_gain(p, tn, plan)
+    assert planned_tuning(tn, plan, p).curl_gain == gain
+    capped = abs(plan.k_wrap) >= WRAP_CURVATURE_CAP * p.max_curvature[2] - 1e-9
+    assert capped == (R <= 0.031)
+    if not capped:
+        assert gain == tn.curl_gain
+        assert 0.5 * tn.curl_max_rate < tn.curl_gain * excess < tn.curl_max_rate
+    elif excess <= tn.curl_max_rate / CAPPED_CURL_GAIN_MAX:
+        assert gain == CAPPED_CURL_GAIN_MAX
+    else:
+        assert tn.curl_gain < gain < CAPPED_CURL_GAIN_MAX
+        assert gain * excess == pytest.approx(tn.curl_max_rate, rel=1e-9)

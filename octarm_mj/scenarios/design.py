@@ -18,10 +18,11 @@ from ..controller import Gains
 from ..kinematics import pose
 from ..mjcf import Cylinder, collision_radius
 from ..params import ArmParams
-from ..planner import GraspPlan
+from ..planner import WRAP_CURVATURE_CAP, GraspPlan
 
 __all__ = [
-    "CALIBRATION_TIMES", "GRASP_GAINS", "GraspTuning", "arm_radius", "design_grasp", "planned_tuning",
+    "CALIBRATION_TIMES", "GRASP_GAINS", "GraspTuning", "arm_radius", "capped_curl_gain", "design_grasp",
+    "planned_tuning",
 ]  # fmt: skip
 
 # Kp = 400 with Kv = 20 (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on
@@ -64,7 +65,7 @@ class GraspTuning:
             error at x1.02.
         side: +1 the cylinder on the arm's left (wrapped with positive k3), -1 on its right.
         k_wrap: the wrap's k3 set point [1/m] (None: side x min(squeeze / (R + r_arm),
-            0.97 k_max), r_arm half-way between u_c and the tip).
+            WRAP_CURVATURE_CAP k_max), r_arm half-way between u_c and the tip).
         hold_ki: from the end of the wrap, integral action K_I [1/s^3] on the held
             point's pose (:meth:`TaskSpaceController.set_integral`; 0 = off), the set
             point shifted by at most ``hold_ki_limit`` [m, m, rad]; with
@@ -162,11 +163,38 @@ PLANNED_CALIBRATE = True
 CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_s": 2.0}
 
 
-def planned_tuning(tuning: GraspTuning, plan: GraspPlan) -> GraspTuning:
-    """``tuning`` with the plan's touching configuration, contact, side and wrap set point,
-    and the planned grasp's calibration, contact adaptation and hold gains."""
+# Where the tip section's curvature limit caps the wrap's set point (WRAP_CURVATURE_CAP of
+# k_max: cylinders below about 33 mm), the set point exceeds the hug curvature by far less
+# than the 15 % of larger cylinders, and the tip section thins toward its end, so the
+# hug's curvature grows along the arc. The curl then asks, at the hug, for a rate
+# K (|k_wrap| - k_hug) well below the clip r_max that larger cylinders press with (the
+# squeeze of eq. (11) is M P K_N (g - qd)). There K is raised so that this rate at the
+# hug half-way along the arc is r_max, at most CAPPED_CURL_GAIN_MAX (docs/planner.md).
+CAPPED_CURL_GAIN_MAX = 60.0  # [1/s]
+
+
+def capped_curl_gain(params: ArmParams, tuning: GraspTuning, plan: GraspPlan) -> float:
+    """The curl's position gain [1/s] for ``plan``: ``tuning.curl_gain``, or where the
+    curvature limit caps the wrap's set point, r_max / (|k_wrap| - k_hug) within
+    [``tuning.curl_gain``, CAPPED_CURL_GAIN_MAX] (the maximum where the set point is at or
+    below k_hug), k_hug = 1 / (R + r_arm) [1/m] half-way from u_c to the tip."""
+    k_max = params.max_curvature[2]
+    if abs(plan.k_wrap) < WRAP_CURVATURE_CAP * k_max - 1e-9:
+        return tuning.curl_gain
+    u_mid = 0.5 * (plan.u_touch + 3.0)
+    k_hug = 1.0 / (plan.rho - arm_radius(params, plan.u_touch) + arm_radius(params, u_mid))
+    excess = abs(plan.k_wrap) - k_hug
+    gain = tuning.curl_max_rate / excess if excess > 0 else CAPPED_CURL_GAIN_MAX
+    return float(min(CAPPED_CURL_GAIN_MAX, max(tuning.curl_gain, gain)))
+
+
+def planned_tuning(tuning: GraspTuning, plan: GraspPlan, params: ArmParams) -> GraspTuning:
+    """``tuning`` with the plan's touching configuration, contact, side, wrap set point and
+    curl gain (:func:`capped_curl_gain`; ``params`` the controller's model), and the
+    planned grasp's calibration, contact adaptation and hold gains."""
     return replace(
         tuning,
+        curl_gain=capped_curl_gain(params, tuning, plan),
         q_touch=plan.q_touch,
         u_touch=plan.u_touch,
         side=plan.side,

@@ -31,6 +31,7 @@ from ..loop import MAX_BLOCK
 from ..mjcf import Cylinder
 from ..mjraw import RawContacts
 from ..params import ArmParams
+from ..planner import WRAP_CURVATURE_CAP
 from ..plant_io import _pairwise_sum
 from ..subtasks import CurlSubtask
 from ..trajectory import HoldPose, ShiftedPath
@@ -327,7 +328,7 @@ class GraspEvents:
         else:
             # The hug's backbone radius, with the arm's radius half-way out along the section.
             r = self.cyl.radius + arm_radius(self.params, 2.0 + 0.5 * (u_c - 2.0 + 1.0))
-            k_target = tn.side * min(tn.squeeze / r, 0.97 * self.params.max_curvature[2])
+            k_target = tn.side * min(tn.squeeze / r, WRAP_CURVATURE_CAP * self.params.max_curvature[2])
         drive = np.zeros(6)
         drive[5] = 1.0
         ctrl.subtask = CurlSubtask(
