@@ -166,10 +166,11 @@ CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_
 # Where the tip section's curvature limit caps the wrap's set point (WRAP_CURVATURE_CAP of
 # k_max: cylinders below about 33 mm), the set point exceeds the hug curvature by far less
 # than the 15 % of larger cylinders, and the tip section thins toward its end, so the
-# hug's curvature grows along the arc. The curl then asks, at the hug, for a rate
-# K (|k_wrap| - k_hug) well below the clip r_max that larger cylinders press with (the
-# squeeze of eq. (11) is M P K_N (g - qd)). There K is raised so that this rate at the
-# hug half-way along the arc is r_max, at most CAPPED_CURL_GAIN_MAX (docs/planner.md).
+# hug's curvature grows along the arc. With K = 20 1/s the curl then asks, at the hug
+# half-way along the arc, for a rate K (|k_wrap| - k_hug) of 22 1/(m s) or less (25-29
+# for uncapped wraps), and the squeeze of eq. (11), M P K_N (g - qd), with it. There K
+# is raised so that this rate is the clip r_max, at most CAPPED_CURL_GAIN_MAX
+# (docs/planner.md, Method item 5).
 CAPPED_CURL_GAIN_MAX = 60.0  # [1/s]
 
 
