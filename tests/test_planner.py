@@ -265,13 +265,14 @@ def test_wrap_centre_of_a_squeezing_tip_section_by_hand(side):
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("R", [0.025, 0.028, 0.030, 0.031, 0.036, 0.045, 0.055])
+@pytest.mark.parametrize("R", [0.025, 0.028, 0.030, 0.031, 0.032, 0.036, 0.045, 0.055])
 def test_the_curl_gain_is_raised_where_the_curvature_limit_caps_the_wrap(R):
-    # Where the wrap's set point is capped at WRAP_CURVATURE_CAP k_max (R <= 31 mm here),
-    # the curl's gain K is raised so that the rate it asks for at the hug half-way along
-    # the arc, K (|k_wrap| - k_hug), is the rate clip r_max, within [the tuning's K,
-    # CAPPED_CURL_GAIN_MAX]; uncapped wraps keep the tuning's K (and ask for 25-29 1/(m s)
-    # there). k_hug = 1 / (R + r_arm(u_m)), u_m = (u_c + 3) / 2, by hand here.
+    # Where the wrap's set point is capped at WRAP_CURVATURE_CAP k_max (of these radii,
+    # R <= 32 mm), the curl's gain K is raised so that the rate it asks for at the hug
+    # half-way along the arc, K (|k_wrap| - k_hug), is the rate clip r_max, within [the
+    # tuning's K, CAPPED_CURL_GAIN_MAX]; uncapped wraps keep the tuning's K (and ask for
+    # 24-30 1/(m s) there). k_hug = 1 / (R + r_arm(u_m)), u_m = (u_c + 3) / 2, by hand
+    # here (the rest geometry: sections 1-2 0.58 m long, section 3 0.26 m).
     from octarm_mj.mjcf import collision_radius
     from octarm_mj.planner import WRAP_CURVATURE_CAP
     from octarm_mj.scenarios.design import CAPPED_CURL_GAIN_MAX, GraspTuning, capped_curl_gain, planned_tuning
@@ -283,10 +284,10 @@ def test_the_curl_gain_is_raised_where_the_curvature_limit_caps_the_wrap(R):
     gain = capped_curl_gain(p, tn, plan)
     assert planned_tuning(tn, plan, p).curl_gain == gain
     capped = abs(plan.k_wrap) >= WRAP_CURVATURE_CAP * p.max_curvature[2] - 1e-9
-    assert capped == (R <= 0.031)
+    assert capped == (R <= 0.032)
     if not capped:
         assert gain == tn.curl_gain
-        assert 0.5 * tn.curl_max_rate < tn.curl_gain * excess < tn.curl_max_rate
+        assert 24.0 < tn.curl_gain * excess < 30.0
     elif excess <= tn.curl_max_rate / CAPPED_CURL_GAIN_MAX:
         assert gain == CAPPED_CURL_GAIN_MAX
     else:

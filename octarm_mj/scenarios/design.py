@@ -164,13 +164,13 @@ CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_
 
 
 # Where the tip section's curvature limit caps the wrap's set point (WRAP_CURVATURE_CAP of
-# k_max: cylinders below about 33 mm), the set point exceeds the hug curvature by far less
+# k_max: cylinders up to about 32 mm), the set point exceeds the hug curvature by far less
 # than the 15 % of larger cylinders, and the tip section thins toward its end, so the
 # hug's curvature grows along the arc. With K = 20 1/s the curl then asks, at the hug
-# half-way along the arc, for a rate K (|k_wrap| - k_hug) of 22 1/(m s) or less (25-29
-# for uncapped wraps), and the squeeze of eq. (11), M P K_N (g - qd), with it. There K
-# is raised so that this rate is the clip r_max, at most CAPPED_CURL_GAIN_MAX
-# (docs/planner.md, Method item 5).
+# half-way along the arc, for a rate K (|k_wrap| - k_hug) of 28 1/(m s) at R = 32 mm,
+# 22 at 31 mm and less below, negative under about 28 mm (uncapped wraps: 25-30), and the
+# squeeze of eq. (11), M P K_N (g - qd), with it. There K is raised so that this rate is
+# the clip r_max, at most CAPPED_CURL_GAIN_MAX (docs/planner.md, Method item 5).
 CAPPED_CURL_GAIN_MAX = 60.0  # [1/s]
 
 
@@ -186,7 +186,7 @@ def capped_curl_gain(params: ArmParams, tuning: GraspTuning, plan: GraspPlan) ->
     k_hug = 1.0 / (plan.rho - arm_radius(params, plan.u_touch) + arm_radius(params, u_mid))
     excess = abs(plan.k_wrap) - k_hug
     gain = tuning.curl_max_rate / excess if excess > 0 else CAPPED_CURL_GAIN_MAX
-    return float(min(CAPPED_CURL_GAIN_MAX, max(tuning.curl_gain, gain)))
+    return float(max(tuning.curl_gain, min(CAPPED_CURL_GAIN_MAX, gain)))
 
 
 def planned_tuning(tuning: GraspTuning, plan: GraspPlan, params: ArmParams) -> GraspTuning:
