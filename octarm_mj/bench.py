@@ -71,6 +71,7 @@ def analytic_table() -> list[tuple[str, float]]:
                     0.05,
                     True,
                     True,
+                    np.ones(6),
                     tau,
                     info,
                     obs,

@@ -141,7 +141,30 @@ class TaskSpaceController:
         self._plan_key: tuple = ()
         self._plan_objs: tuple = ()
         self._fused: FusedPlan | None = None
+        self._winv = np.ones(6)
         self.set_task_point(u)
+
+    @property
+    def task_weights(self) -> np.ndarray | None:
+        """The metric W (6,) of the task inverse, or None: the Euclidean J+ of eq. (27)."""
+        return None if np.all(self._winv == 1.0) else 1.0 / self._winv
+
+    def set_task_weights(self, weights: Any | None) -> None:
+        """Use the W-weighted right inverse J_W^# = W^-1 J^T (J W^-1 J^T)^-1 (W diagonal,
+        (6,), large = move less) in place of eq. (27)'s J+ throughout eqs. (9)-(11), from
+        the next :meth:`torque` call; None restores J+ (not in the paper; README,
+        "Deviations"). Every step of Theorems 1-2 holds for any right inverse whose
+        projector I - J_W^# J is idempotent with J (I - J_W^# J) = 0, so the task error
+        and e_N obey eqs. (19)-(20) as before; only the split of a task correction among
+        the six coordinates changes (with lengths weighted 100 and curvatures 1, a 1 cm
+        length change costs as much as a 0.1 1/m curvature change)."""
+        if weights is None:
+            self._winv = np.ones(6)
+            return
+        w = check_vec(weights, 6, "task weights")
+        if np.any(w <= 0):
+            raise ValueError(f"task weights must be > 0, got {w.tolist()}")
+        self._winv = 1.0 / w
 
     def set_gains(self, gains: Gains) -> None:
         """Replace Kp, Kv, K_N (e.g. stiffer for a phase); an integral action set with
@@ -223,7 +246,7 @@ class TaskSpaceController:
         objs = (
             self.trajectory, self.subtask, self.integral, self._vent, self.observer, self.adaptation,
             self.params, self._kp, self._kv, self._kn, self._u, self.sigma_min, self.lambda_max,
-            self.compensate_gravity, self.compensate_damping, self.lookahead,
+            self.compensate_gravity, self.compensate_damping, self.lookahead, self._winv,
         )  # fmt: skip
         key = tuple(map(id, objs))
         if key != self._plan_key:
@@ -274,7 +297,7 @@ class TaskSpaceController:
             ad.arrays() if ad is not None else p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS,
             c(qv), c(qdv), self._sec, self._f, xd_set, c(xd_d, float), c(xd_dd, float),
             self._kp, self._kv, self._kn, c(g, float), c(gd, float), self.sigma_min, self.lambda_max,
-            self.compensate_gravity, self.compensate_damping, self._tau, self._info, self._obs,
+            self.compensate_gravity, self.compensate_damping, self._winv, self._tau, self._info, self._obs,
         )  # fmt: skip
         ob = self.observer
         if ob is not None:

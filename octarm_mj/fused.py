@@ -62,10 +62,10 @@ def fused_kernel(
 ):  # fmt: skip  # pragma: no cover - compiled
     """One control step. cp = [lookahead h [s], predict (a previous call exists), section,
     fraction of the task point, sigma_min, lambda_max, compensate G, compensate D,
-    integral on, observer on, identification on, vent on]; the other inputs are the
-    components' arrays (see :class:`FusedPlan`). Writes tau (6,), info (23,), obs (18,)
-    as the law does, xd (3, 3) the trajectory, qdd_cmd (6,), e (3,) the error to the
-    trajectory; returns a status (0: fine)."""
+    integral on, observer on, identification on, vent on, the task inverse's W^-1 (6,)];
+    the other inputs are the components' arrays (see :class:`FusedPlan`). Writes tau (6,),
+    info (23,), obs (18,) as the law does, xd (3, 3) the trajectory, qdd_cmd (6,), e (3,)
+    the error to the trajectory; returns a status (0: fine)."""
     bad = bad_state(q, qd)
     if bad != 0:
         return bad
@@ -95,7 +95,7 @@ def fused_kernel(
     law_kernel(
         a, grav, nodes, weights, qv, qdv, int(cp[2]), cp[3], x_set, xd[1].copy(), xd[2].copy(),
         kp, kv, kn, gg[0].copy(), gg[1].copy(), cp[4], cp[5], cp[6] != 0.0, cp[7] != 0.0,
-        tau, info, obs,
+        cp[12:18].copy(), tau, info, obs,
     )  # fmt: skip
     if has_obs:
         st = observer_kernel(op, ost, t, obs[0:6], obs[6:12], obs[12:18])
@@ -149,7 +149,7 @@ class FusedPlan:
                 ctrl.lookahead, 0.0, ctrl._sec, ctrl._f, ctrl.sigma_min, ctrl.lambda_max,
                 float(ctrl.compensate_gravity), float(ctrl.compensate_damping),
                 float(integ is not None), float(ob is not None), float(ad is not None),
-                float(vent is not None),
+                float(vent is not None), *ctrl._winv,
             ]
         )  # fmt: skip
         kinds = np.full(MAX_PARTS, SUB_ZERO, dtype=np.int64)

@@ -32,12 +32,19 @@ __all__ = ["law_kernel", "pinv_terms"]
 
 
 @njit(cache=True, inline="always")
-def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
+def pinv_terms(J, Jd, sig0, lam_max, winv):  # pragma: no cover - compiled
     """J+ (6,3), d/dt J+ (6,3), smallest singular value, damping lambda^2 used.
 
-    J+ = J^T A^-1 and d/dt J+ = Jd^T A^-1 - J+ (Jd J^T + J Jd^T) A^-1, A = J J^T (+ lambda^2 I)."""
+    J+ = X^T A^-1 and d/dt J+ = Xd^T A^-1 - J+ (Xd J^T + X Jd^T) A^-1, A = X J^T (+ lambda^2 I),
+    X = J W^-1 with winv (6,) the diagonal of W^-1 (all ones: the Euclidean J+ of eq. (27))."""
+    X = np.empty((3, 6))
+    Xd = np.empty((3, 6))
+    for i in range(3):
+        for k in range(6):
+            X[i, k] = J[i, k] * winv[k]
+            Xd[i, k] = Jd[i, k] * winv[k]
     A = np.empty((3, 3))
-    mat_mul(J, J.T, A)
+    mat_mul(X, J.T, A)
     smin = math.sqrt(max(sym3_eig_min(A), 0.0))
     lam2 = 0.0
     if smin < sig0:
@@ -49,7 +56,7 @@ def pinv_terms(J, Jd, sig0, lam_max):  # pragma: no cover - compiled
     inv3(A, Ai)
     Jp = np.empty((6, 3))
     Jpd = np.empty((6, 3))
-    right_inverse(J, Jd, J, Jd, Ai, Jp, Jpd)
+    right_inverse(X, Xd, J, Jd, Ai, Jp, Jpd)
     return Jp, Jpd, smin, lam2
 
 
@@ -75,6 +82,7 @@ def law_kernel(
     lam_max,
     comp_g,
     comp_d,
+    winv,
     tau,
     info,
     obs,
@@ -89,7 +97,7 @@ def law_kernel(
     J = buf[1:4, :]
     Jd = buf[4:7, :]
     M, V, G, B, E, D = model_terms(arr, grav, q, qd, nodes, weights, True)
-    Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max)
+    Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max, winv)
     w = np.empty((8, 6))  # the step's vectors, one allocation
     x = buf[0, :3]
     xv = buf[0, 3:]

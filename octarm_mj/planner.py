@@ -166,6 +166,13 @@ def _arm_r(p: ArmParams, u: np.ndarray) -> np.ndarray:
     return r0 + (r1 - r0) * np.clip(arc, 0.0, total) / total
 
 
+def mid_arc_hug_radius(p: ArmParams, radius: float, u_c: float) -> float:
+    """The hug's backbone radius [m] half-way along the wrap beyond the contact u_c:
+    R + r_arm(u_m), u_m = (u_c + 3) / 2 (the tip section thins toward its end, so the hug
+    there is tighter than at u_c)."""
+    return float(radius) + float(_arm_r(p, np.array([0.5 * (float(u_c) + 3.0)]))[0])
+
+
 _US = np.linspace(0.0, 3.0, 241)
 
 
@@ -386,5 +393,5 @@ def wrap_centre(p: ArmParams, q: Any, u_c: float, radius: float, side: int) -> n
         raise ValueError(f"side must be +1 or -1, got {side!r}")
     um = 0.5 * (float(u_c) + 3.0)
     x, y, psi = pose(np.asarray(q, float), um)
-    rho = float(radius) + float(_arm_r(p, np.array([um]))[0])
+    rho = mid_arc_hug_radius(p, radius, u_c)
     return np.array([x - side * rho * math.sin(psi), y + side * rho * math.cos(psi)])

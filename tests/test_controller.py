@@ -80,7 +80,7 @@ def const_subtask(g, gd) -> TimeSubtask:
 def _pinv(q, qd, u=3.0):
     J = jacobian(q, u)
     Jd = jacobian_dot(q, qd, u)
-    return J, Jd, pinv_terms(J, Jd, SIG0, LAM)
+    return J, Jd, pinv_terms(J, Jd, SIG0, LAM, np.ones(6))
 
 
 @pytest.mark.parametrize("u", [3.0, 2.5, 2.0])
@@ -156,7 +156,7 @@ def test_pinv_dls_branch_matches_svd_formula():
         s = np.array([1.2, 0.4, s_small])
         J = U @ np.diag(s) @ V[:, :3].T
         Jd = rng.normal(size=(3, 6))
-        Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, SIG0, LAM)
+        Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, SIG0, LAM, np.ones(6))
         # sigma = sqrt(eig(J J^T)); an eigenvalue error of eps |J J^T| ~ 3e-16 gives <= 2e-8
         assert smin == pytest.approx(s_small, abs=1e-7)
         expect_lam2 = LAM**2 * (1 - (s_small / SIG0) ** 2)
@@ -180,12 +180,12 @@ def test_pinv_exactly_rank_deficient_is_finite():
     # u = 0.5: the point is inside section 1, J has only 2 non-zero columns -> rank 2.
     J = jacobian(P.q_rest, 0.5)
     assert np.linalg.matrix_rank(J) == 2
-    Jp, Jpd, smin, lam2 = pinv_terms(J, jacobian_dot(P.q_rest, np.ones(6), 0.5), SIG0, LAM)
+    Jp, Jpd, smin, lam2 = pinv_terms(J, jacobian_dot(P.q_rest, np.ones(6), 0.5), SIG0, LAM, np.ones(6))
     assert smin < 1e-7  # exact rank deficiency: sqrt(eps |J J^T|) ~ 1e-8 round-off
     assert lam2 == pytest.approx(LAM**2, rel=1e-9)
     assert np.all(np.isfinite(Jp)) and np.all(np.isfinite(Jpd))
     # J = 0 (the base, u = 0): A = lam^2 I, J+ = 0.
-    Jp0, Jpd0, s0, l0 = pinv_terms(np.zeros((3, 6)), np.zeros((3, 6)), SIG0, LAM)
+    Jp0, Jpd0, s0, l0 = pinv_terms(np.zeros((3, 6)), np.zeros((3, 6)), SIG0, LAM, np.ones(6))
     assert s0 == 0.0 and l0 == pytest.approx(LAM**2)
     assert np.all(Jp0 == 0) and np.all(Jpd0 == 0)
 

@@ -82,12 +82,14 @@ def _case(name: str):
             P, Gains(), path, WeightedSubtask(path, 3.0, path, gain=2.0), adaptation=AdaptationGains()
         )
         return c, None, 0.6
-    if name == "hold+curl+integral+vent":
+    if name == "hold+curl+weights+integral+vent":
         c = TaskSpaceController(P, Gains(), HoldPose(tuple(pose(Q0, 2.5))), u=2.5)
         c.subtask = CurlSubtask(2.5, (0, 0, 0, 0, 0, 1.0), -3.0, fixed=(2,), ramp=4.0, hold=(Q0, 1.0))
         c.set_integral(20.0, limit=0.05)
 
         def vent(t, q, qd, ctrl):
+            if abs(t - 0.15) < 1e-9:
+                ctrl.set_task_weights((100.0, 100.0, 100.0, 1.0, 1.0, 1.0))  # the wrap's
             if abs(t - 0.3) < 1e-9:
                 ctrl.set_vent(2, bend_s=0.1, axial_s=0.1)
 
@@ -115,7 +117,7 @@ def _case(name: str):
 CASES = [
     "paper+weighted+observer",
     "config+weighted+adaptation",
-    "hold+curl+integral+vent",
+    "hold+curl+weights+integral+vent",
     "shifted+sum(curl, weighted, posture)",
     "paper+posture+lookahead",
 ]

@@ -203,11 +203,12 @@ def test_planned_grasps_hold_on_mujoco(obj):
     assert m["object_moved_before_wrap_m"] <= 0.005
 
 
-def test_the_objects_centre_fed_back_holds_a_grasp_that_slips_without_it(monkeypatch):
+def test_the_objects_centre_fed_back_stiffens_the_hold(monkeypatch):
     # A heavy cylinder on a mid-friction table (0.29 kg, friction 0.40: the hold test
     # pushes with 1.43 N) wrapped on the arm's right. The centre fed back onto the held
     # point's set point (GraspTuning.hold_centre_gain, planned grasps: 2) stiffens the
-    # hold against the wrap's own give: measured 4.9 mm against 13.5 mm without it.
+    # hold against the wrap's own give: measured 1.7 mm against 6.2 mm without it (with
+    # the Euclidean task inverse in contact as well, 4.9 mm against 14.2 mm, a slip).
     from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios import design, run_episode
 
@@ -219,8 +220,7 @@ def test_the_objects_centre_fed_back_holds_a_grasp_that_slips_without_it(monkeyp
     monkeypatch.setattr(design, "PLANNED_HOLD_CENTRE_GAIN", 0.0)
     off = run_episode(cfg)
     assert on["reason"] == "ok", (on["reason"], on["criteria"])
-    assert off["reason"] == "slipped"
-    assert on["hold_test_max_displacement_m"] < 0.6 * off["hold_test_max_displacement_m"]
+    assert on["hold_test_max_displacement_m"] < 0.4 * off["hold_test_max_displacement_m"]
     assert on["wrap_angle_deg"] == off["wrap_angle_deg"]  # the same grasp until the hold
 
 
@@ -276,13 +276,17 @@ def test_the_curl_gain_is_raised_where_the_curvature_limit_caps_the_wrap(R):
     from octarm_mj.mjcf import collision_radius
     from octarm_mj.planner import WRAP_CURVATURE_CAP
     from octarm_mj.scenarios.design import CAPPED_CURL_GAIN_MAX, GraspTuning, capped_curl_gain, planned_tuning
+    from octarm_mj.wrap import CURL_WEIGHTS
 
     p, tn = ArmParams(), GraspTuning()
     plan = plan_grasp(p, GraspObject(0.48, -0.05, R, 0.1, 0.5))
     k_hug = 1.0 / (R + collision_radius(p, 0.58 + 0.5 * (plan.u_touch - 2.0 + 1.0) * 0.26))
     excess = abs(plan.k_wrap) - k_hug
-    gain = capped_curl_gain(p, tn, plan)
-    assert planned_tuning(tn, plan, p).curl_gain == gain
+    gain = capped_curl_gain(p, tn, plan, R)
+    planned = planned_tuning(tn, plan, p, radius=R)
+    assert planned.curl_gain == gain
+    # From contact on a planned grasp weights its task inverse as the curl does.
+    assert tn.contact_task_weights is None and planned.contact_task_weights == CURL_WEIGHTS
     capped = abs(plan.k_wrap) >= WRAP_CURVATURE_CAP * p.max_curvature[2] - 1e-9
     assert capped == (R <= 0.032)
     if not capped:

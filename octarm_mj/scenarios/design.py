@@ -18,7 +18,8 @@ from ..controller import Gains
 from ..kinematics import pose
 from ..mjcf import Cylinder, collision_radius
 from ..params import ArmParams
-from ..planner import WRAP_CURVATURE_CAP, GraspPlan
+from ..planner import WRAP_CURVATURE_CAP, GraspPlan, mid_arc_hug_radius
+from ..wrap import CURL_WEIGHTS
 
 __all__ = [
     "CALIBRATION_TIMES", "GRASP_GAINS", "GraspTuning", "arm_radius", "capped_curl_gain", "design_grasp",
@@ -82,6 +83,9 @@ class GraspTuning:
             the next update, c the centre as the arm's measured shape shows it
             (:func:`~octarm_mj.scenarios.contact.measured_centre`), c_0 its value at
             the end of the wrap; each component within +-``HOLD_CENTRE_SHIFT_MAX``.
+        contact_task_weights: from contact on, the metric W (6,) of the task inverse
+            (:meth:`TaskSpaceController.set_task_weights`: J_W^# in place of eq. (27)'s
+            J+; large = move less), or None for J+ throughout.
     """
 
     u_touch: float = 2.1
@@ -108,6 +112,7 @@ class GraspTuning:
     hold_ki_measured: bool = False
     calibrate: bool = False
     hold_centre_gain: float = 0.0
+    contact_task_weights: tuple | None = None
 
 
 def design_grasp(
@@ -154,12 +159,17 @@ def arm_radius(p: ArmParams, u: float) -> float:
 #   friction (keeping the object where a push left it) nor the arm's deformation within a
 #   section under load (unseen by the constant-curvature estimate) lets the point give way;
 #   the object's centre (the arm's measured shape) is fed back onto the held point's set
-#   point, against the wrap's own give under a push.
+#   point, against the wrap's own give under a push;
+# - from contact on, the task inverse is weighted as the curl is (CURL_WEIGHTS: a 1 cm
+#   length change costs as much as 0.1 1/m of curvature): the Euclidean J+ puts the held
+#   point's correction mostly into the lengths, which run to their limits within the
+#   first half second of a wrap and leave the error no way to close.
 PLANNED_ADAPT_IN_CONTACT = (2,)
 PLANNED_HOLD_KP = 800.0
 PLANNED_HOLD_KI = 2000.0
 PLANNED_HOLD_CENTRE_GAIN = 2.0
 PLANNED_CALIBRATE = True
+PLANNED_CONTACT_TASK_WEIGHTS = CURL_WEIGHTS
 CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_s": 2.0}
 
 
@@ -174,28 +184,29 @@ CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_
 CAPPED_CURL_GAIN_MAX = 60.0  # [1/s]
 
 
-def capped_curl_gain(params: ArmParams, tuning: GraspTuning, plan: GraspPlan) -> float:
+def capped_curl_gain(params: ArmParams, tuning: GraspTuning, plan: GraspPlan, radius: float) -> float:
     """The curl's position gain [1/s] for ``plan``: ``tuning.curl_gain``, or where the
     curvature limit caps the wrap's set point, r_max / (|k_wrap| - k_hug) within
     [``tuning.curl_gain``, CAPPED_CURL_GAIN_MAX] (the maximum where the set point is at or
-    below k_hug), k_hug = 1 / (R + r_arm) [1/m] half-way from u_c to the tip."""
+    below k_hug), k_hug = 1 / (R + r_arm) [1/m] half-way from u_c to the tip, R = ``radius``
+    [m] the object's."""
     k_max = params.max_curvature[2]
     if abs(plan.k_wrap) < WRAP_CURVATURE_CAP * k_max - 1e-9:
         return tuning.curl_gain
-    u_mid = 0.5 * (plan.u_touch + 3.0)
-    k_hug = 1.0 / (plan.rho - arm_radius(params, plan.u_touch) + arm_radius(params, u_mid))
+    k_hug = 1.0 / mid_arc_hug_radius(params, radius, plan.u_touch)
     excess = abs(plan.k_wrap) - k_hug
     gain = tuning.curl_max_rate / excess if excess > 0 else CAPPED_CURL_GAIN_MAX
     return float(max(tuning.curl_gain, min(CAPPED_CURL_GAIN_MAX, gain)))
 
 
-def planned_tuning(tuning: GraspTuning, plan: GraspPlan, params: ArmParams) -> GraspTuning:
+def planned_tuning(tuning: GraspTuning, plan: GraspPlan, params: ArmParams, *, radius: float) -> GraspTuning:
     """``tuning`` with the plan's touching configuration, contact, side, wrap set point and
-    curl gain (:func:`capped_curl_gain`; ``params`` the controller's model), and the
-    planned grasp's calibration, contact adaptation and hold gains."""
+    curl gain (:func:`capped_curl_gain`; ``params`` the controller's model, ``radius`` [m]
+    the object's), and the
+    planned grasp's calibration, contact adaptation, contact task weights and hold gains."""
     return replace(
         tuning,
-        curl_gain=capped_curl_gain(params, tuning, plan),
+        curl_gain=capped_curl_gain(params, tuning, plan, radius),
         q_touch=plan.q_touch,
         u_touch=plan.u_touch,
         side=plan.side,
@@ -206,4 +217,5 @@ def planned_tuning(tuning: GraspTuning, plan: GraspPlan, params: ArmParams) -> G
         calibrate=PLANNED_CALIBRATE,
         hold_ki_measured=True,
         hold_centre_gain=PLANNED_HOLD_CENTRE_GAIN,
+        contact_task_weights=PLANNED_CONTACT_TASK_WEIGHTS,
     )

@@ -31,7 +31,7 @@ from ..loop import MAX_BLOCK
 from ..mjcf import Cylinder
 from ..mjraw import RawContacts
 from ..params import ArmParams
-from ..planner import WRAP_CURVATURE_CAP
+from ..planner import WRAP_CURVATURE_CAP, mid_arc_hug_radius
 from ..plant_io import _pairwise_sum
 from ..subtasks import CurlSubtask
 from ..trajectory import HoldPose, ShiftedPath
@@ -45,7 +45,7 @@ from .contact import (
     touching_points,
     wrap_gaps_deg,
 )
-from .design import GraspTuning, arm_radius
+from .design import GraspTuning
 from .events_compiled import HOLD_EVERY, HOLD_MAX, MAX_PEN, MOVED, NCF, STATE_SIZE, WRAP_MIN, K
 from .hold import G, GripTest, hold_force, planar_distance, push
 
@@ -321,13 +321,14 @@ class GraspEvents:
         u_c = float(np.clip(u_c, *tn.u_range))
         self.contact_time, self.contact_u = t, u_c
         ctrl.set_task_point(u_c)
+        if tn.contact_task_weights is not None:
+            ctrl.set_task_weights(tn.contact_task_weights)
         self.contact_pose = pose(qh, u_c)
         ctrl.trajectory = HoldPose(tuple(self.contact_pose))
         if tn.k_wrap is not None:
             k_target = tn.k_wrap
         else:
-            # The hug's backbone radius, with the arm's radius half-way out along the section.
-            r = self.cyl.radius + arm_radius(self.params, 2.0 + 0.5 * (u_c - 2.0 + 1.0))
+            r = mid_arc_hug_radius(self.params, self.cyl.radius, u_c)
             k_target = tn.side * min(tn.squeeze / r, WRAP_CURVATURE_CAP * self.params.max_curvature[2])
         drive = np.zeros(6)
         drive[5] = 1.0

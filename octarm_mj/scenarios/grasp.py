@@ -141,7 +141,7 @@ def run_grasp(
     if plan is None:
         plan = plan_of(cfg)
     if plan is not None:
-        tn = planned_tuning(tn, plan, cfg.model_params())
+        tn = planned_tuning(tn, plan, cfg.model_params(), radius=cfg.cylinder_radius)
     tm = timing(cfg)
     xml, model, cyl, q0, q_end = build_grasp_model(cfg, tn, plan, goal=goal)
     data = mujoco.MjData(model)
