@@ -39,23 +39,14 @@ def test_goal_fields_apply_to_carry_only():
         EpisodeConfig(scenario="carry", object_x=0.5, object_y=0.0, goal_x=0.5)
 
 
-_CARRY_SEED0 = pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="known limitation (README): at noise seed 0 the object moves 6.1 mm in the release "
-    "and retract (criterion <= 5 mm): the tip section's base, moved by sections 1-2 as they chase "
-    "the held point in the vented, uncurling tip section, knocks it early in the retract",
-)
-
-
-@pytest.mark.parametrize("seed", [pytest.param(0, marks=_CARRY_SEED0), 1, 2, 3, 4])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_default_carry_places_the_object(seed):
     """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo meets
     every criterion (placed within 1 cm of the goal, moved <= 5 mm in the release, ...) at
-    noise seeds 1-4, and the model's belief of the object's centre at the release is within
-    5 mm of MuJoCo's (the feedback places the belief, not the object, on the goal). The
-    release ends when the arm has let go, before its 4 s bound. Seed 0 fails the release
-    criterion (a strict xfail)."""
+    noise seeds 0-4 (measured: placed 1.1-1.9 mm off, moved 0.9-1.2 mm in the release), and
+    the model's belief of the object's centre at the release is within 5 mm of MuJoCo's
+    (the feedback places the belief, not the object, on the goal). The release ends when
+    the arm has let go, before its 4 s bound."""
     from octarm_mj.scenarios import run_episode
 
     m = run_episode(EpisodeConfig(scenario="carry", seed=seed))

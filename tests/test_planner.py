@@ -190,7 +190,7 @@ def test_cli_refuses_bad_objects_before_simulating(argv, needle, capsys, tmp_pat
 def test_planned_grasps_hold_on_mujoco(obj):
     # End to end on the MuJoCo plant (60 dB, seed 0, stiffness calibrated, then identified
     # online): a large object wrapped on the arm's left, a small one on its right
-    # (measured: wrap 255 / 279 deg, hold 2.0 / 1.1 mm, penetration 0.43 / 0.33 mm). Every
+    # (measured: wrap 225 / 238 deg, hold 2.5 / 2.5 mm, penetration 0.43 / 0.26 mm). Every
     # grasp criterion must pass (wrap >= 180 deg, hold <= 10 mm, penetration <= 2 mm), and
     # the object must not move more than 5 mm before the wrap starts.
     from octarm_mj.config import EpisodeConfig
