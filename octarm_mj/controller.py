@@ -64,7 +64,8 @@ class TaskSpaceController:
         trajectory: x_d(t) -> (x_d, xd_dot, xd_ddot).
         subtask: g(t, q, qd) -> (g, g_dot); default g = 0.
         u: material coordinate of the task point in [0, 3] (3 = tip).
-        sigma_min: singular-value threshold below which damped least squares is used [-].
+        sigma_min: singular-value threshold below which damped least squares is used [-]
+            (of J, or of J W^-1/2 with :meth:`set_task_weights`).
         lambda_max: maximum damping of the DLS inverse [-].
         compensate_gravity: add the model's G(q) to eq. (10) (it is part of eq. (4)).
         compensate_damping: add the model's D(q) qd (eq. (4) has no damping; a model that
@@ -141,29 +142,35 @@ class TaskSpaceController:
         self._plan_key: tuple = ()
         self._plan_objs: tuple = ()
         self._fused: FusedPlan | None = None
+        self._w: np.ndarray | None = None  # the task inverse's metric W (None: J+)
         self._winv = np.ones(6)
         self.set_task_point(u)
 
     @property
     def task_weights(self) -> np.ndarray | None:
         """The metric W (6,) of the task inverse, or None: the Euclidean J+ of eq. (27)."""
-        return None if np.all(self._winv == 1.0) else 1.0 / self._winv
+        return None if self._w is None else self._w.copy()
 
     def set_task_weights(self, weights: Any | None) -> None:
         """Use the W-weighted right inverse J_W^# = W^-1 J^T (J W^-1 J^T)^-1 (W diagonal,
         (6,), large = move less) in place of eq. (27)'s J+ throughout eqs. (9)-(11), from
         the next :meth:`torque` call; None restores J+ (not in the paper; README,
-        "Deviations"). Every step of Theorems 1-2 holds for any right inverse whose
-        projector I - J_W^# J is idempotent with J (I - J_W^# J) = 0, so the task error
-        and e_N obey eqs. (19)-(20) as before; only the split of a task correction among
-        the six coordinates changes (with lengths weighted 100 and curvatures 1, a 1 cm
-        length change costs as much as a 0.1 1/m curvature change)."""
+        "Deviations"). The task loop still obeys eq. (16) exactly (Theorem 1), and e_N
+        eq. (20) with P_W = I - J_W^# J; Theorem 2's Lyapunov function becomes
+        e_N^T W e_N / 2 (P_W is W-orthogonal, not symmetric), so with K_N = k I the
+        W-norm of e_N decays as e^(-k t). Only the split of a task correction among the
+        six coordinates changes (with lengths weighted 100 and curvatures 1, a 1 cm
+        length change costs as much as a 0.1 1/m curvature change). W's overall scale
+        does not change J_W^#, but the damped least squares then acts on J W^-1 J^T:
+        ``sigma_min`` compares with the smallest singular value of J W^-1/2."""
         if weights is None:
+            self._w = None
             self._winv = np.ones(6)
             return
         w = check_vec(weights, 6, "task weights")
         if np.any(w <= 0):
             raise ValueError(f"task weights must be > 0, got {w.tolist()}")
+        self._w = w.copy()
         self._winv = 1.0 / w
 
     def set_gains(self, gains: Gains) -> None:

@@ -1,4 +1,7 @@
-"""The paper's task-space controller, eqs. (9)-(11), with the pseudo-inverse of eq. (27).
+"""The paper's task-space controller, eqs. (9)-(11), with the pseudo-inverse of eq. (27)
+or, given the diagonal of W^-1 (``winv``, (6,); all ones = J+), the W-weighted right
+inverse J_W^# = W^-1 J^T (J W^-1 J^T)^-1 in its place throughout (J+ below stands for
+either; the identities used hold for any right inverse, P J+ = 0 and J P = 0).
 
     e     = x_d - x                                                    (7)
     e_N   = (I - J+ J)(g - qd)                                         (9)
@@ -12,8 +15,9 @@ On eq. (11): the paper prints ``K_N de_N/dt`` inside the first bracket. Substitu
 inside phi_N, and only because ``J+ Jdot J+ + d/dt J+ = P Jdot^T (J J^T)^-1`` lies in the
 range of P (so P phi_N = phi_N). This module therefore uses K_N e_N.
 
-Near a singularity (smallest singular value of J below ``sigma_min``) J+ is replaced by
-the damped least-squares inverse J^T (J J^T + lambda^2 I)^-1 with
+Near a singularity (smallest singular value of J, or of J W^-1/2, below ``sigma_min``)
+J+ is replaced by the damped least-squares inverse X^T (X J^T + lambda^2 I)^-1 (X = J or
+J W^-1) with
 lambda^2 = lambda_max^2 (1 - (sigma/sigma_min)^2), and the step is flagged.
 """
 

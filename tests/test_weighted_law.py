@@ -4,7 +4,7 @@
 J_W^# = W^-1 J^T (J W^-1 J^T)^-1 in the task term, the projector and phi_N. Checked here
 against numpy's closed forms, finite differences, and the closed loop's two properties
 (Theorem 1's task error ODE and Theorem 2's exponential decay of e_N, now in the W-norm),
-and that no weights (or all-equal ones) leave the Euclidean law's torque bit for bit.
+and that unit weights give the default (Euclidean) torque bit for bit and None restores it.
 """
 
 from __future__ import annotations
@@ -137,7 +137,7 @@ def test_theorem2_holds_in_the_w_norm(u, kn, sub_name):
     assert np.abs(e / (e[0] * np.exp(-kn * log.t)) - 1.0).max() > 1e-6
 
 
-def test_no_weights_and_equal_weights_give_the_euclidean_torque_bit_for_bit():
+def test_unit_weights_give_the_default_torque_and_none_restores_it():
     rng = np.random.default_rng(9)
     q, qd = _rng_q(rng)
     traj = HoldPose(tuple(pose(q, 2.5) + [0.01, -0.01, 0.05]))
@@ -149,11 +149,14 @@ def test_no_weights_and_equal_weights_give_the_euclidean_torque_bit_for_bit():
     ref = make().torque(0.0, q, qd)
     c = make()
     c.set_task_weights((1.0,) * 6)
-    assert c.task_weights is None
+    assert np.array_equal(c.task_weights, np.ones(6))
     np.testing.assert_array_equal(c.torque(0.0, q, qd), ref)
     c = make()
     c.set_task_weights(W)
     assert np.array_equal(c.task_weights, W)
+    c.set_task_weights((49.0,) * 3 + (1.0,) * 3)
+    assert c.task_weights[0] == 49.0  # returned as given, not as 1 / (1 / w)
+    c.set_task_weights(W)
     tau_w = c.torque(0.0, q, qd)
     assert np.abs(tau_w - ref).max() > 1e-3 * np.abs(ref).max()  # the weights change the law
     c.set_task_weights(None)
