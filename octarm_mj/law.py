@@ -12,8 +12,9 @@ On eq. (11): the paper prints ``K_N de_N/dt`` inside the first bracket. Substitu
 (11) and the closed loop P qdd = P phi_N (P = I - J+ J, P J+ = 0) into eq. (18) gives
 ``de_N/dt = P g_dot - P phi_N - J+ Jdot e_N - (J+ Jdot J+ + d/dt J+) J (g - qd)``; eq. (20)
 ``de_N/dt = -P K_N e_N - J+ Jdot e_N`` follows only with ``K_N e_N`` (not its derivative)
-inside phi_N, and only because ``J+ Jdot J+ + d/dt J+ = P Jdot^T (J J^T)^-1`` lies in the
-range of P (so P phi_N = phi_N). This module therefore uses K_N e_N.
+inside phi_N, and only because ``J+ Jdot J+ + d/dt J+ = P Jdot^T (J J^T)^-1`` (weighted:
+``P W^-1 Jdot^T (J W^-1 J^T)^-1``) lies in the range of P (so P phi_N = phi_N). This
+module therefore uses K_N e_N.
 
 Near a singularity (smallest singular value of J, or of J W^-1/2, below ``sigma_min``)
 J+ is replaced by the damped least-squares inverse X^T (X J^T + lambda^2 I)^-1 (X = J or
