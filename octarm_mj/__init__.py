@@ -16,8 +16,12 @@ if _gl is not None and _gl.lower().strip() not in _GL_VALUES + _GL_OFF:
     _os.environ["MUJOCO_GL"] = "disable"
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
-from .controller import Gains, TaskSpaceController  # noqa: E402
-from .dynamics import (  # noqa: E402
+from octarm_mj.control.controller import Gains, TaskSpaceController  # noqa: E402
+from octarm_mj.control.observer import MomentumObserver, ObserverGains  # noqa: E402
+from octarm_mj.control.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask  # noqa: E402
+from octarm_mj.control.trajectory import ConfigPath, HoldPose, MinJerk, PaperPath  # noqa: E402
+from octarm_mj.control.vent import SectionVent  # noqa: E402
+from octarm_mj.model.dynamics import (  # noqa: E402
     bending_force,
     coriolis,
     damping_force,
@@ -28,7 +32,10 @@ from .dynamics import (  # noqa: E402
     gravity_force,
     mass_matrix,
 )
-from .hardware import (  # noqa: E402
+from octarm_mj.model.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian  # noqa: E402
+from octarm_mj.model.params import ArmParams  # noqa: E402
+from octarm_mj.plant.analytic import SimLog, awgn, simulate  # noqa: E402
+from octarm_mj.plant.mujoco.hardware import (  # noqa: E402
     ctrl_from_tau,
     estimate,
     material_pose,
@@ -36,19 +43,16 @@ from .hardware import (  # noqa: E402
     qpos_from_q,
     tau_from_ctrl,
 )
-from .kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian  # noqa: E402
-from .observer import MomentumObserver, ObserverGains  # noqa: E402
-from .params import ArmParams  # noqa: E402
-from .simulate import SimLog, awgn, simulate  # noqa: E402
-from .subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask  # noqa: E402
-from .trajectory import ConfigPath, HoldPose, MinJerk, PaperPath  # noqa: E402
-from .vent import SectionVent  # noqa: E402
 
-_LAZY = {"build_mjcf": "mjcf", "Cylinder": "mjcf"}
+_LAZY = {
+    "build_mjcf": "plant.mujoco.mjcf",
+    "Cylinder": "plant.mujoco.mjcf",
+    "EpisodeConfig": "scenarios.config",
+}
 
 
 def __getattr__(name: str):
-    # octarm_mj.mjcf is loaded on first use, so that `python -m octarm_mj.mjcf` runs
+    # octarm_mj.plant.mujoco.mjcf is loaded on first use, so that `python -m octarm_mj.mjcf` runs
     # the module fresh (no runpy warning).
     if name in _LAZY:
         import importlib
@@ -60,6 +64,7 @@ def __getattr__(name: str):
 __all__ = [
     "ArmParams",
     "Cylinder",
+    "EpisodeConfig",
     "ConfigPath",
     "CurlSubtask",
     "Gains",

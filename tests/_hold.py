@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController, WeightedSubtask, simulate
-from octarm_mj.kinematics import pose
+from octarm_mj.model.kinematics import pose
 
 P = ArmParams()
 Q0 = np.array([0.30, 0.28, 0.26, 1.0, 1.0, 0.5])

@@ -1,4 +1,4 @@
-"""Online stiffness identification (octarm_mj.adaptation).
+"""Online stiffness identification (octarm_mj.control.adaptation).
 
 Against independent references: the plant's true stiffness (the estimate must converge
 to it), the paper's law on the same task (which diverges or misses), and the settings'
@@ -12,7 +12,7 @@ import pytest
 from _hold import Q0, X_GOAL, P, hold
 
 from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController
-from octarm_mj.adaptation import AdaptationGains, StiffnessAdaptation
+from octarm_mj.control.adaptation import AdaptationGains, StiffnessAdaptation
 
 
 def _hold(model: ArmParams, adaptation: AdaptationGains | None, duration: float = 5.0):

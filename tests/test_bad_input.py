@@ -15,8 +15,8 @@ import pytest
 from _cli import refused
 
 import octarm_mj
-from octarm_mj.run import main as run_main
-from octarm_mj.sweep import main as sweep_main
+from octarm_mj.cli.run import main as run_main
+from octarm_mj.cli.sweep import main as sweep_main
 
 TIP = ["--scenario", "tip", "--duration", "0.3", "--quiet", "--no-video"]
 

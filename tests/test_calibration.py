@@ -1,4 +1,4 @@
-"""Stiffness calibration on the MuJoCo arm before a task (octarm_mj.calibration).
+"""Stiffness calibration on the MuJoCo arm before a task (octarm_mj.scenarios.calibration).
 
 Against an independent reference: the plant's true stiffness relative to the model
 (1 / the episode's model scale) in the directions the move excites, and the prior where
@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from octarm_mj.adaptation import AdaptationGains, StiffnessAdaptation
-from octarm_mj.calibration import CALIBRATION_RATE, calibrate_stiffness
-from octarm_mj.config import EpisodeConfig
-from octarm_mj.params import ArmParams
-from octarm_mj.scenarios.design import GRASP_GAINS
+from octarm_mj.control.adaptation import AdaptationGains, StiffnessAdaptation
+from octarm_mj.model.params import ArmParams
+from octarm_mj.scenarios.calibration import CALIBRATION_RATE, calibrate_stiffness
+from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.grasp.design import GRASP_GAINS
 
 # A planned-grasp-like start: sections 1-2 bent, the tip section straight.
 Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])

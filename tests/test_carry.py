@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.config import EpisodeConfig
-from octarm_mj.run import main as run_main
+from octarm_mj.cli.run import main as run_main
+from octarm_mj.scenarios.config import EpisodeConfig
 
 
 @pytest.mark.parametrize(
@@ -62,7 +62,7 @@ def test_shifted_path_moves_at_its_rate_and_holds_at_its_limit():
     (d, d_dot), its xddot unchanged."""
     import numpy as np
 
-    from octarm_mj.trajectory import MinJerk, ShiftedPath
+    from octarm_mj.control.trajectory import MinJerk, ShiftedPath
 
     base = MinJerk((0.5, 0.0, 0.3), (0.6, 0.1, 0.3), 0.0, 2.0)
     path = ShiftedPath(base, 0.03)
@@ -98,11 +98,11 @@ def test_measured_centre_reads_the_wrap_and_ignores_a_loose_tip(side):
     import mujoco
     import numpy as np
 
-    from octarm_mj.hardware import arm_index, estimate, qpos_from_q
-    from octarm_mj.mjcf import build_mjcf
-    from octarm_mj.params import ArmParams
-    from octarm_mj.planner import _arm_r, wrap_centre
-    from octarm_mj.scenarios.carry_events import measured_centre
+    from octarm_mj.model.params import ArmParams
+    from octarm_mj.planning.planner import _arm_r, wrap_centre
+    from octarm_mj.plant.mujoco.hardware import arm_index, estimate, qpos_from_q
+    from octarm_mj.plant.mujoco.mjcf import build_mjcf
+    from octarm_mj.scenarios.carry.events import measured_centre
 
     P, R, u_c = replace(ArmParams(), radius=(0.024, 0.03, 0.03)), 0.04, 2.1  # r_arm 24 mm throughout
     rho = R + float(_arm_r(P, np.array([0.5 * (u_c + 3.0)]))[0])
@@ -135,8 +135,8 @@ def test_the_release_does_not_oscillate_at_half_the_control_rate():
     the moments of sections 1-2 between their limits step after step (5386 such steps):
     with ``RELEASE_KV`` the release's moments stay smooth (4). The object still moves
     6.5 mm in this release (5.4 mm with the oscillation)."""
-    from octarm_mj.scenarios.carry import events_for, object_and_goal
-    from octarm_mj.scenarios.grasp import plan_of, run_grasp
+    from octarm_mj.scenarios.carry.scenario import events_for, object_and_goal
+    from octarm_mj.scenarios.grasp.scenario import plan_of, run_grasp
 
     cfg = EpisodeConfig(
         scenario="carry",

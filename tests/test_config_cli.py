@@ -16,10 +16,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.config import EpisodeConfig, load_config, save_config
-from octarm_mj.params import ArmParams
-from octarm_mj.run import main as run_main
+from octarm_mj.cli.run import main as run_main
+from octarm_mj.model.params import ArmParams
 from octarm_mj.scenarios import run_episode
+from octarm_mj.scenarios.config import EpisodeConfig, load_config, save_config
 
 SETTINGS = settings(
     max_examples=40,
@@ -247,7 +247,7 @@ def test_actuator_delay_shifts_controls():
     import mujoco
 
     from octarm_mj import Gains, HoldPose, TaskSpaceController, build_mjcf, pose, qpos_from_q
-    from octarm_mj.mjsim import run_mujoco
+    from octarm_mj.plant.mujoco.loop import run_mujoco
 
     p = ArmParams()
     q = np.array([0.3, 0.28, 0.26, 1.0, 0.5, -0.3])
@@ -269,7 +269,7 @@ def test_ctrl_c_keeps_the_log_analytic_and_mujoco():
     import mujoco
 
     from octarm_mj import Gains, HoldPose, TaskSpaceController, build_mjcf, pose, qpos_from_q, simulate
-    from octarm_mj.mjsim import run_mujoco
+    from octarm_mj.plant.mujoco.loop import run_mujoco
 
     p = ArmParams()
     q = np.array([0.3, 0.28, 0.26, 1.0, 0.5, -0.3])
@@ -297,7 +297,7 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
     # rows only) and a "running" metrics.json.
     import json
 
-    from octarm_mj.scenarios.events import GraspEvents
+    from octarm_mj.scenarios.grasp.events import GraspEvents
 
     orig = GraspEvents.__call__
 
@@ -327,7 +327,7 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
 def test_switch_at_gives_the_papers_timed_switch():
     # --switch-at: the grasping mode starts at the given time (before any contact here),
     # at the planned material coordinate, and the task point holds its pose from then on.
-    from octarm_mj.scenarios.grasp import run_grasp
+    from octarm_mj.scenarios.grasp.scenario import run_grasp
 
     log, ev, _, _ = run_grasp(EpisodeConfig(switch_at=1.0, duration=1.5, snr_db=None))
     assert ev.contact_time == pytest.approx(1.0, abs=1e-3)
@@ -358,7 +358,7 @@ def test_a_custom_controller_drives_both_plants():
     import mujoco
 
     from octarm_mj import build_mjcf, qpos_from_q, simulate
-    from octarm_mj.mjsim import run_mujoco
+    from octarm_mj.plant.mujoco.loop import run_mujoco
 
     p = ArmParams()
     q = np.array([0.3, 0.28, 0.26, 1.0, 0.5, -0.3])

@@ -1,4 +1,4 @@
-"""Tests of octarm_mj.controller: the task-space law of Kapadia & Walker, eqs. (7)-(30).
+"""Tests of octarm_mj.control.controller: the task-space law of Kapadia & Walker, eqs. (7)-(30).
 
 * ``pinv_terms``: the pseudo-inverse of eq. (27) and its properties (28)-(30), its time
   derivative, the damped least-squares (DLS) branch.
@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from octarm_mj.controller import ControllerState, Gains, TaskSpaceController, pinv_terms
-from octarm_mj.dynamics import dynamics_terms, forward_dynamics
-from octarm_mj.kinematics import jacobian, jacobian_dot, pose, pose_jacobian
-from octarm_mj.params import ArmParams
-from octarm_mj.simulate import simulate
-from octarm_mj.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
-from octarm_mj.trajectory import HoldPose, PaperPath
+from octarm_mj.control.controller import ControllerState, Gains, TaskSpaceController, pinv_terms
+from octarm_mj.control.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
+from octarm_mj.control.trajectory import HoldPose, PaperPath
+from octarm_mj.model.dynamics import dynamics_terms, forward_dynamics
+from octarm_mj.model.kinematics import jacobian, jacobian_dot, pose, pose_jacobian
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import simulate
 
 P = ArmParams()  # the paper's set-up: no gravity in the plane of motion
 PG = ArmParams(gravity=(0.0, -9.81))  # arm in a vertical plane
@@ -677,7 +677,7 @@ def _held_under_load(ki: float, force: np.ndarray, *, seconds: float = 4.0, limi
     """The exact model at 1 kHz (RK4, torque held per step) holding the tip's pose at Q_REF
     while a constant in-plane force (2,) [N] pushes the tip; returns the controller and
     the error history (n, 3) and the final configuration (6,)."""
-    from octarm_mj.simulate import rk4_step
+    from octarm_mj.plant.analytic import rk4_step
 
     ctrl = _hold_ctrl(HoldPose(tuple(pose(Q_REF, 3.0))))
     if ki > 0:
@@ -700,7 +700,7 @@ def test_integral_action_removes_the_steady_error_of_a_constant_load():
     force = np.array([0.03, -0.02])  # [N]
     _, e0, q0 = _held_under_load(0.0, force)
     ctrl, e1, _ = _held_under_load(2000.0, force)
-    from octarm_mj.dynamics import mass_matrix
+    from octarm_mj.model.dynamics import mass_matrix
 
     M, J = mass_matrix(P, q0), jacobian(q0, 3.0)  # at the (static) final configuration
     e_ss = -(J @ np.linalg.solve(M, J[:2].T @ force)) / 400.0
@@ -763,7 +763,7 @@ def test_measured_integral_brings_the_measured_pose_to_the_trajectory():
     traj = HoldPose(tuple(pose(Q_REF, 3.0)))
     ctrl = _hold_ctrl(traj)
     ctrl.set_integral(2000.0, limit=(0.05, 0.05, 0.5), measured=True)
-    from octarm_mj.simulate import rk4_step
+    from octarm_mj.plant.analytic import rk4_step
 
     d = np.array([0.002, -0.001, 0.01])  # [m, m, rad]
     q, qd, h = Q_REF.copy(), np.zeros(6), 1e-3
@@ -783,9 +783,9 @@ def test_mujoco_loop_feeds_the_measured_integral():
     (the same noise as the controller's own pose); the first one is its reference."""
     import mujoco
 
-    from octarm_mj.hardware import qpos_from_q
-    from octarm_mj.mjcf import build_mjcf
-    from octarm_mj.mjsim import run_mujoco
+    from octarm_mj.plant.mujoco.hardware import qpos_from_q
+    from octarm_mj.plant.mujoco.loop import run_mujoco
+    from octarm_mj.plant.mujoco.mjcf import build_mjcf
 
     model = mujoco.MjModel.from_xml_string(build_mjcf(P, 4, "arm"))
     data = mujoco.MjData(model)

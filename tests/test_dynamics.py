@@ -1,4 +1,4 @@
-"""Tests of octarm_mj.dynamics: the Euler-Lagrange model tau = M qdd + V qd + G + B + E (+ D qd).
+"""Tests of octarm_mj.model.dynamics: the Euler-Lagrange model tau = M qdd + V qd + G + B + E (+ D qd).
 
 Generalized coordinates have mixed units (lengths [m], curvatures [1/m]), so matrices are
 compared after the unit-free normalization A_ij / sqrt(M_ii M_jj) (|M_ij| <= sqrt(M_ii M_jj)
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from _fd import fd4, fd4_scalar
 
-from octarm_mj.dynamics import (
+from octarm_mj.model.dynamics import (
     GAUSS_NODES,
     N_GAUSS,
     bending_force,
@@ -27,8 +27,8 @@ from octarm_mj.dynamics import (
     gravity_force,
     mass_matrix,
 )
-from octarm_mj.kinematics import jacobian, pose
-from octarm_mj.params import ArmParams
+from octarm_mj.model.kinematics import jacobian, pose
+from octarm_mj.model.params import ArmParams
 
 P0 = ArmParams()  # the paper's set-up: no gravity in the arm's plane
 PG = ArmParams(gravity=(0.0, -9.81))  # arm moving in a vertical plane
@@ -410,11 +410,11 @@ def energy_scale(p, q, qd):
 
 def test_energy_conserved_without_damping():
     # Required: the unforced undamped model conserves its energy to 1e-6 (relative) over
-    # 10 s. RK4 at dt = 2e-4 s with the package's compiled step (octarm_mj.simulate.rk4_step;
+    # 10 s. RK4 at dt = 2e-4 s with the package's compiled step (octarm_mj.plant.analytic.rk4_step;
     # the pure-Python RK4 of this file over forward_dynamics would take ~35 s): ~130 periods
     # of the fastest mode (~84 rad/s), ~5 of the slowest (~3 rad/s). Energy sampled every
     # 10 steps (2 ms).
-    from octarm_mj.simulate import rk4_step
+    from octarm_mj.plant.analytic import rk4_step
 
     rng = np.random.default_rng(11001)
     q0, qd0 = random_deflection(rng)

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _start(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "octarm_mj.run", *args],
+        [sys.executable, "-m", "octarm_mj.cli.run", *args],
         cwd=ROOT,
         preexec_fn=os.setpgrp,  # a process group of its own, like a foreground job
         stdout=subprocess.PIPE,
@@ -91,8 +91,8 @@ def test_an_aborted_video_with_a_long_backlog_exits(tmp_path):
     # must not block the exit in the queue's feeder thread).
     code = f"""
 import octarm_mj, mujoco
-from octarm_mj.mjcf import build_mjcf
-from octarm_mj.video import VideoRecorder
+from octarm_mj.plant.mujoco.mjcf import build_mjcf
+from octarm_mj.render.video import VideoRecorder
 m = mujoco.MjModel.from_xml_string(build_mjcf(scene="grasp"))
 d = mujoco.MjData(m)
 mujoco.mj_forward(m, d)
@@ -121,7 +121,7 @@ SWEEP_ARGV = ["--scenario", "tip", "--samples", "10", "--duration", "2", "--work
 def _start_sweep(out: Path, *, stdout: int) -> subprocess.Popen:
     """The 10-episode tip sweep into ``out``, in a process group of its own."""
     return subprocess.Popen(
-        [sys.executable, "-m", "octarm_mj.sweep", *SWEEP_ARGV, "--out", str(out)],
+        [sys.executable, "-m", "octarm_mj.cli.sweep", *SWEEP_ARGV, "--out", str(out)],
         cwd=ROOT,
         preexec_fn=os.setpgrp,
         stdout=stdout,
@@ -155,7 +155,7 @@ def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     n_before = before.count("\n") - 1
     assert 2 <= n_before < 10, before
     r = subprocess.run(
-        [sys.executable, "-m", "octarm_mj.sweep", *SWEEP_ARGV, "--out", str(out), "--resume"],
+        [sys.executable, "-m", "octarm_mj.cli.sweep", *SWEEP_ARGV, "--out", str(out), "--resume"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -191,7 +191,7 @@ def test_a_signal_python_swallows_is_still_remembered():
     # is still recorded, so the command line exits 130, and no report reaches stderr.
     code = """
 import os, signal
-from octarm_mj.interrupt import interruptible, last_signal
+from octarm_mj.util.interrupt import interruptible, last_signal
 class Bomb:
     def __del__(self):
         os.kill(os.getpid(), signal.SIGINT)

@@ -1,4 +1,4 @@
-"""The controller's compiled step (octarm_mj.fused) against its Python path.
+"""The controller's compiled step (octarm_mj.control.fused) against its Python path.
 
 ``TaskSpaceController.torque`` runs the whole step as one compiled call when every
 component is one of the package's, else piece by piece from Python. Both call the same
@@ -16,15 +16,15 @@ import copy
 import numpy as np
 import pytest
 
-from octarm_mj.adaptation import AdaptationGains
-from octarm_mj.controller import TaskSpaceController
-from octarm_mj.gains import Gains
-from octarm_mj.kinematics import pose
-from octarm_mj.observer import ObserverGains
-from octarm_mj.params import ArmParams
-from octarm_mj.simulate import simulate
-from octarm_mj.subtasks import CurlSubtask, PostureSubtask, SumSubtask, WeightedSubtask
-from octarm_mj.trajectory import ConfigPath, HoldPose, MinJerk, PaperPath, ShiftedPath
+from octarm_mj.control.adaptation import AdaptationGains
+from octarm_mj.control.controller import TaskSpaceController
+from octarm_mj.control.gains import Gains
+from octarm_mj.control.observer import ObserverGains
+from octarm_mj.control.subtasks import CurlSubtask, PostureSubtask, SumSubtask, WeightedSubtask
+from octarm_mj.control.trajectory import ConfigPath, HoldPose, MinJerk, PaperPath, ShiftedPath
+from octarm_mj.model.kinematics import pose
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import simulate
 
 TOL = 1e-12
 P = ArmParams()
@@ -288,9 +288,9 @@ def test_a_whole_grasp_compiled_equals_python(monkeypatch):
     # The default grasp on MuJoCo (approach with the stiffness identification, contact,
     # wrap with the curl, integral action on the measured pose, the hold test), every
     # control step checked.
-    from octarm_mj import loop
-    from octarm_mj.config import EpisodeConfig
-    from octarm_mj.scenarios.grasp import run_grasp
+    from octarm_mj.plant.mujoco import stretches as loop
+    from octarm_mj.scenarios.config import EpisodeConfig
+    from octarm_mj.scenarios.grasp.scenario import run_grasp
 
     shadow = Shadow()
     monkeypatch.setattr(TaskSpaceController, "torque", lambda self, t, q, qd: shadow(self, t, q, qd))
@@ -333,7 +333,7 @@ def test_capture_unraisable_keeps_this_threads_and_forwards_the_rest():
     import threading
     from types import SimpleNamespace
 
-    from octarm_mj.fused import capture_unraisable
+    from octarm_mj.control.fused import capture_unraisable
 
     seen: list = []
     before = sys.unraisablehook

@@ -1,4 +1,4 @@
-"""Batch identification of masses and stiffnesses (octarm_mj.identify).
+"""Batch identification of masses and stiffnesses (octarm_mj.model.identify).
 
 Against independent references: the analytic plant, whose masses and stiffnesses are
 known exactly (the model's scale is the episode's); and the MuJoCo arm, where the
@@ -11,16 +11,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from octarm_mj.config import EpisodeConfig
-from octarm_mj.hardware import qpos_from_q
-from octarm_mj.identify import identify_dynamics
-from octarm_mj.mjcf import build_mjcf
-from octarm_mj.mjsim import run_mujoco
-from octarm_mj.params import ArmParams
+from octarm_mj.control.trajectory import ConfigPath
+from octarm_mj.model.identify import identify_dynamics
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import simulate
+from octarm_mj.plant.mujoco.hardware import qpos_from_q
+from octarm_mj.plant.mujoco.loop import run_mujoco
+from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.scenarios.base import path_controller
-from octarm_mj.scenarios.design import GRASP_GAINS
-from octarm_mj.simulate import simulate
-from octarm_mj.trajectory import ConfigPath
+from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.grasp.design import GRASP_GAINS
 
 # A planned-grasp-like start: sections 1-2 bent, the tip section straight.
 Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])

@@ -1,4 +1,4 @@
-"""Tests of octarm_mj.kinematics: pose, jacobian, jacobian_dot, backbone, pose_jacobian."""
+"""Tests of octarm_mj.model.kinematics: pose, jacobian, jacobian_dot, backbone, pose_jacobian."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from _fd import fd4, fd4_scalar
 from scipy.integrate import solve_ivp
 
-from octarm_mj.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
-from octarm_mj.params import ArmParams
+from octarm_mj.model.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
+from octarm_mj.model.params import ArmParams
 
 P = ArmParams()
 LO, HI = P.q_lower(), P.q_upper()

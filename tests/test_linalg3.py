@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from octarm_mj.linalg3 import inv3, mat_mul, mat_mul_bt_rate, mat_vec, right_inverse, sym3_eig_min
+from octarm_mj.model.linalg3 import inv3, mat_mul, mat_mul_bt_rate, mat_vec, right_inverse, sym3_eig_min
 
 RNG = np.random.default_rng(20261223)
 

@@ -1,4 +1,4 @@
-"""The MuJoCo loop's compiled stretches (octarm_mj.loop) against the Python loop.
+"""The MuJoCo loop's compiled stretches (octarm_mj.plant.mujoco.stretches) against the Python loop.
 
 The reference is the same run with the stretches switched off: every step then goes
 through the Python loop (the estimator, the controller's torque(), the actuator map and
@@ -15,14 +15,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from octarm_mj import loop, mjraw, mjsim
-from octarm_mj.calibration import calibrate_stiffness
-from octarm_mj.config import EpisodeConfig
-from octarm_mj.hardware import qpos_from_q
-from octarm_mj.mjcf import build_mjcf
+from octarm_mj.control.trajectory import ConfigPath
+from octarm_mj.plant.mujoco import loop as mjsim
+from octarm_mj.plant.mujoco import mjraw
+from octarm_mj.plant.mujoco import stretches as loop
+from octarm_mj.plant.mujoco.hardware import qpos_from_q
+from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.scenarios.base import follow_path, path_controller
-from octarm_mj.scenarios.design import GRASP_GAINS
-from octarm_mj.trajectory import ConfigPath
+from octarm_mj.scenarios.calibration import calibrate_stiffness
+from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.grasp.design import GRASP_GAINS
 
 pytestmark = pytest.mark.skipif(mjraw.mj_step_function() is None, reason="no libmujoco found (not Linux)")
 
@@ -122,7 +124,7 @@ class _ToSingular(_Switch):
     3 x 3 system is exactly zero and its inverse raises LinAlgError."""
 
     def __call__(self, t: float, model: Any, data: Any, c: Any) -> int:
-        from octarm_mj.subtasks import CurlSubtask
+        from octarm_mj.control.subtasks import CurlSubtask
 
         self.calls += 1
         if t >= self.t_switch and c.u != 0.5:
@@ -175,7 +177,7 @@ def test_the_calibration_runs_compiled_and_identifies_the_same(monkeypatch):
 
 
 def _grasp(monkeypatch: pytest.MonkeyPatch, compiled: bool, cfg: EpisodeConfig) -> tuple[mjsim.MjLog, Any]:
-    from octarm_mj.scenarios.grasp import run_grasp
+    from octarm_mj.scenarios.grasp.scenario import run_grasp
 
     if not compiled:
         monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
@@ -221,9 +223,9 @@ def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
     """mjraw's reader of mjData agrees with the bindings' views (data.contact, efc_force)
     at every step of the default grasp's approach and wrap, contacts or none, and its
     compiled count, positions and forces equal scenarios.contact.arm_contacts'."""
-    from octarm_mj.mjraw import LAYOUTS, RawContacts, raw_arm_contacts
-    from octarm_mj.scenarios import events
-    from octarm_mj.scenarios.contact import arm_contacts
+    from octarm_mj.plant.mujoco.mjraw import LAYOUTS, RawContacts, raw_arm_contacts
+    from octarm_mj.scenarios.grasp import events
+    from octarm_mj.scenarios.grasp.contact import arm_contacts
 
     seen = {"rows": 0, "contacts": 0}
     orig = events.GraspEvents._update_contacts
@@ -249,7 +251,7 @@ def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
 
     monkeypatch.setattr(events.GraspEvents, "_update_contacts", check)
     monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
-    from octarm_mj.scenarios.grasp import run_grasp
+    from octarm_mj.scenarios.grasp.scenario import run_grasp
 
     run_grasp(EpisodeConfig(scenario="grasp", duration=4.0))
     assert seen["rows"] == 4001 and seen["contacts"] > 100  # 236 rows with contacts
@@ -284,8 +286,8 @@ def test_a_ctrl_c_at_a_stretchs_return_keeps_its_rows(monkeypatch):
 def test_a_compiled_carry_is_the_python_carry(monkeypatch):
     """The carry's approach and wrap run compiled (its COMPILED_PHASES), the carry itself
     step by step: the same log and metrics as the loop stepping in Python throughout."""
-    from octarm_mj.scenarios import grasp
     from octarm_mj.scenarios.base import run_episode
+    from octarm_mj.scenarios.grasp import scenario as grasp
 
     def run(compiled: bool) -> tuple[mjsim.MjLog, dict]:
         logs: list[mjsim.MjLog] = []

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.config import EpisodeConfig
-from octarm_mj.hardware import material_pose, qpos_from_q
-from octarm_mj.kinematics import pose
-from octarm_mj.mjcf import Cylinder, build_mjcf
-from octarm_mj.params import ArmParams
-from octarm_mj.scenarios.contact import (
+from octarm_mj.model.kinematics import pose
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.mujoco.hardware import material_pose, qpos_from_q
+from octarm_mj.plant.mujoco.mjcf import Cylinder, build_mjcf
+from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.grasp.contact import (
     FORCE_MIN,
     ContactWindow,
     column_median,
@@ -28,8 +28,8 @@ from octarm_mj.scenarios.contact import (
     wrap_angle_deg,
     wrap_gaps_deg,
 )
-from octarm_mj.scenarios.design import GraspTuning, arm_radius, design_grasp
-from octarm_mj.scenarios.hold import (
+from octarm_mj.scenarios.grasp.design import GraspTuning, arm_radius, design_grasp
+from octarm_mj.scenarios.grasp.hold import (
     GRIP_MAX_NET,
     GRIP_SETTLE_S,
     HOLD_FORCE_FACTOR,
@@ -40,7 +40,7 @@ from octarm_mj.scenarios.hold import (
 )
 from octarm_mj.scenarios.metrics import Criterion, contact_point_drift, judge, limit_line, limit_ratios
 from octarm_mj.sweep import FIELDS, RANGES, draw_episodes
-from octarm_mj.sweep_summary import summarize, wilson_interval
+from octarm_mj.sweep.summary import summarize, wilson_interval
 
 
 def _circle(center, degs, r=0.05):
@@ -366,8 +366,8 @@ def test_summary_counts_criteria_and_reports_distributions_where_defined(tmp_pat
 def test_carry_design_places_feasible_goals_at_the_drawn_distance():
     import math
 
-    from octarm_mj.scenarios.carry import check
-    from octarm_mj.sweep import GOAL_RANGES
+    from octarm_mj.scenarios.carry.scenario import check
+    from octarm_mj.sweep.design import GOAL_RANGES
 
     eps = draw_episodes(6, scenario="carry", seed=5, design="carry")
     assert eps == draw_episodes(6, scenario="carry", seed=5, design="carry")  # deterministic

@@ -17,9 +17,9 @@ import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported
 # isort: split
 import mujoco
 
-from octarm_mj.hardware import arm_index, qpos_from_q
-from octarm_mj.mjcf import DEFAULT_SEGMENTS, build_mjcf, write_models
-from octarm_mj.params import ArmParams
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.mujoco.hardware import arm_index, qpos_from_q
+from octarm_mj.plant.mujoco.mjcf import DEFAULT_SEGMENTS, build_mjcf, write_models
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 MODEL_FILES = sorted(MODELS_DIR.glob("*.xml"))
@@ -120,7 +120,7 @@ def test_build_mjcf_rejects_bad_input(kwargs, needle):
 
 def _tip_pulled_out(limit_timeconst):
     """Tip section's length over its limit after 1 s at its largest axial force (100 N)."""
-    from octarm_mj.hardware import estimate
+    from octarm_mj.plant.mujoco.hardware import estimate
 
     p = ArmParams()
     m = mujoco.MjModel.from_xml_string(build_mjcf(p, 4, "arm", limit_timeconst=limit_timeconst))
@@ -194,8 +194,8 @@ def test_the_arm_presses_the_cylinder_horizontally(radius, lift):
     # of every supported radius, resting or lifted 2 cm: every contact normal lies in
     # the arm's plane. A normal with an upward part would let a squeeze of tens of N
     # lift the cylinder off the table (its weight is 0.5-3 N).
-    from octarm_mj.mjcf import Cylinder
-    from octarm_mj.scenarios.design import arm_radius
+    from octarm_mj.plant.mujoco.mjcf import Cylinder
+    from octarm_mj.scenarios.grasp.design import arm_radius
 
     p = ArmParams()
     x = p.rest_length[0] + 0.5 * p.rest_length[1]  # the middle of the straight section 2
@@ -248,8 +248,8 @@ def test_readme_actuator_limits_and_world_placement():
 
 
 def _tip_status(plant: ArmParams, segments: int, duration: float) -> str:
-    from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios import run_episode
+    from octarm_mj.scenarios.config import EpisodeConfig
 
     cfg = EpisodeConfig(scenario="tip", duration=duration, segments=segments, plant=plant)
     return run_episode(cfg)["status"]
@@ -271,7 +271,7 @@ def _scaled_damping(axial: float, bending: float) -> ArmParams:
 def test_the_damping_floor_runs_and_below_it_is_refused(segments, which):
     # At DAMPING_FLOOR (the other damping at its default) the closed-loop tip scenario runs
     # 0.3 s without blowing up; below it the MuJoCo arm is not built.
-    from octarm_mj.mjcf import DAMPING_FLOOR
+    from octarm_mj.plant.mujoco.mjcf import DAMPING_FLOOR
 
     fa, fb = DAMPING_FLOOR
     at = _scaled_damping(fa, 1.0) if which == "axial" else _scaled_damping(1.0, fb)
@@ -285,9 +285,9 @@ def test_the_damping_floor_runs_and_below_it_is_refused(segments, which):
 def test_a_third_of_the_damping_floor_blows_up(which, segments, monkeypatch):
     # The floor is needed: with the check bypassed, a third of it makes the same run
     # diverge within 0.15 s (the fast modes, not the slow control loop).
-    from octarm_mj import mjcf
-    from octarm_mj.config import EpisodeConfig
+    from octarm_mj.plant.mujoco import mjcf
     from octarm_mj.scenarios import run_episode
+    from octarm_mj.scenarios.config import EpisodeConfig
 
     fa, fb = mjcf.DAMPING_FLOOR
     below = _scaled_damping(fa / 3, 1.0) if which == "axial" else _scaled_damping(1.0, fb / 3)

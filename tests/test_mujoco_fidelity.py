@@ -1,4 +1,4 @@
-"""Fidelity of the MuJoCo "hardware" (octarm_mj.mjcf + octarm_mj.hardware) against the
+"""Fidelity of the MuJoCo "hardware" (octarm_mj.plant.mujoco.mjcf + .hardware) against the
 analytic constant-curvature (CC) model: kinematics and inertia convergence in the number
 of segments N, the estimator, the virtual-work actuator map, passive energy and forces,
 statics, free response, and the run_mujoco loop (determinism, divergence handling).
@@ -21,15 +21,19 @@ import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported
 # isort: split
 import mujoco
 
-from octarm_mj.controller import Gains, TaskSpaceController
-from octarm_mj.dynamics import (
+from octarm_mj.control.controller import Gains, TaskSpaceController
+from octarm_mj.control.trajectory import HoldPose
+from octarm_mj.model.dynamics import (
     bending_force,
     damping_force,
     energy,
     extension_force,
     mass_matrix,
 )
-from octarm_mj.hardware import (
+from octarm_mj.model.kinematics import pose
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import rk4_step
+from octarm_mj.plant.mujoco.hardware import (
     arm_index,
     ctrl_from_tau,
     estimate,
@@ -38,12 +42,8 @@ from octarm_mj.hardware import (
     qpos_from_q,
     tau_from_ctrl,
 )
-from octarm_mj.kinematics import pose
-from octarm_mj.mjcf import FORCE_LIMIT, MOMENT_LIMIT, build_mjcf
-from octarm_mj.mjsim import run_mujoco
-from octarm_mj.params import ArmParams
-from octarm_mj.simulate import rk4_step
-from octarm_mj.trajectory import HoldPose
+from octarm_mj.plant.mujoco.loop import run_mujoco
+from octarm_mj.plant.mujoco.mjcf import FORCE_LIMIT, MOMENT_LIMIT, build_mjcf
 
 P = ArmParams()
 LO, HI = P.q_lower(), P.q_upper()

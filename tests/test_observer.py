@@ -1,4 +1,4 @@
-"""The generalized-momentum disturbance observer (octarm_mj.observer).
+"""The generalized-momentum disturbance observer (octarm_mj.control.observer).
 
 Against independent references: the discrete observer's closed-form step response, the
 exact model-mismatch force d = n_model - n_plant on the analytic plant, and the measured
@@ -17,8 +17,8 @@ import pytest
 from _hold import Q0, X_GOAL, P, hold
 
 from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController
-from octarm_mj.dynamics import bending_force, extension_force
-from octarm_mj.observer import MomentumObserver, ObserverGains
+from octarm_mj.control.observer import MomentumObserver, ObserverGains
+from octarm_mj.model.dynamics import bending_force, extension_force
 
 
 @pytest.mark.parametrize("gain", [40.0, (100.0, 100.0, 100.0, 0.0, 5.0, 40.0)])
@@ -261,8 +261,8 @@ def test_paper_scenario_with_stiffness_mismatch_and_observer(factor, gain):
     0.12 s (x1.2) or tracks 95 mm RMS with a 60 mm drift of the grasping point (x0.8);
     with K_O = 300 1/s it tracks to 0.08 mm RMS (max 0.19 mm, drift 0.48 mm) at x1.2 and
     0.13 mm (drift 0.46 mm) at x0.8. The figures to the rounding of their digits."""
-    from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios import run_episode
+    from octarm_mj.scenarios.config import EpisodeConfig
 
     diverges = factor > 1 and gain == 0.0
     cfg = EpisodeConfig(

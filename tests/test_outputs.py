@@ -12,7 +12,7 @@ from pathlib import Path
 from _cli import refused
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.run import main as run_main
+from octarm_mj.cli.run import main as run_main
 
 ROOT = Path(__file__).resolve().parents[1]
 TIP = ["--scenario", "tip", "--duration", "0.3", "--quiet", "--no-video"]
@@ -55,7 +55,7 @@ def test_a_folder_holds_one_run(tmp_path):
 def _cli(env_gl: str, *args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "MUJOCO_GL": env_gl}
     return subprocess.run(
-        [sys.executable, "-m", "octarm_mj.run", *args],
+        [sys.executable, "-m", "octarm_mj.cli.run", *args],
         cwd=ROOT,
         env=env,
         capture_output=True,

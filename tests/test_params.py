@@ -1,4 +1,4 @@
-"""Tests of octarm_mj.params.ArmParams: validation, derived arrays, scaled(), immutability."""
+"""Tests of octarm_mj.model.params.ArmParams: validation, derived arrays, scaled(), immutability."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from octarm_mj.params import NSEC, ArmParams
+from octarm_mj.model.params import NSEC, ArmParams
 
 TRIPLE_FIELDS = [f.name for f in dataclasses.fields(ArmParams) if f.name != "gravity"]
 POSITIVE_FIELDS = [

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.kinematics import pose
-from octarm_mj.params import ArmParams
-from octarm_mj.planner import (
+from octarm_mj.cli.run import main as run_main
+from octarm_mj.model.kinematics import pose
+from octarm_mj.model.params import ArmParams
+from octarm_mj.planning.planner import (
     GAP,
     R_RANGE,
     REACH_TOL,
@@ -25,8 +26,7 @@ from octarm_mj.planner import (
     plan_grasp,
     wrap_centre,
 )
-from octarm_mj.run import main as run_main
-from octarm_mj.wrap import wrap_path
+from octarm_mj.planning.wrap import wrap_path
 
 P = ArmParams()
 
@@ -193,8 +193,8 @@ def test_planned_grasps_hold_on_mujoco(obj):
     # (measured: wrap 225 / 238 deg, hold 2.5 / 2.5 mm, penetration 0.43 / 0.26 mm). Every
     # grasp criterion must pass (wrap >= 180 deg, hold <= 10 mm, penetration <= 2 mm), and
     # the object must not move more than 5 mm before the wrap starts.
-    from octarm_mj.config import EpisodeConfig
     from octarm_mj.scenarios import run_episode
+    from octarm_mj.scenarios.config import EpisodeConfig
 
     cfg = EpisodeConfig(object_x=obj[0], object_y=obj[1], cylinder_radius=obj[2], grip_test=False)
     m = run_episode(cfg)
@@ -209,8 +209,9 @@ def test_the_objects_centre_fed_back_stiffens_the_hold(monkeypatch):
     # point's set point (GraspTuning.hold_centre_gain, planned grasps: 2) stiffens the
     # hold against the wrap's own give: measured 1.7 mm against 6.2 mm without it (with
     # the Euclidean task inverse in contact as well, 4.9 mm against 14.2 mm, a slip).
-    from octarm_mj.config import EpisodeConfig
-    from octarm_mj.scenarios import design, run_episode
+    from octarm_mj.scenarios import run_episode
+    from octarm_mj.scenarios.config import EpisodeConfig
+    from octarm_mj.scenarios.grasp import design
 
     cfg = EpisodeConfig(
         object_x=0.506, object_y=-0.115, cylinder_radius=0.046, cylinder_mass=0.29, cylinder_friction=0.40,
@@ -273,10 +274,15 @@ def test_the_curl_gain_is_raised_where_the_curvature_limit_caps_the_wrap(R):
     # tuning's K, CAPPED_CURL_GAIN_MAX]; uncapped wraps keep the tuning's K (and ask for
     # 24-30 1/(m s) there). k_hug = 1 / (R + r_arm(u_m)), u_m = (u_c + 3) / 2, by hand
     # here (the rest geometry: sections 1-2 0.58 m long, section 3 0.26 m).
-    from octarm_mj.mjcf import collision_radius
-    from octarm_mj.planner import WRAP_CURVATURE_CAP
-    from octarm_mj.scenarios.design import CAPPED_CURL_GAIN_MAX, GraspTuning, capped_curl_gain, planned_tuning
-    from octarm_mj.wrap import CURL_WEIGHTS
+    from octarm_mj.planning.planner import WRAP_CURVATURE_CAP
+    from octarm_mj.planning.wrap import CURL_WEIGHTS
+    from octarm_mj.plant.mujoco.mjcf import collision_radius
+    from octarm_mj.scenarios.grasp.design import (
+        CAPPED_CURL_GAIN_MAX,
+        GraspTuning,
+        capped_curl_gain,
+        planned_tuning,
+    )
 
     p, tn = ArmParams(), GraspTuning()
     plan = plan_grasp(p, GraspObject(0.48, -0.05, R, 0.1, 0.5))

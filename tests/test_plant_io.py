@@ -18,11 +18,11 @@ import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported
 # isort: split
 import mujoco
 
-from octarm_mj.hardware import ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
-from octarm_mj.mjcf import build_mjcf
-from octarm_mj.plant_io import PlantIO, _pairwise_sum
-from octarm_mj.scenarios.contact import ContactFilter, arm_contacts, contact_arrays, normal_forces
-from octarm_mj.simulate import awgn
+from octarm_mj.plant.analytic import awgn
+from octarm_mj.plant.mujoco.hardware import ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
+from octarm_mj.plant.mujoco.mjcf import build_mjcf
+from octarm_mj.plant.mujoco.plant_io import PlantIO, _pairwise_sum
+from octarm_mj.scenarios.grasp.contact import ContactFilter, arm_contacts, contact_arrays, normal_forces
 
 
 @pytest.mark.parametrize("n", [1, 3, 7, 8, 9, 11, 16, 17, 41, 101, 128])
@@ -66,8 +66,8 @@ def test_plant_io_equals_estimate_awgn_and_the_actuator_map(segments, snr):
 def grasp_states():
     """MJCF and (qpos, qvel, ctrl, xfrc_applied) every 10 ms of the first 5 s of the
     default grasp (approach, contact at 2.4 s, wrap)."""
-    from octarm_mj.config import EpisodeConfig
-    from octarm_mj.scenarios.grasp import run_grasp
+    from octarm_mj.scenarios.config import EpisodeConfig
+    from octarm_mj.scenarios.grasp.scenario import run_grasp
 
     states = []
 
@@ -164,9 +164,9 @@ def _ref_observer_step(dt, first, k, p, h, tau, p0, integral, h_prev, r_prev, r)
 def test_observer_and_identification_kernels_equal_numpy(seed):
     # The compiled updates of the observer and the stiffness identification (called
     # from inside the controller's compiled step) against numpy versions.
-    from octarm_mj.adaptation import _adapt_step
-    from octarm_mj.observer import _observer_step
-    from octarm_mj.params import ArmParams
+    from octarm_mj.control.adaptation import _adapt_step
+    from octarm_mj.control.observer import _observer_step
+    from octarm_mj.model.params import ArmParams
 
     rng = np.random.default_rng(seed)
     b = ArmParams().arrays
@@ -194,9 +194,9 @@ def test_observer_and_identification_kernels_equal_numpy(seed):
 def test_observer_and_identification_updates_equal_numpy(bound):
     # The whole compiled updates (first call, period, trust-region cap, freeze, clip)
     # against numpy versions of them, over a sequence of calls with uneven periods.
-    from octarm_mj.adaptation import AdaptationGains, StiffnessAdaptation
-    from octarm_mj.observer import _FLOOR, MomentumObserver, ObserverGains
-    from octarm_mj.params import ArmParams
+    from octarm_mj.control.adaptation import AdaptationGains, StiffnessAdaptation
+    from octarm_mj.control.observer import _FLOOR, MomentumObserver, ObserverGains
+    from octarm_mj.model.params import ArmParams
 
     rng = np.random.default_rng(7)
     k = np.array([20.0, 30.0, 40.0, 10.0, 15.0, 25.0])
@@ -250,10 +250,11 @@ def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     # 4 s of the default grasp (approach, contact at 2.4 s, wrap) with noise, the
     # stiffness identification and the contact events: every logged torque, control
     # and state equal to the Python path's, exactly.
-    from octarm_mj import loop, plant_io
-    from octarm_mj.config import EpisodeConfig
-    from octarm_mj.scenarios import events
-    from octarm_mj.scenarios.grasp import run_grasp
+    from octarm_mj.plant.mujoco import plant_io
+    from octarm_mj.plant.mujoco import stretches as loop
+    from octarm_mj.scenarios.config import EpisodeConfig
+    from octarm_mj.scenarios.grasp import events
+    from octarm_mj.scenarios.grasp.scenario import run_grasp
 
     cfg = EpisodeConfig(scenario="grasp", duration=4.0, grip_test=False)
     fast, ev_fast, _, _ = run_grasp(cfg)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.config import EpisodeConfig
 from octarm_mj.scenarios import run_episode
+from octarm_mj.scenarios.config import EpisodeConfig
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of octarm_mj.simulate: awgn sensor noise, the RK4 / ZOH / continuous simulation
+"""Tests of octarm_mj.plant.analytic: awgn sensor noise, the RK4 / ZOH / continuous simulation
 loop, divergence handling, determinism and SimLog.save."""
 
 from __future__ import annotations
@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from octarm_mj.controller import Gains, TaskSpaceController
-from octarm_mj.kinematics import pose
-from octarm_mj.params import ArmParams
-from octarm_mj.simulate import SimLog, awgn, rk4_step, simulate
-from octarm_mj.subtasks import WeightedSubtask
-from octarm_mj.trajectory import HoldPose, PaperPath
+from octarm_mj.control.controller import Gains, TaskSpaceController
+from octarm_mj.control.subtasks import WeightedSubtask
+from octarm_mj.control.trajectory import HoldPose, PaperPath
+from octarm_mj.model.kinematics import pose
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import SimLog, awgn, rk4_step, simulate
 
 P = ArmParams()
 # A regular in-range posture reaching the paper's x_d(0) with the tip (rounded

@@ -1,4 +1,4 @@
-"""Tests of octarm_mj.trajectory and octarm_mj.subtasks: desired paths x_d(t) and null-space
+"""Tests of octarm_mj.control.trajectory and octarm_mj.control.subtasks: desired paths x_d(t) and null-space
 sub-tasks g(t, q, qd).
 
 Derivatives are checked by central finite differences. A sub-task's ``g_dot`` must be the
@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 
-from octarm_mj.kinematics import jacobian, jacobian_dot
-from octarm_mj.params import ArmParams
-from octarm_mj.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
-from octarm_mj.trajectory import HoldPose, MinJerk, PaperPath
+from octarm_mj.control.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
+from octarm_mj.control.trajectory import HoldPose, MinJerk, PaperPath
+from octarm_mj.model.kinematics import jacobian, jacobian_dot
+from octarm_mj.model.params import ArmParams
 
 P = ArmParams()
 LO, HI = P.q_lower(), P.q_upper()

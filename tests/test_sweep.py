@@ -13,8 +13,9 @@ import pytest
 from _cli import refused
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
-from octarm_mj.sweep import FIELDS, main
-from octarm_mj.sweep_store import ResultsStore, SweepError
+from octarm_mj.cli.sweep import main
+from octarm_mj.sweep import FIELDS
+from octarm_mj.sweep.store import ResultsStore, SweepError
 
 TIP = ["--scenario", "tip", "--samples", "2", "--duration", "0.3", "--workers", "1"]
 
@@ -94,7 +95,7 @@ def test_the_cluster_teardown_is_quiet_and_complete():
     worker that cannot answer does not keep the cluster open."""
     import logging
 
-    from octarm_mj.cluster import close_quietly
+    from octarm_mj.sweep.cluster import close_quietly
 
     log = logging.getLogger("distributed")
     seen = []

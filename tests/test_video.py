@@ -6,8 +6,8 @@ import imageio_ffmpeg
 import mujoco
 import numpy as np
 
-from octarm_mj import video
-from octarm_mj.mjcf import build_mjcf
+from octarm_mj.plant.mujoco.mjcf import build_mjcf
+from octarm_mj.render import video
 
 W, H, N = 160, 120, 40
 
@@ -59,7 +59,7 @@ def test_a_signal_inside_a_ctypes_gl_call_is_a_keyboard_interrupt():
 
     import pytest
 
-    from octarm_mj.encoder import interruptible_gl
+    from octarm_mj.render.encoder import interruptible_gl
 
     with pytest.raises(KeyboardInterrupt):
         with interruptible_gl():

@@ -14,13 +14,13 @@ import math
 import numpy as np
 import pytest
 
-from octarm_mj.controller import Gains, TaskSpaceController, pinv_terms
-from octarm_mj.dynamics import forward_dynamics
-from octarm_mj.kinematics import jacobian, jacobian_dot, pose, pose_jacobian
-from octarm_mj.params import ArmParams
-from octarm_mj.simulate import simulate
-from octarm_mj.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask
-from octarm_mj.trajectory import HoldPose
+from octarm_mj.control.controller import Gains, TaskSpaceController, pinv_terms
+from octarm_mj.control.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask
+from octarm_mj.control.trajectory import HoldPose
+from octarm_mj.model.dynamics import forward_dynamics
+from octarm_mj.model.kinematics import jacobian, jacobian_dot, pose, pose_jacobian
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import simulate
 
 P = ArmParams()
 SIG0, LAM = 0.02, 0.05

@@ -4,15 +4,16 @@ A scenario is a module of this package with a ``run(cfg, *, out=None, video=Fals
 progress=False) -> ScenarioResult`` function (see :mod:`octarm_mj.scenarios.base`) and an
 entry in :data:`REGISTRY` (its name, the module, what it does, the plant it runs on and
 its defaults). This module holds only that data and imports nothing of the package at
-import time, so that :mod:`octarm_mj.config` can validate names against it without an
+import time, so that :mod:`octarm_mj.scenarios.config` can validate names against it without an
 import cycle; :func:`get` imports a scenario's module on first use.
 
     >>> from octarm_mj.scenarios import names, run_episode
     >>> names()
     ('paper', 'tip', 'grasp', 'carry')
 
-Adding a scenario: write ``octarm_mj/scenarios/NAME.py`` with ``run`` and
-``summary_lines``, then add a :class:`ScenarioInfo` here.
+Adding a scenario: write ``octarm_mj/scenarios/NAME.py`` (or a subpackage ``NAME/``
+with a ``scenario`` module) with ``run`` and ``summary_lines``, then add a
+:class:`ScenarioInfo` here.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ class ScenarioInfo:
         name: its name on the command line (``--scenario NAME``).
         module: the module (in this package) with its ``run`` and ``summary_lines``.
         description: one line.
-        plant: "analytic" (the model itself, :mod:`octarm_mj.simulate`) or "mujoco".
+        plant: "analytic" (the model itself, :mod:`octarm_mj.plant.analytic`) or "mujoco".
         adaptation: default of the online stiffness identification (True/False), or None
             where the scenario runs the paper's law only.
         default_duration: simulated time [s] when the configuration gives none (None: the
@@ -76,7 +77,7 @@ REGISTRY: dict[str, ScenarioInfo] = {
         ),
         ScenarioInfo(
             "grasp",
-            "grasp",
+            "grasp.scenario",
             "approach a cylinder, switch on contact, wrap it, hold it against pushes (MuJoCo)",
             "mujoco",
             True,
@@ -86,7 +87,7 @@ REGISTRY: dict[str, ScenarioInfo] = {
         ),
         ScenarioInfo(
             "carry",
-            "carry",
+            "carry.scenario",
             "grasp a cylinder, carry it across the table to a goal, release it, retract (MuJoCo)",
             "mujoco",
             True,
@@ -117,7 +118,7 @@ def get(name: str) -> ModuleType:
 
 
 def __getattr__(attr: str) -> Any:
-    # run_episode lives in .base (which imports octarm_mj.config); loading it lazily keeps
+    # run_episode lives in .base (which imports octarm_mj.scenarios.config); loading it lazily keeps
     # this registry free of package imports.
     if attr in ("run_episode", "ScenarioResult"):
         return getattr(importlib.import_module(f"{__name__}.base"), attr)

@@ -1,7 +1,7 @@
 """What every scenario shares: its result, the output files, checkpoints and timing.
 
 A scenario module exposes ``run(cfg, *, out=None, video=False, progress=False)``, which
-simulates one :class:`~octarm_mj.config.EpisodeConfig` and returns a
+simulates one :class:`~octarm_mj.scenarios.config.EpisodeConfig` and returns a
 :class:`ScenarioResult`, and ``summary_lines(metrics, out)``, the lines the command line
 prints. :func:`run_episode` runs any registered scenario by its configuration's name.
 """
@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from ..config import EpisodeConfig, save_config
-from ..controller import Gains, TaskSpaceController
-from ..mjcf import TIMESTEP
-from . import get, info
+from octarm_mj.control.controller import Gains, TaskSpaceController
+from octarm_mj.plant.mujoco.mjcf import TIMESTEP
+from octarm_mj.scenarios import get, info
+from octarm_mj.scenarios.config import EpisodeConfig, save_config
 
 __all__ = [
     "ScenarioResult",
@@ -45,8 +45,8 @@ class ScenarioResult:
     Attributes:
         metrics: everything measured (JSON-serializable; ``status``, ``reason`` and
             ``success`` always present).
-        log: the time series (:class:`~octarm_mj.simulate.SimLog` or
-            :class:`~octarm_mj.mjsim.MjLog`); None if nothing was simulated.
+        log: the time series (:class:`~octarm_mj.plant.analytic.SimLog` or
+            :class:`~octarm_mj.plant.mujoco.loop.MjLog`); None if nothing was simulated.
         model_xml: the exact MJCF of a MuJoCo run (None on the analytic plant).
         figures: ``f(out) -> [paths]`` writing the scenario's figures.
     """
@@ -144,7 +144,7 @@ def path_controller(
     """The controller of ``cfg`` following a configuration path (its tip image as the
     task, the path itself as the weighted null-space sub-task with ``posture_gain``
     [1/s]), with the episode's observer and identification (``adaptation``: other
-    :class:`~octarm_mj.adaptation.AdaptationGains` than the episode's); with the
+    :class:`~octarm_mj.control.adaptation.AdaptationGains` than the episode's); with the
     identification on, its model's masses scaled by ``mass_prior`` [-]. A running one is
     moved onto another path by :func:`follow_path`."""
     if adaptation is None:
@@ -163,7 +163,7 @@ def path_controller(
 
 
 def _path_subtask(path: Any, posture_gain: float) -> Any:
-    from ..subtasks import WeightedSubtask
+    from octarm_mj.control.subtasks import WeightedSubtask
 
     return WeightedSubtask(path, 3.0, path, gain=posture_gain)
 
@@ -309,7 +309,7 @@ def run_episode(
 
 def infeasible_result(cfg: EpisodeConfig, exc: Any) -> ScenarioResult:
     """The result of a placement the planner rejected (nothing simulated); ``exc`` an
-    :class:`~octarm_mj.planner.InfeasiblePlacement`."""
+    :class:`~octarm_mj.planning.planner.InfeasiblePlacement`."""
     m = {
         "scenario": cfg.scenario,
         "status": "infeasible",

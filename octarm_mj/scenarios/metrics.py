@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from ..mjsim import MjLog
-from .events import DONE, HOLD, GraspEvents
-from .hold import G
+from octarm_mj.plant.mujoco.loop import MjLog
+from octarm_mj.scenarios.grasp.events import DONE, HOLD, GraspEvents
+from octarm_mj.scenarios.grasp.hold import G
 
 __all__ = [
     "Criterion",

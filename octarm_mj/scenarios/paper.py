@@ -3,7 +3,7 @@
 Phase 1 (0 - 20 s): the tip (u = 3) tracks eq. (25). The arm starts at rest, off the path
 (the configuration that reaches x_d(0) with curvatures offset by ``Q0_OFFSET``: an initial
 tip error of about 2.5 cm and 0.08 rad). The null-space sub-task is
-:class:`~octarm_mj.subtasks.WeightedSubtask`: a unit-consistent (lengths weighted 100x)
+:class:`~octarm_mj.control.subtasks.WeightedSubtask`: a unit-consistent (lengths weighted 100x)
 redundancy resolution of x_d's velocity plus a posture drift (K = 1/s) toward q_nom, the
 least-squares inverse kinematics solution of x_d(0). With the paper's plain J+ and a
 Euclidean posture term the lengths swing by +-17 cm and leave their limits (measured).
@@ -26,15 +26,15 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..config import EpisodeConfig
-from ..controller import Gains, TaskSpaceController
-from ..kinematics import pose
-from ..params import ArmParams
-from ..simulate import SimLog, simulate
-from ..subtasks import CurlSubtask, WeightedSubtask
-from ..trajectory import HoldPose, PaperPath
-from .base import ScenarioResult, duration_of, gains_name, gains_of, timing
-from .metrics import TIP_WINDOW_S, error_stats, judge
+from octarm_mj.control.controller import Gains, TaskSpaceController
+from octarm_mj.control.subtasks import CurlSubtask, WeightedSubtask
+from octarm_mj.control.trajectory import HoldPose, PaperPath
+from octarm_mj.model.kinematics import pose
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import SimLog, simulate
+from octarm_mj.scenarios.base import ScenarioResult, duration_of, gains_name, gains_of, timing
+from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.metrics import TIP_WINDOW_S, error_stats, judge
 
 __all__ = ["PaperScenario", "nominal_posture", "run_paper", "paper_metrics", "run", "summary_lines"]
 
@@ -226,7 +226,7 @@ def _limit_margin(q: np.ndarray, p: ArmParams) -> dict[str, float]:
 
 def figures(out: str, log: SimLog, scen: PaperScenario) -> list[str]:
     """The paper's Figures 3-8 and backbone snapshots into ``out``."""
-    from .. import plots
+    from octarm_mj.render import plots
 
     files = plots.paper_figures(out, log, t_switch=scen.switch_at)
     t_end = float(log.t[-1])
@@ -246,7 +246,7 @@ def figures(out: str, log: SimLog, scen: PaperScenario) -> list[str]:
 
 def summary_lines(m: dict[str, Any], out: str) -> list[str]:
     """What the command line prints after a paper run."""
-    from .metrics import fmt_mm
+    from octarm_mj.scenarios.metrics import fmt_mm
 
     return [
         f"  tip RMS error 5-{m['switch_at_s']:g} s: {fmt_mm(m['tip_rms_error_m'], 3)}, "

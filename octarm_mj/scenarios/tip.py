@@ -11,16 +11,16 @@ from typing import Any
 
 import mujoco
 
-from ..config import EpisodeConfig
-from ..controller import Gains, TaskSpaceController
-from ..hardware import qpos_from_q
-from ..mjcf import build_mjcf
-from ..mjsim import MjLog, run_mujoco
-from ..subtasks import WeightedSubtask
-from ..trajectory import PaperPath
-from .base import ScenarioResult, checkpointer, duration_of, gains_name, gains_of, timing
-from .metrics import adaptation_metrics, fmt_mm, record_adaptation, tip_metrics
-from .paper import Q0_OFFSET, nominal_posture
+from octarm_mj.control.controller import Gains, TaskSpaceController
+from octarm_mj.control.subtasks import WeightedSubtask
+from octarm_mj.control.trajectory import PaperPath
+from octarm_mj.plant.mujoco.hardware import qpos_from_q
+from octarm_mj.plant.mujoco.loop import MjLog, run_mujoco
+from octarm_mj.plant.mujoco.mjcf import build_mjcf
+from octarm_mj.scenarios.base import ScenarioResult, checkpointer, duration_of, gains_name, gains_of, timing
+from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.metrics import adaptation_metrics, fmt_mm, record_adaptation, tip_metrics
+from octarm_mj.scenarios.paper import Q0_OFFSET, nominal_posture
 
 __all__ = ["DEFAULT_GAINS", "run", "run_tip", "summary_lines"]
 
@@ -85,7 +85,7 @@ def run(
     m.update(adaptation_metrics(cfg, log))
 
     def figures(o: str) -> list[str]:
-        from ..plots import mujoco_figures
+        from octarm_mj.render.plots import mujoco_figures
 
         return mujoco_figures(o, log, "tip", None)
 

@@ -1,0 +1,52 @@
+"""What the command lines share: a parser whose errors are one line and exit status 2, and
+argument types that name the bad value."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import NoReturn
+
+__all__ = ["Parser", "floats_arg", "number"]
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        """One line on stderr and exit status 2 (no usage dump)."""
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def number(name: str, *, integer: bool = False, minimum: float | None = None, strict: bool = True):
+    def conv(text: str):
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name} must be {'an integer' if integer else 'a number'}, got {text!r}"
+            ) from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if minimum is not None and (v <= minimum if strict else v < minimum):
+            rel = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"{name} must be {rel} {minimum:g}, got {text!r}")
+        return v
+
+    return conv
+
+
+def floats_arg(name: str, labels: str):
+    """A comma-separated list of len(labels.split(",")) finite numbers, e.g. "X,Y,R"."""
+    n = len(labels.split(","))
+
+    def conv(text: str) -> tuple[float, ...]:
+        try:
+            v = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be {labels} in metres, got {text!r}") from None
+        if len(v) != n or not all(math.isfinite(x) for x in v):
+            raise argparse.ArgumentTypeError(f"{name} must be {n} finite numbers {labels}, got {text!r}")
+        return v
+
+    return conv

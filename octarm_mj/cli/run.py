@@ -1,0 +1,293 @@
+"""Command line: ``python -m octarm_mj.run --scenario NAME [options]``.
+
+Scenarios (the registry, octarm_mj.scenarios):
+    paper  the paper's Section V on the analytic model (Figures 3-8), 40 s.
+    tip    the paper's phase 1 (eq. (25), 20 s) on the MuJoCo plant.
+    grasp  (default) the MuJoCo arm approaches a cylinder, senses contact, wraps and holds
+           it; a hold test pushes the cylinder in 8 directions; writes grasp.mp4.
+           --object X,Y,R plans the grasp of a cylinder placed there.
+    carry  grasp a cylinder (--object), carry it to --goal, release it, retract;
+           writes carry.mp4.
+
+An episode can also come from a TOML file (``--config FILE``, see octarm_mj.scenarios.config); the
+options given on the command line override its fields. Every run writes the
+configuration it used as config.toml next to its outputs.
+
+Exit status: 0 if the run succeeded, 1 if it ran but failed (diverged, no grasp, ...),
+2 for bad input (one line on stderr naming the value).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from typing import Any
+
+from octarm_mj.cli.parser import Parser, floats_arg, number
+from octarm_mj.scenarios import get, info, names
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    doc = __doc__ or ""
+    ap = Parser(
+        prog="python -m octarm_mj.run",
+        description=doc.split("\n\n", 1)[0],
+        epilog=doc.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("--scenario", choices=names(), default=None, help="what to run (default grasp)")
+    ap.add_argument("--config", default=None, help="episode configuration (TOML)")
+    ap.add_argument(
+        "--gains",
+        choices=("default", "paper"),
+        default=None,
+        help="default: the scenario's; paper: Kp = 150, Kv = 0, K_N = 1",
+    )
+    ap.add_argument("--kp", type=number("--kp", minimum=0), default=None, help="Kp [1/s^2]")
+    ap.add_argument("--kv", type=number("--kv", minimum=0, strict=False), default=None, help="Kv [1/s]")
+    ap.add_argument("--kn", type=number("--kn", minimum=0, strict=False), default=None, help="K_N [1/s]")
+    ap.add_argument("--out", default=None, help="output folder (default renders/<scenario>)")
+    ap.add_argument(
+        "--seed",
+        type=number("--seed", integer=True, minimum=0, strict=False),
+        default=None,
+        help="noise seed (default 0)",
+    )
+    ap.add_argument(
+        "--snr", type=number("--snr", minimum=0), default=None, help="sensor SNR [dB] (default 60)"
+    )
+    ap.add_argument("--no-noise", action="store_true", help="no sensor noise")
+    ap.add_argument(
+        "--duration", type=number("--duration", minimum=0), default=None, help="simulated time [s]"
+    )
+    ap.add_argument(
+        "--switch-at",
+        type=number("--switch-at", minimum=0),
+        default=None,
+        help="switch to the grasping mode at this time [s] instead of on contact",
+    )
+    ap.add_argument(
+        "--segments",
+        type=number("--segments", integer=True, minimum=1, strict=False),
+        default=None,
+        help="MuJoCo segments per section N (default 10)",
+    )
+    ap.add_argument(
+        "--control-hz",
+        type=number("--control-hz", minimum=0),
+        default=None,
+        help="control rate [Hz] (default 1000)",
+    )
+    ap.add_argument(
+        "--delay",
+        type=number("--delay", minimum=0, strict=False),
+        default=None,
+        help="actuator delay [s] (default 0)",
+    )
+    ap.add_argument(
+        "--cylinder-radius",
+        type=number("--cylinder-radius", minimum=0),
+        default=None,
+        help="cylinder radius [m] (default 0.035)",
+    )
+    ap.add_argument(
+        "--object",
+        type=floats_arg("--object", "X,Y,R"),
+        default=None,
+        metavar="X,Y,R",
+        help="grasp: plan for a cylinder at (X, Y) [m] of radius R [m] "
+        "(default: the demonstration placement)",
+    )
+    ap.add_argument(
+        "--goal",
+        type=floats_arg("--goal", "GX,GY"),
+        default=None,
+        metavar="GX,GY",
+        help="carry: where to put the object [m] (10-25 cm from it)",
+    )
+    ap.add_argument(
+        "--cylinder-friction",
+        type=number("--cylinder-friction", minimum=0),
+        default=None,
+        help="cylinder-table friction coefficient (default 0.5)",
+    )
+    ap.add_argument(
+        "--cylinder-mass",
+        type=number("--cylinder-mass", minimum=0),
+        default=None,
+        help="cylinder mass [kg] (default 0.1)",
+    )
+    ap.add_argument(
+        "--observer",
+        type=number("--observer", minimum=0, strict=False),
+        default=None,
+        help="momentum disturbance observer bandwidth K_O [1/s] (default 0 = off, the paper's law)",
+    )
+    ad = ap.add_mutually_exclusive_group()
+    ad.add_argument(
+        "--adapt",
+        dest="adapt",
+        action="store_const",
+        const=True,
+        default=None,
+        help="identify the arm's stiffness online (default for grasp)",
+    )
+    ad.add_argument(
+        "--no-adapt",
+        dest="adapt",
+        action="store_const",
+        const=False,
+        help="the paper's law as printed, no stiffness identification (default for tip)",
+    )
+    ap.add_argument(
+        "--no-grip-test", action="store_true", help="grasp: skip the grip test after the hold test"
+    )
+    ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    return ap
+
+
+def config_from_args(args: Any):
+    """The :class:`~octarm_mj.scenarios.config.EpisodeConfig` of a parsed command line."""
+    from octarm_mj.scenarios.config import EpisodeConfig, load_config
+
+    cfg = load_config(args.config) if args.config else EpisodeConfig(scenario=args.scenario or "grasp")
+    over: dict[str, Any] = {
+        "scenario": args.scenario,
+        "seed": args.seed,
+        "duration": args.duration,
+        "switch_at": args.switch_at,
+        "kp": args.kp,
+        "kv": args.kv,
+        "kn": args.kn,
+        "segments": args.segments,
+        "snr_db": args.snr,
+        "control_hz": args.control_hz,
+        "actuator_delay_s": args.delay,
+        "cylinder_radius": args.cylinder_radius,
+        "cylinder_mass": args.cylinder_mass,
+        "cylinder_friction": args.cylinder_friction,
+        "observer_gain": args.observer,
+        "adaptation": args.adapt,
+    }
+    if args.object is not None:
+        over.update(object_x=args.object[0], object_y=args.object[1], cylinder_radius=args.object[2])
+    if args.goal is not None:
+        over.update(goal_x=args.goal[0], goal_y=args.goal[1])
+    if args.gains == "paper":
+        over.update(kp=150.0, kv=0.0, kn=1.0)
+    cfg = cfg.with_overrides(**over)
+    # Flags that set a field to a value None cannot stand for in with_overrides:
+    flags: dict[str, Any] = {}
+    if args.no_grip_test:
+        flags["grip_test"] = False
+    if args.no_noise:
+        flags["snr_db"] = None
+    if flags:
+        from dataclasses import replace
+
+        cfg = replace(cfg, **flags)
+    return cfg
+
+
+def summary_lines(m: dict[str, Any], out: str) -> list[str]:
+    """The lines printed after a run: outcome, the scenario's own lines, speed and outputs."""
+    head = "succeeded" if m.get("success") else f"failed: {m.get('reason', m['status'])}"
+    how = ""
+    if m["status"] not in ("ok", "stopped") and m.get("message"):
+        how = f" ({m['message']})" if m["status"] in head else f" ({m['status']}: {m['message']})"
+    lines = [f"{m['scenario']}: {head}{how}"]
+    lines += get(m["scenario"]).summary_lines(m, out)
+    rtf = m.get("realtime_factor")
+    finite = isinstance(rtf, float) and math.isfinite(rtf)
+    speed = f"{rtf:.1f}x real time (the simulation loop); " if finite else ""
+    lines.append(f"  {speed}outputs in {out}")
+    return lines
+
+
+def _precompile(cfg: Any, *, say: bool) -> None:
+    """Run the scenario for 0.05 s without output (switching to its grasping mode at
+    0.02 s where it has one), so that numba compiles every kernel its loop uses before
+    the run's progress bar and timing start; with ``say``, a line is printed if that
+    takes over a second (a cold cache after an install)."""
+    import threading
+    from dataclasses import replace
+
+    from octarm_mj.scenarios.base import run_episode
+
+    short = replace(cfg, duration=0.05, switch_at=0.02 if info(cfg.scenario).switch else None)
+    msg = "compiling the numba kernels (once after an install; cached afterwards) ..."
+    timer = threading.Timer(1.0, lambda: print(msg, flush=True)) if say else None
+    if timer is not None:
+        timer.start()
+    try:
+        run_episode(short, out=None, video=False, progress=False)
+    except (ValueError, RuntimeError, FloatingPointError, ArithmeticError):
+        pass  # the real run meets and reports the same problem
+    finally:
+        if timer is not None:
+            timer.cancel()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+        import octarm_mj
+
+        if octarm_mj.INVALID_MUJOCO_GL is not None and not args.no_video and info(cfg.scenario).scene:
+            raise ValueError(
+                f"MUJOCO_GL={octarm_mj.INVALID_MUJOCO_GL!r} is not a rendering backend; "
+                "set MUJOCO_GL=egl (or osmesa) or use --no-video"
+            )
+        check = getattr(get(cfg.scenario), "check", None)
+        if check is not None:
+            check(cfg)  # e.g. a placement the planner cannot grasp, before simulating
+        from octarm_mj.scenarios.base import prepare_out, run_episode
+
+        out = args.out if args.out is not None else os.path.join("renders", cfg.scenario)
+        removed = prepare_out(out, config_path=args.config)
+    except ValueError as exc:
+        ap.error(str(exc))
+    if removed and not args.quiet:
+        print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
+    from octarm_mj.scenarios.base import CHUNK_GLOB, write_metrics
+    from octarm_mj.util.interrupt import exit_code, interruptible, last_signal
+
+    try:
+        with interruptible():
+            _precompile(cfg, say=not args.quiet)
+            m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
+    except KeyboardInterrupt:
+        # Interrupted outside the simulation loop (start-up, compilation): nothing was
+        # simulated, or the loop's checkpoint chunks hold what was.
+        m = {"scenario": cfg.scenario, "status": "interrupted", "reason": "interrupted", "success": False}
+        m["message"] = f"interrupted outside the simulation loop; {CHUNK_GLOB} hold its checkpoints, if any"
+        write_metrics(out, m)
+        print(f"{cfg.scenario}: interrupted; outputs so far in {out}")
+        return exit_code()
+    if m.get("status") != "interrupted" and last_signal() is not None:
+        # The signal landed where Python swallows the exception (e.g. a fork's callbacks)
+        # and the run went on to its end: its outputs are complete, but it was interrupted.
+        m.update(status="interrupted", reason="interrupted", success=False)
+        m["message"] = f"interrupted (signal {last_signal()}) after the simulation; its outputs are complete"
+        write_metrics(out, m)
+    if m.get("status") == "interrupted":
+        print(f"{cfg.scenario}: {m.get('message') or 'interrupted'}; the log so far is in {out}")
+        return exit_code()
+    for line in summary_lines(m, out):
+        print(line)
+    if m.get("video_error"):
+        # The simulation's results are written; only the video is missing or cut short.
+        print(f"{ap.prog}: error: no video: {m['video_error']}", file=sys.stderr)
+        return 2
+    return 0 if m.get("success") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,343 @@
+"""The paper's task-space controller, eqs. (9)-(11) (:mod:`octarm_mj.control.law`), with its
+trajectory, null-space sub-task, integral action, disturbance observer, stiffness
+identification and vent. :meth:`TaskSpaceController.torque` runs them in one compiled
+call (:mod:`octarm_mj.control.fused`) when every component is one of this package's, else piece
+by piece from Python, with the same result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from octarm_mj.control.adaptation import AdaptationGains, StiffnessAdaptation
+from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, FusedPlan, status_message
+from octarm_mj.control.gains import Gains
+from octarm_mj.control.integral import TaskIntegral
+from octarm_mj.control.law import law_kernel, pinv_terms
+from octarm_mj.control.observer import MomentumObserver, ObserverGains
+from octarm_mj.control.subtasks import ZeroSubtask
+from octarm_mj.control.vent import SectionVent
+from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS
+from octarm_mj.model.kinematics import split_u
+from octarm_mj.model.params import ArmParams
+from octarm_mj.util.validation import all_finite, bad_state, check_u, check_vec
+
+__all__ = ["Gains", "TaskSpaceController", "ControllerState", "pinv_terms"]
+
+
+class Trajectory(Protocol):
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+class Subtask(Protocol):
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass
+class ControllerState:
+    """What the controller computed at its last call (for logging)."""
+
+    t: float = float("nan")
+    x: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    x_dot: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    x_d: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    e: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    e_N: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+    sigma_min: float = float("nan")
+    singular: bool = False
+    u: float = 3.0
+
+
+class TaskSpaceController:
+    """Model-based task-space controller of Kapadia & Walker, eqs. (9)-(11).
+
+    The same object drives the analytic plant and the MuJoCo plant: a plant only calls
+    :meth:`torque` with its (estimated, possibly noisy) configuration and rate.
+
+    Args:
+        params: the controller's *model* of the arm (may differ from the plant).
+        gains: Kp, Kv, K_N.
+        trajectory: x_d(t) -> (x_d, xd_dot, xd_ddot).
+        subtask: g(t, q, qd) -> (g, g_dot); default g = 0.
+        u: material coordinate of the task point in [0, 3] (3 = tip).
+        sigma_min: singular-value threshold below which damped least squares is used [-]
+            (of J, or of J W^-1/2 with :meth:`set_task_weights`).
+        lambda_max: maximum damping of the DLS inverse [-].
+        compensate_gravity: add the model's G(q) to eq. (10) (it is part of eq. (4)).
+        compensate_damping: add the model's D(q) qd (eq. (4) has no damping; a model that
+            has it should cancel it).
+        lookahead: evaluate the law at the state predicted this far ahead [s] from the
+            measured one with the last commanded acceleration (q + qd h + qdd h^2/2,
+            qd + qdd h, t + h). With a zero-order hold of period T, h = T/2 makes the held
+            torque right at mid-step, which removes the O(T) bias that the hold otherwise
+            puts on the slow null-space loop (see README, "Deviations"). 0 = plain law.
+        observer: if given, a generalized-momentum disturbance observer
+            (:mod:`octarm_mj.control.observer`) estimates what the model gets wrong, d_hat (6,),
+            and the law applies tau_(10) - d_hat (not in the paper; README, "Deviations").
+            Needs lookahead = 0.
+        adaptation: if given, the model's stiffness (EI and K_a per section) is identified
+            online (:mod:`octarm_mj.control.adaptation`) and eq. (10) uses the estimate (not in
+            the paper; README, "Deviations"). Needs lookahead = 0.
+    """
+
+    def __init__(
+        self,
+        params: ArmParams,
+        gains: Gains,
+        trajectory: Trajectory,
+        subtask: Subtask | None = None,
+        *,
+        u: float = 3.0,
+        sigma_min: float = 0.02,
+        lambda_max: float = 0.05,
+        compensate_gravity: bool = True,
+        compensate_damping: bool = True,
+        lookahead: float = 0.0,
+        observer: ObserverGains | None = None,
+        adaptation: AdaptationGains | None = None,
+    ) -> None:
+        if not isinstance(params, ArmParams):
+            raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
+        if not (math.isfinite(sigma_min) and sigma_min > 0):
+            raise ValueError(f"sigma_min must be > 0, got {sigma_min!r}")
+        if not (math.isfinite(lambda_max) and lambda_max > 0):
+            raise ValueError(f"lambda_max must be > 0, got {lambda_max!r}")
+        self.params = params
+        self.set_gains(gains)  # validates; sets gains, _kp, _kv, _kn, integral (off)
+        self.trajectory: Trajectory = trajectory
+        self.subtask: Subtask = subtask if subtask is not None else ZeroSubtask()
+        self.sigma_min = float(sigma_min)
+        self.lambda_max = float(lambda_max)
+        self.compensate_gravity = bool(compensate_gravity)
+        self.compensate_damping = bool(compensate_damping)
+        if not (math.isfinite(lookahead) and lookahead >= 0):
+            raise ValueError(f"lookahead must be >= 0 [s], got {lookahead!r}")
+        self.lookahead = float(lookahead)
+        if observer is not None and not isinstance(observer, ObserverGains):
+            raise ValueError(f"observer must be an ObserverGains or None, got {type(observer).__name__}")
+        if observer is not None and self.lookahead > 0:
+            raise ValueError("the disturbance observer needs lookahead = 0")
+        self.observer = MomentumObserver(observer) if observer is not None and observer.active else None
+        self._obs = np.zeros(18)
+        if adaptation is not None and not isinstance(adaptation, AdaptationGains):
+            raise ValueError(
+                f"adaptation must be an AdaptationGains or None, got {type(adaptation).__name__}"
+            )
+        if adaptation is not None and self.lookahead > 0:
+            raise ValueError("the stiffness adaptation needs lookahead = 0")
+        self.adaptation = StiffnessAdaptation(params.arrays, adaptation) if adaptation is not None else None
+        self._tau = np.zeros(6)
+        self._info = np.zeros(23)
+        self._qdd_cmd = np.zeros(6)
+        self.n_singular = 0
+        self.n_calls = 0
+        self.state = ControllerState()
+        self._vent: SectionVent | None = None
+        self.compiled = True  # run torque() as one compiled call where the components allow
+        self.used_compiled = False  # whether the last torque() call did
+        self._plan_key: tuple = ()
+        self._plan_objs: tuple = ()
+        self._fused: FusedPlan | None = None
+        self._w: np.ndarray | None = None  # the task inverse's metric W (None: J+)
+        self._winv = np.ones(6)
+        self.set_task_point(u)
+
+    @property
+    def task_weights(self) -> np.ndarray | None:
+        """The metric W (6,) of the task inverse, or None: the Euclidean J+ of eq. (27)."""
+        return None if self._w is None else self._w.copy()
+
+    def set_task_weights(self, weights: Any | None) -> None:
+        """Use the W-weighted right inverse J_W^# = W^-1 J^T (J W^-1 J^T)^-1 (W diagonal,
+        (6,), large = move less) in place of eq. (27)'s J+ throughout eqs. (9)-(11), from
+        the next :meth:`torque` call; None restores J+ (not in the paper; README,
+        "Deviations"). The task loop still obeys eq. (16) exactly (Theorem 1), and e_N
+        eq. (20) with P_W = I - J_W^# J; Theorem 2's Lyapunov function becomes
+        e_N^T W e_N / 2 (P_W is W-orthogonal, not symmetric), so with K_N = k I the
+        W-norm of e_N decays as e^(-k t). Only the split of a task correction among the
+        six coordinates changes (with lengths weighted 100 and curvatures 1, a 1 cm
+        length change costs as much as a 0.1 1/m curvature change). W's overall scale
+        does not change J_W^#, but the damped least squares then acts on J W^-1 J^T:
+        ``sigma_min`` compares with the smallest singular value of J W^-1/2."""
+        if weights is None:
+            self._w = None
+            self._winv = np.ones(6)
+            return
+        w = check_vec(weights, 6, "task weights")
+        if np.any(w <= 0):
+            raise ValueError(f"task weights must be > 0, got {w.tolist()}")
+        self._w = w.copy()
+        self._winv = 1.0 / w
+
+    def set_gains(self, gains: Gains) -> None:
+        """Replace Kp, Kv, K_N (e.g. stiffer for a phase); an integral action set with
+        :meth:`set_integral` is removed (set it again for the new gains)."""
+        if not isinstance(gains, Gains):
+            raise ValueError(f"gains must be a Gains, got {type(gains).__name__}")
+        self.gains = gains
+        self._kp = np.asarray(gains.kp)
+        self._kv = np.asarray(gains.kv)
+        self._kn = np.asarray(gains.kn)
+        self.integral: TaskIntegral | None = None  # task-space integral action (off)
+
+    def set_integral(self, ki: Any, *, limit: Any, measured: bool = False) -> None:
+        """Add integral action on the task-space error to eq. (10) (not in the paper;
+        README, "Deviations"), or remove it with ``ki = 0``: see
+        :class:`~octarm_mj.control.integral.TaskIntegral` (ki [1/s^3], limit [m, m, rad];
+        ``measured``: on the measured pose the MuJoCo loop supplies)."""
+        integ = TaskIntegral(ki, limit, self._kp, self._kv, measured=measured)
+        self.integral = integ if integ.active else None
+
+    def set_vent(self, section: int | None, *, bend_s: float = 1.5, axial_s: float = 1.5) -> None:
+        """From the next :meth:`torque` call, vent ``section`` (0-2): its bending moment,
+        then its axial force ramp to zero over ``bend_s``, ``axial_s`` [s]
+        (:class:`~octarm_mj.control.vent.SectionVent`; not in the paper). Eq. (10) is computed as
+        usual (its task acceleration spread over all six coordinates) and the section's
+        two forces are then overwritten, so its motion is a disturbance to the task point
+        (which moves with it if it lies in that section). ``None`` stops venting."""
+        self._vent = None if section is None else SectionVent(section, bend_s=bend_s, axial_s=axial_s)
+
+    @property
+    def u(self) -> float:
+        """Material coordinate of the task point [-] (3 = tip)."""
+        return self._u
+
+    def set_task_point(self, u: float) -> None:
+        """Move the task point to material coordinate u in [0, 3] (e.g. a contact point)."""
+        uv, scalar = check_u(u)
+        if not scalar:
+            raise ValueError(f"u must be a scalar, got {u!r}")
+        self._u = float(uv[0])
+        self._sec, self._f = split_u(self._u)
+
+    def torque(self, t: float, q: Any, qd: Any) -> np.ndarray:
+        """Generalized force tau (6,) [N, N, N, N m^2, N m^2, N m^2] of eq. (10).
+
+        With :attr:`compiled` (the default) and every component one of this package's,
+        the whole step is one compiled call (:mod:`octarm_mj.control.fused`); else each piece
+        runs from Python. Both give the same torque.
+
+        Args:
+            t: time [s]. q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
+
+        Raises:
+            ValueError: q or qd not finite / wrong shape / non-positive lengths.
+        """
+        qv = np.asarray(q, dtype=float)
+        qdv = np.asarray(qd, dtype=float)
+        if qv.shape != (6,) or qdv.shape != (6,):
+            check_vec(q, 6, "q")
+            check_vec(qd, 6, "qd")
+        plan = self._plan() if self.compiled else None
+        self.used_compiled = plan is not None
+        if plan is None:
+            return self._torque_python(t, qv, qdv)
+        t = float(t)
+        qv = np.ascontiguousarray(qv)
+        qdv = np.ascontiguousarray(qdv)
+        status = plan.step(t, qv, qdv, predict=self.n_calls > 0)
+        if status not in (STATUS_OK, NON_FINITE_TORQUE):
+            raise ValueError(status_message(self, status, t, qv, qdv))
+        if self.lookahead > 0.0 and self.n_calls > 0:
+            t = t + self.lookahead
+        self._bookkeep(t, plan.xd[0], plan.e)
+        if status == NON_FINITE_TORQUE:
+            raise FloatingPointError(status_message(self, status, t, qv, qdv))
+        return self._tau.copy()
+
+    def _plan(self) -> FusedPlan | None:
+        objs = (
+            self.trajectory, self.subtask, self.integral, self._vent, self.observer, self.adaptation,
+            self.params, self._kp, self._kv, self._kn, self._u, self.sigma_min, self.lambda_max,
+            self.compensate_gravity, self.compensate_damping, self.lookahead, self._winv,
+        )  # fmt: skip
+        key = tuple(map(id, objs))
+        if key != self._plan_key:
+            self._plan_key = key
+            self._plan_objs = objs  # keeps the ids valid
+            self._fused = FusedPlan.build(self)
+        return self._fused
+
+    def _bookkeep(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
+        info = self._info
+        singular = info[16] > 0.0
+        self.n_calls += 1
+        if singular:
+            self.n_singular += 1
+        st = self.state
+        st.t = t
+        snap = np.concatenate((info[0:6], xd, e, info[9:15]))  # one copy, viewed per field
+        st.x, st.x_dot, st.x_d, st.e, st.e_N = snap[0:3], snap[3:6], snap[6:9], snap[9:12], snap[12:18]
+        st.sigma_min = float(info[15])
+        st.singular = bool(singular)
+        st.u = self._u
+
+    def _torque_python(self, t: float, qv: np.ndarray, qdv: np.ndarray) -> np.ndarray:
+        """:meth:`torque` piece by piece (any trajectory and sub-task callables)."""
+        bad = bad_state(qv, qdv)
+        if bad == 1:
+            raise ValueError(f"controller got non-finite state at t={t}: q={qv}, qd={qdv}")
+        if bad == 2:
+            raise ValueError(f"controller got non-positive section length at t={t}: q={qv}")
+        h = self.lookahead
+        if h > 0.0 and self.n_calls > 0:
+            a = self._qdd_cmd
+            qv = qv + h * qdv + (0.5 * h * h) * a
+            qdv = qdv + h * a
+            t = t + h
+            if np.any(qv[:3] <= 0):
+                raise ValueError(f"predicted section length non-positive at t={t}: q={qv}")
+        xd, xd_d, xd_dd = self.trajectory(t)
+        integ = self.integral
+        xd_set = np.array(xd, float)
+        if integ is not None:
+            xd_set += integ.shift
+        g, gd = self.subtask(t, qv, qdv)
+        p = self.params
+        ad = self.adaptation
+        c = np.ascontiguousarray
+        law_kernel(
+            ad.arrays() if ad is not None else p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS,
+            c(qv), c(qdv), self._sec, self._f, xd_set, c(xd_d, float), c(xd_dd, float),
+            self._kp, self._kv, self._kn, c(g, float), c(gd, float), self.sigma_min, self.lambda_max,
+            self.compensate_gravity, self.compensate_damping, self._winv, self._tau, self._info, self._obs,
+        )  # fmt: skip
+        ob = self.observer
+        if ob is not None:
+            o = self._obs
+            self._tau -= ob.update(t, o[0:6], o[6:12], o[12:18])
+        if self._vent is not None:
+            self._vent.apply(t, self._tau)
+        if ob is not None:
+            ob.applied(self._tau)
+        if ad is not None:
+            ad.update(t, qv, self._obs)
+            ad.applied(self._tau)
+        info = self._info
+        self._qdd_cmd[:] = info[17:23]
+        e = info[6:9].copy()
+        if integ is not None:
+            e -= integ.shift  # the error to the trajectory itself
+            integ.update(t, e)
+        self._bookkeep(float(t), xd, e)
+        if not all_finite(self._tau):
+            raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
+        return self._tau.copy()
+
+    def applied(self, tau: Any) -> None:
+        """Tell the observer the generalized force the plant really applied (6,) [N, N m^2]
+        during the coming period (after actuator limits and delay); without this call it
+        assumes the torque it commanded."""
+        if self.observer is not None:
+            self.observer.applied(np.asarray(tau, float))
+        if self.adaptation is not None:
+            self.adaptation.applied(np.asarray(tau, float))
+
+    @property
+    def wants_applied(self) -> bool:
+        """Whether :meth:`applied` is used (an observer or an adaptation is on)."""
+        return self.observer is not None or self.adaptation is not None

@@ -1,0 +1,192 @@
+"""The MuJoCo loop's per-step input and output as compiled kernels.
+
+:class:`PlantIO` does, for one control step, what :func:`~octarm_mj.plant.mujoco.hardware.estimate`,
+:func:`~octarm_mj.plant.analytic.awgn`, :func:`~octarm_mj.plant.mujoco.hardware.ctrl_from_tau` (with the
+motors' clip) and :func:`~octarm_mj.plant.mujoco.hardware.tau_from_ctrl` do, with the same arithmetic
+in the same order (numpy's pairwise summation included), so the loop's torques are
+bit-identical to those functions' (``tests/test_plant_io.py``). The arguments are checked
+once, at construction; per step there is one compiled call each way and no allocation.
+
+Sensor noise is drawn in blocks from the same generator: a block of k x 12 standard
+normals is the same sequence as k pairs of 6-vectors drawn one call at a time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from octarm_mj.plant.analytic import _awgn_kernel
+from octarm_mj.plant.mujoco.hardware import arm_index
+from octarm_mj.util.validation import all_finite
+
+__all__ = ["PlantIO"]
+
+_BLOCK = 1024  # control steps of noise drawn at once
+
+
+@njit(cache=True)
+def _pairwise_sum(a, idx):  # pragma: no cover - compiled
+    """sum(a[idx]) in numpy's order (pairwise, 8 accumulators) for len(idx) <= 128."""
+    n = idx.shape[0]
+    if n < 8:
+        s = 0.0
+        for i in range(n):
+            s += a[idx[i]]
+        return s
+    r0, r1, r2, r3 = a[idx[0]], a[idx[1]], a[idx[2]], a[idx[3]]
+    r4, r5, r6, r7 = a[idx[4]], a[idx[5]], a[idx[6]], a[idx[7]]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[idx[i]]
+        r1 += a[idx[i + 1]]
+        r2 += a[idx[i + 2]]
+        r3 += a[idx[i + 3]]
+        r4 += a[idx[i + 4]]
+        r5 += a[idx[i + 5]]
+        r6 += a[idx[i + 6]]
+        r7 += a[idx[i + 7]]
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s += a[idx[i]]
+        i += 1
+    return s
+
+
+@njit(cache=True)
+def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # pragma: no cover
+    """Estimator (hardware.estimate) and, with ``noise``, the measured state."""
+    for i in range(3):
+        s = L0[i] + _pairwise_sum(qpos, sq[i])
+        th = _pairwise_sum(qpos, hq[i])
+        sdot = _pairwise_sum(qvel, sd[i])
+        thd = _pairwise_sum(qvel, hd[i])
+        k = th / s
+        q[i], q[3 + i] = s, k
+        qd[i], qd[3 + i] = sdot, (thd - k * sdot) / s
+    if noise:
+        _awgn_kernel(q, 2, ratio, z[:6], qm)
+        _awgn_kernel(qd, 2, ratio, z[6:], qdm)
+    else:
+        for i in range(6):  # element by element: no broadcasting (and its error path) to compile
+            qm[i] = q[i]
+            qdm[i] = qd[i]
+
+
+@njit(cache=True)
+def _actuate(q, tau, lo, hi, c):  # pragma: no cover - compiled
+    """Motor controls of tau at q, clipped (hardware.ctrl_from_tau + np.clip)."""
+    for i in range(3):
+        m = tau[3 + i] / q[i]
+        f = tau[i] - m * q[3 + i]
+        c[i] = min(max(f, lo[i]), hi[i])
+        c[3 + i] = min(max(m, lo[3 + i]), hi[3 + i])
+
+
+@njit(cache=True)
+def _applied(q, c, out):  # pragma: no cover - compiled
+    """hardware.tau_from_ctrl."""
+    for i in range(3):
+        out[i] = c[i] + c[3 + i] * q[3 + i]
+        out[3 + i] = c[3 + i] * q[i]
+
+
+class PlantIO:
+    """Estimator, sensor noise and actuator map of one MuJoCo run.
+
+    Args:
+        model: a compiled octarm model.
+        snr_db: sensor SNR [dB] or None (no noise). seed: the noise generator's seed.
+
+    After :meth:`sense`: ``q``, ``qd`` (the estimate, noise-free, (6,) each [m, 1/m] and
+    rates) and ``qm``, ``qdm`` (what the controller sees). Buffers are reused: copy them
+    to keep them.
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, snr_db: float | None, seed: int) -> None:
+        ix = arm_index(model)
+        if ix.n_seg + 1 > 128:
+            raise ValueError(f"PlantIO supports up to 127 segments per section, got {ix.n_seg}")
+        self._idx = tuple(
+            np.ascontiguousarray(a, dtype=np.int64)
+            for a in (ix.hinge_qpos, ix.slide_qpos, ix.hinge_dof, ix.slide_dof)
+        )
+        self._L0 = np.ascontiguousarray(ix.rest_length, dtype=float)
+        self.act = ix.act
+        self.lo = np.ascontiguousarray(model.actuator_ctrlrange[ix.act, 0], dtype=float)
+        self.hi = np.ascontiguousarray(model.actuator_ctrlrange[ix.act, 1], dtype=float)
+        self.noise = snr_db is not None and snr_db != math.inf
+        self._ratio = 10.0 ** (-snr_db / 10.0) if self.noise and snr_db is not None else 0.0
+        self._rng = np.random.default_rng(seed)
+        self._z = np.zeros((0, 12))
+        self._z_none = np.zeros((1, 12))
+        self._k = 0
+        self.q, self.qd, self.qm, self.qdm = (np.zeros(6) for _ in range(4))
+        self.ctrl = np.zeros(6)
+        self.tau_applied = np.zeros(6)
+
+    def sense(self, data: mujoco.MjData) -> None:
+        """Estimate (and, with noise, measure) the state of ``data``."""
+        z = self._z
+        if self.noise:
+            if self._k >= len(z):
+                self._z = z = self._rng.standard_normal((_BLOCK, 12))
+                self._k = 0
+            row = z[self._k]
+            self._k += 1
+        else:
+            row = self.q  # unused
+        hq, sq, hd, sd = self._idx
+        _sense(
+            data.qpos,
+            data.qvel,
+            hq,
+            sq,
+            hd,
+            sd,
+            self._L0,
+            self.noise,
+            self._ratio,
+            row,
+            self.q,
+            self.qd,
+            self.qm,
+            self.qdm,
+        )
+
+    def noise_rows(self) -> tuple[np.ndarray, int, int]:
+        """For a compiled stretch of steps: the noise block (k, 12), the index of the next
+        row and how many rows are left (drawing the next block first if none is). The
+        caller advances ``consume`` by the rows it used."""
+        if self.noise and self._k >= len(self._z):
+            self._z = self._rng.standard_normal((_BLOCK, 12))
+            self._k = 0
+        if not self.noise:
+            return self._z_none, 0, 1 << 30
+        return self._z, self._k, len(self._z) - self._k
+
+    def consume(self, rows: int) -> None:
+        """Mark ``rows`` noise rows of :meth:`noise_rows` as used."""
+        if self.noise:
+            self._k += rows
+
+    def actuate(self, tau: np.ndarray) -> np.ndarray:
+        """Clipped motor controls (6,) [N, N m] of tau (6,) at the measured q (a reused
+        buffer).
+
+        Raises:
+            ValueError: tau not finite (as :func:`~octarm_mj.plant.mujoco.hardware.ctrl_from_tau`).
+        """
+        if not all_finite(tau):
+            raise ValueError(f"tau must be finite, got {np.asarray(tau).tolist()}")
+        _actuate(self.qm, tau, self.lo, self.hi, self.ctrl)
+        return self.ctrl
+
+    def applied(self, ctrl: np.ndarray) -> np.ndarray:
+        """The generalized force (6,) that ``ctrl`` applies at the measured q (reused)."""
+        _applied(self.qm, ctrl, self.tau_applied)
+        return self.tau_applied

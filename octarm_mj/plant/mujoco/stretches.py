@@ -1,0 +1,397 @@
+"""The MuJoCo loop's compiled stretches: many control steps, ``mj_step`` included, per call.
+
+Where no Python code has to run between two control steps (no event hook, or a hook that
+says it is quiet until a time, :attr:`QuietHook.quiet_until`), :func:`run_mujoco
+<octarm_mj.plant.mujoco.loop.run_mujoco>` runs whole stretches of steps in one compiled call,
+:func:`block_kernel`: estimator and sensor noise (:mod:`octarm_mj.plant.mujoco.plant_io`'s kernels),
+the controller's compiled step (:func:`~octarm_mj.control.fused.fused_kernel`), the actuator map,
+the observer's applied torque, the log row, the MuJoCo pose of the task point and
+``mj_step`` itself, called through ``ctypes`` on the same ``libmujoco`` the Python
+bindings loaded. The arithmetic and its order are those of the Python loop, and MuJoCo is
+deterministic, so a run gives the same log bit for bit either way
+(``tests/test_loop.py``).
+
+A stretch returns to Python at its end (a hook's next call, a frame, a checkpoint, the
+next noise block, at most :data:`MAX_BLOCK` steps), when the controller reports an error,
+and when any MuJoCo warning counter changes; the Python loop then does what it always
+does (messages, divergence, the hook). Only Linux, where the loaded library can be found
+in ``/proc/self/maps``, gets the compiled stretches; elsewhere the loop stays in Python.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol
+
+import numpy as np
+from numba import njit
+
+from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, capture_unraisable, fused_step_address
+from octarm_mj.model.kinematics import _many
+from octarm_mj.plant.mujoco.hardware import material_pose_gather
+from octarm_mj.plant.mujoco.plant_io import _actuate, _applied, _sense
+from octarm_mj.scenarios.grasp.events_compiled import grasp_row
+from octarm_mj.util.validation import all_finite
+
+from .mjraw import ARENA_GUARD, CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
+
+__all__ = ["MAX_BLOCK", "Blocks", "QuietHook", "block_kernel"]
+
+MAX_BLOCK = 50  # control steps per compiled call at most (Ctrl-C and progress stay responsive)
+# block_kernel's stop codes (>= 0: the controller's status of the step it stopped at)
+DONE, WARNING, NON_FINITE_STATE, HANDBACK, AT_STOP_TIME, MEASURE_ERROR, RAISED = -1, -2, -3, -4, -5, -6, -7
+
+
+class QuietHook(Protocol):
+    """An ``on_step`` hook that can say how long it has nothing to do."""
+
+    def __call__(self, t: float, model: Any, data: Any, controller: Any) -> int | None: ...
+
+    def quiet_until(self, t: float) -> float:
+        """The earliest time [s] (MuJoCo's clock) at which the hook must be called again,
+        given it was just called at ``t``; calls before then would do nothing."""
+        ...
+
+
+@njit(cache=True)
+def block_kernel(
+    step, fstep, clock, tspec, tspec_ptr, m_ptr, d_ptr, n_sub, h, k0, k1, n,
+    t_stop, t_now, t0_sim, measured, step_last, sensed,
+    qpos, qvel, ctrl_all, act, warn, warn0,
+    hq, sq, hd, sd, L0, noise, ratio, z, zk,
+    q, qd, qm, qdm, lo, hi, c, tau_app, obs_state, ad_state,
+    xpos, point_body, hinge_qpos, u_pose,
+    l_qpos, l_qvel, l_ctrl, l_qhat, l_qdhat, l_qmeas, l_tau, l_x, l_xd, l_e, l_eN, l_xmj, l_u, l_sing,
+    cp, arr, grav, nodes, weights, kp, kv, kn,
+    tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
+    ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
+    tau, info, obs, xd, qdd_cmd, e, out,
+    ev_on, st, ncon, cptr, eptr, lay, cid, mask, elliptic, spos, sf, sidx,
+    wpos, wf, wcnt, wmeta, cf, xfrc, cyl,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Control steps k0 .. k1 - 1 of run_mujoco, fewer where one stops it: no row at or
+    after MuJoCo time ``t_stop`` [s], and row n gets no physics step. Each row: sense, the
+    compiled control step, actuate, log, ``n_sub`` calls ``step(m_ptr, d_ptr)``.
+    ``t_now``: MuJoCo's time at row k0 [s] (advanced by ``h`` per physics step, as MuJoCo
+    does). ``measured``: the integral's measured pose is updated. ``step_last``: step
+    after row k1 - 1 too. ``sensed``: the caller has sensed row k0 (q, qd, qm, qdm hold
+    it; the noise rows start at row k0 + 1). ``obs_state`` / ``ad_state``: the observers'
+    states told the applied torque (size 1: none). ``warn0``: the counters at the run's
+    start. With ``ev_on``, the grasp's hook runs first in each row
+    (:func:`~octarm_mj.scenarios.grasp.events_compiled.grasp_row`, its arrays the last
+    arguments; its hold test takes the wrap angle itself every 10th row, handing the row
+    back only while the centre feedback steers).
+
+    Writes out = [rows logged, MuJoCo time after them, singular steps, MuJoCo time of the
+    last row begun, wall time in ``step`` [s]] (``clock(CLOCK_MONOTONIC, tspec_ptr)``
+    fills ``tspec``, the timespec at that address). Returns DONE; WARNING (a counter
+    differs from warn0 after the row's physics step); NON_FINITE_STATE (the step left
+    qpos or qvel non-finite); HANDBACK (the grasp's hook handed the row, not logged, to
+    Python); AT_STOP_TIME (the row is at or after ``t_stop``); MEASURE_ERROR (the
+    measured pose failed; the row not logged); RAISED (``fstep``, the controller's
+    compiled step as a first-class function, raised at that row, not logged); or the
+    controller's status at the row it stopped at (that row not logged)."""
+    n_sing = 0
+    k = k0
+    t = t_now
+    t_row = t_now
+    phys = 0.0
+    code = DONE
+    while k < k1:
+        if not (t < t_stop):
+            code = AT_STOP_TIME
+            break
+        if ev_on and grasp_row(
+            t,
+            st,
+            ncon,
+            cptr,
+            eptr,
+            lay,
+            cid,
+            mask,
+            elliptic,
+            spos,
+            sf,
+            sidx,
+            wpos,
+            wf,
+            wcnt,
+            wmeta,
+            cf,
+            xpos,
+            xfrc,
+            cyl,
+        ):
+            code = HANDBACK
+            break
+        t_row = t
+        if not (sensed and k == k0):  # (else the caller has sensed row k0)
+            if noise:
+                row = z[zk + (k - k0) - (1 if sensed else 0)]
+            else:
+                row = q
+            _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, row, q, qd, qm, qdm)
+        if k > k0:
+            cp[1] = 1.0  # the previous step succeeded: lookahead may use its acceleration
+        e[0] = math.nan  # fstep writes e last: still NaN after a return of 0, it raised
+        status = fstep(
+            t - t0_sim, qm, qdm, cp, arr, grav, nodes, weights, kp, kv, kn,
+            tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
+            ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
+            tau, info, obs, xd, qdd_cmd, e,
+        )  # fmt: skip
+        if status == STATUS_OK and not (e[0] == e[0]):
+            code = RAISED
+            break
+        if status != STATUS_OK:
+            if status == NON_FINITE_TORQUE and info[16] > 0.0:
+                n_sing += 1
+            code = status
+            break
+        if info[16] > 0.0:
+            n_sing += 1
+        _actuate(qm, tau, lo, hi, c)
+        for i in range(act.shape[0]):
+            ctrl_all[act[i]] = c[i]
+        _applied(qm, c, tau_app)
+        if obs_state.shape[0] > 1:
+            for i in range(6):
+                obs_state[20 + i] = tau_app[i]
+        if ad_state.shape[0] > 1:
+            for i in range(6):
+                ad_state[20 + i] = tau_app[i]
+        for i in range(3):
+            l_x[k, i] = info[i]
+            l_xd[k, i] = xd[0, i]
+            l_e[k, i] = e[i]
+        for i in range(6):
+            l_eN[k, i] = info[9 + i]
+        material_pose_gather(xpos, qpos, point_body, hinge_qpos, u_pose, l_xmj[k : k + 1])
+        if measured:
+            # The integral's measured pose: MuJoCo's, plus the sensor noise as the
+            # controller's own pose carries it (TaskIntegral.measure of pose(q) - x_mj).
+            bad = False
+            for i in range(3):
+                if not (q[i] > 0.0):
+                    bad = True
+            if not bad:
+                res = _many(q, np.zeros(6), u_pose)
+                o = np.empty(3)
+                for i in range(3):
+                    o[i] = res[0, 0, i] - l_xmj[k, i]
+                    if not math.isfinite(o[i]):
+                        bad = True
+            if bad:
+                code = MEASURE_ERROR
+                break
+            if ist[10] == 0.0:
+                for i in range(3):
+                    ist[7 + i] = o[i]
+                ist[10] = 1.0
+            for i in range(3):
+                ist[4 + i] = o[i]
+        l_u[k] = u_pose[0]
+        l_sing[k] = info[16] > 0.0
+        for i in range(qpos.shape[0]):
+            l_qpos[k, i] = qpos[i]
+        for i in range(qvel.shape[0]):
+            l_qvel[k, i] = qvel[i]
+        for i in range(ctrl_all.shape[0]):
+            l_ctrl[k, i] = ctrl_all[i]
+        for i in range(6):
+            l_qhat[k, i] = q[i]
+            l_qdhat[k, i] = qd[i]
+            l_qmeas[k, i] = qm[i]
+            l_tau[k, i] = tau[i]
+        if k == n or (k == k1 - 1 and not step_last):
+            k += 1
+            break
+        clock(CLOCK_MONOTONIC, tspec_ptr)
+        c0 = tspec[0] + 1e-9 * tspec[1]
+        for _ in range(n_sub):
+            step(m_ptr, d_ptr)
+            t += h
+        clock(CLOCK_MONOTONIC, tspec_ptr)
+        phys += (tspec[0] + 1e-9 * tspec[1]) - c0
+        k += 1
+        changed = False
+        for i in range(warn.shape[0]):
+            if warn[i] != warn0[i]:
+                changed = True
+        if changed:
+            code = WARNING
+            break
+        if not (all_finite(qpos) and all_finite(qvel)):
+            code = NON_FINITE_STATE
+            break
+    out[0], out[1], out[2], out[3], out[4] = k - k0, t, n_sing, t_row, phys
+    return code
+
+
+class Blocks:
+    """One run_mujoco run's compiled stretches: the arrays :func:`block_kernel` works on,
+    bound once; :meth:`run` runs one stretch from row k."""
+
+    def __init__(self, model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> None:  # type: ignore[no-untyped-def]
+        self.step = mj_step_function()
+        self.narena = int(model.narena)
+        self.ptrs = addresses(model, data)
+        self.data, self.controller, self.io = data, controller, io
+        self.n_sub, self.h, self.n, self.t0_sim = n_sub, float(model.opt.timestep), n, t0_sim
+        self.act = np.ascontiguousarray(ix.act, dtype=np.int64)
+        self.warn = data.warning.number  # a view of MuJoCo's counters
+        self.warn0 = self.warn.copy()  # the run's own start: any change hands over to Python
+        self.point_body = np.ascontiguousarray(ix.point_body)
+        self.hinge_qpos = np.ascontiguousarray(ix.hinge_qpos)
+        self.u_pose = np.zeros(1)
+        self.logs = tuple(log[key] for key in _LOG_KEYS) + (u_arr, sing)
+        self.out = np.zeros(5)
+        self.clock = clock_function()
+        self.ts = np.zeros(2, dtype=np.int64)
+        self.ts_ptr = int(self.ts.ctypes.data)
+        self.physics_s, self.t_row, self.t_after = 0.0, 0.0, 0.0
+        self._status_args: tuple = ()
+        self._measure_row, self.k_start, self.in_call = 0, 0, False
+        self._plan: Any = None
+        self._fstep: Any = None  # the plan's fused_kernel as a first-class function
+        self.raised: BaseException = RuntimeError()  # what it raised (code RAISED)
+
+    def rows_logged_by(self, k: int) -> int:
+        """The rows logged before row k, counting those of a compiled call that returned
+        but whose rows the caller has not recorded yet (``in_call``; a Ctrl-C)."""
+        return max(k, self.k_start + int(self.out[0])) if self.in_call else k
+
+    @staticmethod
+    def make(model, data, controller, io, log, u_arr, sing, ix, *, n_sub, n, t0_sim) -> Blocks | None:  # type: ignore[no-untyped-def]
+        """The run's stretches, or None where they cannot run: no library, or a controller
+        other than a :class:`~octarm_mj.control.controller.TaskSpaceController` itself (a subclass
+        may change what a step does, so it keeps the Python loop)."""
+        from octarm_mj.control.controller import TaskSpaceController
+
+        if (
+            mj_step_function() is None
+            or clock_function() is None
+            or type(controller) is not TaskSpaceController
+        ):
+            return None
+        return Blocks(model, data, controller, io, log, u_arr, sing, ix, n_sub=n_sub, n=n, t0_sim=t0_sim)
+
+    def run(
+        self,
+        k: int,
+        k1: int,
+        t_stop: float,
+        events: tuple | None = None,
+        *,
+        step: bool = True,
+        sensed: bool = False,
+    ) -> tuple[int, int] | None:
+        """Rows k .. k1 - 1 (fewer: see :func:`block_kernel`); returns (rows logged, code),
+        or None when the controller's components need the Python path (a component of
+        the user's own, a steered trajectory shift).
+        ``events``: the grasp hook's arrays (GraspEvents.compiled_events) or None."""
+        c = self.controller
+        plan = c._plan() if c.compiled else None
+        integ = c.integral
+        if plan is None or plan._shifts:
+            return None
+        d = self.data
+        if d.maxuse_arena + d.maxuse_stack > ARENA_GUARD * self.narena:
+            return None  # (see mjraw.mj_step_function: a fatal error must reach Python)
+        io = self.io
+        z, zk, avail = io.noise_rows()
+        k1 = min(k1, k + MAX_BLOCK, k + avail + (1 if sensed else 0))
+        plan.cp[1] = 1.0 if c.n_calls > 0 else 0.0
+        self.u_pose[0] = c.u
+        ob, ad = c.observer, c.adaptation
+        t_now = float(d.time)
+        hq, sq, hd, sd = io._idx
+        self.out[0] = 0.0
+        # until the caller has recorded the rows (clears in_call), a Ctrl-C keeps them too
+        self.k_start, self.in_call = k, True
+        if plan is not self._plan:
+            self._plan, self._fstep = plan, fused_step_address((0.0, io.qm, io.qdm, *plan.args))
+        raised: list[BaseException | None] = []  # (see fused.fused_step_address)
+        with capture_unraisable(raised):
+            code = block_kernel(  # type: ignore[call-arg]
+                self.step, self._fstep, self.clock, self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1],
+                self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
+                self.t0_sim, integ is not None and integ.measured, step, sensed,
+                d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
+                hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
+                io.q, io.qd, io.qm, io.qdm, io.lo, io.hi, io.ctrl, io.tau_applied,
+                ob.state if ob is not None else _NONE, ad.observer.state if ad is not None else _NONE,
+                d.xpos, self.point_body, self.hinge_qpos, self.u_pose, *self.logs, *plan.args, self.out,
+                events is not None, *(events if events is not None else _NO_EVENTS),
+            )  # fmt: skip
+        rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
+        self.physics_s += float(self.out[4])
+        code = int(code)
+        if raised and code != RAISED:
+            code = RAISED  # (a raise the kernel's marker missed: caught at the stretch's end)
+        if code == RAISED:
+            self.raised = raised[0] if raised and raised[0] is not None else RuntimeError("the step failed")
+        touched = rows + (1 if code >= 0 or code in (MEASURE_ERROR, RAISED) else 0)
+        io.consume(touched - (1 if sensed and touched > 0 else 0))
+        c.used_compiled = True
+        if (code >= 0 and code != NON_FINITE_TORQUE) or code == RAISED:  # the failed call kept no record
+            c.n_calls += rows
+            c.n_singular += n_sing
+        elif rows or code in (NON_FINITE_TORQUE, MEASURE_ERROR):
+            # One record per call, as torque() keeps it: the counts, and the state of the last.
+            extra = code in (NON_FINITE_TORQUE, MEASURE_ERROR)
+            called = rows + (1 if extra else 0)
+            singular_last = bool(c._info[16] > 0.0)
+            c.n_calls += called - 1
+            c.n_singular += n_sing - int(singular_last)
+            t_last = t_end if extra else self._last_row_time(k, rows, t_end)
+            t_ctrl = t_last - self.t0_sim
+            if c.lookahead > 0.0 and c.n_calls > 0:
+                t_ctrl += c.lookahead
+            c._bookkeep(t_ctrl, plan.xd[0], plan.e)
+        self.t_row = self._last_row_time(k, rows, t_end)
+        self.t_after = t_end
+        if code >= 0:
+            self._status_args = (code, t_end - self.t0_sim, io.qm.copy(), io.qdm.copy())
+        if code == MEASURE_ERROR:
+            self._measure_row = k + rows
+        return rows, code
+
+    def warm(self) -> None:
+        """Compile the kernel (a stretch of no rows) before the run is timed."""
+        self.run(0, 0, 0.0, None, step=False)
+
+    def _last_row_time(self, k: int, rows: int, t_end: float) -> float:
+        """MuJoCo's time at the last row logged (before its physics step)."""
+        return t_end if rows == 0 else float(self.out[3])
+
+    def measure_message(self) -> str:
+        """The text of the error the integral's measured pose raised (the Python path's)."""
+        from octarm_mj.model.kinematics import pose
+
+        k, c = self._measure_row, self.controller
+        try:
+            c.integral.measure(pose(self.io.q, c.u) - self.logs[_LOG_KEYS.index("x_mj")][k])
+        except ValueError as exc:
+            return str(exc)
+        return "the measured pose could not be computed"
+
+    def message(self, code: int) -> str:
+        """The text of the controller's error the last stretch stopped at."""
+        from octarm_mj.control.fused import status_message
+
+        status, t, q, qd = self._status_args
+        if status == NON_FINITE_TORQUE and self.controller.lookahead > 0.0 and self.controller.n_calls > 1:
+            t += self.controller.lookahead
+        return status_message(self.controller, status, t, q, qd)
+
+
+_LOG_KEYS = ("qpos", "qvel", "ctrl", "q_hat", "qd_hat", "q_meas", "tau", "x", "x_d", "e", "e_N", "x_mj")
+_NONE = np.zeros(1)
+_NO_EVENTS = (
+    np.zeros(1), np.zeros(1, np.int32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(6, np.int64),
+    0, np.zeros(1, bool), False, np.zeros((1, 3)), np.zeros(1), np.zeros(1, np.int64),
+    np.zeros((1, 1, 3)), np.zeros((1, 1)), np.zeros(1, np.int64), np.zeros(2, np.int64), np.zeros(1),
+    np.zeros((1, 6)), 0,
+)  # fmt: skip
