@@ -1,27 +1,16 @@
 """octarm_mj: the 3-section planar OctArm in MuJoCo, its analytic model and the
 task-space controller of Kapadia & Walker."""
 
-import os as _os
+# First: the offscreen GL backend is chosen before mujoco is imported (octarm_mj.util.gl).
+from octarm_mj.util.gl import INVALID_MUJOCO_GL  # noqa: I001
 
-# Offscreen rendering needs its GL backend chosen before mujoco is first imported. An
-# invalid MUJOCO_GL would make ``import mujoco`` itself fail (even for --help or a run
-# without video): it is remembered here, rendering is disabled for this process, and a
-# run that asks for a video is refused with a line naming the value.
-_GL_VALUES = ("egl", "osmesa", "glfw", "glx", "enable", "enabled", "on", "true", "1", "")
-_GL_OFF = ("disable", "disabled", "off", "false", "0")
-_gl = _os.environ.get("MUJOCO_GL")
-INVALID_MUJOCO_GL: str | None = None
-if _gl is not None and _gl.lower().strip() not in _GL_VALUES + _GL_OFF:
-    INVALID_MUJOCO_GL = _gl
-    _os.environ["MUJOCO_GL"] = "disable"
-_os.environ.setdefault("MUJOCO_GL", "egl")
 
-from octarm_mj.control.controller import Gains, TaskSpaceController  # noqa: E402
-from octarm_mj.control.observer import MomentumObserver, ObserverGains  # noqa: E402
-from octarm_mj.control.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask  # noqa: E402
-from octarm_mj.control.trajectory import ConfigPath, HoldPose, MinJerk, PaperPath  # noqa: E402
-from octarm_mj.control.vent import SectionVent  # noqa: E402
-from octarm_mj.model.dynamics import (  # noqa: E402
+from octarm_mj.control.controller import Gains, TaskSpaceController
+from octarm_mj.control.observer import MomentumObserver, ObserverGains
+from octarm_mj.control.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
+from octarm_mj.control.trajectory import ConfigPath, HoldPose, MinJerk, PaperPath
+from octarm_mj.control.vent import SectionVent
+from octarm_mj.model.dynamics import (
     bending_force,
     coriolis,
     damping_force,
@@ -32,10 +21,10 @@ from octarm_mj.model.dynamics import (  # noqa: E402
     gravity_force,
     mass_matrix,
 )
-from octarm_mj.model.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian  # noqa: E402
-from octarm_mj.model.params import ArmParams  # noqa: E402
-from octarm_mj.plant.analytic import SimLog, awgn, simulate  # noqa: E402
-from octarm_mj.plant.mujoco.hardware import (  # noqa: E402
+from octarm_mj.model.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
+from octarm_mj.model.params import ArmParams
+from octarm_mj.plant.analytic import SimLog, awgn, simulate
+from octarm_mj.plant.mujoco.hardware import (
     ctrl_from_tau,
     estimate,
     material_pose,
@@ -62,6 +51,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "INVALID_MUJOCO_GL",
     "ArmParams",
     "Cylinder",
     "EpisodeConfig",

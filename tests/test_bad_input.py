@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from _cli import refused
 
-import octarm_mj
 from octarm_mj.cli.run import main as run_main
 from octarm_mj.cli.sweep import main as sweep_main
+from octarm_mj.util import gl
 
 TIP = ["--scenario", "tip", "--duration", "0.3", "--quiet", "--no-video"]
 
@@ -128,7 +128,7 @@ SWEEP: list[tuple[str, list[str], list[str]]] = [
     ("sweep-scheduler-malformed", ["--scheduler", "not an address", "--samples", "2"], ["not an address"]),
 ]
 
-# (id, attributes of octarm_mj to set, argv, strings the error line must contain)
+# (id, attributes of octarm_mj.util.gl to set, argv, strings the error line must contain)
 ENV: list[tuple[str, dict[str, str], list[str], list[str]]] = [
     ("env-mujoco-gl", {"INVALID_MUJOCO_GL": "vulkan9"}, ["--scenario", "grasp"], ["MUJOCO_GL", "vulkan9"]),
 ]
@@ -176,7 +176,7 @@ def test_sweep_refuses(argv, needles, tmp_path, capsys):
 def test_run_refuses_a_bad_environment(attrs, argv, needles, tmp_path, capsys, monkeypatch):
     # octarm_mj reads MUJOCO_GL once, at import; the flag it sets is what the run consults.
     for k, v in attrs.items():
-        monkeypatch.setattr(octarm_mj, k, v)
+        monkeypatch.setattr(gl, k, v)
     monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
     out = tmp_path / "out"
     err = refused(run_main, [*argv, "--out", str(out)], capsys)

@@ -99,13 +99,13 @@ def test_measured_centre_reads_the_wrap_and_ignores_a_loose_tip(side):
     import numpy as np
 
     from octarm_mj.model.params import ArmParams
-    from octarm_mj.planning.planner import _arm_r, wrap_centre
+    from octarm_mj.planning.planner import arm_radius_at, wrap_centre
     from octarm_mj.plant.mujoco.hardware import arm_index, estimate, qpos_from_q
     from octarm_mj.plant.mujoco.mjcf import build_mjcf
     from octarm_mj.scenarios.carry.events import measured_centre
 
     P, R, u_c = replace(ArmParams(), radius=(0.024, 0.03, 0.03)), 0.04, 2.1  # r_arm 24 mm throughout
-    rho = R + float(_arm_r(P, np.array([0.5 * (u_c + 3.0)]))[0])
+    rho = R + float(arm_radius_at(P, np.array([0.5 * (u_c + 3.0)]))[0])
     q = np.array([0.30, 0.27, 0.33, 1.2, -2.5, side / rho])
     model = mujoco.MjModel.from_xml_string(build_mjcf(P, 10, "arm"))
     data = mujoco.MjData(model)

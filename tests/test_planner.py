@@ -21,7 +21,7 @@ from octarm_mj.planning.planner import (
     START_CLEAR_MIN,
     GraspObject,
     InfeasiblePlacement,
-    _arm_r,
+    arm_radius_at,
     clearance,
     plan_grasp,
     wrap_centre,
@@ -40,7 +40,7 @@ def _check(plan, obj):
     # u_c touches: its surface GAP clear of the cylinder's, its tangent along the surface
     x = pose(qt, plan.u_touch)
     c = np.array([obj.x, obj.y])
-    gap = math.dist(x[:2], c) - obj.radius - float(_arm_r(P, np.array([plan.u_touch]))[0])
+    gap = math.dist(x[:2], c) - obj.radius - float(arm_radius_at(P, np.array([plan.u_touch]))[0])
     assert abs(gap - GAP) < REACH_TOL
     radial = (x[:2] - c) / np.linalg.norm(x[:2] - c)
     assert abs(radial @ np.array([math.cos(x[2]), math.sin(x[2])])) < 1e-2
@@ -233,7 +233,7 @@ def test_wrap_centre_is_the_centre_of_a_hugging_tip_section(side, u_c):
     cylinder of radius rho - r_arm(u_m) hugged by it has that centre."""
     R = 0.04
     um = 0.5 * (u_c + 3.0)
-    rho = R + float(_arm_r(P, np.array([um]))[0])
+    rho = R + float(arm_radius_at(P, np.array([um]))[0])
     q = np.array([0.30, 0.27, 0.33, 1.2, -2.5, side / rho])
     for u in (2.0, 2.4, 3.0):
         x, y, psi = pose(q, u)
@@ -255,7 +255,7 @@ def test_wrap_centre_of_a_squeezing_tip_section_by_hand(side):
     (not the section's centre of curvature, which is 1 / |k3| < rho away)."""
     R, u_c = 0.035, 2.2
     um = 0.5 * (u_c + 3.0)
-    rho = R + float(_arm_r(P, np.array([um]))[0])
+    rho = R + float(arm_radius_at(P, np.array([um]))[0])
     s1, s2, s3 = 0.30, 0.28, 0.33
     k3 = 1.15 * side / rho
     f = um - 2.0

@@ -18,10 +18,11 @@ import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported
 # isort: split
 import mujoco
 
+from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.plant.analytic import awgn
 from octarm_mj.plant.mujoco.hardware import ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
 from octarm_mj.plant.mujoco.mjcf import build_mjcf
-from octarm_mj.plant.mujoco.plant_io import PlantIO, _pairwise_sum
+from octarm_mj.plant.mujoco.plant_io import PlantIO
 from octarm_mj.scenarios.grasp.contact import ContactFilter, arm_contacts, contact_arrays, normal_forces
 
 
@@ -31,7 +32,7 @@ def test_pairwise_sum_is_numpys_sum(n):
         -8, 3, 200
     )
     idx = np.random.default_rng(n + 2).choice(200, n, replace=False)
-    assert _pairwise_sum(a, idx) == a[idx].sum()
+    assert pairwise_sum(a, idx) == a[idx].sum()
 
 
 def _model(segments: int) -> mujoco.MjModel:

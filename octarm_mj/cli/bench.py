@@ -14,14 +14,16 @@ from typing import Any
 
 import numpy as np
 
-from octarm_mj import ArmParams, Gains, TaskSpaceController, coriolis, jacobian, mass_matrix, pose
 from octarm_mj.cli.bench_loop import loop_ratios
 from octarm_mj.control.adaptation import AdaptationGains
+from octarm_mj.control.controller import Gains, TaskSpaceController
 from octarm_mj.control.law import law_kernel as _law
 from octarm_mj.control.observer import ObserverGains
 from octarm_mj.control.subtasks import CurlSubtask, WeightedSubtask, ZeroSubtask
 from octarm_mj.control.trajectory import ConfigPath, HoldPose, PaperPath
-from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS, dynamics_terms
+from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS, coriolis, dynamics_terms, mass_matrix
+from octarm_mj.model.kinematics import jacobian, pose
+from octarm_mj.model.params import ArmParams
 from octarm_mj.plant.analytic import rk4_step
 
 

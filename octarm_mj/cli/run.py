@@ -238,11 +238,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         cfg = config_from_args(args)
-        import octarm_mj
+        from octarm_mj.util import gl
 
-        if octarm_mj.INVALID_MUJOCO_GL is not None and not args.no_video and info(cfg.scenario).scene:
+        if gl.INVALID_MUJOCO_GL is not None and not args.no_video and info(cfg.scenario).scene:
             raise ValueError(
-                f"MUJOCO_GL={octarm_mj.INVALID_MUJOCO_GL!r} is not a rendering backend; "
+                f"MUJOCO_GL={gl.INVALID_MUJOCO_GL!r} is not a rendering backend; "
                 "set MUJOCO_GL=egl (or osmesa) or use --no-video"
             )
         check = getattr(get(cfg.scenario), "check", None)

@@ -31,7 +31,7 @@ from numba import njit
 
 from octarm_mj.util.validation import check_q, check_qd, check_u
 
-__all__ = ["pose", "jacobian", "jacobian_dot", "backbone", "pose_jacobian"]
+__all__ = ["pose", "jacobian", "jacobian_dot", "backbone", "pose_jacobian", "many_point_kin"]
 
 _NSER = 20  # series terms for |phi| < 1: truncation < 1/21! ~ 2e-20
 
@@ -247,7 +247,7 @@ def split_u(u):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _many(q, qd, us):  # pragma: no cover - compiled
+def many_point_kin(q, qd, us):  # pragma: no cover - compiled
     # The rates come with every point (Jdot = 0 for qd = 0).
     n = us.shape[0]
     res = np.empty((n, 7, 6))
@@ -265,7 +265,7 @@ def _eval(q, u, qd=_NO_QD):
     uv, scalar = check_u(u)
     want = qd is not _NO_QD
     qdv = check_qd(qd) if want else np.zeros(6)
-    res = _many(qv, qdv, uv)
+    res = many_point_kin(qv, qdv, uv)
     return res, scalar
 
 

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["mat_mul", "mat_vec", "mat_mul_bt_rate", "right_inverse", "inv3", "sym3_eig_min"]
+__all__ = ["mat_mul", "mat_vec", "mat_mul_bt_rate", "right_inverse", "inv3", "sym3_eig_min", "pairwise_sum"]
 
 
 @njit(cache=True)
@@ -157,3 +157,32 @@ def sym3_eig_min(A):  # pragma: no cover - compiled
         if abs(step) < 1e-6 * p:
             lam -= step
     return lam
+
+
+@njit(cache=True)
+def pairwise_sum(a, idx):  # pragma: no cover - compiled
+    """sum(a[idx]) in numpy's order (pairwise, 8 accumulators) for len(idx) <= 128."""
+    n = idx.shape[0]
+    if n < 8:
+        s = 0.0
+        for i in range(n):
+            s += a[idx[i]]
+        return s
+    r0, r1, r2, r3 = a[idx[0]], a[idx[1]], a[idx[2]], a[idx[3]]
+    r4, r5, r6, r7 = a[idx[4]], a[idx[5]], a[idx[6]], a[idx[7]]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[idx[i]]
+        r1 += a[idx[i + 1]]
+        r2 += a[idx[i + 2]]
+        r3 += a[idx[i + 3]]
+        r4 += a[idx[i + 4]]
+        r5 += a[idx[i + 5]]
+        r6 += a[idx[i + 6]]
+        r7 += a[idx[i + 7]]
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s += a[idx[i]]
+        i += 1
+    return s

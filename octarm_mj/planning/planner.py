@@ -62,7 +62,16 @@ from octarm_mj.model.params import ArmParams
 from octarm_mj.planning.wrap import wrap_path
 from octarm_mj.plant.mujoco.mjcf import collision_radius
 
-__all__ = ["GraspObject", "GraspPlan", "InfeasiblePlacement", "clearance", "plan_grasp", "wrap_centre"]
+__all__ = [
+    "GraspObject",
+    "GraspPlan",
+    "InfeasiblePlacement",
+    "arm_radius_at",
+    "clearance",
+    "mid_arc_hug_radius",
+    "plan_grasp",
+    "wrap_centre",
+]
 
 R_RANGE = (0.025, 0.055)  # [m] supported cylinder radii
 MASS_RANGE = (0.05, 0.30)  # [kg]
@@ -155,7 +164,7 @@ class GraspPlan:
         return asdict(self)
 
 
-def _arm_r(p: ArmParams, u: np.ndarray) -> np.ndarray:
+def arm_radius_at(p: ArmParams, u: np.ndarray) -> np.ndarray:
     """Collision radius [m] at material coordinates u (rest geometry, as the MJCF's)."""
     sec = np.minimum(np.floor(u), 2).astype(int)
     l0 = np.asarray(p.rest_length)
@@ -170,7 +179,7 @@ def mid_arc_hug_radius(p: ArmParams, radius: float, u_c: float) -> float:
     """The hug's backbone radius [m] half-way along the wrap beyond the contact u_c:
     R + r_arm(u_m), u_m = (u_c + 3) / 2 (the tip section thins toward its end, so the hug
     there is tighter than at u_c)."""
-    return float(radius) + float(_arm_r(p, np.array([0.5 * (float(u_c) + 3.0)]))[0])
+    return float(radius) + float(arm_radius_at(p, np.array([0.5 * (float(u_c) + 3.0)]))[0])
 
 
 _US = np.linspace(0.0, 3.0, 241)
@@ -181,7 +190,7 @@ def clearance(p: ArmParams, q: np.ndarray, obj: Any, us: np.ndarray = _US) -> np
     (``us``, default 241 points over [0, 3]) of configuration q (6,); ``obj`` has the
     cylinder's centre ``x``, ``y`` and ``radius`` [m] (e.g. a :class:`GraspObject`)."""
     x = pose(q, us)
-    return np.hypot(x[:, 0] - obj.x, x[:, 1] - obj.y) - obj.radius - _arm_r(p, us)
+    return np.hypot(x[:, 0] - obj.x, x[:, 1] - obj.y) - obj.radius - arm_radius_at(p, us)
 
 
 def _size_wrap(p: ArmParams, obj: GraspObject, f0: float) -> tuple[float, float, float]:
@@ -190,14 +199,14 @@ def _size_wrap(p: ArmParams, obj: GraspObject, f0: float) -> tuple[float, float,
     s3_max = S3_MAX_FRACTION * p.max_length[2]
     f = f0
     for _ in range(3):  # rho depends (weakly) on u_c
-        rho = obj.radius + float(_arm_r(p, np.array([2.0 + f]))[0])
+        rho = obj.radius + float(arm_radius_at(p, np.array([2.0 + f]))[0])
         s3 = max(p.rest_length[2], WRAP_TARGET_RAD * rho / (1.0 - f))
         if s3 > s3_max:
             s3 = s3_max
             f = min(f0, max(0.02, 1.0 - WRAP_TARGET_RAD * rho / s3))
         else:
             f = f0
-    rho = obj.radius + float(_arm_r(p, np.array([2.0 + f]))[0])
+    rho = obj.radius + float(arm_radius_at(p, np.array([2.0 + f]))[0])
     if 1.0 / rho > p.max_curvature[2]:
         raise InfeasiblePlacement(
             "curvature limit",

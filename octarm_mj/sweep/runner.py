@@ -22,7 +22,6 @@ SCHEDULER_TIMEOUT_S = 5.0  # [s] to reach a --scheduler before giving up
 
 def episode_row(ep: dict[str, Any]) -> dict[str, Any]:
     """Run one drawn episode and return its results row (never raises)."""
-    import octarm_mj  # noqa: F401  (sets MUJOCO_GL before mujoco in a fresh worker)
     from octarm_mj.scenarios.base import run_episode
 
     t0 = time.perf_counter()

@@ -26,7 +26,7 @@ import numpy as np
 
 from octarm_mj.control.controller import TaskSpaceController
 from octarm_mj.model.kinematics import pose
-from octarm_mj.plant.analytic import save_log, warm_up
+from octarm_mj.plant.common import save_log, warm_up
 from octarm_mj.plant.mujoco.hardware import arm_index, estimate, material_pose, material_pose_gather
 from octarm_mj.plant.mujoco.plant_io import PlantIO
 from octarm_mj.plant.mujoco.stretches import DONE, MEASURE_ERROR, NON_FINITE_STATE, RAISED, WARNING

@@ -19,7 +19,8 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from octarm_mj.plant.analytic import _awgn_kernel
+from octarm_mj.model.linalg3 import pairwise_sum
+from octarm_mj.plant.common import awgn_kernel
 from octarm_mj.plant.mujoco.hardware import arm_index
 from octarm_mj.util.validation import all_finite
 
@@ -29,48 +30,19 @@ _BLOCK = 1024  # control steps of noise drawn at once
 
 
 @njit(cache=True)
-def _pairwise_sum(a, idx):  # pragma: no cover - compiled
-    """sum(a[idx]) in numpy's order (pairwise, 8 accumulators) for len(idx) <= 128."""
-    n = idx.shape[0]
-    if n < 8:
-        s = 0.0
-        for i in range(n):
-            s += a[idx[i]]
-        return s
-    r0, r1, r2, r3 = a[idx[0]], a[idx[1]], a[idx[2]], a[idx[3]]
-    r4, r5, r6, r7 = a[idx[4]], a[idx[5]], a[idx[6]], a[idx[7]]
-    i = 8
-    while i < n - n % 8:
-        r0 += a[idx[i]]
-        r1 += a[idx[i + 1]]
-        r2 += a[idx[i + 2]]
-        r3 += a[idx[i + 3]]
-        r4 += a[idx[i + 4]]
-        r5 += a[idx[i + 5]]
-        r6 += a[idx[i + 6]]
-        r7 += a[idx[i + 7]]
-        i += 8
-    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        s += a[idx[i]]
-        i += 1
-    return s
-
-
-@njit(cache=True)
 def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # pragma: no cover
     """Estimator (hardware.estimate) and, with ``noise``, the measured state."""
     for i in range(3):
-        s = L0[i] + _pairwise_sum(qpos, sq[i])
-        th = _pairwise_sum(qpos, hq[i])
-        sdot = _pairwise_sum(qvel, sd[i])
-        thd = _pairwise_sum(qvel, hd[i])
+        s = L0[i] + pairwise_sum(qpos, sq[i])
+        th = pairwise_sum(qpos, hq[i])
+        sdot = pairwise_sum(qvel, sd[i])
+        thd = pairwise_sum(qvel, hd[i])
         k = th / s
         q[i], q[3 + i] = s, k
         qd[i], qd[3 + i] = sdot, (thd - k * sdot) / s
     if noise:
-        _awgn_kernel(q, 2, ratio, z[:6], qm)
-        _awgn_kernel(qd, 2, ratio, z[6:], qdm)
+        awgn_kernel(q, 2, ratio, z[:6], qm)
+        awgn_kernel(qd, 2, ratio, z[6:], qdm)
     else:
         for i in range(6):  # element by element: no broadcasting (and its error path) to compile
             qm[i] = q[i]

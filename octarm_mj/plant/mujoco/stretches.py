@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, capture_unraisable, fused_step_address
-from octarm_mj.model.kinematics import _many
+from octarm_mj.model.kinematics import many_point_kin
 from octarm_mj.plant.mujoco.hardware import material_pose_gather
 from octarm_mj.plant.mujoco.plant_io import _actuate, _applied, _sense
 from octarm_mj.scenarios.grasp.events_compiled import grasp_row
@@ -176,7 +176,7 @@ def block_kernel(
                 if not (q[i] > 0.0):
                     bad = True
             if not bad:
-                res = _many(q, np.zeros(6), u_pose)
+                res = many_point_kin(q, np.zeros(6), u_pose)
                 o = np.empty(3)
                 for i in range(3):
                     o[i] = res[0, 0, i] - l_xmj[k, i]

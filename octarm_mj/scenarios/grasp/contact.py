@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from octarm_mj.model.params import ArmParams
-from octarm_mj.planning.planner import _arm_r
+from octarm_mj.planning.planner import arm_radius_at
 from octarm_mj.plant.mujoco.hardware import arm_index, material_pose
 
 __all__ = [
@@ -311,7 +311,7 @@ def _centre_geometry(params: ArmParams, n: int, u_c: float, radius: float) -> tu
     the hug's backbone radius R + r_arm(u) [m] at each (cached, read-only)."""
     us = 2.0 + (np.arange(n) + 0.5) / n
     us = us[us > u_c] if np.any(us > u_c) else us[-1:]
-    rho = radius + _arm_r(params, us)
+    rho = radius + arm_radius_at(params, us)
     us.flags.writeable = False
     rho.flags.writeable = False
     return us, rho

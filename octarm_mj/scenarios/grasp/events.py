@@ -28,13 +28,13 @@ from octarm_mj.control.controller import TaskSpaceController
 from octarm_mj.control.subtasks import CurlSubtask
 from octarm_mj.control.trajectory import HoldPose, ShiftedPath
 from octarm_mj.model.kinematics import pose
+from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.model.params import ArmParams
 from octarm_mj.planning.planner import WRAP_CURVATURE_CAP, mid_arc_hug_radius
 from octarm_mj.planning.wrap import CURL_FIXED, CURL_WEIGHTS
 from octarm_mj.plant.mujoco.hardware import estimate
 from octarm_mj.plant.mujoco.mjcf import Cylinder
 from octarm_mj.plant.mujoco.mjraw import RawContacts
-from octarm_mj.plant.mujoco.plant_io import _pairwise_sum
 from octarm_mj.plant.mujoco.stretches import MAX_BLOCK
 from octarm_mj.scenarios.grasp.contact import (
     ContactFilter,
@@ -214,7 +214,7 @@ class GraspEvents:
         self._window.add(pos, f)
         # f.sum() in numpy's own order, without numpy's per-call cost (<= 128 contacts)
         self._cf_room(1)
-        self._cf[self._ncf] = float(_pairwise_sum(self._f, self._idx[:m]) if m <= 128 else f.sum())
+        self._cf[self._ncf] = float(pairwise_sum(self._f, self._idx[:m]) if m <= 128 else f.sum())
         self._ncf += 1
         return pos
 

@@ -21,8 +21,8 @@ import math
 
 from numba import njit
 
+from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.plant.mujoco.mjraw import raw_arm_contacts
-from octarm_mj.plant.mujoco.plant_io import _pairwise_sum
 from octarm_mj.scenarios.grasp.contact import FORCE_MIN, window_add, window_wrap_deg
 from octarm_mj.scenarios.grasp.hold import (
     GRIP_MAX_NET,
@@ -103,7 +103,7 @@ def grasp_row(
     if m:
         st[MAX_PEN] = max(st[MAX_PEN], -dmin)
     window_add(wpos, wf, wcnt, wmeta, spos, sf, m)
-    cf[int(st[NCF])] = _pairwise_sum(sf, sidx[:m])
+    cf[int(st[NCF])] = pairwise_sum(sf, sidx[:m])
     st[NCF] += 1.0
     st[K] = k_new
     if ph == 0:
