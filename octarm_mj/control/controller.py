@@ -262,6 +262,29 @@ class TaskSpaceController:
             self._fused = FusedPlan.build(self)
         return self._fused
 
+    def compiled_plan(self) -> FusedPlan | None:
+        """The compiled step's plan of the current components (:class:`FusedPlan`, its
+        :attr:`~FusedPlan.args` what :func:`~octarm_mj.control.fused.fused_kernel` takes),
+        or None where a component needs the Python path or ``compiled`` is off. A caller
+        that runs the step itself (the MuJoCo loop's stretches) records each call with
+        :meth:`record_step`."""
+        return self._plan() if self.compiled else None
+
+    @property
+    def last_torque(self) -> np.ndarray:
+        """A copy of the last step's tau (6,) [N, N m^2]."""
+        return self._tau.copy()
+
+    @property
+    def last_step_singular(self) -> bool:
+        """Whether the last step was near a singularity (damped least squares)."""
+        return bool(self._info[16] > 0.0)
+
+    def record_step(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
+        """Record one step made through :meth:`compiled_plan` at controller time t [s],
+        with its desired pose xd (3,) and error e (3,): the call counts and ``state``."""
+        self._bookkeep(t, xd, e)
+
     def _bookkeep(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
         info = self._info
         singular = info[16] > 0.0

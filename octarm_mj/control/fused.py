@@ -21,15 +21,10 @@ place, so a controller may switch between the paths at any call.
 
 from __future__ import annotations
 
-import sys
-import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit, typeof, types
-from numba.extending import typeof_impl
+from numba import njit
 
 from octarm_mj.control.adaptation import adaptation_kernel, adapted_arrays_kernel
 from octarm_mj.control.integral import integral_update_kernel
@@ -40,11 +35,12 @@ from octarm_mj.control.subtasks import subtask_spec
 from octarm_mj.control.trajectory import NO_SHIFT, trajectory_kernel, trajectory_spec
 from octarm_mj.control.vent import vent_kernel
 from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS
+from octarm_mj.util.compiled import FunctionAddress, capture_unraisable, function_address
 from octarm_mj.util.validation import all_finite, bad_state
 
 __all__ = [
-    "FusedPlan", "capture_unraisable", "fused_kernel", "fused_step_address", "status_message", "STATUS_OK",
-    "NON_FINITE_TORQUE",
+    "FusedPlan", "StepArrays", "capture_unraisable", "fused_kernel", "fused_step_address", "status_message",
+    "STATUS_OK", "NON_FINITE_TORQUE",
 ]  # fmt: skip
 
 STATUS_OK = 0
@@ -53,19 +49,104 @@ NON_FINITE_STATE, NON_POSITIVE_LENGTH, PREDICTED_LENGTH, NON_FINITE_TORQUE = 1, 
 OBSERVER_ERROR, ADAPTATION_ERROR = 10, 20  # + the observer's own status (1 or 2)
 
 
+class ModelArrays(NamedTuple):
+    """The model's packed parameters (:attr:`ArmParams.arrays`), gravity and the Gauss
+    nodes and weights of its integrals."""
+
+    arr: np.ndarray
+    grav: np.ndarray
+    nodes: np.ndarray
+    weights: np.ndarray
+
+
+class GainArrays(NamedTuple):
+    """K_p, K_v (3, 3) and K_N (6, 6) of eqs. (10)-(11)."""
+
+    kp: np.ndarray
+    kv: np.ndarray
+    kn: np.ndarray
+
+
+class TrajectoryArrays(NamedTuple):
+    """The trajectory's kind, parameters and state (:func:`trajectory_spec`)."""
+
+    kind: np.ndarray
+    params: np.ndarray
+    state: np.ndarray
+
+
+class SubtaskArrays(NamedTuple):
+    """Up to :data:`MAX_PARTS` sub-task parts: their kinds, parameters and states."""
+
+    kinds: np.ndarray
+    p0: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+    s0: np.ndarray
+    s1: np.ndarray
+    s2: np.ndarray
+
+
+class ComponentArrays(NamedTuple):
+    """A component's parameters and state (integral, observer, vent)."""
+
+    params: np.ndarray
+    state: np.ndarray
+
+
+class AdaptationArrays(NamedTuple):
+    """The stiffness identification: the model's unadapted arrays, its parameters and
+    state, the identified factors rho (2, 3), which are frozen, and its observer."""
+
+    base: np.ndarray
+    params: np.ndarray
+    state: np.ndarray
+    rho: np.ndarray
+    frozen: np.ndarray
+    obs_params: np.ndarray
+    obs_state: np.ndarray
+
+
+class StepOutputs(NamedTuple):
+    """What one step writes: tau (6,), info (23,), obs (18,) as the law does, xd (3, 3)
+    the trajectory, qdd_cmd (6,), e (3,) the error to the trajectory."""
+
+    tau: np.ndarray
+    info: np.ndarray
+    obs: np.ndarray
+    xd: np.ndarray
+    qdd_cmd: np.ndarray
+    e: np.ndarray
+
+
+class StepArrays(NamedTuple):
+    """Everything :func:`fused_kernel` reads and writes besides (t, q, qd), by component.
+    ``cp`` = [lookahead h [s], predict (a previous call exists), section, fraction of the
+    task point, sigma_min, lambda_max, compensate G, compensate D, integral on, observer
+    on, identification on, vent on, the task inverse's W^-1 (6,)]."""
+
+    cp: np.ndarray
+    model: ModelArrays
+    gains: GainArrays
+    traj: TrajectoryArrays
+    sub: SubtaskArrays
+    integ: ComponentArrays
+    obs: ComponentArrays
+    adapt: AdaptationArrays
+    vent: ComponentArrays
+    out: StepOutputs
+
+
 @njit(cache=True)
-def fused_kernel(
-    t, q, qd, cp, arr, grav, nodes, weights, kp, kv, kn,
-    tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
-    ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
-    tau, info, obs, xd, qdd_cmd, e,
-):  # fmt: skip  # pragma: no cover - compiled
-    """One control step. cp = [lookahead h [s], predict (a previous call exists), section,
-    fraction of the task point, sigma_min, lambda_max, compensate G, compensate D,
-    integral on, observer on, identification on, vent on, the task inverse's W^-1 (6,)];
-    the other inputs are the components' arrays (see :class:`FusedPlan`). Writes tau (6,),
-    info (23,), obs (18,) as the law does, xd (3, 3) the trajectory, qdd_cmd (6,), e (3,)
-    the error to the trajectory; returns a status (0: fine)."""
+def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
+    """One step at t [s] on the measured q, qd (6,) and the components' arrays ``s``
+    (:class:`StepArrays`); writes ``s.out``, returns a status (0: fine)."""
+    cp, ad, o = s.cp, s.adapt, s.out
+    arr, grav, nodes, weights = s.model.arr, s.model.grav, s.model.nodes, s.model.weights
+    kp, kv, kn, ip, ist = s.gains.kp, s.gains.kv, s.gains.kn, s.integ.params, s.integ.state
+    op, ost, vp, vst = s.obs.params, s.obs.state, s.vent.params, s.vent.state
+    base, ap, ast, rho, frozen, aop, aost = ad.base, ad.params, ad.state, ad.rho, ad.frozen, ad.obs_params, ad.obs_state  # noqa: E501  # fmt: skip
+    tau, info, obs, xd, qdd_cmd, e = o.tau, o.info, o.obs, o.xd, o.qdd_cmd, o.e
     bad = bad_state(q, qd)
     if bad != 0:
         return bad
@@ -79,14 +160,15 @@ def fused_kernel(
         for i in range(3):
             if qv[i] <= 0:
                 return PREDICTED_LENGTH
-    trajectory_kernel(tk, tp, ts, t, xd)
+    trajectory_kernel(s.traj.kind, s.traj.params, s.traj.state, t, xd)
     has_integ, has_obs, has_adapt, has_vent = cp[8] != 0.0, cp[9] != 0.0, cp[10] != 0.0, cp[11] != 0.0
     x_set = xd[0].copy()
     if has_integ:
         for i in range(3):
             x_set[i] = xd[0, i] + ip[i] * ist[i]
     gg = np.empty((2, 6))
-    subtask_kernel(sk, sp0, sp1, sp2, s0, s1, s2, t, qv, qdv, gg)
+    sb = s.sub
+    subtask_kernel(sb.kinds, sb.p0, sb.p1, sb.p2, sb.s0, sb.s1, sb.s2, t, qv, qdv, gg)
     if has_adapt:
         a = np.empty_like(base)
         adapted_arrays_kernel(base, rho, a)
@@ -164,18 +246,22 @@ class FusedPlan:
                 self._shifts.append((par, shift))
         self.xd = np.empty((3, 3))
         self.e = np.empty(3)
-        self.args = (
-            self.cp, p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS,
-            ctrl._kp, ctrl._kv, ctrl._kn,
-            tr[0], tr[1], tr[2], kinds, params[0], params[1], params[2], states[0], states[1], states[2],
-            integ.params if integ else _NONE11, integ.state if integ else _NONE11,
-            ob.params if ob else _NONE39, ob.state if ob else _NONE39,
-            ad._base if ad else p.arrays, ad.params if ad else _NONE11, ad.state if ad else _NONE1,
-            ad.rho if ad else _NONE_RHO, ad.frozen if ad else _NONE_FROZEN,
-            ad.observer.params if ad else _NONE39, ad.observer.state if ad else _NONE39,
-            vent.params if vent else _NONE11, vent.state if vent else _NONE11,
-            ctrl._tau, ctrl._info, ctrl._obs, self.xd, ctrl._qdd_cmd, self.e,
-        )  # fmt: skip
+        self.args = StepArrays(
+            self.cp,
+            ModelArrays(p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS),
+            GainArrays(ctrl._kp, ctrl._kv, ctrl._kn),
+            TrajectoryArrays(tr[0], tr[1], tr[2]),
+            SubtaskArrays(kinds, params[0], params[1], params[2], states[0], states[1], states[2]),
+            ComponentArrays(integ.params, integ.state) if integ else ComponentArrays(_NONE11, _NONE11),
+            ComponentArrays(ob.params, ob.state) if ob else ComponentArrays(_NONE39, _NONE39),
+            AdaptationArrays(
+                ad._base, ad.params, ad.state, ad.rho, ad.frozen, ad.observer.params, ad.observer.state
+            )
+            if ad
+            else AdaptationArrays(p.arrays, _NONE11, _NONE1, _NONE_RHO, _NONE_FROZEN, _NONE39, _NONE39),
+            ComponentArrays(vent.params, vent.state) if vent else ComponentArrays(_NONE11, _NONE11),
+            StepOutputs(ctrl._tau, ctrl._info, ctrl._obs, self.xd, ctrl._qdd_cmd, self.e),
+        )
 
     @staticmethod
     def build(ctrl: Any) -> FusedPlan | None:
@@ -193,84 +279,14 @@ class FusedPlan:
         self.cp[1] = 1.0 if predict else 0.0
         for par, shift in self._shifts:
             par[38:44] = shift  # a weighted part's trajectory shift, as steered
-        return int(fused_kernel(t, q, qd, *self.args))
+        return int(fused_kernel(t, q, qd, self.args))
 
 
-class StepAddress(types.WrapperAddressProtocol):
-    """One compiled overload of :func:`fused_kernel` as a first-class function: the
-    address of its C wrapper and its signature (numba's wrapper address protocol)."""
-
-    def __init__(self, address: int, signature: Any) -> None:
-        self._address, self._signature = address, signature
-        self.numba_type = types.FunctionType(signature)
-
-    def __wrapper_address__(self) -> int:
-        return self._address
-
-    def signature(self) -> Any:
-        return self._signature
-
-
-@typeof_impl.register(StepAddress)
-def _typeof_step_address(val: StepAddress, c: Any) -> Any:
-    """Its numba type, built once: numba's own typeof for the protocol builds a
-    FunctionType from the signature at every call of a kernel that takes it (about
-    0.1 ms for this signature, once per compiled stretch of the MuJoCo loop)."""
-    return val.numba_type
-
-
-_ADDRESSES: dict[tuple, StepAddress] = {}
-
-
-def fused_step_address(args: tuple) -> StepAddress:
+def fused_step_address(args: tuple) -> FunctionAddress:
     """:func:`fused_kernel` for the types of ``args`` (t, q, qd, then
-    :attr:`FusedPlan.args`), compiled or loaded from numba's cache once per process, as
-    a first-class function. A compiled caller that takes it as an argument calls it
-    through its address; calling the kernel by name would link a copy of it into the
-    caller's module, which numba optimizes again (seconds of compile time). An exception
-    raised inside a call made this way does not propagate: numba hands it to
-    ``sys.unraisablehook`` and the call returns 0 (:class:`~octarm_mj.plant.mujoco.stretches.Blocks`
-    catches it there)."""
-    tys = tuple(typeof(a) for a in args)
-    found = _ADDRESSES.get(tys)
-    if found is None:
-        if tys not in fused_kernel.overloads:
-            fused_kernel.compile(tys)
-        cres: Any = fused_kernel.overloads[tys]
-        address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
-        found = _ADDRESSES[tys] = StepAddress(address, cres.signature)
-    return found
-
-
-_CAPTURE = threading.local()  # this thread's list while capture_unraisable is active
-_PREVIOUS_HOOK: Any = None
-
-
-def _unraisable(u: Any) -> None:
-    """sys.unraisablehook while installed: into this thread's capture list, if any; else
-    to the hook it replaced."""
-    into = getattr(_CAPTURE, "into", None)
-    if into is not None:
-        into.append(u.exc_value)
-    elif _PREVIOUS_HOOK is not None:
-        _PREVIOUS_HOOK(u)
-
-
-@contextmanager
-def capture_unraisable(into: list) -> Iterator[None]:
-    """Within the block, exceptions handed to ``sys.unraisablehook`` on this thread (those
-    raised inside a call through :func:`fused_step_address`) are appended to ``into``
-    instead of printed; other threads' go to the hook as before. The first use installs a
-    hook that forwards everything else to the one it replaced."""
-    global _PREVIOUS_HOOK
-    if sys.unraisablehook is not _unraisable:
-        _PREVIOUS_HOOK, sys.unraisablehook = sys.unraisablehook, _unraisable
-    outer = getattr(_CAPTURE, "into", None)
-    _CAPTURE.into = into
-    try:
-        yield
-    finally:
-        _CAPTURE.into = outer
+    :attr:`FusedPlan.args`) as a first-class function
+    (:func:`~octarm_mj.util.compiled.function_address`)."""
+    return function_address(fused_kernel, args)
 
 
 def status_message(ctrl: Any, status: int, t: float, q: np.ndarray, qd: np.ndarray) -> str:

@@ -63,15 +63,9 @@ from octarm_mj.planning.wrap import wrap_path
 from octarm_mj.plant.mujoco.mjcf import collision_radius
 
 __all__ = [
-    "GraspObject",
-    "GraspPlan",
-    "InfeasiblePlacement",
-    "arm_radius_at",
-    "clearance",
-    "mid_arc_hug_radius",
-    "plan_grasp",
-    "wrap_centre",
-]
+    "GraspObject", "GraspPlan", "InfeasiblePlacement", "arm_radius_at", "clearance", "mid_arc_hug_radius",
+    "plan_grasp", "wrap_centre",
+]  # fmt: skip
 
 R_RANGE = (0.025, 0.055)  # [m] supported cylinder radii
 MASS_RANGE = (0.05, 0.30)  # [kg]

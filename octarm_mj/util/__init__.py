@@ -1,5 +1,7 @@
 """Utilities below every layer: argument checks shared by the numeric modules
-(:mod:`.validation`) and the signal handling of long runs (:mod:`.interrupt`).
+(:mod:`.validation`), the signal handling of long runs (:mod:`.interrupt`), the offscreen
+GL backend's choice before mujoco is imported (:mod:`.gl`), and compiled functions handed
+to compiled callers as first-class arguments (:mod:`.compiled`).
 
-Owns nothing of the arm. Imports no other part of the package.
+Owns nothing of the arm. It may import no other part of the package.
 """

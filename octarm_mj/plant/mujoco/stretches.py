@@ -26,16 +26,29 @@ from typing import Any, Protocol
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, capture_unraisable, fused_step_address
-from octarm_mj.model.kinematics import many_point_kin
-from octarm_mj.plant.mujoco.hardware import material_pose_gather
-from octarm_mj.plant.mujoco.plant_io import _actuate, _applied, _sense
-from octarm_mj.scenarios.grasp.events_compiled import grasp_row
+from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, fused_step_address
+from octarm_mj.plant.mujoco.plant_io import _sense
+from octarm_mj.plant.mujoco.rows import (
+    NO_HOOK_ARGS,
+    CompiledHook,
+    IoArrays,
+    LogArrays,
+    MjArrays,
+    PoseArrays,
+    RunArgs,
+    actuate_row,
+    log_state,
+    log_task,
+    measured_pose,
+    no_row_hook,
+    warned,
+)  # fmt: skip
+from octarm_mj.util.compiled import capture_unraisable, function_address
 from octarm_mj.util.validation import all_finite
 
 from .mjraw import ARENA_GUARD, CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
 
-__all__ = ["MAX_BLOCK", "Blocks", "QuietHook", "block_kernel"]
+__all__ = ["MAX_BLOCK", "Blocks", "CompiledHook", "QuietHook", "block_kernel", "no_row_hook"]
 
 MAX_BLOCK = 50  # control steps per compiled call at most (Ctrl-C and progress stay responsive)
 # block_kernel's stop codes (>= 0: the controller's status of the step it stopped at)
@@ -55,92 +68,42 @@ class QuietHook(Protocol):
 
 @njit(cache=True)
 def block_kernel(
-    step, fstep, clock, tspec, tspec_ptr, m_ptr, d_ptr, n_sub, h, k0, k1, n,
-    t_stop, t_now, t0_sim, measured, step_last, sensed,
-    qpos, qvel, ctrl_all, act, warn, warn0,
-    hq, sq, hd, sd, L0, noise, ratio, z, zk,
-    q, qd, qm, qdm, lo, hi, c, tau_app, obs_state, ad_state,
-    xpos, point_body, hinge_qpos, u_pose,
-    l_qpos, l_qvel, l_ctrl, l_qhat, l_qdhat, l_qmeas, l_tau, l_x, l_xd, l_e, l_eN, l_xmj, l_u, l_sing,
-    cp, arr, grav, nodes, weights, kp, kv, kn,
-    tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
-    ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
-    tau, info, obs, xd, qdd_cmd, e, out,
-    ev_on, st, ncon, cptr, eptr, lay, cid, mask, elliptic, spos, sf, sidx,
-    wpos, wf, wcnt, wmeta, cf, xfrc, cyl,
-):  # fmt: skip  # pragma: no cover - compiled
-    """Control steps k0 .. k1 - 1 of run_mujoco, fewer where one stops it: no row at or
-    after MuJoCo time ``t_stop`` [s], and row n gets no physics step. Each row: sense, the
-    compiled control step, actuate, log, ``n_sub`` calls ``step(m_ptr, d_ptr)``.
-    ``t_now``: MuJoCo's time at row k0 [s] (advanced by ``h`` per physics step, as MuJoCo
-    does). ``measured``: the integral's measured pose is updated. ``step_last``: step
-    after row k1 - 1 too. ``sensed``: the caller has sensed row k0 (q, qd, qm, qdm hold
-    it; the noise rows start at row k0 + 1). ``obs_state`` / ``ad_state``: the observers'
-    states told the applied torque (size 1: none). ``warn0``: the counters at the run's
-    start. With ``ev_on``, the grasp's hook runs first in each row
-    (:func:`~octarm_mj.scenarios.grasp.events_compiled.grasp_row`, its arrays the last
-    arguments; its hold test takes the wrap angle itself every 10th row, handing the row
-    back only while the centre feedback steers).
+    step, fstep, clock, hook, hook_args, r, mj, io, pose, lg, s, out
+):  # pragma: no cover - compiled
+    """Control steps r.k0 .. r.k1 - 1 of run_mujoco, fewer where one stops it: no row at
+    or after MuJoCo time ``r.t_stop`` [s], and row r.n gets no physics step. Each row:
+    the scenario's ``hook(t, hook_args)`` (True: hand the row back), sense, the
+    controller's compiled step ``fstep(t, qm, qdm, s)`` (a first-class function on its
+    :class:`~octarm_mj.control.fused.StepArrays`), actuate, log, ``r.n_sub`` calls
+    ``step(m_ptr, d_ptr)``. ``r``, ``mj``, ``io``, ``pose``, ``lg``: :class:`RunArgs`,
+    :class:`MjArrays`, :class:`IoArrays`, :class:`PoseArrays`, :class:`LogArrays`.
 
     Writes out = [rows logged, MuJoCo time after them, singular steps, MuJoCo time of the
-    last row begun, wall time in ``step`` [s]] (``clock(CLOCK_MONOTONIC, tspec_ptr)``
-    fills ``tspec``, the timespec at that address). Returns DONE; WARNING (a counter
-    differs from warn0 after the row's physics step); NON_FINITE_STATE (the step left
-    qpos or qvel non-finite); HANDBACK (the grasp's hook handed the row, not logged, to
-    Python); AT_STOP_TIME (the row is at or after ``t_stop``); MEASURE_ERROR (the
-    measured pose failed; the row not logged); RAISED (``fstep``, the controller's
-    compiled step as a first-class function, raised at that row, not logged); or the
-    controller's status at the row it stopped at (that row not logged)."""
-    n_sing = 0
-    k = k0
-    t = t_now
-    t_row = t_now
-    phys = 0.0
-    code = DONE
-    while k < k1:
-        if not (t < t_stop):
+    last row begun, wall time in ``step`` [s]] (``clock`` fills ``r.tspec``). Returns
+    DONE; WARNING (a counter differs from warn0 after the row's physics step);
+    NON_FINITE_STATE (the step left qpos or qvel non-finite); HANDBACK (the hook handed
+    the row, not logged, to Python); AT_STOP_TIME (the row is at or after ``t_stop``);
+    MEASURE_ERROR (the measured pose failed; the row not logged); RAISED (``fstep``
+    raised at that row, not logged); or the controller's status at the row it stopped at
+    (that row not logged)."""
+    info, e, tau = s.out.info, s.out.e, s.out.tau
+    n_sing, k, t, t_row, phys, code = 0, r.k0, r.t_now, r.t_now, 0.0, DONE
+    while k < r.k1:
+        if not (t < r.t_stop):
             code = AT_STOP_TIME
             break
-        if ev_on and grasp_row(
-            t,
-            st,
-            ncon,
-            cptr,
-            eptr,
-            lay,
-            cid,
-            mask,
-            elliptic,
-            spos,
-            sf,
-            sidx,
-            wpos,
-            wf,
-            wcnt,
-            wmeta,
-            cf,
-            xpos,
-            xfrc,
-            cyl,
-        ):
+        if hook(t, hook_args):
             code = HANDBACK
             break
         t_row = t
-        if not (sensed and k == k0):  # (else the caller has sensed row k0)
-            if noise:
-                row = z[zk + (k - k0) - (1 if sensed else 0)]
-            else:
-                row = q
-            _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, row, q, qd, qm, qdm)
-        if k > k0:
-            cp[1] = 1.0  # the previous step succeeded: lookahead may use its acceleration
+        if not (r.sensed and k == r.k0):  # (else the caller has sensed row k0)
+            row = io.z[io.zk + (k - r.k0) - (1 if r.sensed else 0)] if io.noise else io.q
+            _sense(mj.qpos, mj.qvel, io.hq, io.sq, io.hd, io.sd, io.L0, io.noise, io.ratio, row,
+                   io.q, io.qd, io.qm, io.qdm)  # fmt: skip
+        if k > r.k0:
+            s.cp[1] = 1.0  # the previous step succeeded: lookahead may use its acceleration
         e[0] = math.nan  # fstep writes e last: still NaN after a return of 0, it raised
-        status = fstep(
-            t - t0_sim, qm, qdm, cp, arr, grav, nodes, weights, kp, kv, kn,
-            tk, tp, ts, sk, sp0, sp1, sp2, s0, s1, s2,
-            ip, ist, op, ost, base, ap, ast, rho, frozen, aop, aost, vp, vst,
-            tau, info, obs, xd, qdd_cmd, e,
-        )  # fmt: skip
+        status = fstep(t - r.t0_sim, io.qm, io.qdm, s)
         if status == STATUS_OK and not (e[0] == e[0]):
             code = RAISED
             break
@@ -151,81 +114,30 @@ def block_kernel(
             break
         if info[16] > 0.0:
             n_sing += 1
-        _actuate(qm, tau, lo, hi, c)
-        for i in range(act.shape[0]):
-            ctrl_all[act[i]] = c[i]
-        _applied(qm, c, tau_app)
-        if obs_state.shape[0] > 1:
-            for i in range(6):
-                obs_state[20 + i] = tau_app[i]
-        if ad_state.shape[0] > 1:
-            for i in range(6):
-                ad_state[20 + i] = tau_app[i]
-        for i in range(3):
-            l_x[k, i] = info[i]
-            l_xd[k, i] = xd[0, i]
-            l_e[k, i] = e[i]
-        for i in range(6):
-            l_eN[k, i] = info[9 + i]
-        material_pose_gather(xpos, qpos, point_body, hinge_qpos, u_pose, l_xmj[k : k + 1])
-        if measured:
-            # The integral's measured pose: MuJoCo's, plus the sensor noise as the
-            # controller's own pose carries it (TaskIntegral.measure of pose(q) - x_mj).
-            bad = False
-            for i in range(3):
-                if not (q[i] > 0.0):
-                    bad = True
-            if not bad:
-                res = many_point_kin(q, np.zeros(6), u_pose)
-                o = np.empty(3)
-                for i in range(3):
-                    o[i] = res[0, 0, i] - l_xmj[k, i]
-                    if not math.isfinite(o[i]):
-                        bad = True
-            if bad:
-                code = MEASURE_ERROR
-                break
-            if ist[10] == 0.0:
-                for i in range(3):
-                    ist[7 + i] = o[i]
-                ist[10] = 1.0
-            for i in range(3):
-                ist[4 + i] = o[i]
-        l_u[k] = u_pose[0]
-        l_sing[k] = info[16] > 0.0
-        for i in range(qpos.shape[0]):
-            l_qpos[k, i] = qpos[i]
-        for i in range(qvel.shape[0]):
-            l_qvel[k, i] = qvel[i]
-        for i in range(ctrl_all.shape[0]):
-            l_ctrl[k, i] = ctrl_all[i]
-        for i in range(6):
-            l_qhat[k, i] = q[i]
-            l_qdhat[k, i] = qd[i]
-            l_qmeas[k, i] = qm[i]
-            l_tau[k, i] = tau[i]
-        if k == n or (k == k1 - 1 and not step_last):
+        actuate_row(io, mj, tau)
+        log_task(k, mj, s, pose, lg)
+        if r.measured and not measured_pose(io.q, pose.u_pose, lg.x_mj[k], s.integ.state):
+            code = MEASURE_ERROR
+            break
+        log_state(k, mj, io, s, pose, lg)
+        if k == r.n or (k == r.k1 - 1 and not r.step_last):
             k += 1
             break
-        clock(CLOCK_MONOTONIC, tspec_ptr)
-        c0 = tspec[0] + 1e-9 * tspec[1]
-        for _ in range(n_sub):
-            step(m_ptr, d_ptr)
-            t += h
-        clock(CLOCK_MONOTONIC, tspec_ptr)
-        phys += (tspec[0] + 1e-9 * tspec[1]) - c0
+        clock(CLOCK_MONOTONIC, r.tspec_ptr)
+        c0 = r.tspec[0] + 1e-9 * r.tspec[1]
+        for _ in range(r.n_sub):
+            step(r.m_ptr, r.d_ptr)
+            t += r.h
+        clock(CLOCK_MONOTONIC, r.tspec_ptr)
+        phys += (r.tspec[0] + 1e-9 * r.tspec[1]) - c0
         k += 1
-        changed = False
-        for i in range(warn.shape[0]):
-            if warn[i] != warn0[i]:
-                changed = True
-        if changed:
+        if warned(mj.warn, r.warn0):
             code = WARNING
             break
-        if not (all_finite(qpos) and all_finite(qvel)):
+        if not (all_finite(mj.qpos) and all_finite(mj.qvel)):
             code = NON_FINITE_STATE
             break
-    out[0], out[1], out[2], out[3], out[4] = k - k0, t, n_sing, t_row, phys
+    out[0], out[1], out[2], out[3], out[4] = k - r.k0, t, n_sing, t_row, phys
     return code
 
 
@@ -242,10 +154,13 @@ class Blocks:
         self.act = np.ascontiguousarray(ix.act, dtype=np.int64)
         self.warn = data.warning.number  # a view of MuJoCo's counters
         self.warn0 = self.warn.copy()  # the run's own start: any change hands over to Python
-        self.point_body = np.ascontiguousarray(ix.point_body)
-        self.hinge_qpos = np.ascontiguousarray(ix.hinge_qpos)
         self.u_pose = np.zeros(1)
-        self.logs = tuple(log[key] for key in _LOG_KEYS) + (u_arr, sing)
+        self.pose = PoseArrays(
+            np.ascontiguousarray(ix.point_body), np.ascontiguousarray(ix.hinge_qpos), self.u_pose
+        )
+        self.logs = LogArrays(**{key: log[key] for key in _LOG_KEYS}, u=u_arr, singular=sing)
+        self.mj = MjArrays(data.qpos, data.qvel, data.ctrl, self.act, self.warn, data.xpos)
+        self.no_hook = CompiledHook(function_address(no_row_hook, (0.0, NO_HOOK_ARGS)), NO_HOOK_ARGS)
         self.out = np.zeros(5)
         self.clock = clock_function()
         self.ts = np.zeros(2, dtype=np.int64)
@@ -282,7 +197,7 @@ class Blocks:
         k: int,
         k1: int,
         t_stop: float,
-        events: tuple | None = None,
+        hook: CompiledHook | None = None,
         *,
         step: bool = True,
         sensed: bool = False,
@@ -290,9 +205,10 @@ class Blocks:
         """Rows k .. k1 - 1 (fewer: see :func:`block_kernel`); returns (rows logged, code),
         or None when the controller's components need the Python path (a component of
         the user's own, a steered trajectory shift).
-        ``events``: the grasp hook's arrays (GraspEvents.compiled_events) or None."""
+        ``hook``: the scenario's compiled per-row work (its ``compiled_events(data)``), or
+        None."""
         c = self.controller
-        plan = c._plan() if c.compiled else None
+        plan = c.compiled_plan()
         integ = c.integral
         if plan is None or plan._shifts:
             return None
@@ -311,19 +227,22 @@ class Blocks:
         # until the caller has recorded the rows (clears in_call), a Ctrl-C keeps them too
         self.k_start, self.in_call = k, True
         if plan is not self._plan:
-            self._plan, self._fstep = plan, fused_step_address((0.0, io.qm, io.qdm, *plan.args))
-        raised: list[BaseException | None] = []  # (see fused.fused_step_address)
+            self._plan, self._fstep = plan, fused_step_address((0.0, io.qm, io.qdm, plan.args))
+        hook = hook if hook is not None else self.no_hook
+        r = RunArgs(
+            self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1], self.n_sub, self.h, k, k1, self.n, t_stop,
+            t_now, self.t0_sim, integ is not None and integ.measured, step, sensed, self.warn0,
+        )  # fmt: skip
+        ioa = IoArrays(
+            hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk, io.q, io.qd, io.qm, io.qdm, io.lo, io.hi,
+            io.ctrl, io.tau_applied, ob.state if ob is not None else _NONE,
+            ad.observer.state if ad is not None else _NONE,
+        )  # fmt: skip
+        raised: list[BaseException | None] = []  # (see util.compiled.function_address)
         with capture_unraisable(raised):
-            code = block_kernel(  # type: ignore[call-arg]
-                self.step, self._fstep, self.clock, self.ts, self.ts_ptr, self.ptrs[0], self.ptrs[1],
-                self.n_sub, self.h, k, k1, self.n, t_stop, t_now,
-                self.t0_sim, integ is not None and integ.measured, step, sensed,
-                d.qpos, d.qvel, d.ctrl, self.act, self.warn, self.warn0,
-                hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk,
-                io.q, io.qd, io.qm, io.qdm, io.lo, io.hi, io.ctrl, io.tau_applied,
-                ob.state if ob is not None else _NONE, ad.observer.state if ad is not None else _NONE,
-                d.xpos, self.point_body, self.hinge_qpos, self.u_pose, *self.logs, *plan.args, self.out,
-                events is not None, *(events if events is not None else _NO_EVENTS),
+            code = block_kernel(
+                self.step, self._fstep, self.clock, hook.fn, hook.args, r, self.mj, ioa, self.pose,
+                self.logs, plan.args, self.out,
             )  # fmt: skip
         rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
         self.physics_s += float(self.out[4])
@@ -334,22 +253,7 @@ class Blocks:
             self.raised = raised[0] if raised and raised[0] is not None else RuntimeError("the step failed")
         touched = rows + (1 if code >= 0 or code in (MEASURE_ERROR, RAISED) else 0)
         io.consume(touched - (1 if sensed and touched > 0 else 0))
-        c.used_compiled = True
-        if (code >= 0 and code != NON_FINITE_TORQUE) or code == RAISED:  # the failed call kept no record
-            c.n_calls += rows
-            c.n_singular += n_sing
-        elif rows or code in (NON_FINITE_TORQUE, MEASURE_ERROR):
-            # One record per call, as torque() keeps it: the counts, and the state of the last.
-            extra = code in (NON_FINITE_TORQUE, MEASURE_ERROR)
-            called = rows + (1 if extra else 0)
-            singular_last = bool(c._info[16] > 0.0)
-            c.n_calls += called - 1
-            c.n_singular += n_sing - int(singular_last)
-            t_last = t_end if extra else self._last_row_time(k, rows, t_end)
-            t_ctrl = t_last - self.t0_sim
-            if c.lookahead > 0.0 and c.n_calls > 0:
-                t_ctrl += c.lookahead
-            c._bookkeep(t_ctrl, plan.xd[0], plan.e)
+        self._book(plan, k, rows, code, n_sing, t_end)
         self.t_row = self._last_row_time(k, rows, t_end)
         self.t_after = t_end
         if code >= 0:
@@ -357,6 +261,26 @@ class Blocks:
         if code == MEASURE_ERROR:
             self._measure_row = k + rows
         return rows, code
+
+    def _book(self, plan: Any, k: int, rows: int, code: int, n_sing: int, t_end: float) -> None:
+        """The controller's record of a stretch's calls, as torque() keeps it: the counts,
+        and the state of the last call."""
+        c = self.controller
+        c.used_compiled = True
+        if (code >= 0 and code != NON_FINITE_TORQUE) or code == RAISED:  # the failed call kept no record
+            c.n_calls += rows
+            c.n_singular += n_sing
+        elif rows or code in (NON_FINITE_TORQUE, MEASURE_ERROR):
+            extra = code in (NON_FINITE_TORQUE, MEASURE_ERROR)
+            called = rows + (1 if extra else 0)
+            singular_last = c.last_step_singular
+            c.n_calls += called - 1
+            c.n_singular += n_sing - int(singular_last)
+            t_last = t_end if extra else self._last_row_time(k, rows, t_end)
+            t_ctrl = t_last - self.t0_sim
+            if c.lookahead > 0.0 and c.n_calls > 0:
+                t_ctrl += c.lookahead
+            c.record_step(t_ctrl, plan.xd[0], plan.e)
 
     def warm(self) -> None:
         """Compile the kernel (a stretch of no rows) before the run is timed."""
@@ -372,7 +296,7 @@ class Blocks:
 
         k, c = self._measure_row, self.controller
         try:
-            c.integral.measure(pose(self.io.q, c.u) - self.logs[_LOG_KEYS.index("x_mj")][k])
+            c.integral.measure(pose(self.io.q, c.u) - self.logs.x_mj[k])
         except ValueError as exc:
             return str(exc)
         return "the measured pose could not be computed"
@@ -389,9 +313,3 @@ class Blocks:
 
 _LOG_KEYS = ("qpos", "qvel", "ctrl", "q_hat", "qd_hat", "q_meas", "tau", "x", "x_d", "e", "e_N", "x_mj")
 _NONE = np.zeros(1)
-_NO_EVENTS = (
-    np.zeros(1), np.zeros(1, np.int32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(6, np.int64),
-    0, np.zeros(1, bool), False, np.zeros((1, 3)), np.zeros(1), np.zeros(1, np.int64),
-    np.zeros((1, 1, 3)), np.zeros((1, 1)), np.zeros(1, np.int64), np.zeros(2, np.int64), np.zeros(1),
-    np.zeros((1, 6)), 0,
-)  # fmt: skip

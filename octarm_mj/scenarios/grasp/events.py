@@ -35,6 +35,7 @@ from octarm_mj.planning.wrap import CURL_FIXED, CURL_WEIGHTS
 from octarm_mj.plant.mujoco.hardware import estimate
 from octarm_mj.plant.mujoco.mjcf import Cylinder
 from octarm_mj.plant.mujoco.mjraw import RawContacts
+from octarm_mj.plant.mujoco.rows import CompiledHook
 from octarm_mj.plant.mujoco.stretches import MAX_BLOCK
 from octarm_mj.scenarios.grasp.contact import (
     ContactFilter,
@@ -54,9 +55,12 @@ from octarm_mj.scenarios.grasp.events_compiled import (
     NCF,
     STATE_SIZE,
     WRAP_MIN,
+    GraspRowArrays,
     K,
+    grasp_hook,
 )
 from octarm_mj.scenarios.grasp.hold import G, GripTest, hold_force, planar_distance, push
+from octarm_mj.util.compiled import function_address
 
 __all__ = ["APPROACH", "DONE", "GRIP", "HOLD", "PHASES", "WRAP", "GraspEvents"]
 
@@ -76,7 +80,7 @@ class GraspEvents:
     force (the hold test's push) [N].
     """
 
-    # the phases whose steps the compiled stretches may take (events_compiled.grasp_row)
+    # the phases whose steps the compiled stretches may take (events_compiled.grasp_hook)
     COMPILED_PHASES: tuple[int, ...] = (APPROACH, WRAP, HOLD, GRIP)
 
     def __init__(
@@ -137,10 +141,10 @@ class GraspEvents:
             cf[: self._ncf] = self._cf[: self._ncf]
             self._cf = cf
 
-    def compiled_events(self, data: mujoco.MjData) -> tuple | None:
-        """The arrays of :func:`~octarm_mj.scenarios.grasp.events_compiled.grasp_row` for one
-        compiled stretch of the loop (the state packed into them), or None where the
-        stretch cannot take this hook's steps (a phase outside ``COMPILED_PHASES``, a
+    def compiled_events(self, data: mujoco.MjData) -> CompiledHook | None:
+        """The hook of one compiled stretch of the loop (:func:`~octarm_mj.scenarios.grasp.
+        events_compiled.grasp_hook` on its arrays, the state packed into them), or None where
+        the stretch cannot take this hook's steps (a phase outside ``COMPILED_PHASES``, a
         subclass that does not declare them, MuJoCo's struct not readable, the grip test
         while the centre feedback steers the held point). Call
         :meth:`compiled_done` after the stretch."""
@@ -182,11 +186,12 @@ class GraspEvents:
         )
         self._cf_room(MAX_BLOCK + 1)
         f, w = self._filter, self._window
-        return (
+        args = GraspRowArrays(
             st, raw.ncon, raw.contact, raw.efc_force, raw.lay, f.cylinder, f.arm, f.elliptic,
             self._pos, self._f, self._idx, w.pos, w.f, w.cnt, w.meta, self._cf,
-            data.xfrc_applied, self.cyl_body,
+            data.xpos, data.xfrc_applied, self.cyl_body,
         )  # fmt: skip
+        return CompiledHook(function_address(grasp_hook, (0.0, args)), args)
 
     def compiled_done(self) -> None:
         """Take back the state a compiled stretch advanced."""

@@ -18,7 +18,9 @@ The hook's state travels as one float array (:data:`STATE_SIZE`; indices below).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
 from octarm_mj.model.linalg3 import pairwise_sum
@@ -34,7 +36,7 @@ from octarm_mj.scenarios.grasp.hold import (
     planar_distance_xy,
 )
 
-__all__ = ["HOLD_EVERY", "STATE_SIZE", "grasp_row"]
+__all__ = ["HOLD_EVERY", "STATE_SIZE", "GraspRowArrays", "grasp_hook", "grasp_row"]
 
 HOLD_EVERY = 10  # in the hold test, every this many calls: the wrap angle and (in Python) the centre feedback
 
@@ -118,3 +120,42 @@ def grasp_row(
         xfrc[cyl, 0] = fx
         xfrc[cyl, 1] = fy
     return False
+
+
+class GraspRowArrays(NamedTuple):
+    """What :func:`grasp_row` reads and writes: the hook's state (:data:`STATE_SIZE`),
+    MuJoCo's contacts as :class:`~octarm_mj.plant.mujoco.mjraw.RawContacts` reads them
+    (ncon, the contact and efc_force pointers, the layout), the arm-cylinder filter (the
+    cylinder's geom, the arm's geom mask, elliptic cones), the contacts' buffers (points,
+    forces, indices), the contact window, the contact force's record, and MuJoCo's xpos
+    and xfrc_applied with the cylinder's body."""
+
+    st: np.ndarray
+    ncon: np.ndarray
+    cptr: np.ndarray
+    eptr: np.ndarray
+    lay: np.ndarray
+    cid: int
+    mask: np.ndarray
+    elliptic: bool
+    spos: np.ndarray
+    sf: np.ndarray
+    sidx: np.ndarray
+    wpos: np.ndarray
+    wf: np.ndarray
+    wcnt: np.ndarray
+    wmeta: np.ndarray
+    cf: np.ndarray
+    xpos: np.ndarray
+    xfrc: np.ndarray
+    cyl: int
+
+
+@njit(cache=True)
+def grasp_hook(t, a):  # pragma: no cover - compiled
+    """:func:`grasp_row` on its :class:`GraspRowArrays`: the grasp's per-row hook of the
+    MuJoCo loop's compiled stretches (a :class:`~octarm_mj.plant.mujoco.stretches.CompiledHook`)."""
+    return grasp_row(
+        t, a.st, a.ncon, a.cptr, a.eptr, a.lay, a.cid, a.mask, a.elliptic, a.spos, a.sf, a.sidx,
+        a.wpos, a.wf, a.wcnt, a.wmeta, a.cf, a.xpos, a.xfrc, a.cyl,
+    )  # fmt: skip

@@ -1,0 +1,215 @@
+"""One row of the MuJoCo loop's compiled stretches, in named pieces: the argument groups
+of :func:`~octarm_mj.plant.mujoco.stretches.block_kernel` (:class:`RunArgs`,
+:class:`MjArrays`, :class:`IoArrays`, :class:`PoseArrays`, :class:`LogArrays`), a
+scenario's :class:`CompiledHook`, and the row's small kernels: the integral's measured
+pose, the log row, the warning check.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from octarm_mj.model.kinematics import many_point_kin
+from octarm_mj.plant.mujoco.hardware import material_pose_gather
+from octarm_mj.plant.mujoco.plant_io import _actuate, _applied
+from octarm_mj.util.compiled import FunctionAddress
+
+__all__ = [
+    "NO_HOOK_ARGS", "CompiledHook", "IoArrays", "LogArrays", "MjArrays", "PoseArrays", "RunArgs",
+    "actuate_row", "log_state", "log_task", "measured_pose", "no_row_hook", "warned",
+]  # fmt: skip
+
+
+class RunArgs(NamedTuple):
+    """A stretch's rows and clock: the timespec ``tspec`` at address ``tspec_ptr`` (the
+    clock's), mjModel and mjData addresses, physics steps per row ``n_sub``, the timestep
+    ``h`` [s], rows k0 .. k1 - 1 of a run of n + 1, no row at or after MuJoCo time
+    ``t_stop`` [s], MuJoCo's time at row k0 ``t_now`` [s], the run's start ``t0_sim`` [s],
+    whether the integral's measured pose is updated, whether row k1 - 1 gets its physics
+    step, whether the caller has sensed row k0 (``sensed``), and the warning counters at
+    the run's start ``warn0``."""
+
+    tspec: np.ndarray
+    tspec_ptr: int
+    m_ptr: int
+    d_ptr: int
+    n_sub: int
+    h: float
+    k0: int
+    k1: int
+    n: int
+    t_stop: float
+    t_now: float
+    t0_sim: float
+    measured: bool
+    step_last: bool
+    sensed: bool
+    warn0: np.ndarray
+
+
+class MjArrays(NamedTuple):
+    """Views of MuJoCo's arrays: qpos, qvel, ctrl, the arm's motor indices ``act``, the
+    warning counters, xpos."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    act: np.ndarray
+    warn: np.ndarray
+    xpos: np.ndarray
+
+
+class IoArrays(NamedTuple):
+    """The estimator's joint indices (hq, sq, hd, sd) and rest lengths, the noise (on,
+    its ratio, the noise block z from row zk), the estimate and the measurement (q, qd,
+    qm, qdm), the motors' ranges, the controls c, the applied torque and the observers'
+    states that are told it (size 1: none)."""
+
+    hq: np.ndarray
+    sq: np.ndarray
+    hd: np.ndarray
+    sd: np.ndarray
+    L0: np.ndarray
+    noise: bool
+    ratio: float
+    z: np.ndarray
+    zk: int
+    q: np.ndarray
+    qd: np.ndarray
+    qm: np.ndarray
+    qdm: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    c: np.ndarray
+    tau_app: np.ndarray
+    obs_state: np.ndarray
+    ad_state: np.ndarray
+
+
+class PoseArrays(NamedTuple):
+    """What MuJoCo's pose of the task point is gathered from: the point's bodies, the
+    hinges' qpos indices, the task point u."""
+
+    point_body: np.ndarray
+    hinge_qpos: np.ndarray
+    u_pose: np.ndarray
+
+
+class LogArrays(NamedTuple):
+    """The run's log rows (:class:`~octarm_mj.plant.mujoco.loop.MjLog`'s arrays)."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    q_hat: np.ndarray
+    qd_hat: np.ndarray
+    q_meas: np.ndarray
+    tau: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    e: np.ndarray
+    e_N: np.ndarray
+    x_mj: np.ndarray
+    u: np.ndarray
+    singular: np.ndarray
+
+
+class CompiledHook(NamedTuple):
+    """A scenario's per-row work inside the stretches: ``fn(t, args) -> bool`` as a
+    first-class function (:func:`~octarm_mj.util.compiled.function_address`), called
+    first in each row at MuJoCo time t [s]; True hands the row, untouched, back to the
+    Python hook. ``args``: its arrays (any tuple the function takes)."""
+
+    fn: FunctionAddress
+    args: tuple
+
+
+@njit(cache=True)
+def no_row_hook(t, args):  # pragma: no cover - compiled
+    """The hook of a run without compiled events: nothing to do."""
+    return False
+
+
+NO_HOOK_ARGS = (np.zeros(1),)
+
+
+@njit(cache=True)
+def measured_pose(q, u_pose, x_mj, ist):  # pragma: no cover - compiled
+    """The integral's measured pose: MuJoCo's, plus the sensor noise as the controller's
+    own pose carries it (TaskIntegral.measure of pose(q) - x_mj); False if it failed."""
+    for i in range(3):
+        if not (q[i] > 0.0):
+            return False
+    res = many_point_kin(q, np.zeros(6), u_pose)
+    o = np.empty(3)
+    for i in range(3):
+        o[i] = res[0, 0, i] - x_mj[i]
+        if not math.isfinite(o[i]):
+            return False
+    if ist[10] == 0.0:
+        for i in range(3):
+            ist[7 + i] = o[i]
+        ist[10] = 1.0
+    for i in range(3):
+        ist[4 + i] = o[i]
+    return True
+
+
+@njit(cache=True)
+def log_task(k, mj, s, pose, lg):  # pragma: no cover - compiled
+    """Row k of the log's task-space columns and MuJoCo's pose of the task point."""
+    info, xd, e = s.out.info, s.out.xd, s.out.e
+    for i in range(3):
+        lg.x[k, i] = info[i]
+        lg.x_d[k, i] = xd[0, i]
+        lg.e[k, i] = e[i]
+    for i in range(6):
+        lg.e_N[k, i] = info[9 + i]
+    material_pose_gather(mj.xpos, mj.qpos, pose.point_body, pose.hinge_qpos, pose.u_pose, lg.x_mj[k : k + 1])
+
+
+@njit(cache=True)
+def log_state(k, mj, io, s, pose, lg):  # pragma: no cover - compiled
+    """Row k's state, controls, estimate, measurement and torque."""
+    lg.u[k] = pose.u_pose[0]
+    lg.singular[k] = s.out.info[16] > 0.0
+    for i in range(mj.qpos.shape[0]):
+        lg.qpos[k, i] = mj.qpos[i]
+    for i in range(mj.qvel.shape[0]):
+        lg.qvel[k, i] = mj.qvel[i]
+    for i in range(mj.ctrl.shape[0]):
+        lg.ctrl[k, i] = mj.ctrl[i]
+    for i in range(6):
+        lg.q_hat[k, i] = io.q[i]
+        lg.qd_hat[k, i] = io.qd[i]
+        lg.q_meas[k, i] = io.qm[i]
+        lg.tau[k, i] = s.out.tau[i]
+
+
+@njit(cache=True)
+def warned(warn, warn0):  # pragma: no cover - compiled
+    """Whether any MuJoCo warning counter differs from the run's start."""
+    for i in range(warn.shape[0]):
+        if warn[i] != warn0[i]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def actuate_row(io, mj, tau):  # pragma: no cover - compiled
+    """The motors' controls for torque ``tau`` (6,) into MuJoCo's ctrl, and the torque
+    they apply told to the observers (their states' entries 20-25)."""
+    _actuate(io.qm, tau, io.lo, io.hi, io.c)
+    for i in range(mj.act.shape[0]):
+        mj.ctrl[mj.act[i]] = io.c[i]
+    _applied(io.qm, io.c, io.tau_app)
+    if io.obs_state.shape[0] > 1:
+        for i in range(6):
+            io.obs_state[20 + i] = io.tau_app[i]
+    if io.ad_state.shape[0] > 1:
+        for i in range(6):
+            io.ad_state[20 + i] = io.tau_app[i]
