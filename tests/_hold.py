@@ -3,7 +3,7 @@
 The true arm ``P`` starts at rest at ``Q0`` (all sections bent) and the controller holds
 the tip at ``X_GOAL``, 2.8 cm away, with a posture sub-task toward ``Q0``. The README's
 Robustness figures on the analytic plant are measured on this task (default gains, unit
-posture gain, 60 dB, 5 s; tests/test_observer.py).
+posture gain, 60 dB, 5 s; tests/control/test_observer.py).
 """
 
 from __future__ import annotations

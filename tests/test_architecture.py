@@ -46,15 +46,10 @@ MAX_KERNEL_ARGS = 25
 # Functions still over the limits, each with its size now: the list only shrinks (a
 # function that comes under its limit, or grows, fails the test until the entry goes).
 OVERSIZED: dict[str, int] = {
-    "octarm_mj.cli.run.build_parser (lines)": 118,
-    "octarm_mj.cli.sweep.main (lines)": 94,
     "octarm_mj.control.law.law_kernel (lines)": 113,
-    "octarm_mj.plant.analytic.simulate (lines)": 132,
+    "octarm_mj.plant.analytic.simulate (lines)": 109,
     "octarm_mj.plant.mujoco.mjcf._arm_body (lines)": 97,
     "octarm_mj.plant.mujoco.mjcf.build_mjcf (lines)": 85,
-    "octarm_mj.scenarios.calibration.calibrate_stiffness (lines)": 91,
-    "octarm_mj.scenarios.config.__post_init__ (lines)": 137,
-    "octarm_mj.scenarios.grasp.scenario.run_grasp (lines)": 82,
 }
 
 

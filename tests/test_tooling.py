@@ -23,6 +23,7 @@ def test_ruff_check_and_format():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.tooling
 def test_mypy():
     pytest.importorskip("mypy")
     r = _run(sys.executable, "-m", "mypy")
@@ -67,6 +68,7 @@ def test_the_readme_has_its_two_quick_start_commands():
     assert len(text.splitlines()) <= 260
 
 
+@pytest.mark.tooling
 @pytest.mark.parametrize("target", _readme_commands())
 def test_every_readme_command_answers_help(target):
     r = _run(sys.executable, "-m", target, "--help")

@@ -31,7 +31,47 @@ from octarm_mj.scenarios import get, info, names
 __all__ = ["main", "build_parser"]
 
 
+# The numeric options in --help's order: flag, number()'s keywords, help (argparse
+# takes the options as they come, so this table is also the order --help lists them in).
+_NUMERIC: tuple[tuple[str, dict[str, Any], str], ...] = (
+    ("--kp", {"minimum": 0}, "Kp [1/s^2]"),
+    ("--kv", {"minimum": 0, "strict": False}, "Kv [1/s]"),
+    ("--kn", {"minimum": 0, "strict": False}, "K_N [1/s]"),
+)
+_NUMERIC_RUN: tuple[tuple[str, dict[str, Any], str], ...] = (
+    ("--seed", {"integer": True, "minimum": 0, "strict": False}, "noise seed (default 0)"),
+    ("--snr", {"minimum": 0}, "sensor SNR [dB] (default 60)"),
+)
+_NUMERIC_TIMING: tuple[tuple[str, dict[str, Any], str], ...] = (
+    ("--duration", {"minimum": 0}, "simulated time [s]"),
+    ("--switch-at", {"minimum": 0}, "switch to the grasping mode at this time [s] instead of on contact"),
+    (
+        "--segments",
+        {"integer": True, "minimum": 1, "strict": False},
+        "MuJoCo segments per section N (default 10)",
+    ),
+    ("--control-hz", {"minimum": 0}, "control rate [Hz] (default 1000)"),
+    ("--delay", {"minimum": 0, "strict": False}, "actuator delay [s] (default 0)"),
+    ("--cylinder-radius", {"minimum": 0}, "cylinder radius [m] (default 0.035)"),
+)
+_NUMERIC_OBJECT: tuple[tuple[str, dict[str, Any], str], ...] = (
+    ("--cylinder-friction", {"minimum": 0}, "cylinder-table friction coefficient (default 0.5)"),
+    ("--cylinder-mass", {"minimum": 0}, "cylinder mass [kg] (default 0.1)"),
+    (
+        "--observer",
+        {"minimum": 0, "strict": False},
+        "momentum disturbance observer bandwidth K_O [1/s] (default 0 = off, the paper's law)",
+    ),
+)
+
+
+def _numbers(ap: argparse.ArgumentParser, table: tuple[tuple[str, dict[str, Any], str], ...]) -> None:
+    for flag, kw, what in table:
+        ap.add_argument(flag, type=number(flag, **kw), default=None, help=what)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (its errors: one line, exit 2)."""
     doc = __doc__ or ""
     ap = Parser(
         prog="python -m octarm_mj.run",
@@ -47,53 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="default: the scenario's; paper: Kp = 150, Kv = 0, K_N = 1",
     )
-    ap.add_argument("--kp", type=number("--kp", minimum=0), default=None, help="Kp [1/s^2]")
-    ap.add_argument("--kv", type=number("--kv", minimum=0, strict=False), default=None, help="Kv [1/s]")
-    ap.add_argument("--kn", type=number("--kn", minimum=0, strict=False), default=None, help="K_N [1/s]")
+    _numbers(ap, _NUMERIC)
     ap.add_argument("--out", default=None, help="output folder (default renders/<scenario>)")
-    ap.add_argument(
-        "--seed",
-        type=number("--seed", integer=True, minimum=0, strict=False),
-        default=None,
-        help="noise seed (default 0)",
-    )
-    ap.add_argument(
-        "--snr", type=number("--snr", minimum=0), default=None, help="sensor SNR [dB] (default 60)"
-    )
+    _numbers(ap, _NUMERIC_RUN)
     ap.add_argument("--no-noise", action="store_true", help="no sensor noise")
-    ap.add_argument(
-        "--duration", type=number("--duration", minimum=0), default=None, help="simulated time [s]"
-    )
-    ap.add_argument(
-        "--switch-at",
-        type=number("--switch-at", minimum=0),
-        default=None,
-        help="switch to the grasping mode at this time [s] instead of on contact",
-    )
-    ap.add_argument(
-        "--segments",
-        type=number("--segments", integer=True, minimum=1, strict=False),
-        default=None,
-        help="MuJoCo segments per section N (default 10)",
-    )
-    ap.add_argument(
-        "--control-hz",
-        type=number("--control-hz", minimum=0),
-        default=None,
-        help="control rate [Hz] (default 1000)",
-    )
-    ap.add_argument(
-        "--delay",
-        type=number("--delay", minimum=0, strict=False),
-        default=None,
-        help="actuator delay [s] (default 0)",
-    )
-    ap.add_argument(
-        "--cylinder-radius",
-        type=number("--cylinder-radius", minimum=0),
-        default=None,
-        help="cylinder radius [m] (default 0.035)",
-    )
+    _numbers(ap, _NUMERIC_TIMING)
     ap.add_argument(
         "--object",
         type=floats_arg("--object", "X,Y,R"),
@@ -109,24 +107,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="GX,GY",
         help="carry: where to put the object [m] (10-25 cm from it)",
     )
-    ap.add_argument(
-        "--cylinder-friction",
-        type=number("--cylinder-friction", minimum=0),
-        default=None,
-        help="cylinder-table friction coefficient (default 0.5)",
-    )
-    ap.add_argument(
-        "--cylinder-mass",
-        type=number("--cylinder-mass", minimum=0),
-        default=None,
-        help="cylinder mass [kg] (default 0.1)",
-    )
-    ap.add_argument(
-        "--observer",
-        type=number("--observer", minimum=0, strict=False),
-        default=None,
-        help="momentum disturbance observer bandwidth K_O [1/s] (default 0 = off, the paper's law)",
-    )
+    _numbers(ap, _NUMERIC_OBJECT)
+    _flags(ap)
+    return ap
+
+
+def _flags(ap: argparse.ArgumentParser) -> None:
+    """The on/off options."""
     ad = ap.add_mutually_exclusive_group()
     ad.add_argument(
         "--adapt",
@@ -148,7 +135,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    return ap
 
 
 def config_from_args(args: Any):

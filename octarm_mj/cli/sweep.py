@@ -20,18 +20,18 @@ from __future__ import annotations
 import os
 import sys
 
+from octarm_mj.cli.parser import Parser, number
 from octarm_mj.sweep.design import DESIGNS, MAX_SAMPLES, draw_episodes
 from octarm_mj.sweep.runner import run_sweep
 from octarm_mj.sweep.store import SweepError, count_rows
 from octarm_mj.sweep.summary import summarize
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    from octarm_mj.cli.parser import Parser, number
+def build_parser() -> Parser:
+    """The sweep's parser (its errors: one line, exit 2)."""
     from octarm_mj.scenarios import names
-    from octarm_mj.util.interrupt import exit_code, interruptible
 
     ap = Parser(prog="python -m octarm_mj.sweep", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--scenario", choices=names(), default="grasp", help="scenario (default grasp)")
@@ -72,6 +72,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--overwrite", action="store_true", help="replace the results a finished sweep left in --out"
     )
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    from octarm_mj.util.interrupt import exit_code, interruptible
+
+    ap = build_parser()
     a = ap.parse_args(argv)
     if a.samples > MAX_SAMPLES:
         ap.error(f"--samples must be <= {MAX_SAMPLES}, got {a.samples}")

@@ -9,7 +9,7 @@ When every one of these is a component defined in this package (the trajectories
 three of them), :func:`fused_kernel` does all of it in one compiled call on the
 components' own parameter and state arrays; otherwise (a user's own callable) the
 controller calls each piece from Python. Both paths call the same compiled kernels in
-the same order, so they give the same torques (``tests/test_fused.py``).
+the same order, so they give the same torques (``tests/control/test_fused.py``).
 
 A :class:`FusedPlan` binds one controller's components; the controller rebuilds it when
 a component is replaced (new trajectory, sub-task, gains, task point, integral or vent).

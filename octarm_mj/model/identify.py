@@ -15,7 +15,7 @@ and solves for (theta, rho) by least squares, each row scaled by the force scale
 :class:`~octarm_mj.control.adaptation.AdaptationGains`. The damping D is taken as the model's.
 
 On the analytic plant this recovers the masses and stiffnesses
-(``tests/test_identify.py``). On the MuJoCo arm it does not recover the masses: the
+(``tests/model/test_identify.py``). On the MuJoCo arm it does not recover the masses: the
 momentum it needs is the constant-curvature estimate's, and the discretized chain's
 motion outside constant curvature dominates it (docs/robustness.md, "Why the masses are
 not identified").

@@ -5,7 +5,7 @@ ones a few dozen times per call. Through numpy's ``@`` and ``np.linalg`` inside 
 each of these is a BLAS or LAPACK call with its own checks, workspace and result
 allocation, which at these sizes cost more than the arithmetic. These helpers write into
 arrays the caller provides, the 3x3 inverse is an LU factorization, the symmetric
-3x3 smallest eigenvalue a closed form. Each is tested against numpy (``tests/test_linalg3.py``).
+3x3 smallest eigenvalue a closed form. Each is tested against numpy (``tests/model/test_linalg3.py``).
 """
 
 from __future__ import annotations

@@ -168,17 +168,7 @@ def simulate(
     Returns:
         The :class:`SimLog`; ``status == "diverged"`` if the run had to stop early.
     """
-    if not isinstance(plant, ArmParams):
-        raise ValueError(f"plant must be an ArmParams, got {type(plant).__name__}")
-    q = check_q(q0, "q0").copy()
-    qd = np.zeros(6) if qd0 is None else check_qd(qd0, "qd0").copy()
-    for name, val in (("duration", duration), ("dt", dt)):
-        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a positive number [s], got {val!r}")
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-    if snr_db is not None and not (snr_db > 0):
-        raise ValueError(f"snr_db must be > 0 dB, got {snr_db!r}")
+    q, qd = _check(plant, q0, qd0, duration, dt, substeps, snr_db)
     rng = np.random.default_rng(seed)
     n = int(round(duration / dt))
     h = dt / substeps
@@ -219,13 +209,7 @@ def simulate(
                 status, message, last = "diverged", f"t={t:.4f} s: {exc}", k - 1
                 break
             st = getattr(controller, "state", None) or _NO_STATE
-            log["q"][k], log["qd"][k] = q, qd
-            log["q_meas"][k], log["qd_meas"][k] = qm, qdm
-            log["tau"][k], log["e_N"][k] = tau, st.e_N
-            log["x"][k], log["x_dot"][k], log["x_d"][k], log["e"][k] = st.x, st.x_dot, st.x_d, st.e
-            tm = pose(q, np.array([3.0, 2.5, st.u]))
-            log["x_tip"][k], log["x_mid"][k] = tm[0], tm[1]
-            log["e_true"][k] = st.x_d - tm[2]
+            _log_row(log, k, q, qd, qm, qdm, tau, st)
             u_arr[k], sing[k] = st.u, st.singular
             if k == n:
                 break
@@ -238,15 +222,9 @@ def simulate(
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
                 status, message, last = "diverged", f"t={t:.4f} s: {exc}", k
                 break
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-                status, message, last = "diverged", f"t={t + dt:.4f} s: non-finite state", k
-                break
-            if np.any(q[:3] < lo) or np.any(q[:3] > hi) or np.any(np.abs(q[3:]) > kmax):
-                status, last = "diverged", k
-                message = (
-                    f"t={t + dt:.4f} s: the arm left its physical range (lengths in "
-                    f"[{lo.min():.3f}, {hi.max():.3f}] m, |k| <= 2 x limit), q={q.round(4).tolist()}"
-                )
+            why = _out_of_range(q, qd, lo, hi, kmax, t + dt)
+            if why is not None:
+                status, message, last = "diverged", why, k
                 break
             if bar is not None:
                 bar.update(1)
@@ -256,7 +234,7 @@ def simulate(
     if bar is not None:
         bar.close()
     m = last + 1
-    out = SimLog(
+    return SimLog(
         t=t_arr[:m],
         u=u_arr[:m],
         singular=sing[:m],
@@ -265,7 +243,48 @@ def simulate(
         wall_s=time.perf_counter() - wall0,
         **{k: v[:m] for k, v in log.items()},
     )
-    return out
+
+
+def _check(plant: Any, q0: Any, qd0: Any, duration: Any, dt: Any, substeps: Any, snr_db: Any) -> tuple:
+    """The initial state (q, qd) as checked copies, or ValueError naming the first bad
+    argument of :func:`simulate`."""
+    if not isinstance(plant, ArmParams):
+        raise ValueError(f"plant must be an ArmParams, got {type(plant).__name__}")
+    q = check_q(q0, "q0").copy()
+    qd = np.zeros(6) if qd0 is None else check_qd(qd0, "qd0").copy()
+    for name, val in (("duration", duration), ("dt", dt)):
+        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a positive number [s], got {val!r}")
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+    if snr_db is not None and not (snr_db > 0):
+        raise ValueError(f"snr_db must be > 0 dB, got {snr_db!r}")
+    return q, qd
+
+
+def _log_row(log: dict[str, Any], k: int, q, qd, qm, qdm, tau, st) -> None:  # type: ignore[no-untyped-def]
+    """Row k: the state, the measurement, the torque, the controller's task-space state
+    and the true poses of the tip, the mid point and the task point."""
+    log["q"][k], log["qd"][k] = q, qd
+    log["q_meas"][k], log["qd_meas"][k] = qm, qdm
+    log["tau"][k], log["e_N"][k] = tau, st.e_N
+    log["x"][k], log["x_dot"][k], log["x_d"][k], log["e"][k] = st.x, st.x_dot, st.x_d, st.e
+    tm = pose(q, np.array([3.0, 2.5, st.u]))
+    log["x_tip"][k], log["x_mid"][k] = tm[0], tm[1]
+    log["e_true"][k] = st.x_d - tm[2]
+
+
+def _out_of_range(q, qd, lo, hi, kmax, t: float) -> str | None:  # type: ignore[no-untyped-def]
+    """Why the state at time t [s] ends the run (non-finite, or far outside the arm's
+    range: lengths outside [lo, hi] [m], |k| above kmax [1/m]), or None."""
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        return f"t={t:.4f} s: non-finite state"
+    if np.any(q[:3] < lo) or np.any(q[:3] > hi) or np.any(np.abs(q[3:]) > kmax):
+        return (
+            f"t={t:.4f} s: the arm left its physical range (lengths in "
+            f"[{lo.min():.3f}, {hi.max():.3f}] m, |k| <= 2 x limit), q={q.round(4).tolist()}"
+        )
+    return None
 
 
 def _rk4_continuous(

@@ -42,6 +42,7 @@ class ScenarioInfo:
         switch: whether ``switch_at`` (a timed switch to the grasping mode) applies.
         scene: whether the scenario has a cylinder to grasp (a placement, ``object_x``,
             ``object_y``, applies) and renders a video.
+        goal: whether the scenario moves the object to a goal (``goal_x``, ``goal_y``).
     """
 
     name: str
@@ -52,6 +53,7 @@ class ScenarioInfo:
     default_duration: float | None
     switch: bool
     scene: bool = False
+    goal: bool = False
 
 
 REGISTRY: dict[str, ScenarioInfo] = {
@@ -94,6 +96,7 @@ REGISTRY: dict[str, ScenarioInfo] = {
             None,
             False,
             scene=True,
+            goal=True,
         ),
     )
 }

@@ -89,13 +89,10 @@ def calibrate_stiffness(
             ``hold_s``. A grasp passes its touching configuration, so that the bends its
             approach will make are identified too, not only those of its start.
 
-    Returns:
-        :class:`Calibration`; its ``rho`` is the identification's estimate at the end.
+    Returns a :class:`Calibration` whose ``rho`` is the identification's estimate at the end.
     """
     from octarm_mj.control.trajectory import ConfigPath
-    from octarm_mj.plant.mujoco.hardware import qpos_from_q
     from octarm_mj.plant.mujoco.loop import run_mujoco
-    from octarm_mj.plant.mujoco.mjcf import build_mjcf
     from octarm_mj.scenarios.base import path_controller, timing
 
     ad = cfg.adaptation_gains()
@@ -109,26 +106,17 @@ def calibrate_stiffness(
     ad = replace(ad, rate=CALIBRATION_RATE if rate is None else rate)
     t0 = time.perf_counter()
     tm = timing(cfg)
-    model = mujoco.MjModel.from_xml_string(
-        build_mjcf(
-            cfg.plant, cfg.segments, "arm", timestep=tm.timestep, limit_timeconst=cfg.joint_limit_timeconst
-        )
-    )
-    data = mujoco.MjData(model)
+    model, data = _arm_at_rest(cfg, tm.timestep)
     q_rest = cfg.plant.q_rest  # the arm at rest: its own (the plant's) rest shape
-    data.qpos[:] = qpos_from_q(model, q_rest, qpos=data.qpos)
-    mujoco.mj_forward(model, data)
     q_goal = tuple(np.asarray(q_target, float))
     first = q_goal if via is None else tuple(np.asarray(via, float))
     path = ConfigPath(tuple(q_rest), first, 0.0, move_s)
     ctrl = path_controller(cfg, gains, path, mass_prior=mass_prior, posture_gain=posture_gain, adaptation=ad)
-    duration = move_s + hold_s
-    on_step = None
+    duration, on_step = move_s + hold_s, None
     if via is not None:
         t_switch = move_s + via_hold_s
         duration = t_switch + via_move_s + hold_s
         leg = ConfigPath(first, q_goal, t_switch, via_move_s)
-
         on_step = _SecondLeg(leg, t_switch - 1e-9, posture_gain)
 
     log = run_mujoco(
@@ -149,6 +137,21 @@ def calibrate_stiffness(
         sim_s=float(log.t[-1]) if len(log.t) else 0.0,
         wall_s=time.perf_counter() - t0,
     )
+
+
+def _arm_at_rest(cfg: Any, timestep: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The MuJoCo arm of ``cfg`` alone (no scene) at the plant's rest shape."""
+    from octarm_mj.plant.mujoco.hardware import qpos_from_q
+    from octarm_mj.plant.mujoco.mjcf import build_mjcf
+
+    xml = build_mjcf(
+        cfg.plant, cfg.segments, "arm", timestep=timestep, limit_timeconst=cfg.joint_limit_timeconst
+    )
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_from_q(model, cfg.plant.q_rest, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    return model, data
 
 
 class _SecondLeg:

@@ -129,132 +129,16 @@ class EpisodeConfig:
             object.__setattr__(self, name, _triple(name, getattr(self, name)))
         if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
             raise ValueError(f"EpisodeConfig.segments must be an integer >= 1, got {self.segments!r}")
-        checks = {
-            "duration": (self.duration, True, True),
-            "switch_at": (self.switch_at, True, True),
-            "kp": (self.kp, True, True),
-            "kv": (self.kv, True, False),
-            "kn": (self.kn, True, False),
-            "snr_db": (self.snr_db, True, True),
-            "control_hz": (self.control_hz, False, True),
-            "actuator_delay_s": (self.actuator_delay_s, False, False),
-            "joint_limit_timeconst": (self.joint_limit_timeconst, True, True),
-            "object_x": (self.object_x, True, None),
-            "object_y": (self.object_y, True, None),
-            "goal_x": (self.goal_x, True, None),
-            "goal_y": (self.goal_y, True, None),
-            "cylinder_dx": (self.cylinder_dx, False, None),
-            "cylinder_dy": (self.cylinder_dy, False, None),
-            "cylinder_radius": (self.cylinder_radius, False, True),
-            "cylinder_mass": (self.cylinder_mass, False, True),
-            "cylinder_friction": (self.cylinder_friction, False, True),
-            "observer_gain": (self.observer_gain, False, False),
-        }
-        for name, (v, optional, strict) in checks.items():
-            if v is None and optional:
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"EpisodeConfig.{name} must be a finite number, got {v!r}")
-            if strict is True and v <= 0:
-                raise ValueError(f"EpisodeConfig.{name} must be > 0, got {v!r}")
-            if strict is False and v < 0:
-                raise ValueError(f"EpisodeConfig.{name} must be >= 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        for name, hi, unit in (
-            ("duration", MAX_DURATION_S, "s"),
-            ("switch_at", MAX_DURATION_S, "s"),
-            ("actuator_delay_s", MAX_DELAY_S, "s"),
-            ("control_hz", MAX_CONTROL_HZ, "Hz"),
-        ):
+        for name, (optional, strict) in _NUMBERS.items():
+            object.__setattr__(self, name, _number(name, getattr(self, name), optional, strict))
+        _check_limits(self)
+        for name in ("grip_test", "adaptation"):
             v = getattr(self, name)
-            if v is not None and v > hi:
-                raise ValueError(f"EpisodeConfig.{name}={v:g} {unit} is above its limit {hi:g} {unit}")
-        jl = self.joint_limit_timeconst
-        if jl is not None and not 0.002 <= jl <= 1.0:
-            raise ValueError(f"EpisodeConfig.joint_limit_timeconst must be in [0.002, 1] s, got {jl:g}")
-        if self.segments > MAX_SEGMENTS:
-            raise ValueError(f"EpisodeConfig.segments={self.segments} is above its limit {MAX_SEGMENTS}")
-        if 1000.0 % self.control_hz > 1e-9 and self.control_hz < 1000.0:
-            raise ValueError(
-                f"EpisodeConfig.control_hz must divide 1000 Hz or exceed it, got {self.control_hz!r}"
-            )
-        if not isinstance(self.grip_test, bool):
-            raise ValueError(f"EpisodeConfig.grip_test must be true or false, got {self.grip_test!r}")
-        if self.adaptation is not None and not isinstance(self.adaptation, bool):
-            raise ValueError(f"EpisodeConfig.adaptation must be true, false or none, got {self.adaptation!r}")
-        sc = info(self.scenario)
-        if sc.plant == "analytic":
-            for name in (
-                "segments",
-                "actuator_delay_s",
-                "joint_limit_timeconst",
-                "cylinder_radius",
-                "cylinder_mass",
-                "cylinder_friction",
-            ):
-                if getattr(self, name) != _DEFAULTS[name]:
-                    raise ValueError(
-                        f"EpisodeConfig.{name} does not apply to scenario {self.scenario!r} (analytic plant)"
-                    )
-        if sc.plant == "mujoco":
-            from octarm_mj.plant.mujoco.mjcf import check_damping
-
-            try:
-                check_damping(self.plant)
-            except ValueError as exc:
-                raise ValueError(f"EpisodeConfig.plant: {exc}") from None
-        need = self.log_bytes()
-        if need > MAX_LOG_BYTES:
-            raise ValueError(
-                f"EpisodeConfig: the run's log would need {need / 2**30:.1f} GiB "
-                f"(duration x control_hz x segments); the limit is {MAX_LOG_BYTES / 2**30:.0f} GiB"
-            )
-        if self.adaptation and sc.adaptation is None:
-            raise ValueError(
-                f"EpisodeConfig.adaptation is for the MuJoCo scenarios (tip, grasp), not {self.scenario!r}"
-            )
-        if self.switch_at is not None and not sc.switch:
-            raise ValueError(f"EpisodeConfig.switch_at does not apply to scenario {self.scenario!r}")
-        if self.observer_gain >= 2.0 * self.control_hz:
-            raise ValueError(
-                f"EpisodeConfig.observer_gain={self.observer_gain} 1/s is unstable at "
-                f"control_hz={self.control_hz} (need observer_gain < 2 x control_hz)"
-            )
-        if not 0.005 <= self.cylinder_radius <= 0.06:
-            raise ValueError(
-                f"EpisodeConfig.cylinder_radius={self.cylinder_radius} m is outside [0.005, 0.06] m "
-                "(the tip section cannot wrap a larger one within its curvature limit)"
-            )
-        if (self.object_x is None) != (self.object_y is None):
-            raise ValueError("EpisodeConfig.object_x and object_y must be given together")
-        if self.object_x is not None and self.object_y is not None:
-            if not sc.scene:
-                raise ValueError(
-                    f"EpisodeConfig.object_x, object_y do not apply to scenario {self.scenario!r}"
-                )
-            from octarm_mj.planning.planner import GraspObject
-
-            try:
-                GraspObject(
-                    self.object_x,
-                    self.object_y,
-                    self.cylinder_radius,
-                    self.cylinder_mass,
-                    self.cylinder_friction,
-                )
-            except ValueError as exc:
-                raise ValueError(f"EpisodeConfig: {exc}") from None
-        if (self.goal_x is None) != (self.goal_y is None):
-            raise ValueError("EpisodeConfig.goal_x and goal_y must be given together")
-        if self.goal_x is not None and self.scenario != "carry":
-            raise ValueError(f"EpisodeConfig.goal_x, goal_y do not apply to scenario {self.scenario!r}")
-        if self.goal_x is not None and self.object_x is None:
-            raise ValueError("EpisodeConfig.goal_x, goal_y need the object's place (object_x, object_y)")
-        if math.hypot(self.cylinder_dx, self.cylinder_dy) > 0.2:
-            raise ValueError(
-                f"EpisodeConfig.cylinder_dx, cylinder_dy = ({self.cylinder_dx}, {self.cylinder_dy}) m "
-                "puts it outside the workspace of the approach (|offset| <= 0.2 m)"
-            )
+            if not isinstance(v, bool) and not (name == "adaptation" and v is None):
+                either = "true or false" if name == "grip_test" else "true, false or none"
+                raise ValueError(f"EpisodeConfig.{name} must be {either}, got {v!r}")
+        _check_plant(self)
+        _check_scene(self)
 
     # -- derived -----------------------------------------------------------------------
     def log_bytes(self) -> int:
@@ -376,3 +260,135 @@ def load_config(path: str) -> EpisodeConfig:
 
 
 _DEFAULTS = {f.name: f.default for f in fields(EpisodeConfig)}
+
+
+# name -> (None allowed, strict: True > 0, False >= 0, None any sign)
+_NUMBERS: dict[str, tuple[bool, bool | None]] = {
+    "duration": (True, True),
+    "switch_at": (True, True),
+    "kp": (True, True),
+    "kv": (True, False),
+    "kn": (True, False),
+    "snr_db": (True, True),
+    "control_hz": (False, True),
+    "actuator_delay_s": (False, False),
+    "joint_limit_timeconst": (True, True),
+    "object_x": (True, None),
+    "object_y": (True, None),
+    "goal_x": (True, None),
+    "goal_y": (True, None),
+    "cylinder_dx": (False, None),
+    "cylinder_dy": (False, None),
+    "cylinder_radius": (False, True),
+    "cylinder_mass": (False, True),
+    "cylinder_friction": (False, True),
+    "observer_gain": (False, False),
+}
+
+
+def _number(name: str, v: Any, optional: bool, strict: bool | None) -> float | None:
+    """Field ``name``'s value as a float (None where allowed), or ValueError naming it."""
+    if v is None and optional:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"EpisodeConfig.{name} must be a finite number, got {v!r}")
+    if strict is True and v <= 0:
+        raise ValueError(f"EpisodeConfig.{name} must be > 0, got {v!r}")
+    if strict is False and v < 0:
+        raise ValueError(f"EpisodeConfig.{name} must be >= 0, got {v!r}")
+    return float(v)
+
+
+def _check_limits(c: EpisodeConfig) -> None:
+    """Timing, rates and sizes within what the loop and the log are built for."""
+    for name, hi, unit in (
+        ("duration", MAX_DURATION_S, "s"),
+        ("switch_at", MAX_DURATION_S, "s"),
+        ("actuator_delay_s", MAX_DELAY_S, "s"),
+        ("control_hz", MAX_CONTROL_HZ, "Hz"),
+    ):
+        v = getattr(c, name)
+        if v is not None and v > hi:
+            raise ValueError(f"EpisodeConfig.{name}={v:g} {unit} is above its limit {hi:g} {unit}")
+    jl = c.joint_limit_timeconst
+    if jl is not None and not 0.002 <= jl <= 1.0:
+        raise ValueError(f"EpisodeConfig.joint_limit_timeconst must be in [0.002, 1] s, got {jl:g}")
+    if c.segments > MAX_SEGMENTS:
+        raise ValueError(f"EpisodeConfig.segments={c.segments} is above its limit {MAX_SEGMENTS}")
+    if 1000.0 % c.control_hz > 1e-9 and c.control_hz < 1000.0:
+        raise ValueError(f"EpisodeConfig.control_hz must divide 1000 Hz or exceed it, got {c.control_hz!r}")
+
+
+def _check_plant(c: EpisodeConfig) -> None:
+    """What the scenario's plant takes: no MuJoCo fields on the analytic plant, a MuJoCo
+    arm's damping, the log's size, the identification and the observer."""
+    sc = info(c.scenario)
+    if sc.plant == "analytic":
+        for name in _MUJOCO_ONLY:
+            if getattr(c, name) != _DEFAULTS[name]:
+                raise ValueError(
+                    f"EpisodeConfig.{name} does not apply to scenario {c.scenario!r} (analytic plant)"
+                )
+    if sc.plant == "mujoco":
+        from octarm_mj.plant.mujoco.mjcf import check_damping
+
+        try:
+            check_damping(c.plant)
+        except ValueError as exc:
+            raise ValueError(f"EpisodeConfig.plant: {exc}") from None
+    need = c.log_bytes()
+    if need > MAX_LOG_BYTES:
+        raise ValueError(
+            f"EpisodeConfig: the run's log would need {need / 2**30:.1f} GiB "
+            f"(duration x control_hz x segments); the limit is {MAX_LOG_BYTES / 2**30:.0f} GiB"
+        )
+    if c.adaptation and sc.adaptation is None:
+        raise ValueError(
+            f"EpisodeConfig.adaptation is for the MuJoCo scenarios (tip, grasp), not {c.scenario!r}"
+        )
+    if c.switch_at is not None and not sc.switch:
+        raise ValueError(f"EpisodeConfig.switch_at does not apply to scenario {c.scenario!r}")
+    if c.observer_gain >= 2.0 * c.control_hz:
+        raise ValueError(
+            f"EpisodeConfig.observer_gain={c.observer_gain} 1/s is unstable at "
+            f"control_hz={c.control_hz} (need observer_gain < 2 x control_hz)"
+        )
+
+
+def _check_scene(c: EpisodeConfig) -> None:
+    """The object (its size, its placement as the planner takes it), the goal (for a
+    scenario with one) and the perception offset."""
+    sc = info(c.scenario)
+    if not 0.005 <= c.cylinder_radius <= 0.06:
+        raise ValueError(
+            f"EpisodeConfig.cylinder_radius={c.cylinder_radius} m is outside [0.005, 0.06] m "
+            "(the tip section cannot wrap a larger one within its curvature limit)"
+        )
+    if (c.object_x is None) != (c.object_y is None):
+        raise ValueError("EpisodeConfig.object_x and object_y must be given together")
+    if c.object_x is not None and c.object_y is not None:
+        if not sc.scene:
+            raise ValueError(f"EpisodeConfig.object_x, object_y do not apply to scenario {c.scenario!r}")
+        from octarm_mj.planning.planner import GraspObject
+
+        try:
+            GraspObject(c.object_x, c.object_y, c.cylinder_radius, c.cylinder_mass, c.cylinder_friction)
+        except ValueError as exc:
+            raise ValueError(f"EpisodeConfig: {exc}") from None
+    if (c.goal_x is None) != (c.goal_y is None):
+        raise ValueError("EpisodeConfig.goal_x and goal_y must be given together")
+    if c.goal_x is not None and not sc.goal:
+        raise ValueError(f"EpisodeConfig.goal_x, goal_y do not apply to scenario {c.scenario!r}")
+    if c.goal_x is not None and c.object_x is None:
+        raise ValueError("EpisodeConfig.goal_x, goal_y need the object's place (object_x, object_y)")
+    if math.hypot(c.cylinder_dx, c.cylinder_dy) > 0.2:
+        raise ValueError(
+            f"EpisodeConfig.cylinder_dx, cylinder_dy = ({c.cylinder_dx}, {c.cylinder_dy}) m "
+            "puts it outside the workspace of the approach (|offset| <= 0.2 m)"
+        )
+
+
+_MUJOCO_ONLY = (
+    "segments", "actuator_delay_s", "joint_limit_timeconst", "cylinder_radius", "cylinder_mass",
+    "cylinder_friction",
+)  # fmt: skip

@@ -4,7 +4,7 @@
 :func:`~octarm_mj.plant.analytic.awgn`, :func:`~octarm_mj.plant.mujoco.hardware.ctrl_from_tau` (with the
 motors' clip) and :func:`~octarm_mj.plant.mujoco.hardware.tau_from_ctrl` do, with the same arithmetic
 in the same order (numpy's pairwise summation included), so the loop's torques are
-bit-identical to those functions' (``tests/test_plant_io.py``). The arguments are checked
+bit-identical to those functions' (``tests/plant/test_plant_io.py``). The arguments are checked
 once, at construction; per step there is one compiled call each way and no allocation.
 
 Sensor noise is drawn in blocks from the same generator: a block of k x 12 standard

@@ -9,7 +9,7 @@ the observer's applied torque, the log row, the MuJoCo pose of the task point an
 ``mj_step`` itself, called through ``ctypes`` on the same ``libmujoco`` the Python
 bindings loaded. The arithmetic and its order are those of the Python loop, and MuJoCo is
 deterministic, so a run gives the same log bit for bit either way
-(``tests/test_loop.py``).
+(``tests/plant/test_loop.py``).
 
 A stretch returns to Python at its end (a hook's next call, a frame, a checkpoint, the
 next noise block, at most :data:`MAX_BLOCK` steps), when the controller reports an error,

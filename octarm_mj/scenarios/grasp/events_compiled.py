@@ -10,7 +10,7 @@ starts the wrap, the end of the wrap, every 10th call in the hold test while the
 feedback steers the held point, the end of a push schedule, a grip ramp starting or
 ending, more contacts than its buffers take), it changes nothing and hands the step back
 to the Python hook. The arithmetic is the hook's, in its order, so a run's log and its
-event record are the same either way (``tests/test_loop.py``).
+event record are the same either way (``tests/plant/test_loop.py``).
 
 The hook's state travels as one float array (:data:`STATE_SIZE`; indices below).
 """

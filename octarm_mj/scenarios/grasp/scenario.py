@@ -186,19 +186,7 @@ def run_grasp(
         ev = GraspEvents(model, cfg.plant, tn, cyl, switch_at=cfg.switch_at, grip_test=cfg.grip_test)
     else:
         ev = events(model, cfg.plant, tn, cyl)
-    cal = None
-    if tn.calibrate and ctrl.adaptation is not None:
-        cal = calibrate_stiffness(
-            cfg,
-            q0,
-            gains=ctrl.gains,
-            mass_prior=tn.adaptive_mass_prior,
-            posture_gain=tn.approach_posture_gain,
-            via=np.asarray(tn.q_touch, float),
-            **CALIBRATION_TIMES,
-        )
-        if cal.status == "ok":
-            ctrl.adaptation.start_from(cal.rho)
+    cal = _calibrate(cfg, tn, ctrl, q0)
     log = run_mujoco(
         model,
         data,
@@ -222,6 +210,26 @@ def run_grasp(
         log.extra.update(calibration=cal.as_dict(), calibration_wall_s=cal.wall_s)
     record_adaptation(log, ctrl)
     return log, ev, xml, model
+
+
+def _calibrate(cfg: EpisodeConfig, tn: GraspTuning, ctrl: Any, q0: np.ndarray) -> Any:
+    """The stiffness calibration on a free move through the touch to the start, where the
+    tuning asks for one and the controller identifies (its result starts the
+    identification), or None."""
+    if not (tn.calibrate and ctrl.adaptation is not None):
+        return None
+    cal = calibrate_stiffness(
+        cfg,
+        q0,
+        gains=ctrl.gains,
+        mass_prior=tn.adaptive_mass_prior,
+        posture_gain=tn.approach_posture_gain,
+        via=np.asarray(tn.q_touch, float),
+        **CALIBRATION_TIMES,
+    )
+    if cal.status == "ok":
+        ctrl.adaptation.start_from(cal.rho)
+    return cal
 
 
 def run_recorded(

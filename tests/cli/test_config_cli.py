@@ -61,6 +61,7 @@ def configs(draw):
     )
 
 
+@pytest.mark.episode
 @SETTINGS
 @given(cfg=configs())
 def test_toml_round_trip(cfg, tmp_path):
@@ -212,6 +213,7 @@ def _strip(m):
 TIP_SHORT = EpisodeConfig(scenario="tip", duration=0.3, seed=3, snr_db=50.0)
 
 
+@pytest.mark.episode
 def test_same_config_same_metrics_serial():
     a, b = run_episode(TIP_SHORT), run_episode(TIP_SHORT)
     assert _strip(a) == _strip(b)
@@ -219,6 +221,7 @@ def test_same_config_same_metrics_serial():
     assert _strip(c) != _strip(a)
 
 
+@pytest.mark.episode
 def test_same_config_same_metrics_through_dask():
     distributed = pytest.importorskip("distributed")
     serial = run_episode(TIP_SHORT)
@@ -232,6 +235,7 @@ def test_same_config_same_metrics_through_dask():
     assert _strip(remote) == _strip(serial)
 
 
+@pytest.mark.episode
 def test_failed_grasp_ends_with_a_reason_not_a_crash(tmp_path):
     # The cylinder moved 18 cm away (up-left) from where the approach aims: never touched.
     cfg = EpisodeConfig(scenario="grasp", cylinder_dx=-0.1, cylinder_dy=0.15, duration=4.5)
@@ -290,6 +294,7 @@ def test_ctrl_c_keeps_the_log_analytic_and_mujoco():
     assert mlog.status == "interrupted" and 40 <= len(mlog.t) <= 51 and np.all(np.isfinite(mlog.qpos))
 
 
+@pytest.mark.episode
 def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
     # The log is written every simulated second while running: a run killed after 1.5 s
     # (here: stopped by an exception from inside the loop that is *not* handled, as a
@@ -373,6 +378,7 @@ def test_a_custom_controller_drives_both_plants():
     assert mlog.status == "ok" and np.abs(mlog.q_hat[-1] - q).max() < 0.02
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(
     "cfg",
     [

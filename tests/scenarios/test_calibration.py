@@ -24,6 +24,7 @@ Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])
 Q_BENT = np.array([0.29, 0.29, 0.30, 0.31, 9.74, 0.0])
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("q_start", [Q_START, Q_BENT], ids=["bent", "strongly_bent"])
 @pytest.mark.parametrize("scale", [1.0, 1.2])
 def test_calibration_finds_the_plants_bending_stiffness(scale, q_start):
@@ -42,6 +43,7 @@ def test_calibration_finds_the_plants_bending_stiffness(scale, q_start):
     assert abs(cal.rho[0, 2] - AdaptationGains().prior) < 0.1
 
 
+@pytest.mark.episode
 def test_a_via_configuration_identifies_the_bending_the_start_lacks():
     """A start that barely bends section 2 (k2 = 0.15 1/m, as a planned start can) leaves
     its bending estimate poorly identified; passing through a configuration that bends it
@@ -68,6 +70,7 @@ def test_a_via_configuration_identifies_the_bending_the_start_lacks():
     assert via.rho[0, 1] == pytest.approx(truth, rel=0.01)
 
 
+@pytest.mark.episode
 def test_calibration_at_the_tasks_rate_runs_off_in_a_strongly_bent_start():
     """Why the calibration identifies at CALIBRATION_RATE (3 1/s), not at the task's
     15 1/s: in the strongly bent start, with an exact model, the estimates at 15 1/s run

@@ -5,6 +5,7 @@ import subprocess
 import imageio_ffmpeg
 import mujoco
 import numpy as np
+import pytest
 
 from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.render import video
@@ -32,6 +33,7 @@ def _frames(path) -> np.ndarray:
     return np.frombuffer(r.stdout, np.uint8).reshape(-1, H, W, 3).astype(float)
 
 
+@pytest.mark.episode
 def test_a_split_backlog_gives_every_frame_in_order(tmp_path, monkeypatch):
     # The reference renders every frame in this process, one encoder; the split run
     # queues all 40 frames ahead of its worker (at most 4 in flight), so at the end the

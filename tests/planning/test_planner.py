@@ -67,6 +67,7 @@ REGION = [
 ]
 
 
+@pytest.mark.episode
 def test_every_centre_of_the_required_region_is_planned_for_every_radius():
     # The supported region: 0.38-0.58 m from the base, bearing within +-50 deg, R 25-55 mm.
     for r, b, R in REGION:
@@ -86,6 +87,7 @@ def test_both_wrap_directions_small_and_large(side, R):
         assert plan.u_touch < 2.1 and plan.q_touch[2] > P.rest_length[2]
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(
     ("obj", "reason"),
     [
@@ -157,6 +159,7 @@ def test_objects_outside_the_supported_range_are_rejected(kw, needle):
         GraspObject(**args)
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
@@ -180,6 +183,7 @@ def test_cli_refuses_bad_objects_before_simulating(argv, needle, capsys, tmp_pat
     assert not (tmp_path / "o").exists()  # nothing simulated, nothing written
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(
     "obj",
     [
@@ -203,6 +207,7 @@ def test_planned_grasps_hold_on_mujoco(obj):
     assert m["object_moved_before_wrap_m"] <= 0.005
 
 
+@pytest.mark.episode
 def test_the_objects_centre_fed_back_stiffens_the_hold(monkeypatch):
     # A heavy cylinder on a mid-friction table (0.29 kg, friction 0.40: the hold test
     # pushes with 1.43 N) wrapped on the arm's right. The centre fed back onto the held

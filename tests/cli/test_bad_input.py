@@ -164,6 +164,7 @@ def test_run_refuses_a_config_file(text, needles, tmp_path, capsys):
     assert _outputs(out) == []
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(("argv", "needles"), [r[1:] for r in SWEEP], ids=[r[0] for r in SWEEP])
 def test_sweep_refuses(argv, needles, tmp_path, capsys):
     out = tmp_path / "sweep"

@@ -18,7 +18,7 @@ import pytest
 
 from octarm_mj.sweep import draw_episodes, episode_row
 
-REF = Path(__file__).resolve().parents[1] / "renders" / "reference"
+REF = Path(__file__).resolve().parents[2] / "renders" / "reference"
 
 # (file stem, scenario, design, episodes drawn, design seed)
 SWEEPS = [
@@ -28,6 +28,7 @@ SWEEPS = [
 ]
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(("stem", "scenario", "design", "n", "seed"), SWEEPS, ids=[s[0] for s in SWEEPS])
 def test_reference_episode_reproduces(stem, scenario, design, n, seed):
     rows = list(csv.DictReader(open(REF / f"{stem}_results.csv")))

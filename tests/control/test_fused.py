@@ -123,6 +123,7 @@ CASES = [
 ]
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("name", CASES)
 def test_compiled_step_equals_python_path_on_the_analytic_plant(name, monkeypatch):
     ctrl, hook, duration = _case(name)
@@ -284,6 +285,7 @@ def test_compiled_observer_refuses_time_going_backwards():
             ctrl.torque(0.01, Q0, np.zeros(6))
 
 
+@pytest.mark.episode
 def test_a_whole_grasp_compiled_equals_python(monkeypatch):
     # The default grasp on MuJoCo (approach with the stiffness identification, contact,
     # wrap with the curl, integral action on the measured pose, the hold test), every

@@ -19,6 +19,7 @@ def _hold(model: ArmParams, adaptation: AdaptationGains | None, duration: float 
     return hold(model, posture_gain=10.0, duration=duration, snr_db=60.0, adaptation=adaptation)
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("factor", [1.2, 0.8])
 def test_estimate_converges_to_the_plant(factor):
     """Model stiffness x factor: the bending estimates converge to 1/factor (the plant

@@ -21,6 +21,7 @@ def grasp_metrics():
     return run_episode(EpisodeConfig(scenario="grasp", seed=0))
 
 
+@pytest.mark.episode
 def test_default_grasp_meets_its_targets(grasp_metrics):
     m = grasp_metrics
     assert m["reason"] == "ok" and m["success"] is True, m
@@ -41,6 +42,7 @@ def test_default_grasp_meets_its_targets(grasp_metrics):
     assert m["warnings"] == {}
 
 
+@pytest.mark.episode
 def test_paper_default_gains_track_and_hold():
     # README results: tip RMS 0.43 mm / max 1.3 mm over 5-20 s, grasp-point drift 0.67 mm
     # over 20-40 s (seed 0, 60 dB); asserted with ~2x margin (noise realisations and
@@ -52,6 +54,7 @@ def test_paper_default_gains_track_and_hold():
     assert m["k3_final"] > m["k3_at_switch"] + 3.0  # the free part curls
 
 
+@pytest.mark.episode
 def test_paper_gains_diverge_as_documented():
     # Kv = 0: undamped error dynamics; the 1 kHz hold makes them grow (README table).
     m = run_episode(EpisodeConfig(scenario="paper", kp=150.0, kv=0.0, kn=1.0, duration=10.0))
@@ -72,6 +75,7 @@ def _tip(*, mass: float = 1.0, stiffness: float = 1.0, adaptation: bool | None =
     )
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("mass", [0.8, 1.2])
 def test_tip_mass_mismatch_within_1cm(mass):
     # +-20 % model mass -> tip RMS error <= 1 cm (measured 0.37 mm at 1.2).
@@ -79,6 +83,7 @@ def test_tip_mass_mismatch_within_1cm(mass):
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
 
+@pytest.mark.episode
 @pytest.mark.xfail(
     strict=True,
     reason="known limitation of the paper's law (README): it cancels the model's elastic "
@@ -92,6 +97,7 @@ def test_tip_stiffness_mismatch_paper_law(stiffness):
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("stiffness", [0.8, 1.2])
 def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
     # +-20 % model stiffness -> tip RMS error <= 1 cm. With the online stiffness
@@ -102,6 +108,7 @@ def test_tip_stiffness_mismatch_with_identification_within_1cm(stiffness):
     np.testing.assert_allclose(est[:2], 1.0 / stiffness, rtol=0.05)  # the bent sections
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(("mass", "stiffness"), [(1.2, 0.8), (0.8, 1.2)])
 def test_tip_combined_mismatch_with_identification_within_1cm(mass, stiffness):
     # Mass and stiffness off together; measured 0.55 / 0.32 mm RMS over 5-10 s.
@@ -109,6 +116,7 @@ def test_tip_combined_mismatch_with_identification_within_1cm(mass, stiffness):
     assert m["status"] == "ok" and m["tip_rms_error_m"] <= 0.01, m
 
 
+@pytest.mark.episode
 def test_tip_on_mujoco_meets_5mm():
     m = run_episode(EpisodeConfig(scenario="tip"))
     # Nominal model: <= 5 mm RMS over 5-20 s (measured 0.45 mm).
@@ -133,6 +141,7 @@ MISMATCH = {
 }
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("case", list(MISMATCH))
 def test_grasp_succeeds_under_mismatch(case):
     # (the grip test is a measure, not a criterion: skipped here to save ~3 s per grasp)
@@ -141,6 +150,7 @@ def test_grasp_succeeds_under_mismatch(case):
     assert m["warnings"] == {}
 
 
+@pytest.mark.episode
 @pytest.mark.xfail(
     strict=True,
     reason="known failure (README, limitations): with the identification the grasp's "
@@ -162,6 +172,7 @@ def test_grasp_light_and_stiff_model():
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
 
 
+@pytest.mark.episode
 def test_grasp_succeeds_with_40_segments():
     m = run_episode(EpisodeConfig(scenario="grasp", seed=0, segments=40, grip_test=False))
     assert m["reason"] == "ok", (m["reason"], m["wrap_angle_deg"], m["hold_test_max_displacement_m"])

@@ -333,6 +333,7 @@ def test_episode_row_reports_failed_criteria(monkeypatch):
     assert row["success"] is False and row["reason"] == "crashed"
 
 
+@pytest.mark.episode
 def test_summary_counts_criteria_and_reports_distributions_where_defined(tmp_path):
     rows = [
         {"episode": 0, "success": "True", "reason": "ok", "ran_to_end": "True", "failed_criteria": "",
@@ -363,6 +364,7 @@ def test_summary_counts_criteria_and_reports_distributions_where_defined(tmp_pat
     assert "design seed 7" in text and "max_penetration_m: 1" in text
 
 
+@pytest.mark.episode
 def test_carry_design_places_feasible_goals_at_the_drawn_distance():
     import math
 

@@ -81,6 +81,7 @@ def grasp_states():
     return xml, states
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
 @pytest.mark.parametrize("condim", [1, 3, 4])
 def test_arm_contacts_equal_contact_arrays_and_normal_forces(grasp_states, cone, condim):
@@ -247,6 +248,7 @@ def test_observer_and_identification_updates_equal_numpy(bound):
         assert np.array_equal(ad.observer.residual, a_r) and np.array_equal(ad.rho, rho_ref)
 
 
+@pytest.mark.episode
 def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     # 4 s of the default grasp (approach, contact at 2.4 s, wrap) with noise, the
     # stiffness identification and the contact events: every logged torque, control

@@ -110,6 +110,7 @@ def test_the_weighted_closed_loop_decomposes_as_eqs_12_to_16(u):
         assert np.allclose(ctrl.state.e_N, eN, atol=1e-10 * np.abs(g - qd).max())
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("u,kn,sub_name", [(3.0, 1.0, "curl"), (2.5, 5.0, "weighted")])
 def test_theorem2_holds_in_the_w_norm(u, kn, sub_name):
     """With K_N = kn I, de_N/dt = -kn e_N - J_W^# Jdot e_N, and e_N^T W J_W^# = (J e_N)^T

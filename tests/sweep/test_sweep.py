@@ -20,6 +20,7 @@ from octarm_mj.sweep.store import ResultsStore, SweepError
 TIP = ["--scenario", "tip", "--samples", "2", "--duration", "0.3", "--workers", "1"]
 
 
+@pytest.mark.episode
 def test_a_finished_sweep_is_kept_and_resumed(tmp_path, capsys):
     out = str(tmp_path / "s")
     assert main([*TIP, "--out", out]) == 0
@@ -69,6 +70,7 @@ def test_a_second_sweep_into_a_busy_folder_refuses(tmp_path, capsys):
     ResultsStore(str(tmp_path), {}, FIELDS).close()  # free again
 
 
+@pytest.mark.episode
 def test_an_unreachable_scheduler_fails_fast_with_one_line(tmp_path, capsys):
     t0 = time.perf_counter()
     err = refused(main, [*TIP, "--out", str(tmp_path / "s"), "--scheduler", "tcp://127.0.0.1:9"], capsys)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _start(*args: str) -> subprocess.Popen:
@@ -37,6 +37,7 @@ def _wait_for(path: Path, timeout: float) -> None:
         time.sleep(0.1)
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(
     ("sig", "video"), [(signal.SIGINT, True), (signal.SIGTERM, False)], ids=["SIGINT-video", "SIGTERM"]
 )
@@ -63,6 +64,7 @@ def test_a_signal_during_a_grasp_keeps_log_metrics_and_video(tmp_path, sig, vide
     assert "Video: h264" in probe.stderr and "Duration: 00:00:0" in probe.stderr, probe.stderr
 
 
+@pytest.mark.episode
 def test_a_signal_after_the_simulation_keeps_the_whole_log_and_a_playable_video(tmp_path):
     # SIGINT while the run checks the slide without the arm or waits for the video
     # worker to catch up: the whole simulated log is kept and the MP4 plays.
@@ -85,6 +87,7 @@ def test_a_signal_after_the_simulation_keeps_the_whole_log_and_a_playable_video(
     assert "Video: h264" in probe.stderr, probe.stderr
 
 
+@pytest.mark.episode
 def test_an_aborted_video_with_a_long_backlog_exits(tmp_path):
     # 3000 frames queued far ahead of the renderer, then an abort: the worker stops
     # within its budget, the MP4 plays, and the process exits (the frames never taken
@@ -141,6 +144,7 @@ def _wait_for_rows(p: subprocess.Popen, out: Path, n: int) -> Path:
     return csv_path
 
 
+@pytest.mark.episode
 def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     # SIGKILL (no handler can run) of the sweep and its Dask workers mid-sweep, then
     # --resume: every row written before the kill is kept byte for byte, the missing
@@ -168,6 +172,7 @@ def test_a_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     assert sorted(episodes, key=int) == [str(i) for i in range(10)]
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_an_interrupted_sweep_says_what_it_kept(tmp_path, sig):
     # A signal to the sweep's process group mid-sweep: exit 128 + signal, no traceback or
@@ -185,6 +190,7 @@ def test_an_interrupted_sweep_says_what_it_kept(tmp_path, sig):
     assert "--resume" in stdout
 
 
+@pytest.mark.episode
 def test_a_signal_python_swallows_is_still_remembered():
     # A signal whose KeyboardInterrupt is raised where Python cannot propagate it (here
     # in __del__; in a run, in a fork's at-fork callbacks) is swallowed; the interruption

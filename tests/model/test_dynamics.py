@@ -408,6 +408,7 @@ def energy_scale(p, q, qd):
     return abs(t) + abs(uel) + abs(ug)
 
 
+@pytest.mark.episode
 def test_energy_conserved_without_damping():
     # Required: the unforced undamped model conserves its energy to 1e-6 (relative) over
     # 10 s. RK4 at dt = 2e-4 s with the package's compiled step (octarm_mj.plant.analytic.rk4_step;
@@ -437,6 +438,7 @@ def test_energy_conserved_without_damping():
     assert drift < 1e-6, drift
 
 
+@pytest.mark.episode
 def test_energy_decreases_with_damping():
     # 1 s, energy after every step (observed: every step loses >= 3e-8 * scale)
     rng = np.random.default_rng(11101)

@@ -37,6 +37,7 @@ def _controller(cfg: EpisodeConfig):
     return path_controller(cfg, GRASP_GAINS, path, mass_prior=1.0, posture_gain=30.0)
 
 
+@pytest.mark.episode
 def test_recovers_masses_and_stiffnesses_on_the_analytic_plant():
     """A 2 s move from rest to Q_START and 1 s held, on the analytic plant with every
     model parameter off: the identified ratios times the model's scale are 1 (the plant's
@@ -65,6 +66,7 @@ def mujoco_move():
     return identify_dynamics(cfg.model_params(), log.q_hat, log.qd_hat, log.tau, dt=1e-3)
 
 
+@pytest.mark.episode
 def test_recovers_the_stiffnesses_on_mujoco(mujoco_move):
     """Stiffness ratios from the constant-curvature estimate of MuJoCo's arm: measured
     within 3.5 % of 1 (worst: section 2's K_a and the tip section's EI); asserted at 5 %."""

@@ -338,6 +338,7 @@ def test_passive_energy_and_forces(n):
 
 
 # ============================================================================ 6. statics
+@pytest.mark.episode
 def test_statics_match_analytic_equilibrium():
     """Hold tau constant (motors re-evaluated from the estimator every step) from the
     straight rest pose until the arm settles; compare with B(q) + E(q) = tau.
@@ -397,6 +398,7 @@ def dominant_mode(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     return abs(popt[1]), abs(popt[2])
 
 
+@pytest.mark.episode
 def test_free_response_frequency():
     """README (Fidelity): "Free response: dominant frequency 2.87 rad/s (MuJoCo) against
     2.97 (analytic), 3.3 %", each to the rounding of its printed digits."""

@@ -200,6 +200,7 @@ def _same_grasp(a: tuple[mjsim.MjLog, Any], b: tuple[mjsim.MjLog, Any]) -> None:
     np.testing.assert_array_equal(ev_a.grip.grip_net_N, ev_b.grip.grip_net_N)
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(
     "cfg",
     [
@@ -219,6 +220,7 @@ def test_a_compiled_grasp_is_the_python_grasp(monkeypatch, cfg):
     assert comp[0].extra["compiled_rows"] > 0.9 * len(comp[0].t)
 
 
+@pytest.mark.episode
 def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
     """mjraw's reader of mjData agrees with the bindings' views (data.contact, efc_force)
     at every step of the default grasp's approach and wrap, contacts or none, and its
@@ -283,6 +285,7 @@ def test_a_ctrl_c_at_a_stretchs_return_keeps_its_rows(monkeypatch):
     assert np.all(np.diff(log.t) > 0)
 
 
+@pytest.mark.episode
 def test_a_compiled_carry_is_the_python_carry(monkeypatch):
     """The carry's approach and wrap run compiled (its COMPILED_PHASES), the carry itself
     step by step: the same log and metrics as the loop stepping in Python throughout."""

@@ -418,6 +418,7 @@ def theorem1_log(name):
     return _T1_LOGS[name]
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("name", list(THEOREM1_CASES))
 def test_theorem1_error_follows_linear_ode(name):
     gains, traj, _ = THEOREM1_CASES[name]
@@ -692,6 +693,7 @@ def _held_under_load(ki: float, force: np.ndarray, *, seconds: float = 4.0, limi
     return ctrl, np.array(errs), q
 
 
+@pytest.mark.episode
 def test_integral_action_removes_the_steady_error_of_a_constant_load():
     """Without it the load leaves the closed-form compliance error of eq. (10),
     K_p e = -(J M^-1 J^T) F (the controller cancels everything but the load); with

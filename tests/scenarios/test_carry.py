@@ -39,6 +39,7 @@ def test_goal_fields_apply_to_carry_only():
         EpisodeConfig(scenario="carry", object_x=0.5, object_y=0.0, goal_x=0.5)
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_default_carry_places_the_object(seed):
     """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo meets
@@ -130,6 +131,7 @@ def release_chatter_steps(log, t_release0: float) -> int:
     return int(np.sum(np.abs(np.diff(u, 2, axis=0)) > 4.0))
 
 
+@pytest.mark.episode
 def test_the_release_does_not_oscillate_at_half_the_control_rate():
     """A carry (a tuning-set placement) whose vented arm, with the hold's K_v = 20, turns
     the moments of sections 1-2 between their limits step after step (5386 such steps):

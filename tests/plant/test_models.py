@@ -21,7 +21,7 @@ from octarm_mj.model.params import ArmParams
 from octarm_mj.plant.mujoco.hardware import arm_index, qpos_from_q
 from octarm_mj.plant.mujoco.mjcf import DEFAULT_SEGMENTS, build_mjcf, write_models
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 MODEL_FILES = sorted(MODELS_DIR.glob("*.xml"))
 SIM_TIME = 1.0  # [s]
 CTRL_PERIOD = 0.01  # [s] a new random control every 10 ms

@@ -179,6 +179,7 @@ def test_unit_of_printed_digit():
     assert _unit("27") == 1.0
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize("factor", list(README_TABLE))
 def test_readme_observer_table_row(factor):
     """The README's table "model stiffness / plant | paper's law | observer K_O = 100 1/s |
@@ -254,6 +255,7 @@ PAPER_CASES = {
 }
 
 
+@pytest.mark.episode
 @pytest.mark.parametrize(("factor", "gain"), list(PAPER_CASES))
 def test_paper_scenario_with_stiffness_mismatch_and_observer(factor, gain):
     """README (Robustness): the paper's phase 1 (eq. (25), 60 dB, 1 kHz hold) with the

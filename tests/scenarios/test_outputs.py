@@ -9,12 +9,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from _cli import refused
 
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
 from octarm_mj.cli.run import main as run_main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TIP = ["--scenario", "tip", "--duration", "0.3", "--quiet", "--no-video"]
 
 
@@ -27,6 +28,7 @@ def test_unwritable_or_empty_out_is_refused_before_simulating(tmp_path, capsys):
     assert "--out" in refused(run_main, [*TIP, "--out", ""], capsys)
 
 
+@pytest.mark.episode
 def test_a_replay_cannot_overwrite_the_run_it_replays(tmp_path, capsys):
     out = tmp_path / "run"
     assert run_main([*TIP, "--out", str(out)]) == 1  # 0.3 s: too short for the 5 s window
@@ -39,6 +41,7 @@ def test_a_replay_cannot_overwrite_the_run_it_replays(tmp_path, capsys):
     assert run_main(["--config", str(cfg), "--out", str(tmp_path / "replay"), "--quiet"]) == 1
 
 
+@pytest.mark.episode
 def test_a_folder_holds_one_run(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
@@ -64,6 +67,7 @@ def _cli(env_gl: str, *args: str) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.episode
 def test_an_invalid_mujoco_gl_breaks_neither_help_nor_runs_without_video(tmp_path):
     r = _cli("foo", "--help")
     assert r.returncode == 0 and "usage" in r.stdout
