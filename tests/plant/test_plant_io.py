@@ -1,6 +1,7 @@
-"""The MuJoCo loop's compiled per-step kernels give exactly what the public Python
-functions give: the estimator, sensor noise and actuator map (:class:`PlantIO` against
-``estimate``, ``awgn``, ``ctrl_from_tau`` + clip, ``tau_from_ctrl``), and the arm-cylinder
+"""The MuJoCo loop's compiled per-step kernels give exactly what numpy gives: the
+estimator, sensor noise and actuator map (:class:`PlantIO` and the public functions over
+the same kernels, ``estimate``, ``ctrl_from_tau``, ``tau_from_ctrl``, against numpy's
+sums and products written out here; ``awgn``), and the arm-cylinder
 contact pass (``arm_contacts`` against ``contact_arrays`` + ``normal_forces``, for both
 friction cones), the observer and identification updates against numpy versions, and 4 s
 of the default grasp run through the compiled loop against the same run through the
@@ -20,7 +21,7 @@ import mujoco
 
 from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.plant.analytic import awgn
-from octarm_mj.plant.mujoco.hardware import ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
+from octarm_mj.plant.mujoco.hardware import arm_index, ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
 from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.plant.mujoco.plant_io import PlantIO
 from octarm_mj.scenarios.grasp.contact import ContactFilter, arm_contacts, contact_arrays, normal_forces
@@ -39,6 +40,27 @@ def _model(segments: int) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(build_mjcf(segments=segments))
 
 
+def _estimate_numpy(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    """q-hat and its rate with numpy: s = L0 + sum of slides, k = sum of hinges / s."""
+    ix = arm_index(model)
+    s = ix.rest_length + data.qpos[ix.slide_qpos].sum(axis=1)
+    th = data.qpos[ix.hinge_qpos].sum(axis=1)
+    sd = data.qvel[ix.slide_dof].sum(axis=1)
+    thd = data.qvel[ix.hinge_dof].sum(axis=1)
+    k = th / s
+    return np.concatenate([s, k]), np.concatenate([sd, (thd - k * sd) / s])
+
+
+def _ctrl_numpy(q: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Virtual work with numpy: m = tau_k / s, f = tau_s - m k."""
+    m = tau[3:] / q[:3]
+    return np.concatenate([tau[:3] - m * q[3:], m])
+
+
+def _applied_numpy(q: np.ndarray, c: np.ndarray) -> np.ndarray:
+    return np.concatenate([c[:3] + c[3:] * q[3:], c[3:] * q[:3]])
+
+
 @pytest.mark.parametrize("segments", [2, 10, 20])
 @pytest.mark.parametrize("snr", [None, 60.0, 20.0])
 def test_plant_io_equals_estimate_awgn_and_the_actuator_map(segments, snr):
@@ -52,15 +74,19 @@ def test_plant_io_equals_estimate_awgn_and_the_actuator_map(segments, snr):
         data.qpos[:] = qpos_from_q(model, q) + rng.normal(0, 1e-3, model.nq)
         data.qvel[:] = rng.normal(0, 0.3, model.nv)
         io.sense(data)
-        qh, qdh = estimate(model, data)
+        qh, qdh = _estimate_numpy(model, data)
         assert np.array_equal(io.q, qh) and np.array_equal(io.qd, qdh)
+        e_q, e_qd = estimate(model, data)
+        assert np.array_equal(e_q, qh) and np.array_equal(e_qd, qdh)
         qm = awgn(qh, snr, ref_rng, groups=2)
         qdm = awgn(qdh, snr, ref_rng, groups=2)
         assert np.array_equal(io.qm, qm) and np.array_equal(io.qdm, qdm)
         tau = rng.normal(0, [20.0] * 3 + [0.5] * 3)
-        c_ref = np.clip(ctrl_from_tau(qm, tau), io.lo, io.hi)
+        assert np.array_equal(ctrl_from_tau(qm, tau), _ctrl_numpy(qm, tau))
+        c_ref = np.clip(_ctrl_numpy(qm, tau), io.lo, io.hi)
         assert np.array_equal(io.actuate(tau), c_ref)
-        assert np.array_equal(io.applied(c_ref), tau_from_ctrl(qm, c_ref))
+        assert np.array_equal(io.applied(c_ref), _applied_numpy(qm, c_ref))
+        assert np.array_equal(tau_from_ctrl(qm, c_ref), _applied_numpy(qm, c_ref))
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.util.validation import check_q, check_u, check_vec
 
 __all__ = [
@@ -31,8 +32,12 @@ __all__ = [
     "qpos_from_q",
     "q_from_qpos",
     "estimate",
+    "estimate_kernel",
+    "estimator_indices",
     "ctrl_from_tau",
+    "ctrl_kernel",
     "tau_from_ctrl",
+    "applied_kernel",
     "material_pose",
     "arm_polyline",
 ]
@@ -166,36 +171,79 @@ def q_from_qpos(model: mujoco.MjModel, qpos) -> np.ndarray:
     return np.concatenate([s, th / s])
 
 
-def estimate(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-    """q-hat (6,) and its rate (6,) from the segment joints of ``data``."""
+@njit(cache=True)
+def estimate_kernel(qpos, qvel, hq, sq, hd, sd, L0, q, qd):  # pragma: no cover - compiled
+    """q-hat and its rate into q, qd (6,) from MuJoCo's qpos, qvel: per section i,
+    s = L0[i] + the sum of its slides (qpos[sq[i]]), k = (the sum of its hinges,
+    qpos[hq[i]]) / s, sdot and kdot = (thetadot - k sdot) / s from qvel[sd[i]], qvel[hd[i]].
+    The sums in numpy's pairwise order (:func:`~octarm_mj.model.linalg3.pairwise_sum`, up
+    to 128 joints a section)."""
+    for i in range(3):
+        s = L0[i] + pairwise_sum(qpos, sq[i])
+        th = pairwise_sum(qpos, hq[i])
+        sdot = pairwise_sum(qvel, sd[i])
+        thd = pairwise_sum(qvel, hd[i])
+        k = th / s
+        q[i], q[3 + i] = s, k
+        qd[i], qd[3 + i] = sdot, (thd - k * sdot) / s
+
+
+@njit(cache=True)
+def ctrl_kernel(q, tau, c):  # pragma: no cover - compiled
+    """Motor controls c = [f1, f2, f3, m1, m2, m3] realising tau at q (virtual work on a
+    constant-curvature section: m_i = tau_k,i / s_i, f_i = tau_s,i - m_i k_i)."""
+    for i in range(3):
+        m = tau[3 + i] / q[i]
+        c[i] = tau[i] - m * q[3 + i]
+        c[3 + i] = m
+
+
+@njit(cache=True)
+def applied_kernel(q, c, out):  # pragma: no cover - compiled
+    """The torque (conjugate to q) that controls c apply at q: tau_s = f + m k, tau_k = m s."""
+    for i in range(3):
+        out[i] = c[i] + c[3 + i] * q[3 + i]
+        out[3 + i] = c[3 + i] * q[i]
+
+
+def estimator_indices(model: mujoco.MjModel) -> tuple[np.ndarray, ...]:
+    """The arrays :func:`estimate_kernel` reads: (hq, sq, hd, sd) int64 (3, N) joint
+    indices and the rest lengths L0 (3,) [m]; ValueError past 127 segments a section."""
     ix = arm_index(model)
-    s = ix.rest_length + data.qpos[ix.slide_qpos].sum(axis=1)
-    th = data.qpos[ix.hinge_qpos].sum(axis=1)
-    sd = data.qvel[ix.slide_dof].sum(axis=1)
-    thd = data.qvel[ix.hinge_dof].sum(axis=1)
-    k = th / s
-    kd = (thd - k * sd) / s
-    return np.concatenate([s, k]), np.concatenate([sd, kd])
+    if ix.n_seg + 1 > 128:
+        raise ValueError(f"the estimator supports up to 127 segments per section, got {ix.n_seg}")
+    idx = tuple(
+        np.ascontiguousarray(a, dtype=np.int64)
+        for a in (ix.hinge_qpos, ix.slide_qpos, ix.hinge_dof, ix.slide_dof)
+    )
+    return (*idx, np.ascontiguousarray(ix.rest_length, dtype=float))
+
+
+def estimate(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    """q-hat (6,) and its rate (6,) from the segment joints of ``data``
+    (:func:`estimate_kernel`)."""
+    q, qd = np.empty(6), np.empty(6)
+    hq, sq, hd, sd, L0 = estimator_indices(model)
+    estimate_kernel(data.qpos, data.qvel, hq, sq, hd, sd, L0, q, qd)
+    return q, qd
 
 
 def ctrl_from_tau(q, tau) -> np.ndarray:
     """Motor controls [f1, f2, f3, m1, m2, m3] ([N], [N m]) realising tau (6,).
 
     Virtual work on a constant-curvature section: f ds + m d(s k) = tau_s ds + tau_k dk
-    gives tau_s = f + m k and tau_k = m s.
+    gives tau_s = f + m k and tau_k = m s (:func:`ctrl_kernel`).
     """
-    qv = check_q(q)
-    t = check_vec(tau, 6, "tau")
-    m = t[3:] / qv[:3]
-    f = t[:3] - m * qv[3:]
-    return np.concatenate([f, m])
+    c = np.empty(6)
+    ctrl_kernel(check_q(q), check_vec(tau, 6, "tau"), c)
+    return c
 
 
 def tau_from_ctrl(q, ctrl) -> np.ndarray:
-    """Inverse of :func:`ctrl_from_tau`: tau_s = f + m k, tau_k = m s."""
-    qv = check_q(q)
-    c = check_vec(ctrl, 6, "ctrl")
-    return np.concatenate([c[:3] + c[3:] * qv[3:], c[3:] * qv[:3]])
+    """Inverse of :func:`ctrl_from_tau`: tau_s = f + m k, tau_k = m s (:func:`applied_kernel`)."""
+    out = np.empty(6)
+    applied_kernel(check_q(q), check_vec(ctrl, 6, "ctrl"), out)
+    return out
 
 
 def arm_polyline(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

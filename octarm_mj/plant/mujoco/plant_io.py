@@ -1,11 +1,11 @@
 """The MuJoCo loop's per-step input and output as compiled kernels.
 
 :class:`PlantIO` does, for one control step, what :func:`~octarm_mj.plant.mujoco.hardware.estimate`,
-:func:`~octarm_mj.plant.analytic.awgn`, :func:`~octarm_mj.plant.mujoco.hardware.ctrl_from_tau` (with the
-motors' clip) and :func:`~octarm_mj.plant.mujoco.hardware.tau_from_ctrl` do, with the same arithmetic
-in the same order (numpy's pairwise summation included), so the loop's torques are
-bit-identical to those functions' (``tests/plant/test_plant_io.py``). The arguments are checked
-once, at construction; per step there is one compiled call each way and no allocation.
+:func:`~octarm_mj.plant.common.awgn`, :func:`~octarm_mj.plant.mujoco.hardware.ctrl_from_tau` (with the
+motors' clip) and :func:`~octarm_mj.plant.mujoco.hardware.tau_from_ctrl` do, through the same
+kernels (:mod:`octarm_mj.plant.mujoco.hardware`'s and :func:`~octarm_mj.plant.common.awgn_kernel`).
+The arguments are checked once, at construction; per step there is one compiled call each
+way and no allocation.
 
 Sensor noise is drawn in blocks from the same generator: a block of k x 12 standard
 normals is the same sequence as k pairs of 6-vectors drawn one call at a time.
@@ -19,9 +19,14 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.plant.common import awgn_kernel
-from octarm_mj.plant.mujoco.hardware import arm_index
+from octarm_mj.plant.mujoco.hardware import (
+    applied_kernel,
+    arm_index,
+    ctrl_kernel,
+    estimate_kernel,
+    estimator_indices,
+)
 from octarm_mj.util.validation import all_finite
 
 __all__ = ["PlantIO"]
@@ -31,15 +36,9 @@ _BLOCK = 1024  # control steps of noise drawn at once
 
 @njit(cache=True)
 def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # pragma: no cover
-    """Estimator (hardware.estimate) and, with ``noise``, the measured state."""
-    for i in range(3):
-        s = L0[i] + pairwise_sum(qpos, sq[i])
-        th = pairwise_sum(qpos, hq[i])
-        sdot = pairwise_sum(qvel, sd[i])
-        thd = pairwise_sum(qvel, hd[i])
-        k = th / s
-        q[i], q[3 + i] = s, k
-        qd[i], qd[3 + i] = sdot, (thd - k * sdot) / s
+    """The estimate (:func:`~octarm_mj.plant.mujoco.hardware.estimate_kernel`) and, with
+    ``noise``, the measured state."""
+    estimate_kernel(qpos, qvel, hq, sq, hd, sd, L0, q, qd)
     if noise:
         awgn_kernel(q, 2, ratio, z[:6], qm)
         awgn_kernel(qd, 2, ratio, z[6:], qdm)
@@ -51,20 +50,14 @@ def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # 
 
 @njit(cache=True)
 def _actuate(q, tau, lo, hi, c):  # pragma: no cover - compiled
-    """Motor controls of tau at q, clipped (hardware.ctrl_from_tau + np.clip)."""
-    for i in range(3):
-        m = tau[3 + i] / q[i]
-        f = tau[i] - m * q[3 + i]
-        c[i] = min(max(f, lo[i]), hi[i])
-        c[3 + i] = min(max(m, lo[3 + i]), hi[3 + i])
+    """Motor controls of tau at q (:func:`~octarm_mj.plant.mujoco.hardware.ctrl_kernel`),
+    clipped to [lo, hi]."""
+    ctrl_kernel(q, tau, c)
+    for i in range(6):
+        c[i] = min(max(c[i], lo[i]), hi[i])
 
 
-@njit(cache=True)
-def _applied(q, c, out):  # pragma: no cover - compiled
-    """hardware.tau_from_ctrl."""
-    for i in range(3):
-        out[i] = c[i] + c[3 + i] * q[3 + i]
-        out[3 + i] = c[3 + i] * q[i]
+_applied = applied_kernel  # the torque the controls apply (hardware.tau_from_ctrl)
 
 
 class PlantIO:
@@ -81,13 +74,8 @@ class PlantIO:
 
     def __init__(self, model: mujoco.MjModel, *, snr_db: float | None, seed: int) -> None:
         ix = arm_index(model)
-        if ix.n_seg + 1 > 128:
-            raise ValueError(f"PlantIO supports up to 127 segments per section, got {ix.n_seg}")
-        self._idx = tuple(
-            np.ascontiguousarray(a, dtype=np.int64)
-            for a in (ix.hinge_qpos, ix.slide_qpos, ix.hinge_dof, ix.slide_dof)
-        )
-        self._L0 = np.ascontiguousarray(ix.rest_length, dtype=float)
+        *idx, self._L0 = estimator_indices(model)
+        self._idx = tuple(idx)
         self.act = ix.act
         self.lo = np.ascontiguousarray(model.actuator_ctrlrange[ix.act, 0], dtype=float)
         self.hi = np.ascontiguousarray(model.actuator_ctrlrange[ix.act, 1], dtype=float)
