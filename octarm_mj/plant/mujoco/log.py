@@ -13,7 +13,25 @@ import numpy as np
 from octarm_mj.plant.common import save_log
 from octarm_mj.util.validation import all_finite
 
-__all__ = ["MjLog", "log_arrays", "mujoco_warnings", "step_trouble"]
+__all__ = ["LOG_COLUMNS", "MjLog", "log_arrays", "mujoco_warnings", "step_trouble"]
+
+# MjLog's arrays with one row per control step that the loop's compiled stretches write.
+LOG_COLUMNS = (
+    "qpos",
+    "qvel",
+    "ctrl",
+    "q_hat",
+    "qd_hat",
+    "q_meas",
+    "tau",
+    "x",
+    "x_d",
+    "e",
+    "e_N",
+    "x_mj",
+    "u",
+    "singular",
+)
 
 
 def mujoco_warnings(data: mujoco.MjData) -> dict[str, int]:

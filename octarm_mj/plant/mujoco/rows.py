@@ -8,13 +8,15 @@ pose, the log row, the warning check.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections import namedtuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numba import njit
 
 from octarm_mj.model.kinematics import many_point_kin
 from octarm_mj.plant.mujoco.hardware import material_pose_gather
+from octarm_mj.plant.mujoco.log import LOG_COLUMNS
 from octarm_mj.plant.mujoco.plant_io import _actuate, _applied
 from octarm_mj.util.compiled import FunctionAddress
 
@@ -99,23 +101,9 @@ class PoseArrays(NamedTuple):
     u_pose: np.ndarray
 
 
-class LogArrays(NamedTuple):
-    """The run's log rows (:class:`~octarm_mj.plant.mujoco.loop.MjLog`'s arrays)."""
-
-    qpos: np.ndarray
-    qvel: np.ndarray
-    ctrl: np.ndarray
-    q_hat: np.ndarray
-    qd_hat: np.ndarray
-    q_meas: np.ndarray
-    tau: np.ndarray
-    x: np.ndarray
-    x_d: np.ndarray
-    e: np.ndarray
-    e_N: np.ndarray
-    x_mj: np.ndarray
-    u: np.ndarray
-    singular: np.ndarray
+# The run's log rows (:class:`~octarm_mj.plant.mujoco.log.MjLog`'s arrays of one row per
+# control step), by MjLog's names.
+LogArrays: Any = cast(Any, namedtuple)("LogArrays", LOG_COLUMNS)
 
 
 class CompiledHook(NamedTuple):

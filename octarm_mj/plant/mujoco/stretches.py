@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, fused_step_address
+from octarm_mj.plant.mujoco.log import LOG_COLUMNS
 from octarm_mj.plant.mujoco.plant_io import _sense
 from octarm_mj.plant.mujoco.rows import (
     NO_HOOK_ARGS,
@@ -158,7 +159,7 @@ class Blocks:
         self.pose = PoseArrays(
             np.ascontiguousarray(ix.point_body), np.ascontiguousarray(ix.hinge_qpos), self.u_pose
         )
-        self.logs = LogArrays(**{key: log[key] for key in _LOG_KEYS}, u=u_arr, singular=sing)
+        self.logs = LogArrays(**{key: log[key] for key in LOG_COLUMNS[:-2]}, u=u_arr, singular=sing)
         self.mj = MjArrays(data.qpos, data.qvel, data.ctrl, self.act, self.warn, data.xpos)
         self.no_hook = CompiledHook(function_address(no_row_hook, (0.0, NO_HOOK_ARGS)), NO_HOOK_ARGS)
         self.out = np.zeros(5)
@@ -311,5 +312,4 @@ class Blocks:
         return status_message(self.controller, status, t, q, qd)
 
 
-_LOG_KEYS = ("qpos", "qvel", "ctrl", "q_hat", "qd_hat", "q_meas", "tau", "x", "x_d", "e", "e_N", "x_mj")
 _NONE = np.zeros(1)
