@@ -35,7 +35,7 @@ from octarm_mj.control.subtasks import subtask_spec
 from octarm_mj.control.trajectory import NO_SHIFT, trajectory_kernel, trajectory_spec
 from octarm_mj.control.vent import vent_kernel
 from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS
-from octarm_mj.util.compiled import FunctionAddress, capture_unraisable, function_address
+from octarm_mj.util.compiled import FunctionAddress, capture_unraisable, entry_point, function_address
 from octarm_mj.util.validation import all_finite, bad_state
 
 __all__ = [
@@ -246,6 +246,7 @@ class FusedPlan:
                 self._shifts.append((par, shift))
         self.xd = np.empty((3, 3))
         self.e = np.empty(3)
+        self._entry: Any = None  # fused_kernel's entry for this plan's argument types
         self.args = StepArrays(
             self.cp,
             ModelArrays(p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS),
@@ -279,7 +280,11 @@ class FusedPlan:
         self.cp[1] = 1.0 if predict else 0.0
         for par, shift in self._shifts:
             par[38:44] = shift  # a weighted part's trajectory shift, as steered
-        return int(fused_kernel(t, q, qd, self.args))
+        if not (q.flags.writeable and qd.flags.writeable):  # (another array type: dispatch)
+            return int(fused_kernel(t, q, qd, self.args))
+        if self._entry is None:  # t float, q and qd C-contiguous float (6,): the controller's
+            self._entry = entry_point(fused_kernel, (t, q, qd, self.args))
+        return int(self._entry(t, q, qd, self.args))
 
 
 def fused_step_address(args: tuple) -> FunctionAddress:

@@ -20,7 +20,7 @@ from typing import Any
 from numba import typeof, types
 from numba.extending import typeof_impl
 
-__all__ = ["FunctionAddress", "capture_unraisable", "function_address"]
+__all__ = ["FunctionAddress", "capture_unraisable", "entry_point", "function_address"]
 
 
 class FunctionAddress(types.WrapperAddressProtocol):
@@ -64,6 +64,17 @@ def function_address(kernel: Any, args: tuple) -> FunctionAddress:
         address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
         found = _ADDRESSES[key] = FunctionAddress(address, cres.signature)
     return found
+
+
+def entry_point(kernel: Any, args: tuple) -> Any:
+    """The Python entry of ``kernel``'s overload for the types of ``args`` (compiled or
+    loaded once): a call through it skips the dispatcher's typing of the arguments, which
+    for a nested tuple of arrays costs about as much as the kernel itself. The caller
+    must pass arguments of exactly those types."""
+    tys = tuple(typeof(a) for a in args)
+    if tys not in kernel.overloads:
+        kernel.compile(tys)
+    return kernel.overloads[tys].entry_point
 
 
 _CAPTURE = threading.local()  # this thread's list while capture_unraisable is active
