@@ -43,14 +43,8 @@ ENTRY = {
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
 MAX_KERNEL_ARGS = 25
-# Functions still over the limits, each with its size now: the list only shrinks (a
-# function that comes under its limit, or grows, fails the test until the entry goes).
-OVERSIZED: dict[str, int] = {
-    "octarm_mj.control.law.law_kernel (lines)": 113,
-    "octarm_mj.plant.analytic.simulate (lines)": 109,
-    "octarm_mj.plant.mujoco.mjcf._arm_body (lines)": 97,
-    "octarm_mj.plant.mujoco.mjcf.build_mjcf (lines)": 85,
-}
+# Anything over the limits fails the test: split it.
+OVERSIZED: dict[str, int] = {}
 
 
 def module_name(path: Path) -> str:

@@ -106,10 +106,27 @@ def law_kernel(
     w = np.empty((8, 6))  # the step's vectors, one allocation
     x = buf[0, :3]
     xv = buf[0, 3:]
-    e = w[0, 0:3]
-    ed = w[0, 3:6]
-    acc = w[1, 0:3]
-    jg = w[1, 3:6]
+    e, ed, acc = w[0, 0:3], w[0, 3:6], w[1, 0:3]
+    _task_acceleration(x, xv, x_des, v_des, a_des, kp, kv, Jd, qd, e, ed, acc)
+    eN, qc = w[3], w[7]  # the null-space error and the commanded qdd
+    _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, w, eN, qc)
+    _torque(M, V, G, B, E, D, qd, qc, comp_g, comp_d, tau)
+    for i in range(3):
+        info[i] = x[i]
+        info[3 + i] = xv[i]
+        info[6 + i] = e[i]
+    for i in range(6):
+        info[9 + i] = eN[i]
+        info[17 + i] = qc[i]
+    info[15] = smin
+    info[16] = lam2
+    _observer_inputs(M, V, G, B, E, D, qd, obs)
+
+
+@njit(cache=True)
+def _task_acceleration(x, xv, x_des, v_des, a_des, kp, kv, Jd, qd, e, ed, acc):  # pragma: no cover
+    """The errors e = x_des - x (7) and ed = v_des - xdot (8) and the task acceleration
+    a_des + K_v ed + K_p e - Jd qd the law inverts."""
     for i in range(3):
         e[i] = x_des[i] - x[i]  # (7)
         ed[i] = v_des[i] - xv[i]  # (8)
@@ -117,6 +134,14 @@ def law_kernel(
         for k in range(6):
             s += Jd[i, k] * qd[k]
         acc[i] = a_des[i] + kv[i] * ed[i] + kp[i] * e[i] - s
+
+
+@njit(cache=True)
+def _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, w, eN, qc):  # pragma: no cover - compiled
+    """e_N = P (g - qd) (9) with P = I - J+ J, and the commanded qdd = J+ acc + phi_N,
+    phi_N = P (gd + K_N e_N) - (J+ Jd J+ + d/dt J+) (J (g - qd)) (11, K_N e_N); ``w`` the
+    step's scratch rows."""
+    jg = w[1, 3:6]
     gq = w[2]
     for i in range(6):
         gq[i] = g[i] - qd[i]
@@ -126,11 +151,9 @@ def law_kernel(
     for i in range(6):
         for j in range(6):
             P[i, j] = (1.0 if i == j else 0.0) - P[i, j]
-    eN = w[3]
     mat_vec(P, gq, eN)  # (9)
     qdd_task = w[4]
     mat_vec(Jp, acc, qdd_task)
-    # phi_N = P (gd + K_N e_N) - (J+ Jd J+ + d/dt J+) (J gq): (11), K_N e_N
     r6 = w[5]
     for i in range(6):
         r6[i] = gd[i] + kn[i] * eN[i]
@@ -145,10 +168,14 @@ def law_kernel(
         for k in range(3):
             s += Jp[i, k] * y3[0, k]
         phiN[i] -= s + r6[i]
-    qc = w[7]  # the commanded qdd
     for i in range(6):
         qc[i] = qdd_task[i] + phiN[i]
-    for i in range(6):  # (10)
+
+
+@njit(cache=True)
+def _torque(M, V, G, B, E, D, qd, qc, comp_g, comp_d, tau):  # pragma: no cover - compiled
+    """Eq. (10): tau = M qc + V qd + B + E (+ G, + D where compensated)."""
+    for i in range(6):
         s = 0.0
         for k in range(6):
             s += M[i, k] * qc[k]
@@ -161,16 +188,12 @@ def law_kernel(
         if comp_d:
             t += D[i]
         tau[i] = t
-    for i in range(3):
-        info[i] = x[i]
-        info[3 + i] = xv[i]
-        info[6 + i] = e[i]
-    for i in range(6):
-        info[9 + i] = eN[i]
-    info[15] = smin
-    info[16] = lam2
-    for i in range(6):
-        info[17 + i] = qc[i]
+
+
+@njit(cache=True)
+def _observer_inputs(M, V, G, B, E, D, qd, obs):  # pragma: no cover - compiled
+    """The momentum observer's inputs (18,): [M qd, V^T qd - G - B - E - D, |G| + |B| +
+    |E| + |D|]."""
     pm = np.empty(6)
     vt = np.empty(6)
     mat_vec(M, qd, pm)

@@ -162,46 +162,26 @@ def simulate(
         continuous: evaluate the law inside every RK4 stage on the true state (no noise).
         plant_damping: include the plant's Rayleigh damping.
         on_step: hook ``f(t, q_meas, qd_meas, controller)`` called before every control
-            step (scenario phase switches).
-        progress: show a progress bar.
+            step (scenario phase switches). progress: show a progress bar.
 
-    Returns:
-        The :class:`SimLog`; ``status == "diverged"`` if the run had to stop early.
+    Returns the :class:`SimLog`; ``status == "diverged"`` if the run had to stop early.
     """
     q, qd = _check(plant, q0, qd0, duration, dt, substeps, snr_db)
-    rng = np.random.default_rng(seed)
-    n = int(round(duration / dt))
-    h = dt / substeps
+    rng, n, h = np.random.default_rng(seed), int(round(duration / dt)), dt / substeps
     log: dict[str, Any] = {k: np.full((n + 1, 6), np.nan) for k in _FIELDS6}
     log.update({k: np.full((n + 1, 3), np.nan) for k in _FIELDS3})
-    t_arr = np.arange(n + 1) * dt
-    u_arr = np.full(n + 1, np.nan)
-    sing = np.zeros(n + 1, dtype=bool)
+    u_arr, sing = np.full(n + 1, np.nan), np.zeros(n + 1, dtype=bool)
     arr, grav = plant.arrays, plant.gravity_array
-    # Divergence: far outside the arm's limits (the analytic model itself has none).
-    lo = 0.5 * np.asarray(plant.min_length)
-    hi = 1.5 * np.asarray(plant.max_length)
-    kmax = 2.0 * np.asarray(plant.max_curvature)
-    status, message = "ok", ""
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n, unit="step", mininterval=1.0, desc="simulate")
-    warm_up(controller, q, qd)
-    try:  # compile the plant's kernel too, outside the timed loop
-        _rk4(arr, grav, q, qd, np.zeros(6), h, plant_damping)
-    except np.linalg.LinAlgError:
-        pass  # the loop will meet the same error and report it
+    lim = _range_limits(plant)
+    bar = _progress_bar(n) if progress else None
+    _warm(controller, q, qd, arr, grav, h, plant_damping)
     wall0 = time.perf_counter()
-    last = n
-    k = -1
+    status, message, last, k = "ok", "", n, -1
     try:
         for k in range(n + 1):
             t = k * dt
             try:
-                qm = awgn(q, snr_db, rng, groups=2) if snr_db is not None else q
-                qdm = awgn(qd, snr_db, rng, groups=2) if snr_db is not None else qd
+                qm, qdm = (awgn(x, snr_db, rng, groups=2) if snr_db is not None else x for x in (q, qd))
                 if on_step is not None:
                     on_step(t, qm, qdm, controller)
                 tau = controller.torque(t, qm, qdm)
@@ -214,15 +194,11 @@ def simulate(
             if k == n:
                 break
             try:
-                for j in range(substeps):
-                    if continuous:
-                        q, qd = _rk4_continuous(plant, controller, q, qd, t + j * h, h, plant_damping)
-                    else:
-                        q, qd = _rk4(arr, grav, q, qd, tau, h, plant_damping)
+                q, qd = _advance(plant, controller, q, qd, tau, t, h, substeps, continuous, plant_damping)
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
                 status, message, last = "diverged", f"t={t:.4f} s: {exc}", k
                 break
-            why = _out_of_range(q, qd, lo, hi, kmax, t + dt)
+            why = _out_of_range(q, qd, *lim, t + dt)
             if why is not None:
                 status, message, last = "diverged", why, k
                 break
@@ -233,16 +209,47 @@ def simulate(
         message = f"t={k * dt:.4f} s: interrupted"
     if bar is not None:
         bar.close()
-    m = last + 1
-    return SimLog(
-        t=t_arr[:m],
-        u=u_arr[:m],
-        singular=sing[:m],
-        status=status,
-        message=message,
-        wall_s=time.perf_counter() - wall0,
-        **{k: v[:m] for k, v in log.items()},
-    )
+    m, wall = last + 1, time.perf_counter() - wall0
+    cols = {k: v[:m] for k, v in log.items()}
+    return SimLog(t=(np.arange(n + 1) * dt)[:m], u=u_arr[:m], singular=sing[:m], status=status,
+                  message=message, wall_s=wall, **cols)  # fmt: skip
+
+
+def _range_limits(plant: ArmParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Divergence: far outside the arm's limits (the analytic model itself has none):
+    lengths below half their minimum or above 1.5 x their maximum [m], |k| above twice
+    its limit [1/m]."""
+    lo, hi = 0.5 * np.asarray(plant.min_length), 1.5 * np.asarray(plant.max_length)
+    return lo, hi, 2.0 * np.asarray(plant.max_curvature)
+
+
+def _progress_bar(n: int) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=n, unit="step", mininterval=1.0, desc="simulate")
+
+
+def _warm(controller: Any, q, qd, arr, grav, h: float, plant_damping: bool) -> None:  # type: ignore[no-untyped-def]
+    """Compile the controller's and the plant's kernels outside the timed loop."""
+    warm_up(controller, q, qd)
+    try:
+        _rk4(arr, grav, q, qd, np.zeros(6), h, plant_damping)
+    except np.linalg.LinAlgError:
+        pass  # the loop will meet the same error and report it
+
+
+def _advance(
+    plant, controller, q, qd, tau, t: float, h: float, substeps: int, continuous: bool, damping: bool
+):  # type: ignore[no-untyped-def]
+    """The state one control period on: ``substeps`` RK4 steps of h [s] from time t [s],
+    under the held tau or (``continuous``) the law at every stage."""
+    arr, grav = plant.arrays, plant.gravity_array
+    for j in range(substeps):
+        if continuous:
+            q, qd = _rk4_continuous(plant, controller, q, qd, t + j * h, h, damping)
+        else:
+            q, qd = _rk4(arr, grav, q, qd, tau, h, damping)
+    return q, qd
 
 
 def _check(plant: Any, q0: Any, qd0: Any, duration: Any, dt: Any, substeps: Any, snr_db: Any) -> tuple:

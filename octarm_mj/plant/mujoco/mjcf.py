@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from typing import Any
 
 import numpy as np
 
@@ -99,7 +100,6 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
     hinges: list[list[str]] = [[], [], []]
     slides: list[list[str]] = [[], [], []]
     lines: list[str] = []
-    depth = 0
     r_base = p.radius[0]
     arc0 = 0.0
     lines.append(f'{ind}<body name="base" pos="0 0 {_f(ARM_HEIGHT)}" childclass="octarm">')
@@ -109,88 +109,98 @@ def _arm_body(p: ArmParams, n_seg: int, ind: str) -> tuple[str, list[list[str]],
     )
     depth = 1
     for i in range(3):
-        L0 = p.rest_length[i]
-        l0 = L0 / n_seg
-        m = p.mass[i]
-        eps = EPS_END / n_seg**2
-        rho = p.radius[i] ** 2 / 4.0
-        kh = n_seg * p.bending_stiffness[i] / L0
-        bh = n_seg * p.bending_damping[i]
-        phi_max = p.max_curvature[i] * p.max_length[i] / n_seg
-        dlo = (p.min_length[i] - L0) / n_seg
-        dhi = (p.max_length[i] - L0) / n_seg
         for n in range(n_seg):
-            half = n == 0
-            ks = (2 if half else 1) * n_seg * p.axial_stiffness[i]
-            cs = (2 if half else 1) * n_seg * p.axial_damping[i]
-            lo, hi = (dlo / 2, dhi / 2) if half else (dlo, dhi)
-            pos = l0 / 2 if half else l0
-            mm = m * (1 - eps) / n_seg
-            # Rotational inertia of the cross-section at hinge n, split half-and-half
-            # between the links on either side (its tangent is their mean): this body
-            # carries its own outgoing half and the incoming half of hinge n + 1.
-            rot = 0.5 * mm * rho * (2.0 if n < n_seg - 1 else 1.0)
-            name = f"s{i + 1}_j{n}"
-            sl, hg = f"{name}_slide", f"{name}_hinge"
+            sl, hg = _segment(p, i, n, n_seg, ind + "  " * depth, arc0, lines)
             slides[i].append(sl)
             hinges[i].append(hg)
-            pad = ind + "  " * depth
-            arc = arc0 + (n + 0.5) * l0
-            rad = collision_radius(p, arc)
-            lines += [
-                f'{pad}<body name="{name}" pos="{_f(pos)} 0 0">',
-                f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(ks)}" damping="{_f(cs)}" '
-                f'range="{_f(lo)} {_f(hi)}"/>',
-                f'{pad}  <joint name="{hg}" class="hinge" stiffness="{_f(kh)}" damping="{_f(bh)}" '
-                f'range="{_f(-phi_max)} {_f(phi_max)}"/>',
-                f'{pad}  <inertial pos="0 0 0" mass="{_f(mm)}" diaginertia="{_f(rot)} {_f(rot)} {_f(rot)}"/>',
-            ]
-            seg_len = l0 / 2 if n == n_seg - 1 else l0
-            # Collision capsule from this hinge to the next, long enough to cover the
-            # link at maximum extension (consecutive capsules overlap; no self-contact).
-            cap = seg_len * p.max_length[i] / L0
-            lines.append(
-                f'{pad}  <geom class="collision" type="capsule" size="{_f(rad)}" '
-                f'fromto="0 0 0 {_f(cap)} 0 0" name="{name}_col"/>'
-            )
-            lines.append(
-                f'{pad}  <geom class="visual" type="capsule" size="{_f(rad)}" '
-                f'fromto="0 0 0 {_f(cap)} 0 0" material="sec{i + 1}"/>'
-            )
             depth += 1
-        # Section end: slide for the last half link (its length change).
-        pad = ind + "  " * depth
-        ename = "tip" if i == 2 else f"s{i + 1}_end"
-        sl = f"s{i + 1}_end_slide"
-        slides[i].append(sl)
-        me = m * eps
-        # The end body turns with the section's last link, which is also the incoming link
-        # of the next section's first hinge: it carries that cross-section's incoming half.
-        rot_e = me * rho
-        if i < 2:
-            rot_e += 0.5 * p.mass[i + 1] * (1 - eps) / n_seg * p.radius[i + 1] ** 2 / 4.0
-        rad = collision_radius(p, arc0 + L0)
-        lines += [
-            f'{pad}<body name="{ename}" pos="{_f(l0 / 2)} 0 0">',
-            f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(2 * n_seg * p.axial_stiffness[i])}" '
-            f'damping="{_f(2 * n_seg * p.axial_damping[i])}" range="{_f(dlo / 2)} {_f(dhi / 2)}"/>',
-            f'{pad}  <inertial pos="0 0 0" mass="{_f(me)}" '
-            f'diaginertia="{_f(rot_e)} {_f(rot_e)} {_f(rot_e)}"/>',
-            f'{pad}  <site name="{ename}_site" size="0.005"/>',
-        ]
-        if i == 2:
-            lines.append(f'{pad}  <geom class="collision" type="sphere" size="{_f(rad)}" name="tip_col"/>')
-            lines.append(f'{pad}  <geom class="visual" type="sphere" size="{_f(rad)}" material="sec3"/>')
-        else:
-            lines.append(
-                f'{pad}  <geom class="visual" type="cylinder" size="{_f(rad * 1.15)} 0.006" '
-                f'euler="0 90 0" rgba="0.2 0.2 0.2 1"/>'
-            )
+        slides[i].append(_section_end(p, i, n_seg, ind + "  " * depth, arc0, lines))
         depth += 1
-        arc0 += L0
+        arc0 += p.rest_length[i]
     for d in range(depth - 1, -1, -1):
         lines.append(ind + "  " * d + "</body>")
     return "\n".join(lines), hinges, slides
+
+
+def _segment(
+    p: ArmParams, i: int, n: int, n_seg: int, pad: str, arc0: float, lines: list[str]
+) -> tuple[str, str]:
+    """Segment n of section i (its slide, hinge, inertia and capsules) opened into
+    ``lines`` at indent ``pad``; ``arc0`` the section's start along the arm [m]. Returns
+    the slide's and the hinge's names."""
+    L0 = p.rest_length[i]
+    l0 = L0 / n_seg
+    eps = EPS_END / n_seg**2
+    rho = p.radius[i] ** 2 / 4.0
+    kh = n_seg * p.bending_stiffness[i] / L0
+    bh = n_seg * p.bending_damping[i]
+    phi_max = p.max_curvature[i] * p.max_length[i] / n_seg
+    dlo = (p.min_length[i] - L0) / n_seg
+    dhi = (p.max_length[i] - L0) / n_seg
+    half = n == 0
+    ks = (2 if half else 1) * n_seg * p.axial_stiffness[i]
+    cs = (2 if half else 1) * n_seg * p.axial_damping[i]
+    lo, hi = (dlo / 2, dhi / 2) if half else (dlo, dhi)
+    pos = l0 / 2 if half else l0
+    mm = p.mass[i] * (1 - eps) / n_seg
+    # Rotational inertia of the cross-section at hinge n, split half-and-half between the
+    # links on either side (its tangent is their mean): this body carries its own
+    # outgoing half and the incoming half of hinge n + 1.
+    rot = 0.5 * mm * rho * (2.0 if n < n_seg - 1 else 1.0)
+    name = f"s{i + 1}_j{n}"
+    sl, hg = f"{name}_slide", f"{name}_hinge"
+    rad = collision_radius(p, arc0 + (n + 0.5) * l0)
+    seg_len = l0 / 2 if n == n_seg - 1 else l0
+    # Collision capsule from this hinge to the next, long enough to cover the link at
+    # maximum extension (consecutive capsules overlap; no self-contact).
+    cap = seg_len * p.max_length[i] / L0
+    lines += [
+        f'{pad}<body name="{name}" pos="{_f(pos)} 0 0">',
+        f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(ks)}" damping="{_f(cs)}" '
+        f'range="{_f(lo)} {_f(hi)}"/>',
+        f'{pad}  <joint name="{hg}" class="hinge" stiffness="{_f(kh)}" damping="{_f(bh)}" '
+        f'range="{_f(-phi_max)} {_f(phi_max)}"/>',
+        f'{pad}  <inertial pos="0 0 0" mass="{_f(mm)}" diaginertia="{_f(rot)} {_f(rot)} {_f(rot)}"/>',
+        f'{pad}  <geom class="collision" type="capsule" size="{_f(rad)}" '
+        f'fromto="0 0 0 {_f(cap)} 0 0" name="{name}_col"/>',
+        f'{pad}  <geom class="visual" type="capsule" size="{_f(rad)}" '
+        f'fromto="0 0 0 {_f(cap)} 0 0" material="sec{i + 1}"/>',
+    ]
+    return sl, hg
+
+
+def _section_end(p: ArmParams, i: int, n_seg: int, pad: str, arc0: float, lines: list[str]) -> str:
+    """Section i's end body (the slide for its last half link) opened into ``lines``;
+    returns the slide's name."""
+    L0 = p.rest_length[i]
+    eps = EPS_END / n_seg**2
+    dlo = (p.min_length[i] - L0) / n_seg
+    dhi = (p.max_length[i] - L0) / n_seg
+    ename = "tip" if i == 2 else f"s{i + 1}_end"
+    sl = f"s{i + 1}_end_slide"
+    me = p.mass[i] * eps
+    # The end body turns with the section's last link, which is also the incoming link of
+    # the next section's first hinge: it carries that cross-section's incoming half.
+    rot_e = me * (p.radius[i] ** 2 / 4.0)
+    if i < 2:
+        rot_e += 0.5 * p.mass[i + 1] * (1 - eps) / n_seg * p.radius[i + 1] ** 2 / 4.0
+    rad = collision_radius(p, arc0 + L0)
+    lines += [
+        f'{pad}<body name="{ename}" pos="{_f(L0 / n_seg / 2)} 0 0">',
+        f'{pad}  <joint name="{sl}" class="slide" stiffness="{_f(2 * n_seg * p.axial_stiffness[i])}" '
+        f'damping="{_f(2 * n_seg * p.axial_damping[i])}" range="{_f(dlo / 2)} {_f(dhi / 2)}"/>',
+        f'{pad}  <inertial pos="0 0 0" mass="{_f(me)}" diaginertia="{_f(rot_e)} {_f(rot_e)} {_f(rot_e)}"/>',
+        f'{pad}  <site name="{ename}_site" size="0.005"/>',
+    ]
+    if i == 2:
+        lines.append(f'{pad}  <geom class="collision" type="sphere" size="{_f(rad)}" name="tip_col"/>')
+        lines.append(f'{pad}  <geom class="visual" type="sphere" size="{_f(rad)}" material="sec3"/>')
+    else:
+        lines.append(
+            f'{pad}  <geom class="visual" type="cylinder" size="{_f(rad * 1.15)} 0.006" '
+            f'euler="0 90 0" rgba="0.2 0.2 0.2 1"/>'
+        )
+    return sl
 
 
 def _arm_parts(p: ArmParams, n_seg: int, timestep: float, limit_timeconst: float | None) -> dict[str, str]:
@@ -289,6 +299,31 @@ def build_mjcf(
         A complete MJCF document.
     """
     p = params if params is not None else ArmParams()
+    _check_build(p, segments, scene, timestep, limit_timeconst)
+    n = int(segments)
+    parts = _arm_parts(p, n, float(timestep), limit_timeconst)
+    head = [parts["compiler"], parts["option"], parts["defaults"], parts["assets"]]
+    tail = [parts["tendon"], parts["actuator"], parts["sensor"]]
+    if scene == "arm":
+        body = ["  <worldbody>", parts["body"], "  </worldbody>"]
+        return "\n".join(
+            [f'<mujoco model="octarm_N{n}">', *head, *body, *tail, _home_key(p, n, None), "</mujoco>", ""]
+        )
+    cyl = cylinder if cylinder is not None else Cylinder()
+    # The arm first, so that its joints come first in qpos (the cylinder's after).
+    body = [
+        "  <worldbody>",
+        parts["body"],
+        _scene_body(cyl),
+        *([_goal_marker(goal)] if goal is not None else []),
+    ]
+    body.append("  </worldbody>")
+    model = f'<mujoco model="octarm_grasp_N{n}">'
+    return "\n".join([model, *head, _SCENE_ASSETS, *body, *tail, _home_key(p, n, cyl), "</mujoco>", ""])
+
+
+def _check_build(p: Any, segments: Any, scene: Any, timestep: Any, limit_timeconst: Any) -> None:
+    """ValueError naming the first bad argument of :func:`build_mjcf`."""
     if not isinstance(p, ArmParams):
         raise ValueError(f"params must be an ArmParams, got {type(p).__name__}")
     check_damping(p)
@@ -302,50 +337,6 @@ def build_mjcf(
         isinstance(limit_timeconst, (int, float)) and 2 * timestep <= limit_timeconst <= 1.0
     ):
         raise ValueError(f"limit_timeconst must be in [2 timesteps, 1] s, got {limit_timeconst!r}")
-    n = int(segments)
-    parts = _arm_parts(p, n, float(timestep), limit_timeconst)
-    if scene == "arm":
-        return "\n".join(
-            [
-                f'<mujoco model="octarm_N{n}">',
-                parts["compiler"],
-                parts["option"],
-                parts["defaults"],
-                parts["assets"],
-                "  <worldbody>",
-                parts["body"],
-                "  </worldbody>",
-                parts["tendon"],
-                parts["actuator"],
-                parts["sensor"],
-                _home_key(p, n, None),
-                "</mujoco>",
-                "",
-            ]
-        )
-    cyl = cylinder if cylinder is not None else Cylinder()
-    return "\n".join(
-        [
-            f'<mujoco model="octarm_grasp_N{n}">',
-            parts["compiler"],
-            parts["option"],
-            parts["defaults"],
-            parts["assets"],
-            _SCENE_ASSETS,
-            # The arm first, so that its joints come first in qpos (the cylinder's after).
-            "  <worldbody>",
-            parts["body"],
-            _scene_body(cyl),
-            *([_goal_marker(goal)] if goal is not None else []),
-            "  </worldbody>",
-            parts["tendon"],
-            parts["actuator"],
-            parts["sensor"],
-            _home_key(p, n, cyl),
-            "</mujoco>",
-            "",
-        ]
-    )
 
 
 def write_models(
