@@ -17,7 +17,17 @@ from octarm_mj.control.adaptation import AdaptationGains, StiffnessAdaptation
 from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, FusedPlan, status_message
 from octarm_mj.control.gains import Gains
 from octarm_mj.control.integral import TaskIntegral
-from octarm_mj.control.law import law_kernel, pinv_terms
+from octarm_mj.control.law import (
+    INFO_E,
+    INFO_EN,
+    INFO_LAMBDA2,
+    INFO_QDD,
+    INFO_SIGMA,
+    INFO_SIZE,
+    INFO_X,
+    law_kernel,
+    pinv_terms,
+)  # fmt: skip
 from octarm_mj.control.observer import MomentumObserver, ObserverGains
 from octarm_mj.control.subtasks import ZeroSubtask
 from octarm_mj.control.vent import SectionVent
@@ -131,7 +141,7 @@ class TaskSpaceController:
             raise ValueError("the stiffness adaptation needs lookahead = 0")
         self.adaptation = StiffnessAdaptation(params.arrays, adaptation) if adaptation is not None else None
         self._tau = np.zeros(6)
-        self._info = np.zeros(23)
+        self._info = np.zeros(INFO_SIZE)
         self._qdd_cmd = np.zeros(6)
         self.n_singular = 0
         self.n_calls = 0
@@ -278,7 +288,7 @@ class TaskSpaceController:
     @property
     def last_step_singular(self) -> bool:
         """Whether the last step was near a singularity (damped least squares)."""
-        return bool(self._info[16] > 0.0)
+        return bool(self._info[INFO_LAMBDA2] > 0.0)
 
     def record_step(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
         """Record one step made through :meth:`compiled_plan` at controller time t [s],
@@ -287,15 +297,17 @@ class TaskSpaceController:
 
     def _bookkeep(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
         info = self._info
-        singular = info[16] > 0.0
+        singular = info[INFO_LAMBDA2] > 0.0
         self.n_calls += 1
         if singular:
             self.n_singular += 1
         st = self.state
         st.t = t
-        snap = np.concatenate((info[0:6], xd, e, info[9:15]))  # one copy, viewed per field
+        snap = np.concatenate(
+            (info[INFO_X:INFO_E], xd, e, info[INFO_EN:INFO_SIGMA])
+        )  # one copy, viewed per field
         st.x, st.x_dot, st.x_d, st.e, st.e_N = snap[0:3], snap[3:6], snap[6:9], snap[9:12], snap[12:18]
-        st.sigma_min = float(info[15])
+        st.sigma_min = float(info[INFO_SIGMA])
         st.singular = bool(singular)
         st.u = self._u
 
@@ -341,8 +353,8 @@ class TaskSpaceController:
             ad.update(t, qv, self._obs)
             ad.applied(self._tau)
         info = self._info
-        self._qdd_cmd[:] = info[17:23]
-        e = info[6:9].copy()
+        self._qdd_cmd[:] = info[INFO_QDD:INFO_SIZE]
+        e = info[INFO_E:INFO_EN].copy()
         if integ is not None:
             e -= integ.shift  # the error to the trajectory itself
             integ.update(t, e)

@@ -28,7 +28,7 @@ from numba import njit
 
 from octarm_mj.control.adaptation import adaptation_kernel, adapted_arrays_kernel
 from octarm_mj.control.integral import integral_update_kernel
-from octarm_mj.control.law import law_kernel
+from octarm_mj.control.law import INFO_E, INFO_QDD, law_kernel
 from octarm_mj.control.observer import observer_error, observer_kernel
 from octarm_mj.control.subtask_kernels import MAX_PARTS, SUB_NP, SUB_ZERO, subtask_kernel
 from octarm_mj.control.subtasks import subtask_spec
@@ -197,9 +197,9 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
         for i in range(6):
             aost[20 + i] = tau[i]
     for i in range(6):
-        qdd_cmd[i] = info[17 + i]
+        qdd_cmd[i] = info[INFO_QDD + i]
     for i in range(3):
-        e[i] = info[6 + i] - ip[i] * ist[i] if has_integ else info[6 + i]
+        e[i] = info[INFO_E + i] - ip[i] * ist[i] if has_integ else info[INFO_E + i]
     if has_integ:
         integral_update_kernel(ip, ist, t, e)
     if not all_finite(tau):

@@ -33,7 +33,15 @@ from octarm_mj.model.dynamics import model_terms
 from octarm_mj.model.kinematics import point_kin
 from octarm_mj.model.linalg3 import inv3, mat_mul, mat_vec, right_inverse, sym3_eig_min
 
-__all__ = ["law_kernel", "pinv_terms"]
+__all__ = [
+    "INFO_E", "INFO_EN", "INFO_LAMBDA2", "INFO_QDD", "INFO_SIGMA", "INFO_SIZE", "INFO_X", "INFO_XDOT",
+    "law_kernel", "pinv_terms",
+]  # fmt: skip
+
+# The law's ``info`` record, by slot: the task point's pose x (3,) and rate (3,), the error
+# e (3,), the null-space error e_N (6,), sigma_min, lambda^2 (> 0: damped least squares,
+# near a singularity) and the commanded qdd (6,).
+INFO_X, INFO_XDOT, INFO_E, INFO_EN, INFO_SIGMA, INFO_LAMBDA2, INFO_QDD, INFO_SIZE = 0, 3, 6, 9, 15, 16, 17, 23
 
 
 @njit(cache=True, inline="always")
@@ -112,14 +120,14 @@ def law_kernel(
     _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, w, eN, qc)
     _torque(M, V, G, B, E, D, qd, qc, comp_g, comp_d, tau)
     for i in range(3):
-        info[i] = x[i]
-        info[3 + i] = xv[i]
-        info[6 + i] = e[i]
+        info[INFO_X + i] = x[i]
+        info[INFO_XDOT + i] = xv[i]
+        info[INFO_E + i] = e[i]
     for i in range(6):
-        info[9 + i] = eN[i]
-        info[17 + i] = qc[i]
-    info[15] = smin
-    info[16] = lam2
+        info[INFO_EN + i] = eN[i]
+        info[INFO_QDD + i] = qc[i]
+    info[INFO_SIGMA] = smin
+    info[INFO_LAMBDA2] = lam2
     _observer_inputs(M, V, G, B, E, D, qd, obs)
 
 

@@ -14,6 +14,7 @@ from typing import Any, NamedTuple, cast
 import numpy as np
 from numba import njit
 
+from octarm_mj.control.law import INFO_EN, INFO_LAMBDA2, INFO_X
 from octarm_mj.model.kinematics import many_point_kin
 from octarm_mj.plant.mujoco.hardware import material_pose_gather
 from octarm_mj.plant.mujoco.log import LOG_COLUMNS
@@ -152,11 +153,11 @@ def log_task(k, mj, s, pose, lg):  # pragma: no cover - compiled
     """Row k of the log's task-space columns and MuJoCo's pose of the task point."""
     info, xd, e = s.out.info, s.out.xd, s.out.e
     for i in range(3):
-        lg.x[k, i] = info[i]
+        lg.x[k, i] = info[INFO_X + i]
         lg.x_d[k, i] = xd[0, i]
         lg.e[k, i] = e[i]
     for i in range(6):
-        lg.e_N[k, i] = info[9 + i]
+        lg.e_N[k, i] = info[INFO_EN + i]
     material_pose_gather(mj.xpos, mj.qpos, pose.point_body, pose.hinge_qpos, pose.u_pose, lg.x_mj[k : k + 1])
 
 
@@ -164,7 +165,7 @@ def log_task(k, mj, s, pose, lg):  # pragma: no cover - compiled
 def log_state(k, mj, io, s, pose, lg):  # pragma: no cover - compiled
     """Row k's state, controls, estimate, measurement and torque."""
     lg.u[k] = pose.u_pose[0]
-    lg.singular[k] = s.out.info[16] > 0.0
+    lg.singular[k] = s.out.info[INFO_LAMBDA2] > 0.0
     for i in range(mj.qpos.shape[0]):
         lg.qpos[k, i] = mj.qpos[i]
     for i in range(mj.qvel.shape[0]):

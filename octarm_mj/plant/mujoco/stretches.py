@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, fused_step_address
+from octarm_mj.control.law import INFO_LAMBDA2
 from octarm_mj.plant.mujoco.log import LOG_COLUMNS
 from octarm_mj.plant.mujoco.plant_io import _sense
 from octarm_mj.plant.mujoco.rows import (
@@ -109,11 +110,11 @@ def block_kernel(
             code = RAISED
             break
         if status != STATUS_OK:
-            if status == NON_FINITE_TORQUE and info[16] > 0.0:
+            if status == NON_FINITE_TORQUE and info[INFO_LAMBDA2] > 0.0:
                 n_sing += 1
             code = status
             break
-        if info[16] > 0.0:
+        if info[INFO_LAMBDA2] > 0.0:
             n_sing += 1
         actuate_row(io, mj, tau)
         log_task(k, mj, s, pose, lg)
