@@ -45,7 +45,7 @@ from octarm_mj.plant.mujoco.rows import (
     no_row_hook,
     warned,
 )  # fmt: skip
-from octarm_mj.util.compiled import capture_unraisable, function_address
+from octarm_mj.util.compiled import capture_unraisable, entry_point, function_address
 from octarm_mj.util.validation import all_finite
 
 from .mjraw import ARENA_GUARD, CLOCK_MONOTONIC, addresses, clock_function, mj_step_function
@@ -172,6 +172,8 @@ class Blocks:
         self._measure_row, self.k_start, self.in_call = 0, 0, False
         self._plan: Any = None
         self._fstep: Any = None  # the plan's fused_kernel as a first-class function
+        self._entry: Any = None  # block_kernel's compiled entry (_kernel)
+        self._entry_key: tuple = ()
         self.raised: BaseException = RuntimeError()  # what it raised (code RAISED)
 
     def rows_logged_by(self, k: int) -> int:
@@ -240,12 +242,11 @@ class Blocks:
             io.ctrl, io.tau_applied, ob.state if ob is not None else _NONE,
             ad.observer.state if ad is not None else _NONE,
         )  # fmt: skip
+        args = (self.step, self._fstep, self.clock, hook.fn, hook.args, r, self.mj, ioa, self.pose, self.logs,
+                plan.args, self.out)  # fmt: skip
         raised: list[BaseException | None] = []  # (see util.compiled.function_address)
         with capture_unraisable(raised):
-            code = block_kernel(
-                self.step, self._fstep, self.clock, hook.fn, hook.args, r, self.mj, ioa, self.pose,
-                self.logs, plan.args, self.out,
-            )  # fmt: skip
+            code = self._kernel(plan, hook, args)(*args)
         rows, t_end, n_sing = int(self.out[0]), float(self.out[1]), int(self.out[2])
         self.physics_s += float(self.out[4])
         code = int(code)
@@ -283,6 +284,17 @@ class Blocks:
             if c.lookahead > 0.0 and c.n_calls > 0:
                 t_ctrl += c.lookahead
             c.record_step(t_ctrl, plan.xd[0], plan.e)
+
+    def _kernel(self, plan: Any, hook: CompiledHook, args: tuple) -> Any:
+        """block_kernel's compiled entry for these argument types, typed once per plan and
+        hook (numba's dispatcher would type the named argument groups field by field in
+        Python at every stretch); the groups' own fields keep their types within a run."""
+        if not hasattr(block_kernel, "overloads"):  # a wrapper around the kernel: called as it is
+            return block_kernel
+        key = (plan, hook.fn, type(hook.args))
+        if self._entry_key != key:
+            self._entry, self._entry_key = entry_point(block_kernel, args), key
+        return self._entry
 
     def warm(self) -> None:
         """Compile the kernel (a stretch of no rows) before the run is timed."""

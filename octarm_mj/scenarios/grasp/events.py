@@ -126,6 +126,7 @@ class GraspEvents:
         self.moved_before_wrap = 0.0
         self._raw: Any = None  # mjraw.RawContacts (False: not readable), for compiled stretches
         self._st: np.ndarray | None = None
+        self._hook_fn: Any = None  # grasp_hook as a first-class function, for its arrays' types
         self._hold_path: ShiftedPath | None = None  # the held point's set point, shifted
         self._centre0: np.ndarray | None = None
         self._t_steer = 0.0
@@ -191,7 +192,9 @@ class GraspEvents:
             self._pos, self._f, self._idx, w.pos, w.f, w.cnt, w.meta, self._cf,
             data.xpos, data.xfrc_applied, self.cyl_body,
         )  # fmt: skip
-        return CompiledHook(function_address(grasp_hook, (0.0, args)), args)
+        if self._hook_fn is None:  # (typing the arrays costs ~0.2 ms: once; their types stay)
+            self._hook_fn = function_address(grasp_hook, (0.0, args))
+        return CompiledHook(self._hook_fn, args)
 
     def compiled_done(self) -> None:
         """Take back the state a compiled stretch advanced."""
