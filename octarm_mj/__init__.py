@@ -23,7 +23,8 @@ from octarm_mj.model.dynamics import (
 )
 from octarm_mj.model.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
 from octarm_mj.model.params import ArmParams
-from octarm_mj.plant.analytic import SimLog, awgn, simulate
+from octarm_mj.plant.analytic import SimLog, simulate
+from octarm_mj.plant.common import awgn
 from octarm_mj.plant.mujoco.hardware import (
     ctrl_from_tau,
     estimate,

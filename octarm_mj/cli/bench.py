@@ -154,7 +154,7 @@ def torque_table(*, number: int = 1000, repeat: int = 9) -> list[tuple[str, floa
 def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]:
     import mujoco
 
-    from octarm_mj.plant.analytic import awgn
+    from octarm_mj.plant.common import awgn
     from octarm_mj.plant.mujoco.hardware import ctrl_from_tau, estimate
     from octarm_mj.plant.mujoco.plant_io import PlantIO
     from octarm_mj.scenarios.config import EpisodeConfig

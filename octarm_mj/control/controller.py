@@ -242,7 +242,7 @@ class TaskSpaceController:
         if qv.shape != (6,) or qdv.shape != (6,):
             check_vec(q, 6, "q")
             check_vec(qd, 6, "qd")
-        plan = self._plan() if self.compiled else None
+        plan = self.compiled_plan()
         self.used_compiled = plan is not None
         if plan is None:
             return self._torque_python(t, qv, qdv)
@@ -254,7 +254,7 @@ class TaskSpaceController:
             raise ValueError(status_message(self, status, t, qv, qdv))
         if self.lookahead > 0.0 and self.n_calls > 0:
             t = t + self.lookahead
-        self._bookkeep(t, plan.xd[0], plan.e)
+        self.record_step(t, plan.xd[0], plan.e)
         if status == NON_FINITE_TORQUE:
             raise FloatingPointError(status_message(self, status, t, qv, qdv))
         return self._tau.copy()
@@ -291,11 +291,9 @@ class TaskSpaceController:
         return bool(self._info[INFO_LAMBDA2] > 0.0)
 
     def record_step(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
-        """Record one step made through :meth:`compiled_plan` at controller time t [s],
-        with its desired pose xd (3,) and error e (3,): the call counts and ``state``."""
-        self._bookkeep(t, xd, e)
-
-    def _bookkeep(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
+        """Record one step at controller time t [s], with its desired pose xd (3,) and
+        error e (3,): the call counts and ``state`` (a caller that runs the step through
+        :meth:`compiled_plan` itself records it here, as :meth:`torque` does)."""
         info = self._info
         singular = info[INFO_LAMBDA2] > 0.0
         self.n_calls += 1
@@ -303,9 +301,8 @@ class TaskSpaceController:
             self.n_singular += 1
         st = self.state
         st.t = t
-        snap = np.concatenate(
-            (info[INFO_X:INFO_E], xd, e, info[INFO_EN:INFO_SIGMA])
-        )  # one copy, viewed per field
+        # one copy, viewed per field
+        snap = np.concatenate((info[INFO_X:INFO_E], xd, e, info[INFO_EN:INFO_SIGMA]))
         st.x, st.x_dot, st.x_d, st.e, st.e_N = snap[0:3], snap[3:6], snap[6:9], snap[9:12], snap[12:18]
         st.sigma_min = float(info[INFO_SIGMA])
         st.singular = bool(singular)
@@ -358,7 +355,7 @@ class TaskSpaceController:
         if integ is not None:
             e -= integ.shift  # the error to the trajectory itself
             integ.update(t, e)
-        self._bookkeep(float(t), xd, e)
+        self.record_step(float(t), xd, e)
         if not all_finite(self._tau):
             raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
         return self._tau.copy()

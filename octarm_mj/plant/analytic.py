@@ -39,7 +39,7 @@ from octarm_mj.model.params import ArmParams
 from octarm_mj.plant.common import awgn, save_log, warm_up
 from octarm_mj.util.validation import check_q, check_qd
 
-__all__ = ["awgn", "SimLog", "simulate", "rk4_step"]
+__all__ = ["SimLog", "simulate", "rk4_step"]
 
 
 @njit(cache=True)

@@ -58,9 +58,7 @@ def function_address(kernel: Any, args: tuple) -> FunctionAddress:
     key = (id(kernel), tys)
     found = _ADDRESSES.get(key)
     if found is None:
-        if tys not in kernel.overloads:
-            kernel.compile(tys)
-        cres: Any = kernel.overloads[tys]
+        cres = _overload(kernel, tys)
         address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
         found = _ADDRESSES[key] = FunctionAddress(address, cres.signature)
     return found
@@ -71,10 +69,15 @@ def entry_point(kernel: Any, args: tuple) -> Any:
     loaded once): a call through it skips the dispatcher's typing of the arguments, which
     for a nested tuple of arrays costs about as much as the kernel itself. The caller
     must pass arguments of exactly those types."""
-    tys = tuple(typeof(a) for a in args)
+    return _overload(kernel, tuple(typeof(a) for a in args)).entry_point
+
+
+def _overload(kernel: Any, tys: tuple) -> Any:
+    """``kernel``'s compiled overload for the argument types ``tys`` (compiled, or loaded
+    from numba's cache, on first use)."""
     if tys not in kernel.overloads:
         kernel.compile(tys)
-    return kernel.overloads[tys].entry_point
+    return kernel.overloads[tys]
 
 
 _CAPTURE = threading.local()  # this thread's list while capture_unraisable is active

@@ -263,17 +263,22 @@ def test_a_ctrl_c_at_a_stretchs_return_keeps_its_rows(monkeypatch):
     """A Ctrl-C that lands as a compiled call returns (where it lands: the call itself
     cannot be interrupted) keeps the rows that call logged: the log ends at MuJoCo's
     last logged row, not a stretch earlier."""
-    real = loop.block_kernel
+    real = loop.Blocks._kernel
     calls = {"n": 0}
 
-    def interrupting(*args):  # type: ignore[no-untyped-def]
-        code = real(*args)
-        calls["n"] += 1
-        if calls["n"] == 4:
-            raise KeyboardInterrupt
-        return code
+    def kernel(self, plan, hook, args):  # type: ignore[no-untyped-def]
+        entry = real(self, plan, hook, args)
 
-    monkeypatch.setattr(loop, "block_kernel", interrupting)
+        def interrupting(*a):  # type: ignore[no-untyped-def]
+            code = entry(*a)
+            calls["n"] += 1
+            if calls["n"] == 4:
+                raise KeyboardInterrupt
+            return code
+
+        return interrupting
+
+    monkeypatch.setattr(loop.Blocks, "_kernel", kernel)
     log, ctrl, _ = _run(monkeypatch, True)
     assert log.status == "interrupted"
     # calls: the warm-up (no rows), row 0 (the hook's), then stretches of 50 rows: the

@@ -20,7 +20,7 @@ import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported
 import mujoco
 
 from octarm_mj.model.linalg3 import pairwise_sum
-from octarm_mj.plant.analytic import awgn
+from octarm_mj.plant.common import awgn
 from octarm_mj.plant.mujoco.hardware import arm_index, ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
 from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.plant.mujoco.plant_io import PlantIO

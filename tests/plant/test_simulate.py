@@ -13,7 +13,8 @@ from octarm_mj.control.subtasks import WeightedSubtask
 from octarm_mj.control.trajectory import HoldPose, PaperPath
 from octarm_mj.model.kinematics import pose
 from octarm_mj.model.params import ArmParams
-from octarm_mj.plant.analytic import SimLog, awgn, rk4_step, simulate
+from octarm_mj.plant.analytic import SimLog, rk4_step, simulate
+from octarm_mj.plant.common import awgn
 
 P = ArmParams()
 # A regular in-range posture reaching the paper's x_d(0) with the tip (rounded

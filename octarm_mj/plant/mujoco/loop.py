@@ -40,7 +40,7 @@ __all__ = ["MjLog", "run_mujoco", "mujoco_warnings"]
 
 Hook = Callable[[float, mujoco.MjModel, mujoco.MjData, Any], int | None]
 FrameHook = Callable[[float, mujoco.MjModel, mujoco.MjData, int], None]
-_STOP = "stop"  # a step's verdict: the run ends
+_STOP, _CONTINUE = "stop", "continue"  # a step's verdicts: the run ends; rows ran, next pass
 
 
 def run_mujoco(
@@ -204,7 +204,7 @@ class _Run:
 
     def stretch(self) -> str | None:
         """Rows through the compiled stretches where they may run: ``_STOP`` (the run
-        ends), "continue" (rows ran; next loop pass), or None (this row runs in Python)."""
+        ends), ``_CONTINUE`` (rows ran; next loop pass), or None (this row runs in Python)."""
         b, data = self.blocks, self.data
         if not (self.blocks_on and b is not None and data.time < self.t_quiet):
             return None
@@ -253,7 +253,7 @@ class _Run:
             return _STOP
         if self.on_checkpoint is not None and rows > 0 and k % self.every == 0:
             self.on_checkpoint(self.make_log(k, "running", ""))
-        return "continue" if rows > 0 and code in (DONE, WARNING) else None
+        return _CONTINUE if rows > 0 and code in (DONE, WARNING) else None
 
     def python_row(self) -> str | None:
         """One control step in Python: hook, sense, control, actuate, log, frame, physics."""

@@ -57,9 +57,6 @@ def _actuate(q, tau, lo, hi, c):  # pragma: no cover - compiled
         c[i] = min(max(c[i], lo[i]), hi[i])
 
 
-_applied = applied_kernel  # the torque the controls apply (hardware.tau_from_ctrl)
-
-
 class PlantIO:
     """Estimator, sensor noise and actuator map of one MuJoCo run.
 
@@ -148,5 +145,5 @@ class PlantIO:
 
     def applied(self, ctrl: np.ndarray) -> np.ndarray:
         """The generalized force (6,) that ``ctrl`` applies at the measured q (reused)."""
-        _applied(self.qm, ctrl, self.tau_applied)
+        applied_kernel(self.qm, ctrl, self.tau_applied)
         return self.tau_applied

@@ -16,9 +16,9 @@ from numba import njit
 
 from octarm_mj.control.law import INFO_EN, INFO_LAMBDA2, INFO_X
 from octarm_mj.model.kinematics import many_point_kin
-from octarm_mj.plant.mujoco.hardware import material_pose_gather
+from octarm_mj.plant.mujoco.hardware import applied_kernel, material_pose_gather
 from octarm_mj.plant.mujoco.log import LOG_COLUMNS
-from octarm_mj.plant.mujoco.plant_io import _actuate, _applied
+from octarm_mj.plant.mujoco.plant_io import _actuate
 from octarm_mj.util.compiled import FunctionAddress
 
 __all__ = [
@@ -195,7 +195,7 @@ def actuate_row(io, mj, tau):  # pragma: no cover - compiled
     _actuate(io.qm, tau, io.lo, io.hi, io.c)
     for i in range(mj.act.shape[0]):
         mj.ctrl[mj.act[i]] = io.c[i]
-    _applied(io.qm, io.c, io.tau_app)
+    applied_kernel(io.qm, io.c, io.tau_app)
     if io.obs_state.shape[0] > 1:
         for i in range(6):
             io.obs_state[20 + i] = io.tau_app[i]

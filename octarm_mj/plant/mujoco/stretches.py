@@ -289,8 +289,6 @@ class Blocks:
         """block_kernel's compiled entry for these argument types, typed once per plan and
         hook (numba's dispatcher would type the named argument groups field by field in
         Python at every stretch); the groups' own fields keep their types within a run."""
-        if not hasattr(block_kernel, "overloads"):  # a wrapper around the kernel: called as it is
-            return block_kernel
         key = (plan, hook.fn, type(hook.args))
         if self._entry_key != key:
             self._entry, self._entry_key = entry_point(block_kernel, args), key
