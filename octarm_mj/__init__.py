@@ -38,6 +38,18 @@ _LAZY = {
     "build_mjcf": "plant.mujoco.mjcf",
     "Cylinder": "plant.mujoco.mjcf",
     "EpisodeConfig": "scenarios.config",
+    **{
+        name: "scenarios.specs"
+        for name in (
+            "ControllerSpec",
+            "GoalSpec",
+            "ModelErrors",
+            "NoiseSpec",
+            "ObjectSpec",
+            "PlantSpec",
+            "TimingSpec",
+        )
+    },
 }
 
 
@@ -57,6 +69,13 @@ __all__ = [
     "Cylinder",
     "EpisodeConfig",
     "ConfigPath",
+    "ControllerSpec",
+    "GoalSpec",
+    "ModelErrors",
+    "NoiseSpec",
+    "ObjectSpec",
+    "PlantSpec",
+    "TimingSpec",
     "CurlSubtask",
     "Gains",
     "HoldPose",

@@ -160,11 +160,12 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
     from octarm_mj.scenarios.config import EpisodeConfig
     from octarm_mj.scenarios.grasp.design import GraspTuning
     from octarm_mj.scenarios.grasp.scenario import build_grasp_model, run_grasp
+    from octarm_mj.scenarios.specs import PlantSpec
 
     out = []
     for n in segments:
         p = ArmParams()
-        _, model, _, q0, _ = build_grasp_model(EpisodeConfig(segments=n), GraspTuning())
+        _, model, _, q0, _ = build_grasp_model(EpisodeConfig(plant=PlantSpec(segments=n)), GraspTuning())
         data = mujoco.MjData(model)
         mujoco.mj_resetDataKeyframe(model, data, 0)
         from octarm_mj.plant.mujoco.hardware import qpos_from_q
@@ -199,7 +200,7 @@ def mujoco_table(segments=(5, 10, 20, 40), *, quick: bool = False) -> list[dict]
         }
         if not quick or n <= 10:
             t0 = time.perf_counter()
-            log, ev, _, _ = run_grasp(EpisodeConfig(segments=n))
+            log, ev, _, _ = run_grasp(EpisodeConfig(plant=PlantSpec(segments=n)))
             row["grasp_sim_s"] = float(log.t[-1])
             row["grasp_wall_s"] = time.perf_counter() - t0
             row["grasp_rtf"] = row["grasp_sim_s"] / log.wall_s

@@ -24,10 +24,11 @@ def loop_ratios(*, control_hz: tuple[float, ...] = (1000.0, 500.0)) -> list[dict
     from octarm_mj.scenarios.grasp.design import GraspTuning
     from octarm_mj.scenarios.grasp.events import PHASES, GraspEvents
     from octarm_mj.scenarios.grasp.scenario import build_grasp_model, run_grasp
+    from octarm_mj.scenarios.specs import TimingSpec
 
     out = []
     for hz in control_hz:
-        cfg = EpisodeConfig(scenario="grasp", control_hz=hz)
+        cfg = EpisodeConfig(scenario="grasp", timing=TimingSpec(control_hz=hz))
         forces: list[np.ndarray] = []
 
         class Recorded(GraspEvents):
@@ -41,7 +42,7 @@ def loop_ratios(*, control_hz: tuple[float, ...] = (1000.0, 500.0)) -> list[dict
         Recorded.forces = forces
 
         def events(model, params, tuning, cyl, c=cfg):  # type: ignore[no-untyped-def]
-            return Recorded(model, params, tuning, cyl, switch_at=c.switch_at, grip_test=c.grip_test)
+            return Recorded(model, params, tuning, cyl, switch_at=c.timing.switch_at, grip_test=c.grip_test)
 
         # The loop as it runs (compiled stretches), then step by step in Python with the
         # hook recording the external forces for the replay: the same run bit for bit.

@@ -13,6 +13,7 @@ import math
 
 from octarm_mj.scenarios.base import run_episode
 from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.specs import ControllerSpec, NoiseSpec
 
 # name -> (Kp [1/s^2], Kv [1/s], K_N [1/s])
 GAIN_SETS = {
@@ -38,7 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("|---|---|---|---|---|---|---|")
     for name, (kp, kv, kn) in GAIN_SETS.items():
-        m = run_episode(EpisodeConfig(scenario="paper", kp=kp, kv=kv, kn=kn, seed=0, snr_db=60.0))
+        m = run_episode(
+            EpisodeConfig(
+                scenario="paper", controller=ControllerSpec(kp=kp, kv=kv, kn=kn), noise=NoiseSpec(60.0)
+            )
+        )
         outcome = "ok" if m["status"] == "ok" else f"diverged at {m['simulated_s']:.1f} s"
         print(
             f"| {name} | {outcome} | {_mm(m['tip_rms_error_m'])} | {_mm(m['tip_max_error_m'])} | "
@@ -49,7 +54,11 @@ def main(argv: list[str] | None = None) -> int:
         print("\n| gains | outcome (MuJoCo `tip`, 20 s, N=10) | tip RMS 5-20 s [mm] | tip max [mm] |")
         print("|---|---|---|---|")
         for name, (kp, kv, kn) in GAIN_SETS.items():
-            m = run_episode(EpisodeConfig(scenario="tip", kp=kp, kv=kv, kn=kn, seed=0, snr_db=60.0))
+            m = run_episode(
+                EpisodeConfig(
+                    scenario="tip", controller=ControllerSpec(kp=kp, kv=kv, kn=kn), noise=NoiseSpec(60.0)
+                )
+            )
             outcome = "ok" if m["status"] == "ok" else f"diverged at {m['duration_s']:.1f} s"
             print(
                 f"| {name} | {outcome} | {_mm(m['tip_rms_error_m'])} | {_mm(m['tip_max_error_m'])} |",

@@ -174,9 +174,7 @@ def config_from_args(args: Any):
     if args.no_noise:
         flags["snr_db"] = None
     if flags:
-        from dataclasses import replace
-
-        cfg = replace(cfg, **flags)
+        cfg = cfg.updated(**flags)
     return cfg
 
 
@@ -201,11 +199,10 @@ def _precompile(cfg: Any, *, say: bool) -> None:
     the run's progress bar and timing start; with ``say``, a line is printed if that
     takes over a second (a cold cache after an install)."""
     import threading
-    from dataclasses import replace
 
     from octarm_mj.scenarios.base import run_episode
 
-    short = replace(cfg, duration=0.05, switch_at=0.02 if info(cfg.scenario).switch else None)
+    short = cfg.updated(duration=0.05, switch_at=0.02 if info(cfg.scenario).switch else None)
     msg = "compiling the numba kernels (once after an install; cached afterwards) ..."
     timer = threading.Timer(1.0, lambda: print(msg, flush=True)) if say else None
     if timer is not None:

@@ -120,15 +120,15 @@ class Timing:
 
 
 def timing(cfg: EpisodeConfig) -> Timing:
-    cdt = 1.0 / cfg.control_hz
-    return Timing(cdt, min(TIMESTEP, cdt), int(round(cfg.actuator_delay_s / cdt)))
+    cdt = 1.0 / cfg.timing.control_hz
+    return Timing(cdt, min(TIMESTEP, cdt), int(round(cfg.timing.actuator_delay_s / cdt)))
 
 
 def gains_of(cfg: EpisodeConfig, default: Gains) -> Gains:
     """The configuration's gains, each unset one taken from the scenario's ``default``."""
-    kp = cfg.kp if cfg.kp is not None else default.kp[0]
-    kv = cfg.kv if cfg.kv is not None else default.kv[0]
-    kn = cfg.kn if cfg.kn is not None else default.kn[0]
+    kp = cfg.controller.kp if cfg.controller.kp is not None else default.kp[0]
+    kv = cfg.controller.kv if cfg.controller.kv is not None else default.kv[0]
+    kn = cfg.controller.kn if cfg.controller.kn is not None else default.kn[0]
     return Gains(kp=(kp,) * 3, kv=(kv,) * 3, kn=(kn,) * 6)
 
 
@@ -232,7 +232,7 @@ def _remove_chunks(out: str) -> None:
 
 def duration_of(cfg: EpisodeConfig) -> float | None:
     """The configuration's simulated time [s], or the scenario's default."""
-    return cfg.duration if cfg.duration is not None else info(cfg.scenario).default_duration
+    return cfg.timing.duration if cfg.timing.duration is not None else info(cfg.scenario).default_duration
 
 
 # The files a run writes (a previous run's are replaced by the next run into its folder).
@@ -319,6 +319,6 @@ def infeasible_result(cfg: EpisodeConfig, exc: Any) -> ScenarioResult:
         "ran_to_end": False,
         "criteria": {},
         "seed": cfg.seed,
-        "object": [cfg.object_x, cfg.object_y, cfg.cylinder_radius],
+        "object": [cfg.object.x, cfg.object.y, cfg.object.radius],
     }
     return ScenarioResult(m, None)

@@ -97,7 +97,7 @@ def calibrate_stiffness(
 
     ad = cfg.adaptation_gains()
     if ad is None:
-        raise ValueError("calibrate_stiffness needs the stiffness identification on (cfg.adaptation)")
+        raise ValueError("calibrate_stiffness needs the stiffness identification on (controller.adaptation)")
     if not (move_s > 0 and hold_s >= 0 and via_move_s > 0 and via_hold_s >= 0):
         raise ValueError(
             f"need move_s, via_move_s > 0 and hold_s, via_hold_s >= 0, got {move_s!r}, "
@@ -107,7 +107,7 @@ def calibrate_stiffness(
     t0 = time.perf_counter()
     tm = timing(cfg)
     model, data = _arm_at_rest(cfg, tm.timestep)
-    q_rest = cfg.plant.q_rest  # the arm at rest: its own (the plant's) rest shape
+    q_rest = cfg.plant.arm.q_rest  # the arm at rest: its own (the plant's) rest shape
     q_goal = tuple(np.asarray(q_target, float))
     first = q_goal if via is None else tuple(np.asarray(via, float))
     path = ConfigPath(tuple(q_rest), first, 0.0, move_s)
@@ -127,7 +127,7 @@ def calibrate_stiffness(
         on_step=on_step,
         control_dt=tm.control_dt,
         delay_steps=tm.delay_steps,
-        snr_db=cfg.snr_db,
+        snr_db=cfg.noise.snr_db,
         seed=cfg.seed + CALIBRATION_SEED_OFFSET,
     )
     assert ctrl.adaptation is not None
@@ -145,11 +145,15 @@ def _arm_at_rest(cfg: Any, timestep: float) -> tuple[mujoco.MjModel, mujoco.MjDa
     from octarm_mj.plant.mujoco.mjcf import build_mjcf
 
     xml = build_mjcf(
-        cfg.plant, cfg.segments, "arm", timestep=timestep, limit_timeconst=cfg.joint_limit_timeconst
+        cfg.plant.arm,
+        cfg.plant.segments,
+        "arm",
+        timestep=timestep,
+        limit_timeconst=cfg.plant.joint_limit_timeconst,
     )
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
-    data.qpos[:] = qpos_from_q(model, cfg.plant.q_rest, qpos=data.qpos)
+    data.qpos[:] = qpos_from_q(model, cfg.plant.arm.q_rest, qpos=data.qpos)
     mujoco.mj_forward(model, data)
     return model, data
 

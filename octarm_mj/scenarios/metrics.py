@@ -236,8 +236,8 @@ def adaptation_metrics(cfg: Any, log: Any) -> dict[str, Any]:
         "adaptation": est is not None,
         "stiffness_estimate_over_model": est,
         "stiffness_plant_over_model": {
-            "bending": [1.0 / x for x in cfg.model_bending_scale],
-            "axial": [1.0 / x for x in cfg.model_axial_scale],
+            "bending": [1.0 / x for x in cfg.model.bending],
+            "axial": [1.0 / x for x in cfg.model.axial],
         },
     }
 

@@ -102,10 +102,10 @@ class PaperScenario:
 def run_paper(cfg: EpisodeConfig, *, progress: bool = False) -> tuple[SimLog, PaperScenario]:
     """Simulate the paper's two phases for ``cfg``; returns the log and the scenario state.
 
-    ``cfg.plant`` is the plant; the controller uses ``cfg.model_params()`` and, if
-    ``cfg.observer_gain`` > 0, a momentum disturbance observer (not in the paper).
+    ``cfg.plant.arm`` is the plant; the controller uses ``cfg.model_params()`` and, if
+    ``cfg.controller.observer_gain`` > 0, a momentum disturbance observer (not in the paper).
     """
-    p = cfg.plant
+    p = cfg.plant.arm
     xd0 = PaperPath()(0.0)[0]
     q_nom = nominal_posture(p, xd0)
     q0 = q_nom + Q0_OFFSET
@@ -116,7 +116,7 @@ def run_paper(cfg: EpisodeConfig, *, progress: bool = False) -> tuple[SimLog, Pa
         WeightedSubtask(PaperPath(), 3.0, q_nom, gain=POSTURE_GAIN),
         observer=cfg.observer(),
     )
-    scen = PaperScenario(p, switch_at=cfg.switch_at if cfg.switch_at is not None else SWITCH_AT)
+    scen = PaperScenario(p, switch_at=cfg.timing.switch_at if cfg.timing.switch_at is not None else SWITCH_AT)
     duration = duration_of(cfg)
     assert duration is not None
     log = simulate(
@@ -125,7 +125,7 @@ def run_paper(cfg: EpisodeConfig, *, progress: bool = False) -> tuple[SimLog, Pa
         q0,
         duration=duration,
         dt=timing(cfg).control_dt,
-        snr_db=cfg.snr_db,
+        snr_db=cfg.noise.snr_db,
         seed=cfg.seed,
         on_step=scen,
         progress=progress,
@@ -138,7 +138,9 @@ def run(cfg: EpisodeConfig, *, out: str | None = None, video: bool = False, prog
     """The registry's entry: simulate ``cfg`` and measure it (``out`` and ``video`` unused)."""
     log, scen = run_paper(cfg, progress=progress)
     gains = gains_of(cfg, DEFAULT_GAINS)
-    m = paper_metrics(log, scen, gains=gains, seed=cfg.seed, snr_db=cfg.snr_db, duration=duration_of(cfg))
+    m = paper_metrics(
+        log, scen, gains=gains, seed=cfg.seed, snr_db=cfg.noise.snr_db, duration=duration_of(cfg)
+    )
     return ScenarioResult(m, log, figures=lambda o: figures(o, log, scen))
 
 

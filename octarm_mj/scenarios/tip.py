@@ -1,7 +1,7 @@
 """Scenario ``tip``: the paper's phase 1 (eq. (25)) on the MuJoCo arm.
 
 The controller's model is the configuration's (``cfg.model_params()``), the plant the
-N-segment MuJoCo arm built from ``cfg.plant``; the start is the paper scenario's (the
+N-segment MuJoCo arm built from ``cfg.plant.arm``; the start is the paper scenario's (the
 least-squares posture of x_d(0) with the curvatures offset by ``Q0_OFFSET``).
 """
 
@@ -33,10 +33,12 @@ def run_tip(
     cfg: EpisodeConfig, *, progress: bool = False, on_checkpoint: Any = None
 ) -> tuple[MjLog, str, mujoco.MjModel, TaskSpaceController]:
     """Simulate ``cfg`` (scenario "tip"); returns the log, the MJCF, the model, the controller."""
-    p = cfg.plant
+    p = cfg.plant.arm
     tm = timing(cfg)
     adaptation = cfg.adaptation_gains()
-    xml = build_mjcf(p, cfg.segments, "arm", timestep=tm.timestep, limit_timeconst=cfg.joint_limit_timeconst)
+    xml = build_mjcf(
+        p, cfg.plant.segments, "arm", timestep=tm.timestep, limit_timeconst=cfg.plant.joint_limit_timeconst
+    )
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     qn = nominal_posture(p, PaperPath()(0.0)[0])
@@ -59,7 +61,7 @@ def run_tip(
         data,
         ctrl,
         duration=duration,
-        snr_db=cfg.snr_db,
+        snr_db=cfg.noise.snr_db,
         seed=cfg.seed,
         progress=progress,
         control_dt=tm.control_dt,
@@ -79,8 +81,8 @@ def run(
         log,
         gains_name=gains_name(gains_of(cfg, DEFAULT_GAINS)),
         seed=cfg.seed,
-        segments=cfg.segments,
-        snr_db=cfg.snr_db,
+        segments=cfg.plant.segments,
+        snr_db=cfg.noise.snr_db,
     )
     m.update(adaptation_metrics(cfg, log))
 

@@ -168,7 +168,7 @@ def _place_goal(k: dict[str, Any], cfg: dict[str, Any]) -> None:
         a = (a0 + 30.0 * j + 180.0) % 360.0 - 180.0
         g = goal_at(a)
         try:
-            check(EpisodeConfig(**{**cfg, **g}))
+            check(EpisodeConfig.from_dict({**cfg, **g}))
         except ValueError:
             continue
         k.update(goal_dir_deg=a, **g)

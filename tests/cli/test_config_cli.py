@@ -8,6 +8,7 @@ are derandomized (seeded) so CI is repeatable.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -19,7 +20,15 @@ import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
 from octarm_mj.cli.run import main as run_main
 from octarm_mj.model.params import ArmParams
 from octarm_mj.scenarios import run_episode
-from octarm_mj.scenarios.config import EpisodeConfig, load_config, save_config
+from octarm_mj.scenarios.config import FLAT_NAMES, EpisodeConfig, load_config, save_config
+from octarm_mj.scenarios.specs import (
+    ControllerSpec,
+    ModelErrors,
+    NoiseSpec,
+    ObjectSpec,
+    PlantSpec,
+    TimingSpec,
+)
 
 SETTINGS = settings(
     max_examples=40,
@@ -38,26 +47,33 @@ def configs(draw):
     adapt = [None, False] if scenario == "paper" else [None, False, True]
     return EpisodeConfig(
         scenario=scenario,
-        adaptation=draw(st.sampled_from(adapt)),
         seed=draw(st.integers(0, 10_000)),
-        duration=draw(st.one_of(st.none(), st.floats(0.1, 100.0))),
-        switch_at=None if scenario == "tip" else draw(st.one_of(st.none(), st.floats(0.1, 30.0))),
-        kp=draw(st.one_of(st.none(), pos)),
-        kv=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
-        kn=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
-        plant=ArmParams().scaled(mass=draw(scale), bending_stiffness=draw(scale)),
-        model_mass_scale=tuple(draw(st.lists(scale, min_size=3, max_size=3))),
-        model_bending_scale=draw(scale),
-        segments=10 if scenario == "paper" else draw(st.integers(1, 60)),
-        snr_db=draw(st.one_of(st.none(), st.floats(1.0, 120.0))),
-        control_hz=draw(st.sampled_from([1000.0, 500.0, 250.0, 2000.0])),
-        actuator_delay_s=0.0 if scenario == "paper" else draw(st.floats(0.0, 0.05)),
-        cylinder_dx=draw(st.floats(-0.1, 0.1)),
-        cylinder_radius=0.035 if scenario == "paper" else draw(st.floats(0.01, 0.06)),
-        observer_gain=draw(st.sampled_from([0.0, 10.0, 300.0])),
-        joint_limit_timeconst=None
-        if scenario == "paper"
-        else draw(st.one_of(st.none(), st.floats(0.002, 1.0))),
+        timing=TimingSpec(
+            duration=draw(st.one_of(st.none(), st.floats(0.1, 100.0))),
+            switch_at=None if scenario == "tip" else draw(st.one_of(st.none(), st.floats(0.1, 30.0))),
+            control_hz=draw(st.sampled_from([1000.0, 500.0, 250.0, 2000.0])),
+            actuator_delay_s=0.0 if scenario == "paper" else draw(st.floats(0.0, 0.05)),
+        ),
+        plant=PlantSpec(
+            arm=ArmParams().scaled(mass=draw(scale), bending_stiffness=draw(scale)),
+            segments=10 if scenario == "paper" else draw(st.integers(1, 60)),
+            joint_limit_timeconst=None
+            if scenario == "paper"
+            else draw(st.one_of(st.none(), st.floats(0.002, 1.0))),
+        ),
+        model=ModelErrors(mass=tuple(draw(st.lists(scale, min_size=3, max_size=3))), bending=draw(scale)),
+        controller=ControllerSpec(
+            adaptation=draw(st.sampled_from(adapt)),
+            kp=draw(st.one_of(st.none(), pos)),
+            kv=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
+            kn=draw(st.one_of(st.none(), st.floats(0.0, 50.0))),
+            observer_gain=draw(st.sampled_from([0.0, 10.0, 300.0])),
+        ),
+        noise=NoiseSpec(snr_db=draw(st.one_of(st.none(), st.floats(1.0, 120.0)))),
+        object=ObjectSpec(
+            dx=draw(st.floats(-0.1, 0.1)),
+            radius=0.035 if scenario == "paper" else draw(st.floats(0.01, 0.06)),
+        ),
     )
 
 
@@ -116,40 +132,51 @@ def test_fields_of_another_plant_are_refused_and_memory_is_bounded():
         ("cylinder_radius", 0.04),
         ("joint_limit_timeconst", 0.002),
     ):
-        with pytest.raises(ValueError, match=f"{field} does not apply"):
-            EpisodeConfig(scenario="paper", **{field: value})
+        with pytest.raises(ValueError, match=re.escape(f"{FLAT_NAMES[field]} does not apply")):
+            EpisodeConfig(scenario="paper").updated(**{field: value})
     with pytest.raises(ValueError, match="GiB"):
-        EpisodeConfig(duration=3000.0, segments=60)
+        EpisodeConfig(timing=TimingSpec(duration=3000.0), plant=PlantSpec(segments=60))
     assert EpisodeConfig().log_bytes() < 2**30
 
 
 def test_switch_at_applies_only_where_the_scenario_switches():
-    assert EpisodeConfig(scenario="grasp", switch_at=1.0).switch_at == 1.0
-    assert EpisodeConfig(scenario="paper", switch_at=12.0).switch_at == 12.0
+    assert EpisodeConfig(scenario="grasp", timing=TimingSpec(switch_at=1.0)).timing.switch_at == 1.0
+    assert EpisodeConfig(scenario="paper", timing=TimingSpec(switch_at=12.0)).timing.switch_at == 12.0
     with pytest.raises(ValueError, match="switch_at"):
-        EpisodeConfig(scenario="tip", switch_at=1.0)
+        EpisodeConfig(scenario="tip", timing=TimingSpec(switch_at=1.0))
 
 
 def test_adaptation_default_and_paper_refusal():
     assert EpisodeConfig(scenario="grasp").adaptation_gains() is not None  # on by default
     assert EpisodeConfig(scenario="tip").adaptation_gains() is None  # the paper's law
-    assert EpisodeConfig(scenario="tip", adaptation=True).adaptation_gains() is not None
-    assert EpisodeConfig(scenario="grasp", adaptation=False).adaptation_gains() is None
+    assert (
+        EpisodeConfig(scenario="tip", controller=ControllerSpec(adaptation=True)).adaptation_gains()
+        is not None
+    )
+    assert (
+        EpisodeConfig(scenario="grasp", controller=ControllerSpec(adaptation=False)).adaptation_gains()
+        is None
+    )
     with pytest.raises(ValueError, match="adaptation"):
-        EpisodeConfig(scenario="paper", adaptation=True)
+        EpisodeConfig(scenario="paper", controller=ControllerSpec(adaptation=True))
 
 
 @pytest.mark.parametrize(("field", "value"), BAD)
 def test_bad_fields_name_themselves(field, value):
-    with pytest.raises(ValueError, match=field):
-        EpisodeConfig(**{field: value})
+    """A bad value is refused with the field's place in the configuration, whether it is
+    given by its path or by the command line's flat name."""
+    path = FLAT_NAMES.get(field, field)
+    with pytest.raises(ValueError, match=re.escape(path)):
+        EpisodeConfig().updated(**{field: value})
+    with pytest.raises(ValueError, match=re.escape(path)):
+        EpisodeConfig().updated(**{path: value})
 
 
 @SETTINGS
 @given(value=st.one_of(st.floats(max_value=0.0), st.just(math.nan), st.just(-math.inf)))
 def test_bad_snr_property(value):
     with pytest.raises(ValueError, match="snr_db"):
-        EpisodeConfig(snr_db=value)
+        EpisodeConfig(noise=NoiseSpec(snr_db=value))
 
 
 def test_load_config_errors(tmp_path):
@@ -168,7 +195,7 @@ def test_load_config_errors(tmp_path):
 
 
 def test_model_params_scales_per_section():
-    cfg = EpisodeConfig(model_mass_scale=(1.2, 1.0, 0.8), model_bending_scale=0.9)
+    cfg = EpisodeConfig(model=ModelErrors(mass=(1.2, 1.0, 0.8), bending=0.9))
     m = cfg.model_params()
     assert m.mass == pytest.approx((0.9 * 1.2, 0.6, 0.35 * 0.8))
     assert m.bending_stiffness == pytest.approx(tuple(0.9 * x for x in ArmParams().bending_stiffness))
@@ -210,7 +237,9 @@ def _strip(m):
     )
 
 
-TIP_SHORT = EpisodeConfig(scenario="tip", duration=0.3, seed=3, snr_db=50.0)
+TIP_SHORT = EpisodeConfig(
+    scenario="tip", seed=3, timing=TimingSpec(duration=0.3), noise=NoiseSpec(snr_db=50.0)
+)
 
 
 @pytest.mark.episode
@@ -238,7 +267,9 @@ def test_same_config_same_metrics_through_dask():
 @pytest.mark.episode
 def test_failed_grasp_ends_with_a_reason_not_a_crash(tmp_path):
     # The cylinder moved 18 cm away (up-left) from where the approach aims: never touched.
-    cfg = EpisodeConfig(scenario="grasp", cylinder_dx=-0.1, cylinder_dy=0.15, duration=4.5)
+    cfg = EpisodeConfig(
+        scenario="grasp", timing=TimingSpec(duration=4.5), object=ObjectSpec(dx=-0.1, dy=0.15)
+    )
     m = run_episode(cfg, out=str(tmp_path))
     assert m["success"] is False and m["reason"] == "no contact"
     assert (tmp_path / "metrics.json").exists() and (tmp_path / "log.npz").exists()
@@ -316,7 +347,7 @@ def test_checkpoints_keep_the_log_of_a_killed_run(tmp_path):
     GraspEvents.compiled_events = lambda self, data: None  # type: ignore[method-assign]  # every step in Python
     try:
         with pytest.raises(RuntimeError, match="simulated crash"):
-            run_episode(EpisodeConfig(scenario="grasp", duration=3.0), out=str(tmp_path))
+            run_episode(EpisodeConfig(scenario="grasp", timing=TimingSpec(duration=3.0)), out=str(tmp_path))
     finally:
         GraspEvents.__call__ = orig
         GraspEvents.compiled_events = orig_compiled  # type: ignore[method-assign]
@@ -334,7 +365,9 @@ def test_switch_at_gives_the_papers_timed_switch():
     # at the planned material coordinate, and the task point holds its pose from then on.
     from octarm_mj.scenarios.grasp.scenario import run_grasp
 
-    log, ev, _, _ = run_grasp(EpisodeConfig(switch_at=1.0, duration=1.5, snr_db=None))
+    log, ev, _, _ = run_grasp(
+        EpisodeConfig(timing=TimingSpec(switch_at=1.0, duration=1.5), noise=NoiseSpec(snr_db=None))
+    )
     assert ev.contact_time == pytest.approx(1.0, abs=1e-3)
     assert ev.contact_u == pytest.approx(2.1)
     k = np.searchsorted(log.t, 1.0 - 1e-9)  # first row at t >= 1.0
@@ -382,10 +415,14 @@ def test_a_custom_controller_drives_both_plants():
 @pytest.mark.parametrize(
     "cfg",
     [
-        EpisodeConfig(scenario="paper", duration=1.0, switch_at=0.5),
-        EpisodeConfig(scenario="tip", duration=0.3, seed=2),
-        EpisodeConfig(scenario="grasp", duration=1.2, switch_at=0.6, cylinder_mass=0.2),
-        EpisodeConfig(scenario="grasp", duration=1.0, object_x=0.5, object_y=0.1, cylinder_radius=0.04),
+        EpisodeConfig(scenario="paper", timing=TimingSpec(duration=1.0, switch_at=0.5)),
+        EpisodeConfig(scenario="tip", seed=2, timing=TimingSpec(duration=0.3)),
+        EpisodeConfig(
+            scenario="grasp", timing=TimingSpec(duration=1.2, switch_at=0.6), object=ObjectSpec(mass=0.2)
+        ),
+        EpisodeConfig(
+            scenario="grasp", timing=TimingSpec(duration=1.0), object=ObjectSpec(x=0.5, y=0.1, radius=0.04)
+        ),
     ],
     ids=["paper", "tip", "grasp-timed-switch", "grasp-planned"],
 )

@@ -19,6 +19,7 @@ from _hold import Q0, X_GOAL, P, hold
 from octarm_mj import ArmParams, Gains, HoldPose, TaskSpaceController
 from octarm_mj.control.observer import MomentumObserver, ObserverGains
 from octarm_mj.model.dynamics import bending_force, extension_force
+from octarm_mj.scenarios.specs import ControllerSpec, ModelErrors, TimingSpec
 
 
 @pytest.mark.parametrize("gain", [40.0, (100.0, 100.0, 100.0, 0.0, 5.0, 40.0)])
@@ -269,10 +270,9 @@ def test_paper_scenario_with_stiffness_mismatch_and_observer(factor, gain):
     diverges = factor > 1 and gain == 0.0
     cfg = EpisodeConfig(
         scenario="paper",
-        duration=0.5 if diverges else 20.5,
-        model_bending_scale=factor,
-        model_axial_scale=factor,
-        observer_gain=gain,
+        timing=TimingSpec(duration=0.5 if diverges else 20.5),
+        model=ModelErrors(bending=factor, axial=factor),
+        controller=ControllerSpec(observer_gain=gain),
     )
     m = run_episode(cfg)
     if diverges:

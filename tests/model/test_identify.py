@@ -21,6 +21,7 @@ from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.scenarios.base import path_controller
 from octarm_mj.scenarios.config import EpisodeConfig
 from octarm_mj.scenarios.grasp.design import GRASP_GAINS
+from octarm_mj.scenarios.specs import ModelErrors, NoiseSpec
 
 # A planned-grasp-like start: sections 1-2 bent, the tip section straight.
 Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])
@@ -29,11 +30,11 @@ BEND, AXIAL = (0.9, 1.1, 0.9), (1.1, 0.9, 1.0)
 
 
 def _cfg(**kw) -> EpisodeConfig:
-    return EpisodeConfig(scenario="grasp", snr_db=None, **kw)
+    return EpisodeConfig(scenario="grasp", noise=NoiseSpec(None), **kw)
 
 
 def _controller(cfg: EpisodeConfig):
-    path = ConfigPath(tuple(cfg.plant.q_rest), tuple(Q_START), 0.0, 2.0)
+    path = ConfigPath(tuple(cfg.plant.arm.q_rest), tuple(Q_START), 0.0, 2.0)
     return path_controller(cfg, GRASP_GAINS, path, mass_prior=1.0, posture_gain=30.0)
 
 
@@ -43,8 +44,8 @@ def test_recovers_masses_and_stiffnesses_on_the_analytic_plant():
     model parameter off: the identified ratios times the model's scale are 1 (the plant's
     own). Measured within 0.04 %; asserted at 0.2 % (the ZOH torque against the RK4 plant
     within a step)."""
-    cfg = _cfg(model_mass_scale=MASS, model_bending_scale=BEND, model_axial_scale=AXIAL)
-    log = simulate(cfg.plant, _controller(cfg), cfg.plant.q_rest, duration=3.0)
+    cfg = _cfg(model=ModelErrors(mass=MASS, bending=BEND, axial=AXIAL))
+    log = simulate(cfg.plant.arm, _controller(cfg), cfg.plant.arm.q_rest, duration=3.0)
     assert log.status == "ok"
     r = identify_dynamics(cfg.model_params(), log.q, log.qd, log.tau, dt=1e-3)
     assert r.windows == 60
@@ -57,9 +58,9 @@ def test_recovers_masses_and_stiffnesses_on_the_analytic_plant():
 def mujoco_move():
     """The same move on the MuJoCo arm (N = 10), exact model, no noise."""
     cfg = _cfg()
-    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, 10, "arm"))
+    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant.arm, 10, "arm"))
     data = mujoco.MjData(model)
-    data.qpos[:] = qpos_from_q(model, cfg.plant.q_rest, qpos=data.qpos)
+    data.qpos[:] = qpos_from_q(model, cfg.plant.arm.q_rest, qpos=data.qpos)
     mujoco.mj_forward(model, data)
     log = run_mujoco(model, data, _controller(cfg), duration=3.0)
     assert log.status == "ok"

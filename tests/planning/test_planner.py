@@ -27,6 +27,7 @@ from octarm_mj.planning.planner import (
     wrap_centre,
 )
 from octarm_mj.planning.wrap import wrap_path
+from octarm_mj.scenarios.specs import ObjectSpec
 
 P = ArmParams()
 
@@ -200,7 +201,7 @@ def test_planned_grasps_hold_on_mujoco(obj):
     from octarm_mj.scenarios import run_episode
     from octarm_mj.scenarios.config import EpisodeConfig
 
-    cfg = EpisodeConfig(object_x=obj[0], object_y=obj[1], cylinder_radius=obj[2], grip_test=False)
+    cfg = EpisodeConfig(grip_test=False, object=ObjectSpec(x=obj[0], y=obj[1], radius=obj[2]))
     m = run_episode(cfg)
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
     assert m["plan"]["side"] == (1 if obj[1] > 0 else -1)
@@ -218,10 +219,8 @@ def test_the_objects_centre_fed_back_stiffens_the_hold(monkeypatch):
     from octarm_mj.scenarios.config import EpisodeConfig
     from octarm_mj.scenarios.grasp import design
 
-    cfg = EpisodeConfig(
-        object_x=0.506, object_y=-0.115, cylinder_radius=0.046, cylinder_mass=0.29, cylinder_friction=0.40,
-        grip_test=False,
-    )  # fmt: skip
+    obj = ObjectSpec(x=0.506, y=-0.115, radius=0.046, mass=0.29, friction=0.40)
+    cfg = EpisodeConfig(grip_test=False, object=obj)
     on = run_episode(cfg)
     monkeypatch.setattr(design, "PLANNED_HOLD_CENTRE_GAIN", 0.0)
     off = run_episode(cfg)

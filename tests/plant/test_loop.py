@@ -25,6 +25,7 @@ from octarm_mj.scenarios.base import follow_path, path_controller
 from octarm_mj.scenarios.calibration import calibrate_stiffness
 from octarm_mj.scenarios.config import EpisodeConfig
 from octarm_mj.scenarios.grasp.design import GRASP_GAINS
+from octarm_mj.scenarios.specs import ModelErrors, NoiseSpec, ObjectSpec, TimingSpec
 
 pytestmark = pytest.mark.skipif(mjraw.mj_step_function() is None, reason="no libmujoco found (not Linux)")
 
@@ -57,13 +58,13 @@ def _run(
 ) -> tuple[mjsim.MjLog, Any, Any]:
     if not compiled:
         monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
-    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=5)
-    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, cfg.segments, "arm"))
+    cfg = EpisodeConfig(scenario="grasp", seed=5, noise=NoiseSpec(snr_db=60.0))
+    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant.arm, cfg.plant.segments, "arm"))
     model.actuator_ctrlrange[:] *= motor_scale
     data = mujoco.MjData(model)
-    data.qpos[:] = qpos_from_q(model, cfg.plant.q_rest, qpos=data.qpos)
+    data.qpos[:] = qpos_from_q(model, cfg.plant.arm.q_rest, qpos=data.qpos)
     mujoco.mj_forward(model, data)
-    path = ConfigPath(tuple(cfg.plant.q_rest), tuple(Q_VIA), 0.0, 0.3)
+    path = ConfigPath(tuple(cfg.plant.arm.q_rest), tuple(Q_VIA), 0.0, 0.3)
     ctrl = path_controller(cfg, GRASP_GAINS, path, mass_prior=0.85, posture_gain=30.0)
     hook = _Switch(ConfigPath(tuple(Q_VIA), tuple(Q_START), 0.35, 0.3), 0.35 - 1e-9)
     log = mjsim.run_mujoco(model, data, ctrl, duration=0.8, snr_db=60.0, seed=5, on_step=hook, **kw)
@@ -143,12 +144,12 @@ def test_a_raising_controller_step_ends_the_run_as_in_python(monkeypatch, capfd,
     for compiled in (True, False):
         if not compiled:
             monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
-        cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=5)
-        model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, cfg.segments, "arm"))
+        cfg = EpisodeConfig(scenario="grasp", seed=5, noise=NoiseSpec(snr_db=60.0))
+        model = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant.arm, cfg.plant.segments, "arm"))
         data = mujoco.MjData(model)
-        data.qpos[:] = qpos_from_q(model, cfg.plant.q_rest, qpos=data.qpos)
+        data.qpos[:] = qpos_from_q(model, cfg.plant.arm.q_rest, qpos=data.qpos)
         mujoco.mj_forward(model, data)
-        path = ConfigPath(tuple(cfg.plant.q_rest), tuple(Q_VIA), 0.0, 0.3)
+        path = ConfigPath(tuple(cfg.plant.arm.q_rest), tuple(Q_VIA), 0.0, 0.3)
         ctrl = path_controller(cfg, GRASP_GAINS, path, mass_prior=0.85, posture_gain=30.0)
         hook = _ToSingular(None, 0.35 - 1e-9 if hooked else 0.0)
         if not hooked:
@@ -167,7 +168,9 @@ def test_a_raising_controller_step_ends_the_run_as_in_python(monkeypatch, capfd,
 def test_the_calibration_runs_compiled_and_identifies_the_same(monkeypatch):
     """The calibration's hook is quiet but at its switch: the identified stiffness is the
     Python loop's, bit for bit."""
-    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3, model_bending_scale=(1.0, 1.1, 1.0))
+    cfg = EpisodeConfig(
+        scenario="grasp", seed=3, model=ModelErrors(bending=(1.0, 1.1, 1.0)), noise=NoiseSpec(snr_db=60.0)
+    )
     times = dict(move_s=0.4, via_hold_s=0.2, via_move_s=0.3, hold_s=0.2)
     a = calibrate_stiffness(cfg, Q_START, gains=GRASP_GAINS, mass_prior=0.85, via=Q_VIA, **times)
     monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
@@ -205,9 +208,13 @@ def _same_grasp(a: tuple[mjsim.MjLog, Any], b: tuple[mjsim.MjLog, Any]) -> None:
     "cfg",
     [
         # a planned grasp (calibration, the integral on the measured pose) into its hold
-        EpisodeConfig(scenario="grasp", object_x=0.45, object_y=-0.15, cylinder_radius=0.035, duration=8.0),
+        EpisodeConfig(
+            scenario="grasp",
+            timing=TimingSpec(duration=8.0),
+            object=ObjectSpec(x=0.45, y=-0.15, radius=0.035),
+        ),
         # the default grasp, whole: contact, wrap, hold test, the grip test's ramps
-        EpisodeConfig(scenario="grasp", duration=None),
+        EpisodeConfig(scenario="grasp", timing=TimingSpec(duration=None)),
     ],
     ids=["planned", "default"],
 )
@@ -255,7 +262,7 @@ def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
     monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
     from octarm_mj.scenarios.grasp.scenario import run_grasp
 
-    run_grasp(EpisodeConfig(scenario="grasp", duration=4.0))
+    run_grasp(EpisodeConfig(scenario="grasp", timing=TimingSpec(duration=4.0)))
     assert seen["rows"] == 4001 and seen["contacts"] > 100  # 236 rows with contacts
 
 
@@ -308,7 +315,7 @@ def test_a_compiled_carry_is_the_python_carry(monkeypatch):
         monkeypatch.setattr(grasp, "run_mujoco", capture)
         if not compiled:
             monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
-        m = run_episode(EpisodeConfig(scenario="carry", duration=9.0))
+        m = run_episode(EpisodeConfig(scenario="carry", timing=TimingSpec(duration=9.0)))
         monkeypatch.undo()
         return logs[-1], m
 

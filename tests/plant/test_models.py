@@ -20,6 +20,7 @@ import mujoco
 from octarm_mj.model.params import ArmParams
 from octarm_mj.plant.mujoco.hardware import arm_index, qpos_from_q
 from octarm_mj.plant.mujoco.mjcf import DEFAULT_SEGMENTS, build_mjcf, write_models
+from octarm_mj.scenarios.specs import PlantSpec, TimingSpec
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 MODEL_FILES = sorted(MODELS_DIR.glob("*.xml"))
@@ -247,11 +248,13 @@ def test_readme_actuator_limits_and_world_placement():
     np.testing.assert_allclose(rot[2], [0.0, 0.0, 1.0], atol=1e-12)
 
 
-def _tip_status(plant: ArmParams, segments: int, duration: float) -> str:
+def _tip_status(arm: ArmParams, segments: int, duration: float) -> str:
     from octarm_mj.scenarios import run_episode
     from octarm_mj.scenarios.config import EpisodeConfig
 
-    cfg = EpisodeConfig(scenario="tip", duration=duration, segments=segments, plant=plant)
+    cfg = EpisodeConfig(
+        scenario="tip", timing=TimingSpec(duration=duration), plant=PlantSpec(segments=segments, arm=arm)
+    )
     return run_episode(cfg)["status"]
 
 
@@ -292,7 +295,6 @@ def test_a_third_of_the_damping_floor_blows_up(which, segments, monkeypatch):
     fa, fb = mjcf.DAMPING_FLOOR
     below = _scaled_damping(fa / 3, 1.0) if which == "axial" else _scaled_damping(1.0, fb / 3)
     monkeypatch.setattr(mjcf, "check_damping", lambda p: None)
-    cfg = EpisodeConfig(scenario="tip", duration=0.3, segments=segments)
-    object.__setattr__(cfg, "plant", below)  # past EpisodeConfig's own check
+    cfg = EpisodeConfig(scenario="tip", timing=TimingSpec(duration=0.3), plant=PlantSpec(below, segments))
     m = run_episode(cfg)
     assert m["status"] == "diverged" and m["duration_s"] < 0.15, (m["status"], m.get("duration_s"))

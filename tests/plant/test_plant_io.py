@@ -25,6 +25,7 @@ from octarm_mj.plant.mujoco.hardware import arm_index, ctrl_from_tau, estimate, 
 from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.plant.mujoco.plant_io import PlantIO
 from octarm_mj.scenarios.grasp.contact import ContactFilter, arm_contacts, contact_arrays, normal_forces
+from octarm_mj.scenarios.specs import TimingSpec
 
 
 @pytest.mark.parametrize("n", [1, 3, 7, 8, 9, 11, 16, 17, 41, 101, 128])
@@ -101,7 +102,7 @@ def grasp_states():
     def keep(t, model, data, phase):
         states.append((data.qpos.copy(), data.qvel.copy(), data.ctrl.copy(), data.xfrc_applied.copy()))
 
-    cfg = EpisodeConfig(scenario="grasp", duration=5.0, grip_test=False)
+    cfg = EpisodeConfig(scenario="grasp", grip_test=False, timing=TimingSpec(duration=5.0))
     log, _, xml, _ = run_grasp(cfg, on_frame=keep, frame_dt=0.01)
     assert log.status in ("ok", "stopped")
     return xml, states
@@ -285,7 +286,7 @@ def test_a_grasp_through_the_compiled_loop_equals_the_python_path(monkeypatch):
     from octarm_mj.scenarios.grasp import events
     from octarm_mj.scenarios.grasp.scenario import run_grasp
 
-    cfg = EpisodeConfig(scenario="grasp", duration=4.0, grip_test=False)
+    cfg = EpisodeConfig(scenario="grasp", grip_test=False, timing=TimingSpec(duration=4.0))
     fast, ev_fast, _, _ = run_grasp(cfg)
     init = PlantIO.__init__
 

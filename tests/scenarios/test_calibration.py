@@ -15,6 +15,7 @@ from octarm_mj.model.params import ArmParams
 from octarm_mj.scenarios.calibration import CALIBRATION_RATE, calibrate_stiffness
 from octarm_mj.scenarios.config import EpisodeConfig
 from octarm_mj.scenarios.grasp.design import GRASP_GAINS
+from octarm_mj.scenarios.specs import ControllerSpec, ModelErrors, NoiseSpec
 
 # A planned-grasp-like start: sections 1-2 bent, the tip section straight.
 Q_START = np.array([0.29, 0.28, 0.26, 1.5, -6.0, 0.0])
@@ -32,7 +33,9 @@ def test_calibration_finds_the_plants_bending_stiffness(scale, q_start):
     start, the excited bending estimates match the plant / model ratio (1, 1/scale) and
     the straight tip section stays near the prior (its bending is barely excited: Y = 0 at
     k3 = 0, and only the move's dynamics and the noise bend it)."""
-    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3, model_bending_scale=(1.0, scale, 1.0))
+    cfg = EpisodeConfig(
+        scenario="grasp", seed=3, model=ModelErrors(bending=(1.0, scale, 1.0)), noise=NoiseSpec(snr_db=60.0)
+    )
     cal = calibrate_stiffness(cfg, q_start, gains=GRASP_GAINS, mass_prior=0.85)
     assert cal.status == "ok"
     assert cal.sim_s == pytest.approx(5.0, abs=2e-3)  # 2 s move, 3 s hold
@@ -49,7 +52,9 @@ def test_a_via_configuration_identifies_the_bending_the_start_lacks():
     its bending estimate poorly identified; passing through a configuration that bends it
     (as a grasp passes its touching configuration) identifies it. Model EI of section 2
     x 0.9: the plant / model ratio is 1.11."""
-    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3, model_bending_scale=(1.0, 0.9, 1.0))
+    cfg = EpisodeConfig(
+        scenario="grasp", seed=3, model=ModelErrors(bending=(1.0, 0.9, 1.0)), noise=NoiseSpec(snr_db=60.0)
+    )
     start = np.array([0.29, 0.28, 0.26, 1.5, 0.15, 0.0])
     plain = calibrate_stiffness(cfg, start, gains=GRASP_GAINS, mass_prior=0.85)
     via = calibrate_stiffness(
@@ -77,7 +82,7 @@ def test_calibration_at_the_tasks_rate_runs_off_in_a_strongly_bent_start():
     to their bounds (measured 0.51 and 1.49 for sections 1-2's bending) and the run
     diverges; at 3 1/s they settle within 1 % (above)."""
     assert CALIBRATION_RATE == 3.0 and AdaptationGains().rate == 15.0
-    cfg = EpisodeConfig(scenario="grasp", snr_db=60.0, seed=3)
+    cfg = EpisodeConfig(scenario="grasp", seed=3, noise=NoiseSpec(snr_db=60.0))
     cal = calibrate_stiffness(cfg, Q_BENT, gains=GRASP_GAINS, mass_prior=0.85, rate=15.0)
     assert cal.status != "ok" or np.abs(cal.rho[0, :2] - 1.0).max() > 0.3
 
@@ -92,4 +97,8 @@ def test_start_from_clips_and_validates():
 
 def test_calibration_needs_the_identification():
     with pytest.raises(ValueError, match="identification on"):
-        calibrate_stiffness(EpisodeConfig(scenario="grasp", adaptation=False), Q_START, gains=GRASP_GAINS)
+        calibrate_stiffness(
+            EpisodeConfig(scenario="grasp", controller=ControllerSpec(adaptation=False)),
+            Q_START,
+            gains=GRASP_GAINS,
+        )

@@ -9,6 +9,7 @@ import pytest
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
 from octarm_mj.cli.run import main as run_main
 from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.specs import GoalSpec, ObjectSpec
 
 
 @pytest.mark.parametrize(
@@ -31,12 +32,12 @@ def test_carry_refuses_bad_goals_before_simulating(argv, needle, capsys, tmp_pat
 
 
 def test_goal_fields_apply_to_carry_only():
-    with pytest.raises(ValueError, match="goal_x"):
-        EpisodeConfig(scenario="grasp", object_x=0.5, object_y=0.0, goal_x=0.5, goal_y=0.15)
+    with pytest.raises(ValueError, match=r"goal\.x"):
+        EpisodeConfig(scenario="grasp", object=ObjectSpec(x=0.5, y=0.0), goal=GoalSpec(x=0.5, y=0.15))
     with pytest.raises(ValueError, match="object"):
-        EpisodeConfig(scenario="carry", goal_x=0.5, goal_y=0.15)
+        EpisodeConfig(scenario="carry", goal=GoalSpec(x=0.5, y=0.15))
     with pytest.raises(ValueError, match="together"):
-        EpisodeConfig(scenario="carry", object_x=0.5, object_y=0.0, goal_x=0.5)
+        EpisodeConfig(scenario="carry", object=ObjectSpec(x=0.5, y=0.0), goal=GoalSpec(x=0.5))
 
 
 @pytest.mark.episode
@@ -142,13 +143,8 @@ def test_the_release_does_not_oscillate_at_half_the_control_rate():
 
     cfg = EpisodeConfig(
         scenario="carry",
-        object_x=0.4425,
-        object_y=0.2965,
-        cylinder_radius=0.0394,
-        cylinder_mass=0.156,
-        cylinder_friction=0.424,
-        goal_x=0.499,
-        goal_y=0.5375,
+        object=ObjectSpec(x=0.4425, y=0.2965, radius=0.0394, mass=0.156, friction=0.424),
+        goal=GoalSpec(x=0.499, y=0.5375),
     )
     obj, goal = object_and_goal(cfg)
     log, ev, _, _ = run_grasp(cfg, plan=plan_of(cfg), events=events_for(obj, goal), goal=goal)

@@ -39,6 +39,7 @@ from octarm_mj.scenarios.grasp.hold import (
     push,
 )
 from octarm_mj.scenarios.metrics import Criterion, contact_point_drift, judge, limit_line, limit_ratios
+from octarm_mj.scenarios.specs import GoalSpec, ObjectSpec, TimingSpec
 from octarm_mj.sweep import FIELDS, RANGES, draw_episodes
 from octarm_mj.sweep.summary import summarize, wilson_interval
 
@@ -142,8 +143,8 @@ def test_column_median_is_numpys_bit_for_bit(n):
 def touching_scene():
     """The grasp scene at the design's touching configuration (cylinder 2 mm clear of u_touch)."""
     cfg, tn = EpisodeConfig(), GraspTuning()
-    _, _, cyl = design_grasp(cfg.plant, cfg, tn)
-    m = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant, 10, "grasp", cylinder=cyl))
+    _, _, cyl = design_grasp(cfg.plant.arm, cfg, tn)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(cfg.plant.arm, 10, "grasp", cylinder=cyl))
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     d.qpos[:] = qpos_from_q(m, np.array(tn.q_touch), qpos=d.qpos)
@@ -167,9 +168,9 @@ def test_touching_points_lie_on_the_cylinder_facing_the_contact(touching_scene):
 
 def test_design_places_the_cylinder_2mm_clear_of_u_touch():
     cfg, tn = EpisodeConfig(), GraspTuning()
-    _, _, cyl = design_grasp(cfg.plant, cfg, tn)
+    _, _, cyl = design_grasp(cfg.plant.arm, cfg, tn)
     x = pose(np.array(tn.q_touch), tn.u_touch)
-    gap = math.dist(x[:2], cyl.pos) - cyl.radius - arm_radius(cfg.plant, tn.u_touch)
+    gap = math.dist(x[:2], cyl.pos) - cyl.radius - arm_radius(cfg.plant.arm, tn.u_touch)
     assert gap == pytest.approx(0.002, abs=1e-12)
 
 
@@ -235,7 +236,7 @@ def test_success_logic():
 def test_short_tip_run_fails_instead_of_reporting_nan_as_success():
     from octarm_mj.scenarios import run_episode
 
-    m = run_episode(EpisodeConfig(scenario="tip", duration=0.05))
+    m = run_episode(EpisodeConfig(scenario="tip", timing=TimingSpec(duration=0.05)))
     assert m["success"] is False and "error window" in m["reason"]
 
 
@@ -387,6 +388,8 @@ def test_carry_design_places_feasible_goals_at_the_drawn_distance():
 def test_a_carry_with_an_infeasible_goal_is_reported_not_simulated():
     from octarm_mj.scenarios import run_episode
 
-    m = run_episode(EpisodeConfig(scenario="carry", object_x=0.5, object_y=0.0, goal_x=0.95, goal_y=0.0))
+    m = run_episode(
+        EpisodeConfig(scenario="carry", object=ObjectSpec(x=0.5, y=0.0), goal=GoalSpec(x=0.95, y=0.0))
+    )
     assert m["status"] == "infeasible" and not m["success"]
     assert m["reason"] == "infeasible placement: goal", m["reason"]

@@ -14,6 +14,7 @@ import pytest
 import octarm_mj  # noqa: F401  (MUJOCO_GL before mujoco)
 from octarm_mj.scenarios import run_episode
 from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.specs import ControllerSpec, ModelErrors, NoiseSpec, PlantSpec, TimingSpec
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +58,13 @@ def test_paper_default_gains_track_and_hold():
 @pytest.mark.episode
 def test_paper_gains_diverge_as_documented():
     # Kv = 0: undamped error dynamics; the 1 kHz hold makes them grow (README table).
-    m = run_episode(EpisodeConfig(scenario="paper", kp=150.0, kv=0.0, kn=1.0, duration=10.0))
+    m = run_episode(
+        EpisodeConfig(
+            scenario="paper",
+            timing=TimingSpec(duration=10.0),
+            controller=ControllerSpec(kp=150.0, kv=0.0, kn=1.0),
+        )
+    )
     assert m["status"] == "diverged" and 3.0 < m["simulated_s"] < 8.0
 
 
@@ -66,11 +73,9 @@ def _tip(*, mass: float = 1.0, stiffness: float = 1.0, adaptation: bool | None =
     return run_episode(
         EpisodeConfig(
             scenario="tip",
-            model_mass_scale=mass,
-            model_bending_scale=stiffness,
-            model_axial_scale=stiffness,
-            duration=10.0,
-            adaptation=adaptation,
+            timing=TimingSpec(duration=10.0),
+            model=ModelErrors(mass=mass, bending=stiffness, axial=stiffness),
+            controller=ControllerSpec(adaptation=adaptation),
         )
     )
 
@@ -127,17 +132,13 @@ def test_tip_on_mujoco_meets_5mm():
 # The default grasp (online stiffness identification on) under model mismatch, noise and
 # other discretizations. One grasp costs ~10-20 s (N = 40: ~70 s).
 MISMATCH = {
-    "mass_x1.2": {"model_mass_scale": 1.2},
-    "mass_x0.8": {"model_mass_scale": 0.8},
-    "stiffness_x1.2": {"model_bending_scale": 1.2, "model_axial_scale": 1.2},
-    "stiffness_x0.8": {"model_bending_scale": 0.8, "model_axial_scale": 0.8},
-    "mass_x1.2-stiffness_x0.8": {
-        "model_mass_scale": 1.2,
-        "model_bending_scale": 0.8,
-        "model_axial_scale": 0.8,
-    },
-    "snr_40dB": {"snr_db": 40.0},
-    "segments_5": {"segments": 5},
+    "mass_x1.2": {"model": ModelErrors(mass=1.2)},
+    "mass_x0.8": {"model": ModelErrors(mass=0.8)},
+    "stiffness_x1.2": {"model": ModelErrors(bending=1.2, axial=1.2)},
+    "stiffness_x0.8": {"model": ModelErrors(bending=0.8, axial=0.8)},
+    "mass_x1.2-stiffness_x0.8": {"model": ModelErrors(mass=1.2, bending=0.8, axial=0.8)},
+    "snr_40dB": {"noise": NoiseSpec(40.0)},
+    "segments_5": {"plant": PlantSpec(segments=5)},
 }
 
 
@@ -161,12 +162,7 @@ def test_grasp_succeeds_under_mismatch(case):
 def test_grasp_light_and_stiff_model():
     m = run_episode(
         EpisodeConfig(
-            scenario="grasp",
-            seed=0,
-            model_mass_scale=0.8,
-            model_bending_scale=1.2,
-            model_axial_scale=1.2,
-            grip_test=False,
+            scenario="grasp", seed=0, grip_test=False, model=ModelErrors(mass=0.8, bending=1.2, axial=1.2)
         )
     )
     assert m["reason"] == "ok", (m["reason"], m["criteria"])
@@ -174,5 +170,5 @@ def test_grasp_light_and_stiff_model():
 
 @pytest.mark.episode
 def test_grasp_succeeds_with_40_segments():
-    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, segments=40, grip_test=False))
+    m = run_episode(EpisodeConfig(scenario="grasp", seed=0, grip_test=False, plant=PlantSpec(segments=40)))
     assert m["reason"] == "ok", (m["reason"], m["wrap_angle_deg"], m["hold_test_max_displacement_m"])

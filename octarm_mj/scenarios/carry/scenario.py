@@ -61,21 +61,25 @@ CLEARANCE_MIN_M = 0.05
 
 def object_and_goal(cfg: EpisodeConfig) -> tuple[GraspObject, tuple[float, float]]:
     """The configuration's object and goal (the defaults where it names none)."""
-    if cfg.object_x is None or cfg.object_y is None:
+    if cfg.object.x is None or cfg.object.y is None:
         x, y, r = DEFAULT_OBJECT
     else:
-        x, y, r = cfg.object_x, cfg.object_y, cfg.cylinder_radius
-    goal = DEFAULT_GOAL if cfg.goal_x is None or cfg.goal_y is None else (cfg.goal_x, cfg.goal_y)
-    return GraspObject(x, y, r, cfg.cylinder_mass, cfg.cylinder_friction), goal
+        x, y, r = cfg.object.x, cfg.object.y, cfg.object.radius
+    goal = DEFAULT_GOAL if cfg.goal.x is None or cfg.goal.y is None else (cfg.goal.x, cfg.goal.y)
+    return GraspObject(x, y, r, cfg.object.mass, cfg.object.friction), goal
 
 
 def with_object(cfg: EpisodeConfig) -> EpisodeConfig:
     """``cfg`` with the object's place and radius filled in (the carry's defaults)."""
-    from dataclasses import replace
-
     obj, goal = object_and_goal(cfg)
-    return replace(
-        cfg, object_x=obj.x, object_y=obj.y, cylinder_radius=obj.radius, goal_x=goal[0], goal_y=goal[1]
+    return cfg.updated(
+        **{
+            "object.x": obj.x,
+            "object.y": obj.y,
+            "object.radius": obj.radius,
+            "goal.x": goal[0],
+            "goal.y": goal[1],
+        }
     )
 
 
@@ -129,8 +133,8 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "status": log.status,
         "message": log.message,
         "seed": cfg.seed,
-        "segments": cfg.segments,
-        "snr_db": cfg.snr_db,
+        "segments": cfg.plant.segments,
+        "snr_db": cfg.noise.snr_db,
         "duration_s": sim_t,
         "wall_s": log.wall_s,
         "realtime_factor": sim_t / log.wall_s if log.wall_s > 0 else float("nan"),
@@ -150,7 +154,7 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "release_motion_m": ev.release_move if ev.phase > RELEASE else None,
         "release_duration_s": ev.t_retract0 - ev.t_release0 if ev.phase > RELEASE else None,
         "arm_clearance_m": ev.final_gap,
-        **limit_ratios(cfg.plant, log.q_hat),
+        **limit_ratios(cfg.plant.arm, log.q_hat),
         "warnings": log.warnings,
     }
     ended, end_reason = grasp_run_end(

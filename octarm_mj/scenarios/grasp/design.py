@@ -129,10 +129,8 @@ def design_grasp(
     x = pose(qt, tuning.u_touch)
     n = np.array([-math.sin(x[2]), math.cos(x[2])])
     r_arm = arm_radius(params, tuning.u_touch)
-    c = x[:2] + (cfg.cylinder_radius + r_arm + 0.002) * n + np.array([cfg.cylinder_dx, cfg.cylinder_dy])
-    cyl = Cylinder(
-        pos=tuple(c), radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.cylinder_friction
-    )
+    c = x[:2] + (cfg.object.radius + r_arm + 0.002) * n + np.array([cfg.object.dx, cfg.object.dy])
+    cyl = Cylinder(pos=tuple(c), radius=cfg.object.radius, mass=cfg.object.mass, friction=cfg.object.friction)
     q0 = qt.copy()
     q0[3:] += np.asarray(tuning.swing)
     q_end = qt.copy()

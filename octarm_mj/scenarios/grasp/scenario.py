@@ -75,11 +75,9 @@ def plan_of(cfg: EpisodeConfig) -> GraspPlan | None:
 
     Planned on the controller's model. Raises InfeasiblePlacement.
     """
-    if cfg.object_x is None or cfg.object_y is None:
+    if cfg.object.x is None or cfg.object.y is None:
         return None
-    obj = GraspObject(
-        cfg.object_x, cfg.object_y, cfg.cylinder_radius, cfg.cylinder_mass, cfg.cylinder_friction
-    )
+    obj = GraspObject(cfg.object.x, cfg.object.y, cfg.object.radius, cfg.object.mass, cfg.object.friction)
     return plan_grasp(cfg.model_params(), obj)
 
 
@@ -89,9 +87,11 @@ def check(cfg: EpisodeConfig) -> None:
     try:
         plan = plan_of(cfg)
         if plan is None:
-            q0, _, cyl = design_grasp(cfg.plant, cfg, GraspTuning())
+            q0, _, cyl = design_grasp(cfg.plant.arm, cfg, GraspTuning())
             gap = float(
-                clearance(cfg.plant, q0, SimpleNamespace(x=cyl.pos[0], y=cyl.pos[1], radius=cyl.radius)).min()
+                clearance(
+                    cfg.plant.arm, q0, SimpleNamespace(x=cyl.pos[0], y=cyl.pos[1], radius=cyl.radius)
+                ).min()
             )
             if gap < 0.0:
                 raise ValueError(
@@ -100,7 +100,7 @@ def check(cfg: EpisodeConfig) -> None:
                 )
     except InfeasiblePlacement as exc:
         raise ValueError(
-            f"the object at ({cfg.object_x:g}, {cfg.object_y:g}) m cannot be grasped: {exc}"
+            f"the object at ({cfg.object.x:g}, {cfg.object.y:g}) m cannot be grasped: {exc}"
         ) from None
 
 
@@ -114,22 +114,20 @@ def build_grasp_model(
     """MJCF text, compiled model, cylinder, start configuration and approach end of ``cfg``
     (of its ``plan`` if given, else of the demonstration design)."""
     if plan is None:
-        q0, q_end, cyl = design_grasp(cfg.plant, cfg, tuning)
+        q0, q_end, cyl = design_grasp(cfg.plant.arm, cfg, tuning)
     else:
-        assert cfg.object_x is not None and cfg.object_y is not None
-        pos = (cfg.object_x + cfg.cylinder_dx, cfg.object_y + cfg.cylinder_dy)
-        cyl = Cylinder(
-            pos=pos, radius=cfg.cylinder_radius, mass=cfg.cylinder_mass, friction=cfg.cylinder_friction
-        )
+        assert cfg.object.x is not None and cfg.object.y is not None
+        pos = (cfg.object.x + cfg.object.dx, cfg.object.y + cfg.object.dy)
+        cyl = Cylinder(pos=pos, radius=cfg.object.radius, mass=cfg.object.mass, friction=cfg.object.friction)
         q0, q_end = np.asarray(plan.q_start), np.asarray(plan.q_end)
     xml = build_mjcf(
-        cfg.plant,
-        cfg.segments,
+        cfg.plant.arm,
+        cfg.plant.segments,
         "grasp",
         cylinder=cyl,
         timestep=timing(cfg).timestep,
         goal=goal,
-        limit_timeconst=cfg.joint_limit_timeconst,
+        limit_timeconst=cfg.plant.joint_limit_timeconst,
     )
     return xml, mujoco.MjModel.from_xml_string(xml), cyl, q0, q_end
 
@@ -155,10 +153,10 @@ def run_grasp(
     """Run the grasp of ``cfg`` (default: ``EpisodeConfig()``); returns the log, the event
     record, the MJCF text and the model.
 
-    With ``cfg.adaptation`` unset the controller identifies the arm's stiffness online
+    With ``cfg.controller.adaptation`` unset the controller identifies the arm's stiffness online
     (:mod:`octarm_mj.control.adaptation`) and takes its masses as ``tuning.adaptive_mass_prior``
     x its model's; ``adaptation=False`` runs the paper's law as printed. With an object
-    (``cfg.object_x``, ``object_y``) the grasp follows ``plan`` (default: planned here).
+    (``cfg.object.x``, ``object_y``) the grasp follows ``plan`` (default: planned here).
     ``events(model, params, tuning, cylinder)`` builds the state machine (default: the
     grasp's :class:`GraspEvents`); ``goal`` marks a carry's goal in the scene.
     """
@@ -167,7 +165,7 @@ def run_grasp(
     if plan is None:
         plan = plan_of(cfg)
     if plan is not None:
-        tn = planned_tuning(tn, plan, cfg.model_params(), radius=cfg.cylinder_radius)
+        tn = planned_tuning(tn, plan, cfg.model_params(), radius=cfg.object.radius)
     tm = timing(cfg)
     xml, model, cyl, q0, q_end = build_grasp_model(cfg, tn, plan, goal=goal)
     data = mujoco.MjData(model)
@@ -183,21 +181,23 @@ def run_grasp(
         posture_gain=tn.approach_posture_gain,
     )
     if events is None:
-        ev = GraspEvents(model, cfg.plant, tn, cyl, switch_at=cfg.switch_at, grip_test=cfg.grip_test)
+        ev = GraspEvents(
+            model, cfg.plant.arm, tn, cyl, switch_at=cfg.timing.switch_at, grip_test=cfg.grip_test
+        )
     else:
-        ev = events(model, cfg.plant, tn, cyl)
+        ev = events(model, cfg.plant.arm, tn, cyl)
     cal = _calibrate(cfg, tn, ctrl, q0)
     log = run_mujoco(
         model,
         data,
         ctrl,
-        duration=cfg.duration
-        if cfg.duration is not None
+        duration=cfg.timing.duration
+        if cfg.timing.duration is not None
         else getattr(ev, "duration", None) or default_duration(tn, grip_test=cfg.grip_test),
         control_dt=tm.control_dt,
         delay_steps=tm.delay_steps,
         on_checkpoint=on_checkpoint,
-        snr_db=cfg.snr_db,
+        snr_db=cfg.noise.snr_db,
         seed=cfg.seed,
         on_step=ev,
         on_frame=on_frame,
@@ -311,7 +311,9 @@ def run(
         except KeyboardInterrupt:
             log.status, log.message = "interrupted", "interrupted after the simulation"
     video_info = finish_video()
-    m = grasp_metrics(log, ev, seed=cfg.seed, segments=cfg.segments, snr_db=cfg.snr_db, slide_m=slide)
+    m = grasp_metrics(
+        log, ev, seed=cfg.seed, segments=cfg.plant.segments, snr_db=cfg.noise.snr_db, slide_m=slide
+    )
     return finish(
         m, cfg, log, ev, xml, plan, name="grasp", video_info=video_info, t0=t0, out=out, video=video
     )
