@@ -160,29 +160,74 @@ def sym3_eig_min(A):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def pairwise_sum(a, idx):  # pragma: no cover - compiled
-    """sum(a[idx]) in numpy's order (pairwise, 8 accumulators) for len(idx) <= 128."""
-    n = idx.shape[0]
+def _pairwise_block(a, idx, lo, n):  # pragma: no cover - compiled
+    """sum(a[idx[lo:lo + n]]) in numpy's order, for n <= 128 (8 accumulators)."""
     if n < 8:
         s = 0.0
-        for i in range(n):
+        for i in range(lo, lo + n):
             s += a[idx[i]]
         return s
-    r0, r1, r2, r3 = a[idx[0]], a[idx[1]], a[idx[2]], a[idx[3]]
-    r4, r5, r6, r7 = a[idx[4]], a[idx[5]], a[idx[6]], a[idx[7]]
+    r0, r1, r2, r3 = a[idx[lo]], a[idx[lo + 1]], a[idx[lo + 2]], a[idx[lo + 3]]
+    r4, r5, r6, r7 = a[idx[lo + 4]], a[idx[lo + 5]], a[idx[lo + 6]], a[idx[lo + 7]]
     i = 8
     while i < n - n % 8:
-        r0 += a[idx[i]]
-        r1 += a[idx[i + 1]]
-        r2 += a[idx[i + 2]]
-        r3 += a[idx[i + 3]]
-        r4 += a[idx[i + 4]]
-        r5 += a[idx[i + 5]]
-        r6 += a[idx[i + 6]]
-        r7 += a[idx[i + 7]]
+        j = lo + i
+        r0 += a[idx[j]]
+        r1 += a[idx[j + 1]]
+        r2 += a[idx[j + 2]]
+        r3 += a[idx[j + 3]]
+        r4 += a[idx[j + 4]]
+        r5 += a[idx[j + 5]]
+        r6 += a[idx[j + 6]]
+        r7 += a[idx[j + 7]]
         i += 8
     s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < n:
-        s += a[idx[i]]
+        s += a[idx[lo + i]]
         i += 1
     return s
+
+
+@njit(cache=True)
+def _pairwise_tree(a, idx, n):  # pragma: no cover - compiled
+    """numpy's pairwise_sum on idx[:n] for n > 128: two halves split at a multiple of 8,
+    recursively, down to blocks of at most 128, summed left + right. Walked with an
+    explicit stack (numba's cache does not take a recursive function)."""
+    los = np.empty(64, np.int64)
+    ns = np.empty(64, np.int64)
+    stage = np.zeros(64, np.int64)  # 0: new, 1: left half under way, 2: right half under way
+    left = np.empty(64)
+    sp, ret = 0, 0.0
+    los[0], ns[0], stage[0] = 0, n, 0
+    while sp >= 0:
+        lo, k = los[sp], ns[sp]
+        if k <= 128:
+            ret = _pairwise_block(a, idx, lo, k)
+            sp -= 1
+            continue
+        n2 = k // 2
+        n2 -= n2 % 8
+        if stage[sp] == 0:
+            stage[sp] = 1
+            sp += 1
+            los[sp], ns[sp], stage[sp] = lo, n2, 0
+        elif stage[sp] == 1:
+            left[sp] = ret
+            stage[sp] = 2
+            sp += 1
+            los[sp], ns[sp], stage[sp] = lo + n2, k - n2, 0
+        else:
+            ret = left[sp] + ret
+            sp -= 1
+    return ret
+
+
+@njit(cache=True)
+def pairwise_sum(a, idx):  # pragma: no cover - compiled
+    """sum(a[idx]) in numpy's order: its pairwise summation of a contiguous float64
+    array (blocks of at most 128 with 8 accumulators, halved at multiples of 8 above),
+    so that a compiled sum equals numpy's ``a[idx].sum()`` bit for bit."""
+    n = idx.shape[0]
+    if n <= 128:  # (the common case, without the recursion's call)
+        return _pairwise_block(a, idx, 0, n)
+    return _pairwise_tree(a, idx, n)

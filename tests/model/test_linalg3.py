@@ -3,7 +3,15 @@
 import numpy as np
 import pytest
 
-from octarm_mj.model.linalg3 import inv3, mat_mul, mat_mul_bt_rate, mat_vec, right_inverse, sym3_eig_min
+from octarm_mj.model.linalg3 import (
+    inv3,
+    mat_mul,
+    mat_mul_bt_rate,
+    mat_vec,
+    pairwise_sum,
+    right_inverse,
+    sym3_eig_min,
+)
 
 RNG = np.random.default_rng(20261223)
 
@@ -110,3 +118,15 @@ def test_smallest_eigenvalue_of_a_near_double_root(spread):
         lo = spread * RNG.uniform(0.1, 1.0)
         A = _spd(1.0 + RNG.uniform(), lo * (1.0 + 1e-9 * RNG.uniform()), lo)
         assert abs(sym3_eig_min(A) - np.linalg.eigvalsh(A)[0]) < 1e-6 * np.abs(A).max()
+
+
+@pytest.mark.parametrize("n", [0, 1, 3, 7, 8, 9, 11, 16, 17, 41, 101, 128, 129, 136, 255, 257, 1000, 4099])
+def test_pairwise_sum_is_numpys_sum(n):
+    """Bit for bit numpy's own sum (its pairwise summation), over the block sizes and the
+    halving above 128, on values spread over 11 orders of magnitude (where the order of
+    the additions shows) and indices in any order."""
+    rng = np.random.default_rng(n)
+    a = rng.standard_normal(5000) * 10.0 ** rng.uniform(-8, 3, 5000)
+    idx = rng.choice(5000, n, replace=False)
+    assert pairwise_sum(a, idx) == a[idx].sum()
+    assert pairwise_sum(a, np.sort(idx)) == a[np.sort(idx)].sum()

@@ -228,6 +228,25 @@ def test_a_compiled_grasp_is_the_python_grasp(monkeypatch, cfg):
 
 
 @pytest.mark.episode
+def test_without_raw_contacts_the_grasp_reads_them_through_the_bindings(monkeypatch):
+    """Where mjData's struct cannot be read (mjraw), every step runs in Python on the
+    contacts the MuJoCo bindings give: the same grasp, bit for bit, as the compiled
+    stretches on the raw struct (approach, contact, wrap and into the hold test)."""
+    from octarm_mj.plant.mujoco.mjraw import RawContacts
+
+    cfg = EpisodeConfig(scenario="grasp", timing=TimingSpec(duration=9.0))
+    comp = _grasp(monkeypatch, True, cfg)
+    monkeypatch.setattr(RawContacts, "make", staticmethod(lambda data: None))
+    from octarm_mj.scenarios.grasp.scenario import run_grasp
+
+    log, ev, _, _ = run_grasp(cfg)
+    monkeypatch.undo()
+    assert log.extra.get("compiled_rows", 0) < 0.5 * len(log.t) < comp[0].extra["compiled_rows"]
+    _same_grasp(comp, (log, ev))
+    assert ev.phase == 2 and ev.hold_max_disp > 0.0  # (in the hold test)
+
+
+@pytest.mark.episode
 def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
     """mjraw's reader of mjData agrees with the bindings' views (data.contact, efc_force)
     at every step of the default grasp's approach and wrap, contacts or none, and its
@@ -237,7 +256,7 @@ def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
     from octarm_mj.scenarios.grasp.contact import arm_contacts
 
     seen = {"rows": 0, "contacts": 0}
-    orig = events.GraspEvents._update_contacts
+    orig = events.GraspEvents._read_contacts
 
     def check(self, data):  # type: ignore[no-untyped-def]
         raw = RawContacts.make(data)
@@ -258,7 +277,7 @@ def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
         seen["contacts"] += m1 > 0
         return orig(self, data)
 
-    monkeypatch.setattr(events.GraspEvents, "_update_contacts", check)
+    monkeypatch.setattr(events.GraspEvents, "_read_contacts", check)
     monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
     from octarm_mj.scenarios.grasp.scenario import run_grasp
 

@@ -19,22 +19,12 @@ import octarm_mj  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported
 # isort: split
 import mujoco
 
-from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.plant.common import awgn
 from octarm_mj.plant.mujoco.hardware import arm_index, ctrl_from_tau, estimate, qpos_from_q, tau_from_ctrl
 from octarm_mj.plant.mujoco.mjcf import build_mjcf
 from octarm_mj.plant.mujoco.plant_io import PlantIO
 from octarm_mj.scenarios.grasp.contact import ContactFilter, arm_contacts, contact_arrays, normal_forces
 from octarm_mj.scenarios.specs import TimingSpec
-
-
-@pytest.mark.parametrize("n", [1, 3, 7, 8, 9, 11, 16, 17, 41, 101, 128])
-def test_pairwise_sum_is_numpys_sum(n):
-    a = np.random.default_rng(n).standard_normal(200) * 10.0 ** np.random.default_rng(n + 1).uniform(
-        -8, 3, 200
-    )
-    idx = np.random.default_rng(n + 2).choice(200, n, replace=False)
-    assert pairwise_sum(a, idx) == a[idx].sum()
 
 
 def _model(segments: int) -> mujoco.MjModel:

@@ -74,8 +74,9 @@ def run_mujoco(
             control step (contact events, phase switches, external forces); its return
             value is logged as the phase. Optional attributes: ``quiet_until(t) ->
             t_next`` (nothing to do before MuJoCo time t_next [s]) and
-            ``compiled_events(data) -> CompiledHook | None`` with ``compiled_done()``
-            (its per-row work inside the compiled stretches; docs/architecture.md).
+            ``compiled_events(data) -> CompiledHook | None``, optionally with
+            ``compiled_done()`` (its per-row work inside the compiled stretches;
+            docs/architecture.md).
         on_frame: ``g(t, model, data, phase)`` called every ``frame_dt`` [s] (video).
         progress: show a progress bar.
         stop: ``h() -> reason | None`` checked after every control step; a reason ends
@@ -217,8 +218,9 @@ class _Run:
         res = None
         if self.compiled_events is None or hook is not None:
             res = b.run(k, min(k_next, n + 1), t_stop, hook)
-            if hook is not None:
-                self.on_step.compiled_done()  # type: ignore[union-attr]
+            done = getattr(self.on_step, "compiled_done", None)
+            if hook is not None and done is not None:
+                done()
         if res is None:
             return None
         return self.stretch_done(*res)

@@ -129,8 +129,7 @@ class CarryEvents(GraspEvents):
             if ph == CARRY:  # the grasp's wrap just ended (its hold phase has CARRY's number)
                 self._start_carry(t, model, data, ctrl)
             return self.phase
-        self._update_contacts(data)
-        self._k += 1
+        self.record_step(data)
         center = data.xpos[self.cyl_body][:2].copy()
         self.tilt_max_deg = max(self.tilt_max_deg, self._tilt_deg(data))
         if self.phase == CARRY:
@@ -140,10 +139,10 @@ class CarryEvents(GraspEvents):
             self.track_err.append(
                 float(np.linalg.norm(center - (self.c_start + s * (self.goal - self.c_start))))
             )
-            if self._k % 10 == 0:
+            if self.steps % 10 == 0:
                 p = material_pose(model, data, np.array([self.contact_u]))[0, :2]
                 self.slip_max = max(self.slip_max, float(np.linalg.norm((center - p) - self._rel0)))
-            if self._k % CENTRE_EVERY == 0:
+            if self.steps % CENTRE_EVERY == 0:
                 self._feed_back_centre(t, s, model, data)
             if t >= self.t_carry_end:
                 qh, _ = estimate(model, data)

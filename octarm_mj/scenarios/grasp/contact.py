@@ -149,15 +149,19 @@ class ContactWindow:
     def cap(self) -> int:
         return self.f.shape[1]
 
-    def add(self, pos: np.ndarray, force: np.ndarray) -> None:
-        """One step's contact positions (m, 3) and normal forces (m,) (copied; the
-        force-carrying ones are selected when :meth:`points` is read)."""
-        m = len(force)
+    def ensure_cap(self, m: int) -> None:
+        """Room for m contacts per slot (the slots' contents kept)."""
         if m > self.cap:
             steps, cap = self.f.shape[0], max(m, 2 * self.cap)
             pos2, f2 = np.zeros((steps, cap, 3)), np.zeros((steps, cap))
             pos2[:, : self.cap], f2[:, : self.cap] = self.pos, self.f
             self.pos, self.f = pos2, f2
+
+    def add(self, pos: np.ndarray, force: np.ndarray) -> None:
+        """One step's contact positions (m, 3) and normal forces (m,) (copied; the
+        force-carrying ones are selected when :meth:`points` is read)."""
+        m = len(force)
+        self.ensure_cap(m)
         window_add(self.pos, self.f, self.cnt, self.meta, pos, force, m)
 
     def points(self) -> np.ndarray:

@@ -13,6 +13,10 @@ Phases: 0 approach, 1 wrap, 2 hold test, 3 grip test, 4 done.
   the curl does not drive is held from then on.
 * hold test -> grip test: after the 8 pushes of :mod:`octarm_mj.scenarios.grasp.hold`.
 * grip test -> done: after the 8 force ramps (or at once, with ``grip_test=False``).
+
+What every step does between the transitions is compiled, once, in
+:mod:`octarm_mj.scenarios.grasp.events_compiled`, on the state array this class is a face
+of; the loop's compiled stretches and the steps taken here in Python run the same kernels.
 """
 
 from __future__ import annotations
@@ -28,13 +32,12 @@ from octarm_mj.control.controller import TaskSpaceController
 from octarm_mj.control.subtasks import CurlSubtask
 from octarm_mj.control.trajectory import HoldPose, ShiftedPath
 from octarm_mj.model.kinematics import pose
-from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.model.params import ArmParams
 from octarm_mj.planning.planner import WRAP_CURVATURE_CAP, mid_arc_hug_radius
 from octarm_mj.planning.wrap import CURL_FIXED, CURL_WEIGHTS
 from octarm_mj.plant.mujoco.hardware import estimate
 from octarm_mj.plant.mujoco.mjcf import Cylinder
-from octarm_mj.plant.mujoco.mjraw import RawContacts
+from octarm_mj.plant.mujoco.mjraw import RawContacts, raw_arm_contacts
 from octarm_mj.plant.mujoco.rows import CompiledHook
 from octarm_mj.plant.mujoco.stretches import MAX_BLOCK
 from octarm_mj.scenarios.grasp.contact import (
@@ -48,18 +51,33 @@ from octarm_mj.scenarios.grasp.contact import (
 )
 from octarm_mj.scenarios.grasp.design import GraspTuning
 from octarm_mj.scenarios.grasp.events_compiled import (
-    HOLD_EVERY,
+    DUE_END_WRAP,
+    DUE_GRIP_OVER,
+    DUE_PUSHES_OVER,
+    DUE_START_WRAP,
+    DUE_STEER,
+    FORCE,
+    GRIP0,
     HOLD_MAX,
     MAX_PEN,
     MOVED,
     NCF,
+    PHASE,
+    REF,
     STATE_SIZE,
+    STEER,
+    SWITCH_AT,
+    T_HOLD0,
+    T_WRAP_END,
     WRAP_MIN,
     GraspRowArrays,
     K,
+    grasp_book,
+    grasp_due,
     grasp_hook,
+    grasp_phase_step,
 )
-from octarm_mj.scenarios.grasp.hold import G, GripTest, hold_force, planar_distance, push
+from octarm_mj.scenarios.grasp.hold import G, GripTest, hold_force
 from octarm_mj.util.compiled import function_address
 
 __all__ = ["APPROACH", "DONE", "GRIP", "HOLD", "PHASES", "WRAP", "GraspEvents"]
@@ -69,19 +87,59 @@ PHASES = ("approach", "wrap", "hold test", "grip test", "done")
 APPROACH, WRAP, HOLD, GRIP, DONE = range(5)
 
 
+def _state_slot(i: int, doc: str, *, pair: bool = False, optional: bool = False) -> Any:
+    """A property over slot i of the hook's state array (two slots with ``pair``; nan
+    reads as None with ``optional``)."""
+
+    def get(self: GraspEvents) -> Any:
+        st = self._st
+        if pair:
+            return None if st[i] != st[i] else st[i : i + 2].copy()
+        v = float(st[i])
+        return None if optional and v != v else v
+
+    def put(self: GraspEvents, v: Any) -> None:
+        if pair:
+            self._st[i : i + 2] = (math.nan, math.nan) if v is None else v
+        else:
+            self._st[i] = math.nan if v is None else v
+
+    return property(get, put, doc=doc)
+
+
 class GraspEvents:
     """The ``on_step`` hook of the grasp: contact event, wrap, hold test, bookkeeping.
+
+    Its per-step state is one float array, the compiled kernels'
+    (:mod:`octarm_mj.scenarios.grasp.events_compiled`); this class is their face and makes
+    the transitions.
 
     Attributes (read after the run): phase; contact_time [s], contact_u, contact_pose (3,);
     wrap_deg and wrap_inner_gap_deg (force-carrying contacts at the end of the wrap),
     wrap_touch_deg (geometric touching points, 1 mm); wrap_min_during_hold_deg;
     moved_before_wrap [m] (the cylinder's largest displacement during the approach);
     hold_max_disp [m]; max_penetration [m]; n_contacts; contact_force (per step) [N];
-    force (the hold test's push) [N].
+    force (the hold test's push) [N]; grip (the :class:`~octarm_mj.scenarios.grasp.hold.
+    GripTest`).
     """
 
     # the phases whose steps the compiled stretches may take (events_compiled.grasp_hook)
     COMPILED_PHASES: tuple[int, ...] = (APPROACH, WRAP, HOLD, GRIP)
+
+    phase = property(
+        lambda self: int(self._st[PHASE]),
+        lambda self, v: self._st.__setitem__(PHASE, v),
+        doc="The phase (PHASES; a subclass may add its own after WRAP).",
+    )
+    switch_at = _state_slot(SWITCH_AT, "Time [s] of a timed switch to the wrap, or None.", optional=True)
+    t_wrap_end = _state_slot(T_WRAP_END, "When the wrap ends [s], None before contact.", optional=True)
+    t_hold0 = _state_slot(T_HOLD0, "When the hold test began [s].")
+    force = _state_slot(FORCE, "The hold test's push [N].")
+    hold_ref = _state_slot(REF, "The cylinder's centre (2,) [m] when the hold test began.", pair=True)
+    max_penetration = _state_slot(MAX_PEN, "The largest arm-cylinder penetration [m].")
+    moved_before_wrap = _state_slot(MOVED, "The cylinder's largest displacement [m] before the wrap.")
+    hold_max_disp = _state_slot(HOLD_MAX, "The cylinder's largest displacement [m] in the hold test.")
+    wrap_min_during_hold = _state_slot(WRAP_MIN, "The smallest wrap angle [deg] in the hold test.")
 
     def __init__(
         self,
@@ -94,101 +152,79 @@ class GraspEvents:
         grip_test: bool = True,
     ) -> None:
         self.model, self.params, self.tuning, self.cyl = model, params, tuning, cyl
+        self._st = np.full(STATE_SIZE, math.nan)
+        st = self._st
+        st[[PHASE, T_HOLD0, MAX_PEN, MOVED, HOLD_MAX, K, NCF, STEER]] = 0.0
+        st[WRAP_MIN] = 360.0
         self.switch_at = switch_at
+        self.force = hold_force(cyl)
         self.grip_test = grip_test
-        self.grip = GripTest(cyl.friction * cyl.mass * G)
+        self.grip = GripTest(cyl.friction * cyl.mass * G, st[GRIP0:])
         self.t_hold_end: float | None = None
-        self.phase = APPROACH
         self.contact_time: float | None = None
         self.contact_u: float | None = None
         self.contact_pose: np.ndarray | None = None
-        self.t_wrap_end: float | None = None
-        self.t_hold0 = 0.0
         self.cyl_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cylinder")
-        self.hold_ref: np.ndarray | None = None
-        self.hold_max_disp = 0.0
-        self.force = hold_force(cyl)
-        self.max_penetration = 0.0
         self.wrap_deg = 0.0
         self.wrap_inner_gap_deg = 0.0
         self.wrap_touch_deg = 0.0
-        self.wrap_min_during_hold = 360.0
         self.n_contacts = 0
         self._cf = np.zeros(4096)  # contact_force, grown as needed
-        self._ncf = 0
         self.t_done: float | None = None
         self._filter = ContactFilter(model)
         self._pos, self._f = np.zeros((64, 3)), np.zeros(64)  # contact scratch, grown as needed
         self._idx = np.arange(64)
         self._window = ContactWindow()
-        self._k = 0
-        self._obj0: np.ndarray | None = None
-        self.moved_before_wrap = 0.0
-        self._raw: Any = None  # mjraw.RawContacts (False: not readable), for compiled stretches
-        self._st: np.ndarray | None = None
+        self._raw: Any = None  # mjraw.RawContacts (False: not readable)
         self._hook_fn: Any = None  # grasp_hook as a first-class function, for its arrays' types
         self._hold_path: ShiftedPath | None = None  # the held point's set point, shifted
         self._centre0: np.ndarray | None = None
         self._t_steer = 0.0
 
     @property
+    def steps(self) -> int:
+        """Control steps taken."""
+        return int(self._st[K])
+
+    @property
     def contact_force(self) -> np.ndarray:
         """Total arm-cylinder normal force [N] per call (per control step)."""
-        return self._cf[: self._ncf]
+        return self._cf[: int(self._st[NCF])]
 
     def _cf_room(self, rows: int) -> None:
-        if self._ncf + rows > len(self._cf):
-            cf = np.zeros(max(2 * len(self._cf), self._ncf + rows))
-            cf[: self._ncf] = self._cf[: self._ncf]
+        n = int(self._st[NCF])
+        if n + rows > len(self._cf):
+            cf = np.zeros(max(2 * len(self._cf), n + rows))
+            cf[:n] = self._cf[:n]
             self._cf = cf
+
+    def _raw_contacts(self, data: mujoco.MjData) -> Any:
+        """MuJoCo's contacts read straight from ``data`` (RawContacts), or None where its
+        struct is not readable."""
+        if self._raw is None or (self._raw and self._raw.data is not data):
+            self._raw = RawContacts.make(data) or False
+        raw = self._raw
+        return raw if raw and raw.check() else None
 
     def compiled_events(self, data: mujoco.MjData) -> CompiledHook | None:
         """The hook of one compiled stretch of the loop (:func:`~octarm_mj.scenarios.grasp.
-        events_compiled.grasp_hook` on its arrays, the state packed into them), or None where
-        the stretch cannot take this hook's steps (a phase outside ``COMPILED_PHASES``, a
-        subclass that does not declare them, MuJoCo's struct not readable, the grip test
-        while the centre feedback steers the held point). Call
-        :meth:`compiled_done` after the stretch."""
+        events_compiled.grasp_hook` on its arrays, the state array among them), or None
+        where the stretch cannot take this hook's steps (a phase outside
+        ``COMPILED_PHASES``, a subclass that does not declare them, MuJoCo's struct not
+        readable)."""
         # A subclass (which may change what a step does) runs compiled only in the phases
         # it declares its steps to be the grasp's own (COMPILED_PHASES in its class body).
         if type(self) is not GraspEvents and "COMPILED_PHASES" not in type(self).__dict__:
             return None
-        if self.phase not in self.COMPILED_PHASES or (self.phase == GRIP and self._hold_path is not None):
-            return None  # (the grip test's steps steer the held point: Python's)
-        if self._raw is None or (self._raw and self._raw.data is not data):
-            self._raw = RawContacts.make(data) or False
-        raw = self._raw
-        if not raw or not raw.check():
+        if self.phase not in self.COMPILED_PHASES:
             return None
-        st = self._st if self._st is not None else np.zeros(STATE_SIZE)
-        self._st = st
-        nan = math.nan
-        g = self.grip
-        st[:] = (
-            self.phase,
-            nan if self.switch_at is None else self.switch_at,
-            nan if self.t_wrap_end is None else self.t_wrap_end,
-            self.t_hold0,
-            self.force,
-            *(self._obj0 if self._obj0 is not None else (nan, nan)),
-            *(self.hold_ref if self.hold_ref is not None else (nan, nan)),
-            self.max_penetration,
-            self.moved_before_wrap,
-            self.hold_max_disp,
-            self._k,
-            self._ncf,
-            g.k,
-            nan if g._t0 is None else g._t0,
-            *(g._ref if g._ref is not None else (nan, nan)),
-            nan if g._settle_until is None else g._settle_until,
-            g.friction_limit,
-            self.wrap_min_during_hold,
-            float(self._hold_path is not None and self._centre0 is not None),
-        )
+        raw = self._raw_contacts(data)
+        if raw is None:
+            return None
         self._cf_room(MAX_BLOCK + 1)
         f, w = self._filter, self._window
         args = GraspRowArrays(
-            st, raw.ncon, raw.contact, raw.efc_force, raw.lay, f.cylinder, f.arm, f.elliptic,
+            self._st, raw.ncon, raw.contact, raw.efc_force, raw.lay, f.cylinder, f.arm, f.elliptic,
             self._pos, self._f, self._idx, w.pos, w.f, w.cnt, w.meta, self._cf,
             data.xpos, data.xfrc_applied, self.cyl_body,
         )  # fmt: skip
@@ -196,76 +232,73 @@ class GraspEvents:
             self._hook_fn = function_address(grasp_hook, (0.0, args))
         return CompiledHook(self._hook_fn, args)
 
-    def compiled_done(self) -> None:
-        """Take back the state a compiled stretch advanced."""
-        st = self._st
-        assert st is not None
-        self.max_penetration = float(st[MAX_PEN])
-        self.moved_before_wrap = float(st[MOVED])
-        self.hold_max_disp = float(st[HOLD_MAX])
-        self.wrap_min_during_hold = float(st[WRAP_MIN])
-        self._k, self._ncf = int(st[K]), int(st[NCF])
-
     @property
     def done(self) -> bool:
         """The schedule is over (the run may stop)."""
         return self.phase == DONE
 
-    def _update_contacts(self, data: mujoco.MjData) -> np.ndarray:
+    def _read_contacts(self, data: mujoco.MjData) -> tuple[int, float]:
+        """The arm-cylinder contacts into the buffers (grown to take them): their number m
+        (positions ``self._pos[:m]``, normal forces ``self._f[:m]`` [N]) and the smallest
+        signed distance [m]; the record has room for one more step."""
         n = data.ncon
         if len(self._pos) < n:
             self._pos, self._f, self._idx = np.zeros((2 * n, 3)), np.zeros(2 * n), np.arange(2 * n)
-        m, dmin = arm_contacts(self.model, data, self._filter, self._pos, self._f)
-        pos, f = self._pos[:m], self._f[:m]
-        if m:
-            self.max_penetration = max(self.max_penetration, -dmin)
-        self._window.add(pos, f)
-        # f.sum() in numpy's own order, without numpy's per-call cost (<= 128 contacts)
+        raw, f = self._raw_contacts(data), self._filter
+        if raw is not None:
+            m, dmin = raw_arm_contacts(
+                raw.ncon,
+                raw.contact,
+                raw.efc_force,
+                raw.lay,
+                f.cylinder,
+                f.arm,
+                f.elliptic,
+                self._pos,
+                self._f,
+            )
+        else:
+            m, dmin = arm_contacts(self.model, data, f, self._pos, self._f)
+        self._window.ensure_cap(m)
         self._cf_room(1)
-        self._cf[self._ncf] = float(pairwise_sum(self._f, self._idx[:m]) if m <= 128 else f.sum())
-        self._ncf += 1
-        return pos
+        return int(m), float(dmin)
+
+    def _book(self, m: int, dmin: float) -> None:
+        w = self._window
+        grasp_book(self._st, m, dmin, self._pos, self._f, self._idx, w.pos, w.f, w.cnt, w.meta, self._cf)
+
+    def record_step(self, data: mujoco.MjData) -> int:
+        """A step's record in any phase (contacts, penetration, contact window, contact
+        force, step count; :func:`~octarm_mj.scenarios.grasp.events_compiled.grasp_book`),
+        for a subclass's own phases; returns the number of contacts."""
+        m, dmin = self._read_contacts(data)
+        self._book(m, dmin)
+        return m
 
     def __call__(
         self, t: float, model: mujoco.MjModel, data: mujoco.MjData, ctrl: TaskSpaceController
     ) -> int:
-        cs = self._update_contacts(data)
-        self._k += 1
-        center = data.xpos[self.cyl_body][:2]
-        if self._obj0 is None:
-            self._obj0 = center.copy()
-        if self.phase == APPROACH:
-            self.moved_before_wrap = max(self.moved_before_wrap, planar_distance(center, self._obj0))
-            hit = (self.switch_at is None and len(cs) > 0) or (
-                self.switch_at is not None and t >= self.switch_at - 1e-9
-            )
-            if hit:
-                self._start_wrap(t, model, data, ctrl, cs)
-        elif self.phase == WRAP:
-            if self.t_wrap_end is not None and t >= self.t_wrap_end:
-                self._end_wrap(t, model, data, ctrl, center)
-        elif self.phase == HOLD:
-            self.hold_max_disp = max(self.hold_max_disp, planar_distance(center, self.hold_ref))  # type: ignore[arg-type]
-            if self._k % HOLD_EVERY == 0:
-                self.wrap_min_during_hold = min(self.wrap_min_during_hold, self._window.wrap_deg(center))
-                self._steer_hold(t, model, data)
-            data.xfrc_applied[self.cyl_body] = 0.0
-            f = push(t - self.t_hold0, self.force)
-            if f is None:
-                self.t_hold_end = t
-                if self.grip_test:
-                    self.phase = GRIP
-                else:
-                    self._finish(t)
+        cx, cy = float(data.xpos[self.cyl_body, 0]), float(data.xpos[self.cyl_body, 1])
+        m, dmin = self._read_contacts(data)
+        due = grasp_due(t, self._st, m, cx, cy)
+        self._book(m, dmin)
+        w = self._window
+        grasp_phase_step(t, self._st, cx, cy, w.pos, w.f, w.cnt, w.meta, data.xfrc_applied, self.cyl_body)
+        center = np.array([cx, cy])
+        if due & DUE_START_WRAP:
+            self._start_wrap(t, model, data, ctrl, self._pos[:m])
+        elif due & DUE_END_WRAP:
+            self._end_wrap(t, model, data, ctrl, center)
+        if due & DUE_STEER:
+            self._steer_hold(t, model, data)
+        if due & DUE_PUSHES_OVER:
+            self.t_hold_end = t
+            if self.grip_test:
+                self.phase = GRIP
             else:
-                data.xfrc_applied[self.cyl_body, :2] = f
-        elif self.phase == GRIP:
-            if self._k % HOLD_EVERY == 0:
-                self._steer_hold(t, model, data)
-            data.xfrc_applied[self.cyl_body] = 0.0
-            data.xfrc_applied[self.cyl_body, :2] = self.grip.step(t, center)
-            if self.grip.done:
                 self._finish(t)
+        if due & DUE_GRIP_OVER:
+            self._finish(t)
         return self.phase
 
     def _finish(self, t: float) -> None:
@@ -298,6 +331,7 @@ class GraspEvents:
             self._hold_path = ShiftedPath(ctrl.trajectory, HOLD_CENTRE_SHIFT_MAX)
             ctrl.trajectory = self._hold_path
             self._centre0 = self._centre(model, data)
+            self._st[STEER] = 1.0  # (the compiled steps leave the centre feedback's updates to Python)
             self._t_steer = t
         self.t_hold0 = t
         self.phase = HOLD

@@ -1,23 +1,29 @@
-"""The grasp's event hook for the loop's compiled stretches (:mod:`octarm_mj.plant.mujoco.stretches`).
+"""The grasp's per-step work, compiled: the one implementation of what
+:class:`~octarm_mj.scenarios.grasp.events.GraspEvents` does at every control step.
 
-:func:`grasp_row` does, for one control step, what :class:`~octarm_mj.scenarios.grasp.events.
-GraspEvents` does between its transitions: read the arm-cylinder contacts (straight from
-``mjData``, :mod:`octarm_mj.plant.mujoco.mjraw`), keep the largest penetration, the contact window and
-the contact force, the cylinder's displacement before the wrap and in the hold test, and
-apply the hold test's pushes and the grip test's ramps, and take the hold test's wrap
-angle every 10th call. Where the hook has more to do (the first call, the contact that
-starts the wrap, the end of the wrap, every 10th call in the hold test while the centre
-feedback steers the held point, the end of a push schedule, a grip ramp starting or
-ending, more contacts than its buffers take), it changes nothing and hands the step back
-to the Python hook. The arithmetic is the hook's, in its order, so a run's log and its
-event record are the same either way (``tests/plant/test_loop.py``).
+A step is three kernels on the hook's state (one float array, :data:`STATE_SIZE`, indices
+below; nan stands for "none"):
 
-The hook's state travels as one float array (:data:`STATE_SIZE`; indices below).
+* :func:`grasp_due` says what the step leaves to Python (bit flags ``DUE_*``): the contact
+  that starts the wrap, the end of the wrap, the centre feedback's update (every
+  :data:`HOLD_EVERY` steps while it steers the held point), the end of the pushes, the
+  end of the grip test's last ramp. It changes nothing.
+* :func:`grasp_book`, every step in every phase: the largest penetration, the contact
+  window, the contact force's record and the step count.
+* :func:`grasp_phase_step`, the grasp's phases: the object's first position, its
+  displacement during the approach and the hold test, the hold test's wrap angle (every
+  :data:`HOLD_EVERY` steps) and pushes, the grip test's ramps
+  (:func:`~octarm_mj.scenarios.grasp.hold.grip_step`).
+
+``GraspEvents.__call__`` runs the three on every step it takes in Python and then makes
+the transitions the flags name. :func:`grasp_row` is the same step inside the loop's
+compiled stretches (:mod:`octarm_mj.plant.mujoco.stretches`), reading MuJoCo's contacts
+straight from ``mjData`` (:mod:`octarm_mj.plant.mujoco.mjraw`): where a flag is due, or the
+buffers are too small, it changes nothing and hands the step back to Python.
 """
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -26,26 +32,99 @@ from numba import njit
 from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.plant.mujoco.mjraw import raw_arm_contacts
 from octarm_mj.scenarios.grasp.contact import FORCE_MIN, window_add, window_wrap_deg
-from octarm_mj.scenarios.grasp.hold import (
-    GRIP_MAX_NET,
-    GRIP_SLIP_M,
-    N_PUSHES,
-    PUSH_S,
-    RAMP_RATE,
-    SETTLE_S,
-    planar_distance_xy,
-)
+from octarm_mj.scenarios.grasp.hold import GRIP_K, GRIP_SIZE, N_PUSHES, grip_step, planar_distance_xy, push_xy
 
-__all__ = ["HOLD_EVERY", "STATE_SIZE", "GraspRowArrays", "grasp_hook", "grasp_row"]
+__all__ = [
+    "DUE_END_WRAP",
+    "DUE_GRIP_OVER",
+    "DUE_NOT_OURS",
+    "DUE_PUSHES_OVER",
+    "DUE_START_WRAP",
+    "DUE_STEER",
+    "HOLD_EVERY",
+    "STATE_SIZE",
+    "GraspRowArrays",
+    "grasp_book",
+    "grasp_due",
+    "grasp_hook",
+    "grasp_phase_step",
+    "grasp_row",
+]
 
-HOLD_EVERY = 10  # in the hold test, every this many calls: the wrap angle and (in Python) the centre feedback
+HOLD_EVERY = 10  # in the hold and grip tests, every this many steps: the wrap angle, the centre feedback
 
-# indices into the state array (nan: "None" of the Python hook)
+APPROACH, WRAP, HOLD, GRIP = 0, 1, 2, 3  # the grasp's phases (events.PHASES)
+
+# indices into the state array
 PHASE, SWITCH_AT, T_WRAP_END, T_HOLD0, FORCE, OBJ0, REF = 0, 1, 2, 3, 4, 5, 7
 MAX_PEN, MOVED, HOLD_MAX, K, NCF = 9, 10, 11, 12, 13
-G_K, G_T0, G_REF, G_SETTLE, G_FL = 14, 15, 16, 18, 19
-WRAP_MIN, STEER = 20, 21  # the hold test's smallest wrap angle [deg]; 1: the centre feedback steers
-STATE_SIZE = 22
+WRAP_MIN, STEER = 14, 15  # the hold test's smallest wrap angle [deg]; 1: the centre feedback steers
+GRIP0 = 16  # the grip test's state (hold.GRIP_*) from here
+STATE_SIZE = GRIP0 + GRIP_SIZE
+
+# what a step leaves to Python (grasp_due)
+DUE_START_WRAP, DUE_END_WRAP, DUE_STEER, DUE_PUSHES_OVER, DUE_GRIP_OVER, DUE_NOT_OURS = 1, 2, 4, 8, 16, 32
+
+
+@njit(cache=True)
+def grasp_due(t, st, m, cx, cy):  # pragma: no cover - compiled
+    """The transitions due at MuJoCo time t [s] with m arm-cylinder contacts and the
+    cylinder at (cx, cy) [m] (``DUE_*`` flags; 0: none). ``DUE_NOT_OURS``: a phase after
+    the grasp's (done, or a subclass's)."""
+    ph = int(st[PHASE])
+    if ph > GRIP:
+        return DUE_NOT_OURS
+    if ph == APPROACH:
+        hit = (m > 0) if st[SWITCH_AT] != st[SWITCH_AT] else (t >= st[SWITCH_AT] - 1e-9)
+        return DUE_START_WRAP if hit else 0
+    if ph == WRAP:
+        return DUE_END_WRAP if (st[T_WRAP_END] == st[T_WRAP_END] and t >= st[T_WRAP_END]) else 0
+    due = DUE_STEER if ((int(st[K]) + 1) % HOLD_EVERY == 0 and st[STEER] != 0.0) else 0
+    if ph == HOLD:
+        _, _, over = push_xy(t - st[T_HOLD0], st[FORCE])
+        return due | (DUE_PUSHES_OVER if over else 0)
+    g = st[GRIP0:]
+    _, _, ended = grip_step(t, cx, cy, g, False)
+    return due | (DUE_GRIP_OVER if ended and int(g[GRIP_K]) == N_PUSHES - 1 else 0)
+
+
+@njit(cache=True)
+def grasp_book(st, m, dmin, spos, sf, sidx, wpos, wf, wcnt, wmeta, cf):  # pragma: no cover - compiled
+    """A step's record in any phase: m contacts at spos[:m] with normal forces sf[:m] [N]
+    (dmin the smallest signed distance [m]) into the largest penetration, the contact
+    window and the contact force's record cf; the step count. cf has room at st[NCF],
+    the window at least m per slot, sidx at least m indices 0, 1, ..."""
+    if m:
+        st[MAX_PEN] = max(st[MAX_PEN], -dmin)
+    window_add(wpos, wf, wcnt, wmeta, spos, sf, m)
+    cf[int(st[NCF])] = pairwise_sum(sf, sidx[:m])
+    st[NCF] += 1.0
+    st[K] += 1.0
+
+
+@njit(cache=True)
+def grasp_phase_step(t, st, cx, cy, wpos, wf, wcnt, wmeta, xfrc, cyl):  # pragma: no cover - compiled
+    """The grasp phases' work at MuJoCo time t [s] after :func:`grasp_book`, the cylinder
+    (body ``cyl`` of ``xfrc``, MuJoCo's xfrc_applied) at (cx, cy) [m]."""
+    if st[OBJ0] != st[OBJ0]:
+        st[OBJ0], st[OBJ0 + 1] = cx, cy
+    ph = int(st[PHASE])
+    if ph == APPROACH:
+        st[MOVED] = max(st[MOVED], planar_distance_xy(cx, cy, st[OBJ0], st[OBJ0 + 1]))
+        return
+    if ph == HOLD:
+        st[HOLD_MAX] = max(st[HOLD_MAX], planar_distance_xy(cx, cy, st[REF], st[REF + 1]))
+        if int(st[K]) % HOLD_EVERY == 0:
+            st[WRAP_MIN] = min(st[WRAP_MIN], window_wrap_deg(cx, cy, wpos, wf, wcnt, wmeta, FORCE_MIN))
+        fx, fy, _ = push_xy(t - st[T_HOLD0], st[FORCE])
+    elif ph == GRIP:
+        fx, fy, _ = grip_step(t, cx, cy, st[GRIP0:], True)
+    else:
+        return
+    for j in range(6):
+        xfrc[cyl, j] = 0.0
+    xfrc[cyl, 0] = fx
+    xfrc[cyl, 1] = fy
 
 
 @njit(cache=True)
@@ -53,72 +132,18 @@ def grasp_row(
     t, st, ncon, cptr, eptr, lay, cid, mask, elliptic, spos, sf, sidx,
     wpos, wf, wcnt, wmeta, cf, xpos, xfrc, cyl,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """One call of the grasp hook at MuJoCo time t [s]; returns True (and changes
-    nothing) where the Python hook must make it."""
-    ph = int(st[PHASE])
-    if ph > 3 or st[OBJ0] != st[OBJ0] or ncon[0] > spos.shape[0]:
+    """One step of the grasp hook inside a compiled stretch, at MuJoCo time t [s]; returns
+    True (and changes nothing) where the step is Python's."""
+    if ncon[0] > spos.shape[0] or int(st[NCF]) >= cf.shape[0]:
         return True
     m, dmin = raw_arm_contacts(ncon, cptr, eptr, lay, cid, mask, elliptic, spos, sf)
-    if m > wf.shape[1] or m > 128 or int(st[NCF]) >= cf.shape[0]:
+    if m > wf.shape[1]:
         return True
-    k_new = int(st[K]) + 1
     cx, cy = xpos[cyl, 0], xpos[cyl, 1]
-    fx, fy = 0.0, 0.0
-    apply = False
-    wrap_now = False
-    if ph == 0:
-        hit = (m > 0) if st[SWITCH_AT] != st[SWITCH_AT] else (t >= st[SWITCH_AT] - 1e-9)
-        if hit:
-            return True
-    elif ph == 1:
-        if st[T_WRAP_END] == st[T_WRAP_END] and t >= st[T_WRAP_END]:
-            return True
-    elif ph == 2:
-        wrap_now = k_new % HOLD_EVERY == 0
-        if wrap_now and st[STEER] != 0.0:
-            return True  # (the centre feedback steers the held point: Python's)
-        t_in = t - st[T_HOLD0]
-        kk = int(t_in // (PUSH_S + SETTLE_S))
-        if kk >= N_PUSHES:
-            return True
-        if not (t_in - kk * (PUSH_S + SETTLE_S) >= PUSH_S):
-            a = kk * math.pi / 4
-            fx, fy = st[FORCE] * math.cos(a), st[FORCE] * math.sin(a)
-        apply = True
-    else:
-        gk = int(st[G_K])
-        if gk >= N_PUSHES:
-            return True
-        if st[G_SETTLE] == st[G_SETTLE]:
-            if not (t < st[G_SETTLE]):
-                return True
-        else:
-            if st[G_T0] != st[G_T0]:
-                return True
-            net = RAMP_RATE * (t - st[G_T0])
-            slipped = planar_distance_xy(cx, cy, st[G_REF], st[G_REF + 1]) > GRIP_SLIP_M
-            if slipped or net >= GRIP_MAX_NET:
-                return True
-            a = gk * math.pi / 4
-            fx, fy = (st[G_FL] + net) * math.cos(a), (st[G_FL] + net) * math.sin(a)
-        apply = True
-    if m:
-        st[MAX_PEN] = max(st[MAX_PEN], -dmin)
-    window_add(wpos, wf, wcnt, wmeta, spos, sf, m)
-    cf[int(st[NCF])] = pairwise_sum(sf, sidx[:m])
-    st[NCF] += 1.0
-    st[K] = k_new
-    if ph == 0:
-        st[MOVED] = max(st[MOVED], planar_distance_xy(cx, cy, st[OBJ0], st[OBJ0 + 1]))
-    elif ph == 2:
-        st[HOLD_MAX] = max(st[HOLD_MAX], planar_distance_xy(cx, cy, st[REF], st[REF + 1]))
-        if wrap_now:
-            st[WRAP_MIN] = min(st[WRAP_MIN], window_wrap_deg(cx, cy, wpos, wf, wcnt, wmeta, FORCE_MIN))
-    if apply:
-        for j in range(6):
-            xfrc[cyl, j] = 0.0
-        xfrc[cyl, 0] = fx
-        xfrc[cyl, 1] = fy
+    if grasp_due(t, st, m, cx, cy):
+        return True
+    grasp_book(st, m, dmin, spos, sf, sidx, wpos, wf, wcnt, wmeta, cf)
+    grasp_phase_step(t, st, cx, cy, wpos, wf, wcnt, wmeta, xfrc, cyl)
     return False
 
 

@@ -35,9 +35,13 @@ __all__ = [
     "planar_distance",
     "planar_distance_xy",
     "push",
+    "push_xy",
     "slide_without_arm",
     "GRIP_SETTLE_S",
+    "GRIP_SIZE",
     "GripTest",
+    "grip_state",
+    "grip_step",
 ]
 
 HOLD_FORCE_FACTOR = 1.25
@@ -74,16 +78,23 @@ def hold_duration() -> float:
     return N_PUSHES * (PUSH_S + SETTLE_S)
 
 
-def push(t_in: float, force: float) -> np.ndarray | None:
-    """The in-plane force (2,) [N] at time ``t_in`` [s] into the test, zeros between pushes,
-    None once the test is over. Push k points at k x 45 deg."""
+@njit(cache=True)
+def push_xy(t_in, force):  # pragma: no cover - compiled
+    """The hold test's in-plane push (fx, fy) [N] at time ``t_in`` [s] into the test, and
+    whether the test is over: push k (k x 45 deg) for ``PUSH_S``, zeros for ``SETTLE_S``."""
     k = int(t_in // (PUSH_S + SETTLE_S))
     if k >= N_PUSHES:
-        return None
+        return 0.0, 0.0, True
     if t_in - k * (PUSH_S + SETTLE_S) >= PUSH_S:
-        return np.zeros(2)
+        return 0.0, 0.0, False
     a = k * math.pi / 4
-    return force * np.array([math.cos(a), math.sin(a)])
+    return force * math.cos(a), force * math.sin(a), False
+
+
+def push(t_in: float, force: float) -> np.ndarray | None:
+    """:func:`push_xy` as an array (2,) [N], None once the test is over."""
+    fx, fy, over = push_xy(float(t_in), float(force))
+    return None if over else np.array([fx, fy])
 
 
 def slide_without_arm(xml: str, force: float, *, duration: float = PUSH_S) -> float:
@@ -104,23 +115,93 @@ def slide_without_arm(xml: str, force: float, *, duration: float = PUSH_S) -> fl
     return float(np.linalg.norm(data.xpos[b][:2] - p0))
 
 
+# the grip test's state, a float array (GripTest.state; a slice of the grasp hook's state):
+# ramps done, the ramp's start time [s] and centre (x, y) [m] (nan: none under way), the
+# end of the settling [s] (nan: none), the table's friction limit [N], the grip per
+# direction [N] (nan until measured) and 1.0 where the ramp reached GRIP_MAX_NET
+GRIP_K, GRIP_T0, GRIP_REF, GRIP_SETTLE, GRIP_FL, GRIP_NET = 0, 1, 2, 4, 5, 6
+GRIP_CAP = GRIP_NET + N_PUSHES
+GRIP_SIZE = GRIP_CAP + N_PUSHES
+
+
+def grip_state(friction_limit: float) -> np.ndarray:
+    """A grip test's state before its first ramp."""
+    g = np.full(GRIP_SIZE, np.nan)
+    g[GRIP_K], g[GRIP_FL] = 0.0, friction_limit
+    g[GRIP_CAP:] = 0.0
+    return g
+
+
+@njit(cache=True)
+def grip_step(t, cx, cy, g, write):  # pragma: no cover - compiled
+    """One control step of the grip test at time t [s], the cylinder's centre at (cx, cy)
+    [m]: the push (fx, fy) [N] and whether a ramp ends here. A ramp starts where none is
+    under way (after the settling), grows at ``RAMP_RATE`` from the friction limit, and
+    ends where the cylinder has slipped ``GRIP_SLIP_M`` from where it began or the net
+    push reaches ``GRIP_MAX_NET``; its net push is recorded and the cylinder settles
+    ``GRIP_SETTLE_S``. The state ``g`` changes only with ``write``."""
+    k = int(g[GRIP_K])
+    if k >= N_PUSHES:
+        return 0.0, 0.0, False
+    settle = g[GRIP_SETTLE]
+    if settle == settle and t < settle:
+        return 0.0, 0.0, False
+    t0, rx, ry = g[GRIP_T0], g[GRIP_REF], g[GRIP_REF + 1]
+    if t0 != t0:
+        t0, rx, ry = t, cx, cy
+    net = RAMP_RATE * (t - t0)
+    slipped = planar_distance_xy(cx, cy, rx, ry) > GRIP_SLIP_M
+    ended = slipped or net >= GRIP_MAX_NET
+    if write:
+        g[GRIP_SETTLE] = math.nan
+        if ended:
+            g[GRIP_NET + k] = min(net, GRIP_MAX_NET)
+            g[GRIP_CAP + k] = 0.0 if slipped else 1.0
+            g[GRIP_K] = k + 1
+            g[GRIP_T0] = math.nan
+            g[GRIP_SETTLE] = t + GRIP_SETTLE_S
+        else:
+            g[GRIP_T0], g[GRIP_REF], g[GRIP_REF + 1] = t0, rx, ry
+    if ended:
+        return 0.0, 0.0, True
+    a = k * math.pi / 4
+    f = g[GRIP_FL] + net
+    return f * math.cos(a), f * math.sin(a), False
+
+
 class GripTest:
-    """The grip test's schedule and record: call :meth:`step` once per control step.
+    """The grip test's schedule and record, a face over its state array
+    (:func:`grip_step`): call :meth:`step` once per control step.
 
     Attributes:
+        state: the state array (its own, or a slice of the grasp hook's state).
         grip_net_N: (8,) largest net force [N] held within ``GRIP_SLIP_M`` per direction
             (k x 45 deg), NaN until measured. capped: (8,) bool, True where the ramp
             reached ``GRIP_MAX_NET`` without a slip (the grip is at least that).
     """
 
-    def __init__(self, friction_limit: float) -> None:
-        self.friction_limit = friction_limit
-        self.grip_net_N = np.full(N_PUSHES, np.nan)
-        self.capped = np.zeros(N_PUSHES, dtype=bool)
-        self.k = 0
-        self._t0: float | None = None
-        self._ref: np.ndarray | None = None
-        self._settle_until: float | None = None
+    def __init__(self, friction_limit: float, state: np.ndarray | None = None) -> None:
+        self.state = grip_state(friction_limit) if state is None else state
+        if state is not None:
+            state[:] = grip_state(friction_limit)
+
+    @property
+    def friction_limit(self) -> float:
+        """The table's friction limit mu m g [N] the ramps start from."""
+        return float(self.state[GRIP_FL])
+
+    @property
+    def k(self) -> int:
+        """Ramps done."""
+        return int(self.state[GRIP_K])
+
+    @property
+    def grip_net_N(self) -> np.ndarray:
+        return self.state[GRIP_NET:GRIP_CAP]
+
+    @property
+    def capped(self) -> np.ndarray:
+        return self.state[GRIP_CAP:GRIP_SIZE] != 0.0
 
     @property
     def done(self) -> bool:
@@ -128,23 +209,5 @@ class GripTest:
 
     def step(self, t: float, center: np.ndarray) -> np.ndarray:
         """The in-plane push (2,) [N] at time ``t`` [s] for cylinder centre ``center`` (2,)."""
-        if self.done:
-            return np.zeros(2)
-        if self._settle_until is not None:
-            if t < self._settle_until:
-                return np.zeros(2)
-            self._settle_until = None
-        if self._t0 is None:
-            self._t0, self._ref = t, center.copy()
-        assert self._ref is not None
-        net = RAMP_RATE * (t - self._t0)
-        slipped = planar_distance(center, self._ref) > GRIP_SLIP_M
-        if slipped or net >= GRIP_MAX_NET:
-            self.grip_net_N[self.k] = min(net, GRIP_MAX_NET)
-            self.capped[self.k] = not slipped
-            self.k += 1
-            self._t0 = None
-            self._settle_until = t + GRIP_SETTLE_S
-            return np.zeros(2)
-        a = self.k * math.pi / 4
-        return (self.friction_limit + net) * np.array([math.cos(a), math.sin(a)])
+        fx, fy, _ = grip_step(float(t), float(center[0]), float(center[1]), self.state, True)
+        return np.array([fx, fy])
