@@ -282,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\n| analytic model / controller | median us per call |\n|---|---|")
     for name, us in analytic_table():
         print(f"| {name} | {us:.1f} |")
-    print("\n| torque() step | compiled [us] | Python path [us] | ratio |\n|---|---|---|---|")
+    print("\n| torque() step | compiled [us] | given from Python [us] | ratio |\n|---|---|---|---|")
     for name, fast, slow in torque_table():
         print(f"| {name} | {fast:.1f} | {slow:.1f} | {slow / fast:.2f} |", flush=True)
     if not a.no_mujoco:

@@ -1,8 +1,8 @@
 """The paper's task-space controller, eqs. (9)-(11) (:mod:`octarm_mj.control.law`), with its
 trajectory, null-space sub-task, integral action, disturbance observer, stiffness
 identification and vent. :meth:`TaskSpaceController.torque` runs them in one compiled
-call (:mod:`octarm_mj.control.fused`) when every component is one of this package's, else piece
-by piece from Python, with the same result.
+call (:mod:`octarm_mj.control.fused`); a trajectory or sub-task that is not one of this
+package's (a user's callable) is evaluated in Python just before it and handed in.
 """
 
 from __future__ import annotations
@@ -21,20 +21,17 @@ from octarm_mj.control.law import (
     INFO_E,
     INFO_EN,
     INFO_LAMBDA2,
-    INFO_QDD,
     INFO_SIGMA,
     INFO_SIZE,
     INFO_X,
-    law_kernel,
     pinv_terms,
 )  # fmt: skip
 from octarm_mj.control.observer import MomentumObserver, ObserverGains
 from octarm_mj.control.subtasks import ZeroSubtask
 from octarm_mj.control.vent import SectionVent
-from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS
 from octarm_mj.model.kinematics import split_u
 from octarm_mj.model.params import ArmParams
-from octarm_mj.util.validation import all_finite, bad_state, check_u, check_vec
+from octarm_mj.util.validation import check_u, check_vec
 
 __all__ = ["Gains", "TaskSpaceController", "ControllerState", "pinv_terms"]
 
@@ -227,9 +224,10 @@ class TaskSpaceController:
     def torque(self, t: float, q: Any, qd: Any) -> np.ndarray:
         """Generalized force tau (6,) [N, N, N, N m^2, N m^2, N m^2] of eq. (10).
 
-        With :attr:`compiled` (the default) and every component one of this package's,
-        the whole step is one compiled call (:mod:`octarm_mj.control.fused`); else each piece
-        runs from Python. Both give the same torque.
+        The step is one compiled call (:mod:`octarm_mj.control.fused`). A trajectory or
+        sub-task that is not one of this package's (or, with :attr:`compiled` off, each)
+        is called from Python first, at the time and state the step works on, and its
+        values handed in; :attr:`used_compiled` says whether the whole step was compiled.
 
         Args:
             t: time [s]. q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
@@ -242,13 +240,13 @@ class TaskSpaceController:
         if qv.shape != (6,) or qdv.shape != (6,):
             check_vec(q, 6, "q")
             check_vec(qd, 6, "qd")
-        plan = self.compiled_plan()
-        self.used_compiled = plan is not None
-        if plan is None:
-            return self._torque_python(t, qv, qdv)
+        plan = self._plan()
+        self.used_compiled = plan.compiled
         t = float(t)
         qv = np.ascontiguousarray(qv)
         qdv = np.ascontiguousarray(qdv)
+        if not plan.compiled:
+            self._give(plan, t, qv, qdv)
         status = plan.step(t, qv, qdv, predict=self.n_calls > 0)
         if status not in (STATUS_OK, NON_FINITE_TORQUE):
             raise ValueError(status_message(self, status, t, qv, qdv))
@@ -259,18 +257,30 @@ class TaskSpaceController:
             raise FloatingPointError(status_message(self, status, t, qv, qdv))
         return self._tau.copy()
 
-    def _plan(self) -> FusedPlan | None:
+    def _plan(self) -> FusedPlan:
         objs = (
             self.trajectory, self.subtask, self.integral, self._vent, self.observer, self.adaptation,
             self.params, self._kp, self._kv, self._kn, self._u, self.sigma_min, self.lambda_max,
             self.compensate_gravity, self.compensate_damping, self.lookahead, self._winv,
         )  # fmt: skip
-        key = tuple(map(id, objs))
+        key = (*map(id, objs), self.compiled)
         if key != self._plan_key:
             self._plan_key = key
             self._plan_objs = objs  # keeps the ids valid
-            self._fused = FusedPlan.build(self)
+            self._fused = FusedPlan.build(self, given=not self.compiled)
+        assert self._fused is not None
         return self._fused
+
+    def _give(self, plan: FusedPlan, t: float, qv: np.ndarray, qdv: np.ndarray) -> None:
+        """Evaluate, in Python, the pieces the compiled step is given (a trajectory or
+        sub-task that is not one of this package's, or each with ``compiled`` off) at
+        the time and state the step works on (with the lookahead's prediction)."""
+        bad, tp, qp, qdp = plan.given_state(t, qv, qdv, predict=self.n_calls > 0)
+        if bad != 0:
+            return  # (the step reports it)
+        x = self.trajectory(tp) if plan.traj_given else None
+        g = self.subtask(tp, qp, qdp) if plan.sub_given else None
+        plan.give(x, g)
 
     def compiled_plan(self) -> FusedPlan | None:
         """The compiled step's plan of the current components (:class:`FusedPlan`, its
@@ -278,7 +288,8 @@ class TaskSpaceController:
         or None where a component needs the Python path or ``compiled`` is off. A caller
         that runs the step itself (the MuJoCo loop's stretches) records each call with
         :meth:`record_step`."""
-        return self._plan() if self.compiled else None
+        plan = self._plan() if self.compiled else None
+        return plan if plan is not None and plan.compiled else None
 
     @property
     def last_torque(self) -> np.ndarray:
@@ -307,58 +318,6 @@ class TaskSpaceController:
         st.sigma_min = float(info[INFO_SIGMA])
         st.singular = bool(singular)
         st.u = self._u
-
-    def _torque_python(self, t: float, qv: np.ndarray, qdv: np.ndarray) -> np.ndarray:
-        """:meth:`torque` piece by piece (any trajectory and sub-task callables)."""
-        bad = bad_state(qv, qdv)
-        if bad == 1:
-            raise ValueError(f"controller got non-finite state at t={t}: q={qv}, qd={qdv}")
-        if bad == 2:
-            raise ValueError(f"controller got non-positive section length at t={t}: q={qv}")
-        h = self.lookahead
-        if h > 0.0 and self.n_calls > 0:
-            a = self._qdd_cmd
-            qv = qv + h * qdv + (0.5 * h * h) * a
-            qdv = qdv + h * a
-            t = t + h
-            if np.any(qv[:3] <= 0):
-                raise ValueError(f"predicted section length non-positive at t={t}: q={qv}")
-        xd, xd_d, xd_dd = self.trajectory(t)
-        integ = self.integral
-        xd_set = np.array(xd, float)
-        if integ is not None:
-            xd_set += integ.shift
-        g, gd = self.subtask(t, qv, qdv)
-        p = self.params
-        ad = self.adaptation
-        c = np.ascontiguousarray
-        law_kernel(
-            ad.arrays() if ad is not None else p.arrays, p.gravity_array, GAUSS_NODES, GAUSS_WEIGHTS,
-            c(qv), c(qdv), self._sec, self._f, xd_set, c(xd_d, float), c(xd_dd, float),
-            self._kp, self._kv, self._kn, c(g, float), c(gd, float), self.sigma_min, self.lambda_max,
-            self.compensate_gravity, self.compensate_damping, self._winv, self._tau, self._info, self._obs,
-        )  # fmt: skip
-        ob = self.observer
-        if ob is not None:
-            o = self._obs
-            self._tau -= ob.update(t, o[0:6], o[6:12], o[12:18])
-        if self._vent is not None:
-            self._vent.apply(t, self._tau)
-        if ob is not None:
-            ob.applied(self._tau)
-        if ad is not None:
-            ad.update(t, qv, self._obs)
-            ad.applied(self._tau)
-        info = self._info
-        self._qdd_cmd[:] = info[INFO_QDD:INFO_SIZE]
-        e = info[INFO_E:INFO_EN].copy()
-        if integ is not None:
-            e -= integ.shift  # the error to the trajectory itself
-            integ.update(t, e)
-        self.record_step(float(t), xd, e)
-        if not all_finite(self._tau):
-            raise FloatingPointError(f"controller produced a non-finite torque at t={t}")
-        return self._tau.copy()
 
     def applied(self, tau: Any) -> None:
         """Tell the observer the generalized force the plant really applied (6,) [N, N m^2]

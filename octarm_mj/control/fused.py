@@ -4,19 +4,18 @@
 runs, per call, the trajectory x_d(t), the integral's set-point shift, the sub-task
 g(t), the model terms with the identified stiffness, the law of eqs. (9)-(11), the
 disturbance observer, the vent, the stiffness identification and the integral's update.
-When every one of these is a component defined in this package (the trajectories of
-:mod:`octarm_mj.control.trajectory`, the sub-tasks of :mod:`octarm_mj.control.subtasks` and sums of up to
-three of them), :func:`fused_kernel` does all of it in one compiled call on the
-components' own parameter and state arrays; otherwise (a user's own callable) the
-controller calls each piece from Python. Both paths call the same compiled kernels in
-the same order, so they give the same torques (``tests/control/test_fused.py``).
+:func:`fused_kernel` does all of it in one compiled call on the components' own
+parameter and state arrays. A trajectory or sub-task that is not one of this package's
+(the trajectories of :mod:`octarm_mj.control.trajectory`, the sub-tasks of
+:mod:`octarm_mj.control.subtasks` and sums of up to three of them) is *given*: the
+controller calls it from Python at the state :func:`predicted_state` gives and hands its
+values in (``TRAJ_GIVEN``, ``SUB_GIVEN``); everything else is the same compiled call.
 
 A :class:`FusedPlan` binds one controller's components; the controller rebuilds it when
 a component is replaced (new trajectory, sub-task, gains, task point, integral or vent).
 The components' parameters are arrays too (a sub-task repacks its own when one of its
 attributes is set; the trajectories are frozen), read at every call. Their states (the integral, observer,
-identification, vent, curl ramp and path shift) are arrays that both paths update in
-place, so a controller may switch between the paths at any call.
+identification, vent, curl ramp and path shift) are arrays the step updates in place.
 """
 
 from __future__ import annotations
@@ -30,17 +29,17 @@ from octarm_mj.control.adaptation import adaptation_kernel, adapted_arrays_kerne
 from octarm_mj.control.integral import integral_update_kernel
 from octarm_mj.control.law import INFO_E, INFO_QDD, law_kernel
 from octarm_mj.control.observer import observer_error, observer_kernel
-from octarm_mj.control.subtask_kernels import MAX_PARTS, SUB_NP, SUB_ZERO, subtask_kernel
+from octarm_mj.control.subtask_kernels import MAX_PARTS, SUB_GIVEN, SUB_NP, SUB_ZERO, subtask_kernel
 from octarm_mj.control.subtasks import subtask_spec
-from octarm_mj.control.trajectory import NO_SHIFT, trajectory_kernel, trajectory_spec
+from octarm_mj.control.trajectory import NO_SHIFT, TRAJ_GIVEN, TRAJ_NP, trajectory_kernel, trajectory_spec
 from octarm_mj.control.vent import vent_kernel
 from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS
 from octarm_mj.util.compiled import FunctionAddress, capture_unraisable, entry_point, function_address
 from octarm_mj.util.validation import all_finite, bad_state
 
 __all__ = [
-    "FusedPlan", "StepArrays", "capture_unraisable", "fused_kernel", "fused_step_address", "status_message",
-    "STATUS_OK", "NON_FINITE_TORQUE",
+    "FusedPlan", "StepArrays", "capture_unraisable", "fused_kernel", "fused_step_address", "predicted_state",
+    "status_message", "STATUS_OK", "NON_FINITE_TORQUE",
 ]  # fmt: skip
 
 STATUS_OK = 0
@@ -109,7 +108,9 @@ class AdaptationArrays(NamedTuple):
 
 class StepOutputs(NamedTuple):
     """What one step writes: tau (6,), info (23,), obs (18,) as the law does, xd (3, 3)
-    the trajectory, qdd_cmd (6,), e (3,) the error to the trajectory."""
+    the trajectory, qdd_cmd (6,), e (3,) the error to the trajectory, g (2, 6) the
+    sub-task's g and g_dot. A trajectory or sub-task given by the caller (``TRAJ_GIVEN``,
+    ``SUB_GIVEN``) is read from xd or g instead."""
 
     tau: np.ndarray
     info: np.ndarray
@@ -117,6 +118,7 @@ class StepOutputs(NamedTuple):
     xd: np.ndarray
     qdd_cmd: np.ndarray
     e: np.ndarray
+    g: np.ndarray
 
 
 class StepArrays(NamedTuple):
@@ -138,6 +140,28 @@ class StepArrays(NamedTuple):
 
 
 @njit(cache=True)
+def predicted_state(t, q, qd, cp, qdd_cmd):  # pragma: no cover - compiled
+    """The state the step works on: (status, t, q, qd) as measured, or with a lookahead
+    h = cp[0] [s] after a previous call (cp[1] != 0) predicted h ahead on the commanded
+    acceleration qdd_cmd (6,). A status != 0: a bad state (non-finite, a length <= 0,
+    a predicted length <= 0)."""
+    bad = bad_state(q, qd)
+    qv = q
+    qdv = qd
+    if bad != 0:
+        return bad, t, qv, qdv
+    h = cp[0]
+    if h > 0.0 and cp[1] != 0.0:
+        qv = q + h * qd + (0.5 * h * h) * qdd_cmd
+        qdv = qd + h * qdd_cmd
+        t = t + h
+        for i in range(3):
+            if qv[i] <= 0:
+                return PREDICTED_LENGTH, t, qv, qdv
+    return 0, t, qv, qdv
+
+
+@njit(cache=True)
 def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
     """One step at t [s] on the measured q, qd (6,) and the components' arrays ``s``
     (:class:`StepArrays`); writes ``s.out``, returns a status (0: fine)."""
@@ -147,28 +171,20 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
     op, ost, vp, vst = s.obs.params, s.obs.state, s.vent.params, s.vent.state
     base, ap, ast, rho, frozen, aop, aost = ad.base, ad.params, ad.state, ad.rho, ad.frozen, ad.obs_params, ad.obs_state  # noqa: E501  # fmt: skip
     tau, info, obs, xd, qdd_cmd, e = o.tau, o.info, o.obs, o.xd, o.qdd_cmd, o.e
-    bad = bad_state(q, qd)
+    bad, t, qv, qdv = predicted_state(t, q, qd, cp, qdd_cmd)
     if bad != 0:
         return bad
-    h = cp[0]
-    qv = q
-    qdv = qd
-    if h > 0.0 and cp[1] != 0.0:
-        qv = q + h * qd + (0.5 * h * h) * qdd_cmd
-        qdv = qd + h * qdd_cmd
-        t = t + h
-        for i in range(3):
-            if qv[i] <= 0:
-                return PREDICTED_LENGTH
-    trajectory_kernel(s.traj.kind, s.traj.params, s.traj.state, t, xd)
+    if s.traj.kind != TRAJ_GIVEN:
+        trajectory_kernel(s.traj.kind, s.traj.params, s.traj.state, t, xd)
     has_integ, has_obs, has_adapt, has_vent = cp[8] != 0.0, cp[9] != 0.0, cp[10] != 0.0, cp[11] != 0.0
     x_set = xd[0].copy()
     if has_integ:
         for i in range(3):
             x_set[i] = xd[0, i] + ip[i] * ist[i]
-    gg = np.empty((2, 6))
+    gg = o.g
     sb = s.sub
-    subtask_kernel(sb.kinds, sb.p0, sb.p1, sb.p2, sb.s0, sb.s1, sb.s2, t, qv, qdv, gg)
+    if sb.kinds[0] != SUB_GIVEN:
+        subtask_kernel(sb.kinds, sb.p0, sb.p1, sb.p2, sb.s0, sb.s1, sb.s2, t, qv, qdv, gg)
     if has_adapt:
         a = np.empty_like(base)
         adapted_arrays_kernel(base, rho, a)
@@ -209,6 +225,7 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
 
 _NONE1 = np.zeros(1)
 _NONE_P = np.zeros(SUB_NP)
+_NONE_TP = np.zeros(TRAJ_NP)
 _NONE39 = np.zeros(39)
 _NONE11 = np.zeros(11)
 _NONE_RHO = np.ones((2, 3))
@@ -222,6 +239,9 @@ class FusedPlan:
     components' live state arrays, so it must be rebuilt when a component is replaced
     (the controller keys its plan on the components' identities).
     """
+
+    traj_given = False
+    sub_given = False
 
     def __init__(self, ctrl: Any, tr: tuple, parts: list) -> None:
         p = ctrl.params
@@ -246,6 +266,7 @@ class FusedPlan:
                 self._shifts.append((par, shift))
         self.xd = np.empty((3, 3))
         self.e = np.empty(3)
+        self.g = np.empty((2, 6))
         self._entry: Any = None  # fused_kernel's entry for this plan's argument types
         self.args = StepArrays(
             self.cp,
@@ -261,18 +282,43 @@ class FusedPlan:
             if ad
             else AdaptationArrays(p.arrays, _NONE11, _NONE1, _NONE_RHO, _NONE_FROZEN, _NONE39, _NONE39),
             ComponentArrays(vent.params, vent.state) if vent else ComponentArrays(_NONE11, _NONE11),
-            StepOutputs(ctrl._tau, ctrl._info, ctrl._obs, self.xd, ctrl._qdd_cmd, self.e),
+            StepOutputs(ctrl._tau, ctrl._info, ctrl._obs, self.xd, ctrl._qdd_cmd, self.e, self.g),
         )
 
     @staticmethod
-    def build(ctrl: Any) -> FusedPlan | None:
-        """The plan of the controller's current components, or None if one of them is
-        not a compiled component (the controller then runs the Python path)."""
-        tr = trajectory_spec(ctrl.trajectory)
-        parts = subtask_spec(ctrl.subtask)
-        if tr is None or parts is None:
-            return None
-        return FusedPlan(ctrl, tr, parts)
+    def build(ctrl: Any, *, given: bool = False) -> FusedPlan:
+        """The plan of the controller's current components. A trajectory or sub-task that
+        is not one of this package's (or every one, with ``given``) is given: the caller
+        evaluates it before each step (:meth:`given_state`, then :meth:`give`)."""
+        tr = None if given else trajectory_spec(ctrl.trajectory)
+        parts = None if given else subtask_spec(ctrl.subtask)
+        plan = FusedPlan(
+            ctrl,
+            (TRAJ_GIVEN, _NONE_TP, NO_SHIFT) if tr is None else tr,
+            [(SUB_GIVEN, _NONE_P, _NONE1, NO_SHIFT)] if parts is None else parts,
+        )
+        plan.traj_given, plan.sub_given = tr is None, parts is None
+        return plan
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the whole step is compiled (no piece given by the caller)."""
+        return not (self.traj_given or self.sub_given)
+
+    def given_state(self, t: float, q: np.ndarray, qd: np.ndarray, *, predict: bool) -> tuple:
+        """(status, t, q, qd) at which the given pieces are evaluated for a step at t [s]
+        on the measured q, qd (6,) (:func:`predicted_state`, as the step computes it)."""
+        self.cp[1] = 1.0 if predict else 0.0
+        return predicted_state(t, q, qd, self.cp, self.args.out.qdd_cmd)
+
+    def give(self, x: Any = None, g: Any = None) -> None:
+        """The given pieces' values for the coming step: x = (x_d, xd_dot, xd_ddot), each
+        (3,) [m, m, rad and rates]; g = (g, g_dot), each (6,)."""
+        if x is not None:
+            for i in range(3):
+                self.xd[i] = x[i]
+        if g is not None:
+            self.g[0], self.g[1] = g[0], g[1]
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray, *, predict: bool) -> int:
         """Run :func:`fused_kernel` (``predict``: a previous call succeeded, so lookahead

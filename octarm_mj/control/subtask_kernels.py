@@ -14,6 +14,7 @@ from octarm_mj.model.linalg3 import inv3, mat_mul, mat_mul_bt_rate, mat_vec, rig
 __all__ = ["posture_kernel", "curl_kernel", "weighted_rest_kernel", "weighted_kernel", "subtask_kernel"]
 
 SUB_ZERO, SUB_POSTURE, SUB_CURL, SUB_WEIGHTED = 0, 1, 2, 3
+SUB_GIVEN = -1  # g given by the controller's caller (a sub-task evaluated in Python)
 SUB_NP = 64  # length of a sub-task part's parameter array
 MAX_PARTS = 3  # parts of a sum the compiled step evaluates
 

@@ -26,6 +26,7 @@ from octarm_mj.util.validation import check_vec, refuse_rebinding
 __all__ = ["PaperPath", "HoldPose", "MinJerk", "ConfigPath", "ShiftedPath", "trajectory_spec"]
 
 TRAJ_HOLD, TRAJ_MINJERK, TRAJ_CONFIG, TRAJ_PAPER = 0, 1, 2, 3
+TRAJ_GIVEN = -1  # x_d given by the controller's caller (a trajectory evaluated in Python)
 TRAJ_NP = 16  # length of a trajectory's parameter array
 NO_SHIFT = np.full(6, np.nan)  # a shift state that is never steered (see ShiftedPath)
 

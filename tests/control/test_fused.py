@@ -1,12 +1,14 @@
-"""The controller's compiled step (octarm_mj.control.fused) against its Python path.
+"""The controller's compiled step (octarm_mj.control.fused) with its trajectory and
+sub-task evaluated inside it, against the same step given them from Python.
 
-``TaskSpaceController.torque`` runs the whole step as one compiled call when every
-component is one of the package's, else piece by piece from Python. Both call the same
-compiled pieces in the same order, so the torques must agree exactly; the tests allow
-1e-12 (relative to the torque's largest entry) and report the worst difference. Each step
-is checked from the same state: a deep copy of the controller takes the Python path, the
-controller itself the compiled one, and their torques, logged state and component states
-are compared.
+``TaskSpaceController.torque`` runs the step as one compiled call; a trajectory or
+sub-task that is not one of the package's (or each, with ``compiled`` off) is called
+from Python through its face and its values handed in. The faces call the same kernels,
+so the torques must agree exactly; the tests allow 1e-12 (relative to the torque's
+largest entry) and report the worst difference. Each step is checked from the same
+state: a deep copy of the controller is given its pieces from Python, the controller
+itself evaluates them compiled, and their torques, logged state and component states are
+compared.
 """
 
 from __future__ import annotations
