@@ -29,8 +29,7 @@ from octarm_mj.control.adaptation import adaptation_kernel, adapted_arrays_kerne
 from octarm_mj.control.integral import integral_update_kernel
 from octarm_mj.control.law import INFO_E, INFO_QDD, law_kernel
 from octarm_mj.control.observer import observer_error, observer_kernel
-from octarm_mj.control.subtask_kernels import MAX_PARTS, SUB_GIVEN, SUB_NP, SUB_ZERO, subtask_kernel
-from octarm_mj.control.subtasks import subtask_spec
+from octarm_mj.control.subtasks import MAX_PARTS, SUB_GIVEN, SUB_NP, SUB_ZERO, subtask_kernel, subtask_spec
 from octarm_mj.control.trajectory import NO_SHIFT, TRAJ_GIVEN, TRAJ_NP, trajectory_kernel, trajectory_spec
 from octarm_mj.control.vent import vent_kernel
 from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS
@@ -257,13 +256,10 @@ class FusedPlan:
         kinds = np.full(MAX_PARTS, SUB_ZERO, dtype=np.int64)
         params = [_NONE_P, _NONE_P, _NONE_P]
         states = [_NONE1, _NONE1, _NONE1]
-        self._shifts: list[tuple[np.ndarray, np.ndarray]] = []
-        for k, (kind, par, state, shift) in enumerate(parts):
+        for k, (kind, par, state) in enumerate(parts):
             kinds[k] = kind
             params[k] = par
             states[k] = state
-            if shift is not NO_SHIFT:
-                self._shifts.append((par, shift))
         self.xd = np.empty((3, 3))
         self.e = np.empty(3)
         self.g = np.empty((2, 6))
@@ -295,7 +291,7 @@ class FusedPlan:
         plan = FusedPlan(
             ctrl,
             (TRAJ_GIVEN, _NONE_TP, NO_SHIFT) if tr is None else tr,
-            [(SUB_GIVEN, _NONE_P, _NONE1, NO_SHIFT)] if parts is None else parts,
+            [(SUB_GIVEN, _NONE_P, _NONE1)] if parts is None else parts,
         )
         plan.traj_given, plan.sub_given = tr is None, parts is None
         return plan
@@ -324,8 +320,6 @@ class FusedPlan:
         """Run :func:`fused_kernel` (``predict``: a previous call succeeded, so lookahead
         may use its commanded acceleration); returns its status."""
         self.cp[1] = 1.0 if predict else 0.0
-        for par, shift in self._shifts:
-            par[38:44] = shift  # a weighted part's trajectory shift, as steered
         if not (q.flags.writeable and qd.flags.writeable):  # (another array type: dispatch)
             return int(fused_kernel(t, q, qd, self.args))
         if self._entry is None:  # t float, q and qd C-contiguous float (6,): the controller's

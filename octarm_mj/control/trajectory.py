@@ -27,7 +27,18 @@ __all__ = ["PaperPath", "HoldPose", "MinJerk", "ConfigPath", "ShiftedPath", "tra
 
 TRAJ_HOLD, TRAJ_MINJERK, TRAJ_CONFIG, TRAJ_PAPER = 0, 1, 2, 3
 TRAJ_GIVEN = -1  # x_d given by the controller's caller (a trajectory evaluated in Python)
-TRAJ_NP = 16  # length of a trajectory's parameter array
+TRAJ_NP = 16  # length of a trajectory's parameter array; each kind names its slots:
+HOLD_X = 0  # HoldPose: the pose (3)
+MJ_A, MJ_B, MJ_T0, MJ_T = 0, 3, 6, 7  # MinJerk: start (3), end (3), start time, duration
+CP_QA, CP_QB, CP_T0, CP_T, CP_SEC, CP_FRAC = (
+    0,
+    6,
+    12,
+    13,
+    14,
+    15,
+)  # ConfigPath: q_a, q_b (6 each), t0, T, u's section, fraction
+PP_X0, PP_Z0, PP_AX, PP_AZ, PP_W = 0, 1, 2, 3, 4  # PaperPath: centre, amplitudes, omega
 NO_SHIFT = np.full(6, np.nan)  # a shift state that is never steered (see ShiftedPath)
 
 
@@ -72,24 +83,30 @@ def shift_kernel(shift, t, out):  # pragma: no cover - compiled
         out[1, i] = 0.0 if abs(d) >= lim else shift[2 + i]
 
 
+@njit(cache=True, inline="always")
+def config_path_kernel(p, t, out):  # pragma: no cover - compiled
+    """A ConfigPath's q*(t), q*_dot, q*_ddot (6,) into out (3, 6) from its parameters p."""
+    min_jerk_kernel(p[CP_QA : CP_QA + 6], p[CP_QB : CP_QB + 6], t, p[CP_T0], p[CP_T], out)
+
+
 @njit(cache=True)
 def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
     """x_d, xd_dot, xd_ddot (3,) each into out (3, 3) at time t [s] of the trajectory of
-    ``kind`` with parameters p (TRAJ_NP,) and planar shift state ``shift`` (6,)
-    [d0 (2) m, rate (2) m/s, t0 s (NaN: never steered), limit m]."""
+    ``kind`` with parameters p (TRAJ_NP,; its kind's slots) and planar shift state
+    ``shift`` (6,) [d0 (2) m, rate (2) m/s, t0 s (NaN: never steered), limit m]."""
     for r in range(3):
         for c in range(3):
             out[r, c] = 0.0
     if kind == TRAJ_HOLD:
         for i in range(3):
-            out[0, i] = p[i]
+            out[0, i] = p[HOLD_X + i]
     elif kind == TRAJ_MINJERK:
-        min_jerk_kernel(p[0:3], p[3:6], t, p[6], p[7], out)
+        min_jerk_kernel(p[MJ_A : MJ_A + 3], p[MJ_B : MJ_B + 3], t, p[MJ_T0], p[MJ_T], out)
     elif kind == TRAJ_CONFIG:
         cfg = np.empty((3, 6))
-        min_jerk_kernel(p[0:6], p[6:12], t, p[12], p[13], cfg)
+        config_path_kernel(p, t, cfg)
         buf = np.empty((7, 6))
-        point_kin(cfg[0], cfg[1], int(p[14]), p[15], buf)
+        point_kin(cfg[0], cfg[1], int(p[CP_SEC]), p[CP_FRAC], buf)
         J = buf[1:4, :].copy()
         Jd = buf[4:7, :].copy()
         qsd = cfg[1].copy()
@@ -100,15 +117,15 @@ def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
             out[0, i] = buf[0, i]
             out[1, i] = v[i]
             out[2, i] = a[i]
-    else:  # TRAJ_PAPER: p = x0, z0, ax, az, omega
-        w = p[4]
+    else:  # TRAJ_PAPER: eq. (25)
+        w = p[PP_W]
         s, c = math.sin(w * t), math.cos(w * t)
-        out[0, 0] = p[0] + p[2] * s
-        out[0, 1] = p[1] + p[3] * s
-        out[1, 0] = p[2] * w * c
-        out[1, 1] = p[3] * w * c
-        out[2, 0] = -p[2] * w * w * s
-        out[2, 1] = -p[3] * w * w * s
+        out[0, 0] = p[PP_X0] + p[PP_AX] * s
+        out[0, 1] = p[PP_Z0] + p[PP_AZ] * s
+        out[1, 0] = p[PP_AX] * w * c
+        out[1, 1] = p[PP_AZ] * w * c
+        out[2, 0] = -p[PP_AX] * w * w * s
+        out[2, 1] = -p[PP_AZ] * w * w * s
     if shift[4] == shift[4]:  # steered at least once
         dv = np.empty((2, 2))
         shift_kernel(shift, t, dv)
@@ -244,8 +261,7 @@ class ConfigPath(Packed):
     def config(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q*(t), q*_dot, q*_ddot (each (6,))."""
         out = np.empty((3, 6))
-        p = self.params
-        min_jerk_kernel(p[0:6], p[6:12], float(t), p[12], p[13], out)
+        config_path_kernel(self.params, float(t), out)
         return out[0], out[1], out[2]
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -207,14 +207,14 @@ class Blocks:
         sensed: bool = False,
     ) -> tuple[int, int] | None:
         """Rows k .. k1 - 1 (fewer: see :func:`block_kernel`); returns (rows logged, code),
-        or None when the controller's components need the Python path (a component of
-        the user's own, a steered trajectory shift).
+        or None when the controller's step is not compiled whole (a trajectory or
+        sub-task of the user's own).
         ``hook``: the scenario's compiled per-row work (its ``compiled_events(data)``), or
         None."""
         c = self.controller
         plan = c.compiled_plan()
         integ = c.integral
-        if plan is None or plan._shifts:
+        if plan is None:
             return None
         d = self.data
         if d.maxuse_arena + d.maxuse_stack > ARENA_GUARD * self.narena:

@@ -1,0 +1,66 @@
+"""What every sub-task shares: the compiled step's layout of a part, and the sub-tasks
+that have no kernel of their own (zero, explicit functions of time, sums)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "MAX_PARTS",
+    "NO_STATE",
+    "SUB_GIVEN",
+    "SUB_NP",
+    "SUB_ZERO",
+    "SumSubtask",
+    "TimeSubtask",
+    "ZeroSubtask",
+]
+
+SUB_ZERO = 0  # an unused part of the compiled step's sum
+SUB_GIVEN = -1  # g given by the controller's caller (a sub-task evaluated in Python)
+SUB_NP = 64  # length of a part's parameter array (each kind names its slots)
+MAX_PARTS = 3  # parts of a sum the compiled step evaluates
+NO_STATE = np.zeros(2)  # the state of a part that keeps none
+
+
+@dataclass(frozen=True)
+class ZeroSubtask:
+    """g = 0: the null-space velocity is damped to zero (no self-motion)."""
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(6), np.zeros(6)
+
+
+class TimeSubtask:
+    """g given as explicit functions of time: ``g(t)`` and ``g_dot(t)``, each (6,)."""
+
+    def __init__(self, g, g_dot) -> None:
+        self._g, self._gd = g, g_dot
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self._g(t), float), np.asarray(self._gd(t), float)
+
+
+class SumSubtask:
+    """The sum of sub-tasks: g = sum g_i, g_dot = sum g_dot_i (e.g. a curl plus the
+    weighted resolution of a moving task point, a ``WeightedSubtask`` with gain 0)."""
+
+    def __init__(self, *parts) -> None:
+        if not parts:
+            raise ValueError("SumSubtask needs at least one sub-task")
+        self._parts = tuple(parts)
+
+    @property
+    def parts(self) -> tuple:
+        """The summed sub-tasks, in order (fixed once built)."""
+        return self._parts
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g, gd = np.zeros(6), np.zeros(6)
+        for p in self.parts:
+            a, b = p(t, q, qd)
+            g += a
+            gd += b
+        return g, gd
