@@ -13,8 +13,14 @@ An episode can also come from a TOML file (``--config FILE``, see octarm_mj.scen
 options given on the command line override its fields. Every run writes the
 configuration it used as config.toml next to its outputs.
 
-Exit status: 0 if the run succeeded, 1 if it ran but failed (diverged, no grasp, ...),
-2 for bad input (one line on stderr naming the value).
+Exit status: 0 if the run succeeded, 1 if it ran but failed (diverged, no grasp, ...,
+or its outputs could not be written), 2 for bad input (one line on stderr naming the
+value; nothing ran), 3 if the run succeeded and its results are written but the video
+failed, 128 + N if signal N interrupted it (its outputs so far are written).
+
+The output folder holds one run: a run removes the files the folder's earlier run wrote
+(and nothing else; ``.octarm_outputs.json`` lists them) and refuses a folder another live
+run is writing into (``.octarm_run.lock``).
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from typing import Any
 
 from octarm_mj.cli.parser import Parser, floats_arg, number
 from octarm_mj.scenarios import get, info, names
+
+EXIT_NO_VIDEO = 3  # the run succeeded and its results are written; the video failed
 
 __all__ = ["main", "build_parser"]
 
@@ -208,7 +216,9 @@ def _precompile(cfg: Any, *, say: bool) -> None:
     if timer is not None:
         timer.start()
     try:
-        run_episode(short, out=None, video=False, progress=False)
+        m = run_episode(short, out=None, video=False, progress=False)
+        if m.get("status") == "interrupted":  # a signal during the compilation ends the run
+            raise KeyboardInterrupt
     except (ValueError, RuntimeError, FloatingPointError, ArithmeticError):
         pass  # the real run meets and reports the same problem
     finally:
@@ -231,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
         check = getattr(get(cfg.scenario), "check", None)
         if check is not None:
             check(cfg)  # e.g. a placement the planner cannot grasp, before simulating
-        from octarm_mj.scenarios.base import prepare_out, run_episode
+        from octarm_mj.scenarios.base import prepare_out
 
         out = args.out if args.out is not None else os.path.join("renders", cfg.scenario)
         removed = prepare_out(out, config_path=args.config)
@@ -239,7 +249,17 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(exc))
     if removed and not args.quiet:
         print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
-    from octarm_mj.scenarios.base import CHUNK_GLOB, write_metrics
+    from octarm_mj.util import outputs
+
+    try:
+        return _run(ap, args, cfg, out)
+    finally:
+        outputs.finish(out)  # the manifest of what this run wrote; the lock released
+
+
+def _run(ap: Any, args: Any, cfg: Any, out: str) -> int:
+    """Run the configured episode into the prepared ``out``; returns the exit code."""
+    from octarm_mj.scenarios.base import CHUNK_GLOB, run_episode, write_metrics
     from octarm_mj.util.interrupt import exit_code, interruptible, last_signal
 
     try:
@@ -254,6 +274,9 @@ def main(argv: list[str] | None = None) -> int:
         write_metrics(out, m)
         print(f"{cfg.scenario}: interrupted; outputs so far in {out}")
         return exit_code()
+    except OSError as exc:  # e.g. a full disk: every file written is whole (atomic), the rest missing
+        print(f"{ap.prog}: error: cannot write the outputs in {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     if m.get("status") != "interrupted" and last_signal() is not None:
         # The signal landed where Python swallows the exception (e.g. a fork's callbacks)
         # and the run went on to its end: its outputs are complete, but it was interrupted.
@@ -268,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     if m.get("video_error"):
         # The simulation's results are written; only the video is missing or cut short.
         print(f"{ap.prog}: error: no video: {m['video_error']}", file=sys.stderr)
-        return 2
+        return EXIT_NO_VIDEO if m.get("success") else 1
     return 0 if m.get("success") else 1
 
 

@@ -9,7 +9,6 @@ prints. :func:`run_episode` runs any registered scenario by its configuration's 
 from __future__ import annotations
 
 import glob
-import json
 import os
 import threading
 from collections.abc import Callable
@@ -22,6 +21,8 @@ from octarm_mj.control.controller import Gains, TaskSpaceController
 from octarm_mj.plant.mujoco.mjcf import TIMESTEP
 from octarm_mj.scenarios import get, info
 from octarm_mj.scenarios.config import EpisodeConfig, save_config
+from octarm_mj.util import outputs
+from octarm_mj.util.outputs import atomic_path, write_json
 
 __all__ = [
     "ScenarioResult",
@@ -59,37 +60,38 @@ class ScenarioResult:
     def write(self, out: str) -> list[str]:
         """metrics.json, log.npz, model.xml (MuJoCo) and the figures into ``out``."""
         os.makedirs(out, exist_ok=True)
-        files = [write_metrics(out, self.metrics)]
         if self.log is None:  # nothing was simulated
-            return files
+            return [write_metrics(out, self.metrics)]
         path = os.path.join(out, "log.npz")
-        # The log is compressed in a thread (zlib releases the GIL) while the figures plot.
+        # The log is compressed in a thread (zlib releases the GIL) while the figures plot;
+        # each file appears whole (atomic_path), and metrics.json last: a reader never sees
+        # a finished run's metrics beside a missing or partial log.
         errors: list[BaseException] = []
 
         def save(log: Any = self.log) -> None:
             try:
-                log.save(path)
+                with atomic_path(path) as tmp:
+                    log.save(tmp)
             except BaseException as exc:  # noqa: BLE001 - re-raised below
                 errors.append(exc)
 
         saver = threading.Thread(target=save, name="log.npz")
         saver.start()
         try:
-            files += self._write_rest(out)
+            files = self._write_rest(out)
         finally:
             saver.join()
         if errors:
             raise errors[0]
-        files.insert(1, path)
         _remove_chunks(out)  # the whole log replaces the checkpoints
-        return files
+        return [write_metrics(out, self.metrics), path, *files]
 
     def _write_rest(self, out: str) -> list[str]:
         assert self.log is not None
         files: list[str] = []
         if self.model_xml is not None:
             path = os.path.join(out, "model.xml")
-            with open(path, "w") as f:
+            with atomic_path(path) as tmp, open(tmp, "w") as f:
                 f.write(self.model_xml)
             files.append(path)
         if self.figures is not None and len(self.log.t) > 2 and self.metrics.get("status") != "interrupted":
@@ -105,8 +107,7 @@ class ScenarioResult:
 def write_metrics(out: str, metrics: dict[str, Any]) -> str:
     """``out/metrics.json`` (non-finite floats as JSON ``NaN``); returns its path."""
     path = os.path.join(out, "metrics.json")
-    with open(path, "w") as f:
-        json.dump(metrics, f, indent=2, default=float)
+    write_json(path, metrics)
     return path
 
 
@@ -201,17 +202,17 @@ def checkpointer(out: str | None) -> Callable[[Any], None] | None:
                 k: v[n0:n1] for k, v in log.__dict__.items() if isinstance(v, np.ndarray)
             }
             arrays["time"] = log.t[n0:n1]
-            np.savez(os.path.join(out, CHUNK.format(done["chunks"])), **arrays)
+            with atomic_path(os.path.join(out, CHUNK.format(done["chunks"]))) as tmp, open(tmp, "wb") as f:
+                np.savez(f, **arrays)
             done["rows"], done["chunks"] = n1, done["chunks"] + 1
-        with open(os.path.join(out, "metrics.json"), "w") as f:
-            json.dump(
-                {
-                    "status": "running",
-                    "simulated_s": float(log.t[-1]) if len(log.t) else 0.0,
-                    "partial_log": f"{CHUNK_GLOB} (octarm_mj.scenarios.base.load_partial_log)",
-                },
-                f,
-            )
+        write_json(
+            os.path.join(out, "metrics.json"),
+            {
+                "status": "running",
+                "simulated_s": float(log.t[-1]) if len(log.t) else 0.0,
+                "partial_log": f"{CHUNK_GLOB} (octarm_mj.scenarios.base.load_partial_log)",
+            },
+        )
 
     return write
 
@@ -235,30 +236,15 @@ def duration_of(cfg: EpisodeConfig) -> float | None:
     return cfg.timing.duration if cfg.timing.duration is not None else info(cfg.scenario).default_duration
 
 
-# The files a run writes (a previous run's are replaced by the next run into its folder).
-OUTPUT_PATTERNS = (
-    "metrics.json",
-    "log.npz",
-    CHUNK_GLOB,
-    "config.toml",
-    "model.xml",
-    "*.mp4",
-    "frame_*.png",
-    "grasp_*.png",
-    "tip_*.png",
-    "carry_*.png",
-    "fig[0-9]_*.png",
-    "arm_shapes.png",
-)
-
-
 def prepare_out(out: str, *, config_path: str | None = None) -> list[str]:
-    """Make ``out`` ready for a run; returns the files of an earlier run it removed.
+    """Make ``out`` ready for a run and lock it for this process
+    (:func:`octarm_mj.util.outputs.begin`; release it with
+    :func:`~octarm_mj.util.outputs.finish`); returns the files of the folder's earlier run
+    it removed (exactly the files that run wrote; nothing else in the folder is touched).
 
     Raises ValueError (one line) for an empty name, a folder that cannot be created or
-    written, or one that holds the configuration being replayed. An earlier run's own
-    outputs (``OUTPUT_PATTERNS``, only where its ``metrics.json`` shows a run folder) are
-    removed so that the folder holds one run; other files are left alone.
+    written, one that holds the configuration being replayed, or one another live run
+    is writing into.
     """
     if not out:
         raise ValueError("--out must name a folder, got ''")
@@ -272,15 +258,9 @@ def prepare_out(out: str, *, config_path: str | None = None) -> list[str]:
         with open(probe, "w") as f:
             f.write("")
         os.remove(probe)
+        return outputs.begin(out)
     except OSError as exc:
         raise ValueError(f"cannot write the output folder {out!r}: {exc.strerror or exc}") from None
-    removed: list[str] = []
-    if os.path.exists(os.path.join(out, "metrics.json")):
-        for pat in OUTPUT_PATTERNS:
-            for path in glob.glob(os.path.join(out, pat)):
-                os.remove(path)
-                removed.append(path)
-    return removed
 
 
 def run_episode(
@@ -298,12 +278,18 @@ def run_episode(
     """
     if isinstance(cfg, dict):
         cfg = EpisodeConfig.from_dict(cfg)
-    if out:
-        os.makedirs(out, exist_ok=True)
+    if not out:
+        return get(cfg.scenario).run(cfg, out=None, video=video, progress=progress).metrics
+    mine = not outputs.holds(out)  # (the command line locks the folder itself)
+    if mine:
+        outputs.begin(out)
+    try:
         save_config(cfg, os.path.join(out, "config.toml"))
-    res = get(cfg.scenario).run(cfg, out=out, video=video, progress=progress)
-    if out:
+        res = get(cfg.scenario).run(cfg, out=out, video=video, progress=progress)
         res.write(out)
+    finally:
+        if mine:
+            outputs.finish(out)
     return res.metrics
 
 

@@ -35,6 +35,7 @@ from octarm_mj.scenarios.specs import (
     PlantSpec,
     TimingSpec,
 )
+from octarm_mj.util.outputs import atomic_path
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -308,7 +309,7 @@ def save_config(cfg: EpisodeConfig, path: str) -> None:
         lines += ["", f"[{part}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
         if arm is not None:
             lines += ["", f"[{part}.arm]"] + [f"{k} = {_toml_value(v)}" for k, v in arm.items()]
-    with open(path, "w") as f:
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
         f.write("\n".join(lines) + "\n")
 
 

@@ -224,7 +224,8 @@ class ObjectSpec:
             is planned for it (:mod:`octarm_mj.planning.planner`, which also bounds it);
             None: the demonstration placement, designed around one touching configuration
             (:mod:`octarm_mj.scenarios.grasp.design`).
-        radius [m] (in [0.005, 0.06]), mass [kg] (> 0), friction [-] (> 0, with the table).
+        radius [m] (in [0.005, 0.06]), mass [kg] and friction [-] (with the table) in the
+            planner's supported ranges (``MASS_RANGE``, ``FRICTION_RANGE``), placed or not.
         dx, dy: its true offset [m] from where the grasp is planned or designed (a
             perception error; |offset| <= 0.2 m).
     """
@@ -243,6 +244,14 @@ class ObjectSpec:
             {"x": (True, ""), "y": (True, ""), "radius": (False, "+"), "mass": (False, "+"),
              "friction": (False, "+"), "dx": (False, ""), "dy": (False, "")},
         )  # fmt: skip
+        from octarm_mj.planning.planner import FRICTION_RANGE, MASS_RANGE
+
+        for name, (lo, hi), unit in (("mass", MASS_RANGE, "kg"), ("friction", FRICTION_RANGE, "")):
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ValueError(
+                    f"object.{name}={v:g} {unit} is outside the supported [{lo:g}, {hi:g}]".replace(" ]", "]")
+                )
         lo, hi = OBJECT_RADIUS_M
         if not lo <= self.radius <= hi:
             raise ValueError(

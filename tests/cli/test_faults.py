@@ -211,3 +211,46 @@ print(last_signal())
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.split() == [str(int(signal.SIGINT))], (r.stdout, r.stderr)
     assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
+
+
+def _consistent(out: Path) -> str:
+    """The folder's state after a killed or finished run, or an AssertionError: a final
+    metrics.json only beside a whole log.npz that agrees with it."""
+    if not (out / "metrics.json").exists():
+        return "no metrics"
+    m = json.loads((out / "metrics.json").read_text())  # whole: written atomically
+    if m["status"] == "running":
+        return "running"
+    log = np.load(out / "log.npz")
+    assert str(log["status"]) in (m["status"], "ok"), (m["status"], str(log["status"]))
+    assert abs(float(log["time"][-1]) - m["duration_s"]) < 0.01, (float(log["time"][-1]), m["duration_s"])
+    return m["status"]
+
+
+@pytest.mark.episode
+def test_a_run_killed_at_random_moments_leaves_a_consistent_folder(tmp_path):
+    """SIGKILL (no handler runs) at 4 seeded moments of a tip run into one folder: each
+    time the folder is consistent (metrics.json absent, "running", or final beside its
+    whole log), and the next run into it removes what the killed one left and ends with a
+    consistent folder too; a user's file in it is never touched."""
+    out = tmp_path / "t"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    args = ("--scenario", "tip", "--duration", "3", "--no-video", "--quiet", "--out", str(out))
+    seen = set()
+    for delay in np.random.default_rng(7).uniform(0.5, 5.0, 4):
+        p = _start(*args)
+        time.sleep(float(delay))
+        p.kill()
+        p.communicate(timeout=60)
+        seen.add(_consistent(out))
+        assert (out / "notes.txt").read_text() == "mine"
+    p = _start(*args)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode in (0, 1) and "Traceback" not in err, err
+    assert _consistent(out) not in ("no metrics", "running")
+    assert not list(out.glob("log.part*.npz")) and not list(out.glob("*.tmp-*"))
+    listed = json.loads((out / ".octarm_outputs.json").read_text())["files"]
+    assert "notes.txt" not in listed and "metrics.json" in listed and "log.npz" in listed
+    assert (out / "notes.txt").read_text() == "mine"
+    assert len(seen) >= 2, seen  # the moments reached more than one state

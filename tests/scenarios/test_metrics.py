@@ -393,3 +393,25 @@ def test_a_carry_with_an_infeasible_goal_is_reported_not_simulated():
     )
     assert m["status"] == "infeasible" and not m["success"]
     assert m["reason"] == "infeasible placement: goal", m["reason"]
+
+
+@pytest.mark.parametrize("friction", [0.5, 1e9])
+def test_the_slide_without_the_arm_ends_in_its_steps(friction):
+    """A fixed number of steps, whatever MuJoCo does with its clock (it resets data.time
+    where the simulation goes unstable, as a friction of 1e9 makes it): the check ends
+    within a minute and returns a number (NaN where MuJoCo flagged the instability); a
+    sane cylinder slides away."""
+    import threading
+
+    from octarm_mj.scenarios.grasp.hold import hold_force, slide_without_arm
+
+    cyl = Cylinder(pos=(0.6, 0.2), radius=0.035, friction=friction)
+    xml = build_mjcf(ArmParams(), 4, "grasp", cylinder=cyl)
+    got: list[float] = []
+    push = hold_force(cyl)  # 1.25 mu m g: 1.2e9 N for mu = 1e9
+    worker = threading.Thread(target=lambda: got.append(slide_without_arm(xml, push)), daemon=True)
+    worker.start()
+    worker.join(60.0)
+    assert not worker.is_alive() and len(got) == 1 and isinstance(got[0], float)
+    if friction == 0.5:
+        assert got[0] > 0.05

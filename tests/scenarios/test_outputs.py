@@ -42,17 +42,53 @@ def test_a_replay_cannot_overwrite_the_run_it_replays(tmp_path, capsys):
 
 
 @pytest.mark.episode
-def test_a_folder_holds_one_run(tmp_path):
+def test_a_folder_holds_one_run_and_only_its_files_are_replaced(tmp_path):
+    """A run removes the files the folder's earlier run wrote (its manifest) and no
+    other: not a user's notes, not images no run of this package listed."""
+    out = tmp_path / "run"
+    assert run_main(["--scenario", "paper", "--duration", "1", "--quiet", "--out", str(out)]) in (0, 1)
+    paper = set(json.loads((out / ".octarm_outputs.json").read_text())["files"])
+    assert {"metrics.json", "log.npz", "config.toml"} <= paper and any(n.startswith("fig") for n in paper)
+    (out / "notes.txt").write_text("mine")
+    (out / "reference_grasp.png").write_text("tracked")
+    run_main([*TIP, "--out", str(out)])
+    left = set(os.listdir(out))
+    tip = set(json.loads((out / ".octarm_outputs.json").read_text())["files"])
+    assert not any(n.startswith("fig") for n in left)  # the paper run's figures went
+    assert {"notes.txt", "reference_grasp.png"} <= left and not {"notes.txt", "reference_grasp.png"} & tip
+    assert left == tip | {"notes.txt", "reference_grasp.png", ".octarm_outputs.json"}
+    assert json.loads((out / "metrics.json").read_text())["scenario"] == "tip"
+
+
+def test_a_folder_another_live_run_writes_into_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()
-    (out / "metrics.json").write_text(json.dumps({"scenario": "grasp"}))
-    for name in ("grasp.mp4", "frame_02.50s.png", "grasp_errors.png", "notes.txt"):
-        (out / name).write_text("old")
-    run_main([*TIP, "--out", str(out)])
-    left = sorted(os.listdir(out))
-    assert "grasp.mp4" not in left and "frame_02.50s.png" not in left and "grasp_errors.png" not in left
-    assert "notes.txt" in left  # not a file of this package's
-    assert json.loads((out / "metrics.json").read_text())["scenario"] == "tip"
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / ".octarm_run.lock").write_text(json.dumps({"pid": sleeper.pid, "before": {}}))
+        err = refused(run_main, [*TIP, "--out", str(out)], capsys)
+        assert f"process {sleeper.pid}" in err and "another run" in err
+        assert sorted(os.listdir(out)) == [".octarm_run.lock"]  # nothing written
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+@pytest.mark.parametrize(("success", "code"), [(True, 3), (False, 1)])
+def test_a_failed_video_has_its_own_exit_code_and_hides_no_failure(
+    tmp_path, capsys, monkeypatch, success, code
+):
+    from octarm_mj.cli import run as cli_run
+    from octarm_mj.scenarios import base
+
+    m = {"scenario": "tip", "status": "ok", "success": success, "reason": "ok" if success else "no contact"}
+    m["video_error"] = "the encoder stopped"
+    monkeypatch.setattr(cli_run, "_precompile", lambda cfg, say: None)
+    monkeypatch.setattr(base, "run_episode", lambda cfg, **kw: dict(m))
+    monkeypatch.setattr(cli_run, "summary_lines", lambda m, out: [])
+    assert run_main([*TIP, "--out", str(tmp_path / "o")]) == code
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no video: the encoder stopped" in err
 
 
 def _cli(env_gl: str, *args: str) -> subprocess.CompletedProcess:

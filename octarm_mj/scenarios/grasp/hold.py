@@ -99,7 +99,8 @@ def push(t_in: float, force: float) -> np.ndarray | None:
 
 def slide_without_arm(xml: str, force: float, *, duration: float = PUSH_S) -> float:
     """Displacement [m] of the cylinder pushed along +x by ``force`` [N] for ``duration``
-    [s] with the arm's collisions off (the table's friction alone resists)."""
+    [s] with the arm's collisions off (the table's friction alone resists); NaN where
+    MuJoCo's simulation went unstable."""
     model = mujoco.MjModel.from_xml_string(xml)
     ix = arm_index(model)
     model.geom_contype[ix.arm_geoms] = 0
@@ -109,9 +110,13 @@ def slide_without_arm(xml: str, force: float, *, duration: float = PUSH_S) -> fl
     mujoco.mj_forward(model, data)
     b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cylinder")
     p0 = data.xpos[b][:2].copy()
-    while data.time < duration:
+    # A fixed number of steps (MuJoCo resets data.time where the simulation goes
+    # unstable, so a loop on the time might never end); unstable: NaN (a failure).
+    for _ in range(int(math.ceil(duration / model.opt.timestep - 1e-9))):
         data.xfrc_applied[b, :2] = (force, 0.0)
         mujoco.mj_step(model, data)
+    if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        return math.nan
     return float(np.linalg.norm(data.xpos[b][:2] - p0))
 
 
