@@ -5,57 +5,48 @@ task-space controller of Kapadia & Walker."""
 from octarm_mj.util.gl import INVALID_MUJOCO_GL  # noqa: I001
 
 
-from octarm_mj.control.controller import Gains, TaskSpaceController
-from octarm_mj.control.observer import MomentumObserver, ObserverGains
-from octarm_mj.control.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
-from octarm_mj.control.trajectory import ConfigPath, HoldPose, MinJerk, PaperPath
-from octarm_mj.control.vent import SectionVent
-from octarm_mj.model.dynamics import (
-    bending_force,
-    coriolis,
-    damping_force,
-    dynamics_terms,
-    energy,
-    extension_force,
-    forward_dynamics,
-    gravity_force,
-    mass_matrix,
-)
-from octarm_mj.model.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
-from octarm_mj.model.params import ArmParams
-from octarm_mj.plant.analytic import SimLog, simulate
-from octarm_mj.plant.common import awgn
-from octarm_mj.plant.mujoco.hardware import (
-    ctrl_from_tau,
-    estimate,
-    material_pose,
-    q_from_qpos,
-    qpos_from_q,
-    tau_from_ctrl,
-)
-
+# Everything else loads on first use (``octarm_mj.TaskSpaceController`` imports the
+# controller then), so that ``import octarm_mj`` and the command lines' start-up stay light.
 _LAZY = {
-    "build_mjcf": "plant.mujoco.mjcf",
-    "Cylinder": "plant.mujoco.mjcf",
+    **dict.fromkeys(("Gains", "TaskSpaceController"), "control.controller"),
+    **dict.fromkeys(("MomentumObserver", "ObserverGains"), "control.observer"),
+    **dict.fromkeys(
+        ("CurlSubtask", "PostureSubtask", "TimeSubtask", "WeightedSubtask", "ZeroSubtask"), "control.subtasks"
+    ),
+    **dict.fromkeys(("ConfigPath", "HoldPose", "MinJerk", "PaperPath"), "control.trajectory"),
+    "SectionVent": "control.vent",
+    **dict.fromkeys(
+        (
+            "bending_force",
+            "coriolis",
+            "damping_force",
+            "dynamics_terms",
+            "energy",
+            "extension_force",
+            "forward_dynamics",
+            "gravity_force",
+            "mass_matrix",
+        ),
+        "model.dynamics",
+    ),  # fmt: skip
+    **dict.fromkeys(("backbone", "jacobian", "jacobian_dot", "pose", "pose_jacobian"), "model.kinematics"),
+    "ArmParams": "model.params",
+    **dict.fromkeys(("SimLog", "simulate"), "plant.analytic"),
+    "awgn": "plant.common",
+    **dict.fromkeys(
+        ("ctrl_from_tau", "estimate", "material_pose", "q_from_qpos", "qpos_from_q", "tau_from_ctrl"),
+        "plant.mujoco.hardware",
+    ),
+    **dict.fromkeys(("build_mjcf", "Cylinder"), "plant.mujoco.mjcf"),
     "EpisodeConfig": "scenarios.config",
-    **{
-        name: "scenarios.specs"
-        for name in (
-            "ControllerSpec",
-            "GoalSpec",
-            "ModelErrors",
-            "NoiseSpec",
-            "ObjectSpec",
-            "PlantSpec",
-            "TimingSpec",
-        )
-    },
+    **dict.fromkeys(
+        ("ControllerSpec", "GoalSpec", "ModelErrors", "NoiseSpec", "ObjectSpec", "PlantSpec", "TimingSpec"),
+        "scenarios.specs",
+    ),
 }
 
 
 def __getattr__(name: str):
-    # octarm_mj.plant.mujoco.mjcf is loaded on first use, so that `python -m octarm_mj.mjcf` runs
-    # the module fresh (no runpy warning).
     if name in _LAZY:
         import importlib
 

@@ -5,17 +5,40 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
-from typing import NoReturn
+from typing import Any, NoReturn
 
 __all__ = ["Parser", "floats_arg", "number"]
 
 
+# a negative number, or a comma list of numbers that starts with one ("-0.45,0,0.035")
+_NEGATIVE_LIST = re.compile(r"-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,[^,]*)*")
+
+
 class Parser(argparse.ArgumentParser):
+    """argparse, with one-line errors and values that begin with a minus sign."""
+
     def error(self, message: str) -> NoReturn:
         """One line on stderr and exit status 2 (no usage dump)."""
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(2)
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
+        """As argparse's, but an option's value may start with a minus sign
+        (``--object -0.45,0,0.035``, which argparse would take for an option)."""
+        argv = list(sys.argv[1:] if args is None else args)
+        takes_value = {
+            s for a in self._actions if a.option_strings and a.nargs is None and a.const is None
+            for s in a.option_strings
+        }  # fmt: skip
+        out: list[str] = []
+        for tok in argv:
+            if out and out[-1] in takes_value and _NEGATIVE_LIST.fullmatch(tok):
+                out[-1] = f"{out[-1]}={tok}"
+            else:
+                out.append(tok)
+        return super().parse_known_args(out, namespace)
 
 
 def number(name: str, *, integer: bool = False, minimum: float | None = None, strict: bool = True):

@@ -78,7 +78,7 @@ def _numbers(ap: argparse.ArgumentParser, table: tuple[tuple[str, dict[str, Any]
         ap.add_argument(flag, type=number(flag, **kw), default=None, help=what)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> Parser:
     """The command line's parser (its errors: one line, exit 2)."""
     doc = __doc__ or ""
     ap = Parser(
@@ -168,6 +168,10 @@ def config_from_args(args: Any):
         "observer_gain": args.observer,
         "adaptation": args.adapt,
     }
+    if args.object is not None and args.cylinder_radius is not None:
+        raise ValueError(
+            "--object X,Y,R gives the radius; --cylinder-radius goes with the default placement only"
+        )
     if args.object is not None:
         over.update(object_x=args.object[0], object_y=args.object[1], cylinder_radius=args.object[2])
     if args.goal is not None:
@@ -227,8 +231,28 @@ def _precompile(cfg: Any, *, say: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from octarm_mj.util import outputs
+    from octarm_mj.util.interrupt import exit_code, interruptible
+
     ap = build_parser()
     args = ap.parse_args(argv)
+    with interruptible():  # a signal at any moment ends the run: here, before anything is written
+        try:
+            cfg, out, removed = _prepare(ap, args)
+        except KeyboardInterrupt:
+            print("interrupted before the run started; nothing was written")
+            return exit_code()
+    if removed and not args.quiet:
+        print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
+    try:
+        return _run(ap, args, cfg, out)
+    finally:
+        outputs.finish(out)  # the manifest of what this run wrote; the lock released
+
+
+def _prepare(ap: Parser, args: Any) -> tuple[Any, str, list[str]]:
+    """The configuration, the output folder (locked for this run) and the earlier run's
+    files removed from it; bad input is one line and exit 2 (``ap.error``)."""
     try:
         cfg = config_from_args(args)
         from octarm_mj.util import gl
@@ -244,17 +268,9 @@ def main(argv: list[str] | None = None) -> int:
         from octarm_mj.scenarios.base import prepare_out
 
         out = args.out if args.out is not None else os.path.join("renders", cfg.scenario)
-        removed = prepare_out(out, config_path=args.config)
+        return cfg, out, prepare_out(out, config_path=args.config)
     except ValueError as exc:
         ap.error(str(exc))
-    if removed and not args.quiet:
-        print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
-    from octarm_mj.util import outputs
-
-    try:
-        return _run(ap, args, cfg, out)
-    finally:
-        outputs.finish(out)  # the manifest of what this run wrote; the lock released
 
 
 def _run(ap: Any, args: Any, cfg: Any, out: str) -> int:

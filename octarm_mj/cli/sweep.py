@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 from octarm_mj.cli.parser import Parser, number
 from octarm_mj.sweep.design import DESIGNS, MAX_SAMPLES, draw_episodes
@@ -80,6 +81,17 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = build_parser()
     a = ap.parse_args(argv)
+    with interruptible():  # (a signal before the episodes are drawn ends the sweep too)
+        try:
+            return _main(ap, a)
+        except KeyboardInterrupt:
+            print("sweep interrupted before any episode ran")
+            return exit_code()
+
+
+def _main(ap: Parser, a: Any) -> int:
+    from octarm_mj.util.interrupt import exit_code, interruptible, last_signal
+
     if a.samples > MAX_SAMPLES:
         ap.error(f"--samples must be <= {MAX_SAMPLES}, got {a.samples}")
     if a.resume and a.overwrite:
@@ -89,46 +101,69 @@ def main(argv: list[str] | None = None) -> int:
             f"--design carry goes with --scenario carry (got --design {a.design} --scenario {a.scenario})"
         )
     out = a.out if a.out is not None else os.path.join("renders", f"sweep_{a.scenario}")
+    eps: list = []
     try:
-        eps = draw_episodes(
-            a.samples,
-            scenario=a.scenario,
-            seed=a.seed,
-            segments=a.segments,
-            duration=a.duration,
-            design=a.design,
-        )
-        design = {
-            "scenario": a.scenario,
-            "samples": a.samples,
-            "seed": a.seed,
-            "design": a.design,
-            "segments": a.segments,
-            "duration": a.duration,
-            "ranges": DESIGNS[a.design],
-        }
         with interruptible():
+            eps = _episodes(ap, a)
             path = run_sweep(
-                eps,
-                out,
-                scheduler=a.scheduler,
-                workers=a.workers,
-                resume=a.resume,
-                overwrite=a.overwrite,
-                design=design,
-            )
+                eps, out, scheduler=a.scheduler, workers=a.workers, resume=a.resume,
+                overwrite=a.overwrite, design=_design(a),
+            )  # fmt: skip
+            if last_signal() is not None:
+                raise KeyboardInterrupt
     except SweepError as exc:
         ap.error(str(exc))
     except KeyboardInterrupt:
         f = os.path.join(out, "results.csv")
-        print(f"sweep interrupted: {count_rows(f)} of {len(eps)} episodes are in {f}; --resume runs the rest")
+        if not eps:
+            print("sweep interrupted before any episode ran")
+        else:
+            n = count_rows(f)
+            print(f"sweep interrupted: {n} of {len(eps)} episodes are in {f}; --resume runs the rest")
         return exit_code()
     s = summarize(path, out, ranges=DESIGNS[a.design], design_seed=a.seed)
     print(
         f"{s['successes']}/{s['episodes']} succeeded ({100 * s['success_rate']:.1f} %, 95 % CI "
         f"{100 * s['wilson95'][0]:.1f}-{100 * s['wilson95'][1]:.1f} %); {out}/summary.md"
     )
+    crashed = _crashed(path)
+    if crashed and crashed == s["episodes"]:
+        print(
+            f"{ap.prog}: error: every episode crashed (results.csv's status column says why)", file=sys.stderr
+        )
+        return 1
     return 0
+
+
+def _episodes(ap: Parser, a: Any) -> list:
+    """The drawn episodes; a design whose episodes the scenario cannot take is refused
+    (one line, exit 2) before any runs."""
+    from octarm_mj.scenarios.config import EpisodeConfig
+
+    eps = draw_episodes(
+        a.samples, scenario=a.scenario, seed=a.seed, segments=a.segments, duration=a.duration, design=a.design
+    )
+    try:
+        EpisodeConfig.from_dict(eps[0]["config"])
+    except ValueError as exc:
+        ap.error(f"--design {a.design} does not apply to --scenario {a.scenario}: {exc}")
+    return eps
+
+
+def _design(a: Any) -> dict[str, Any]:
+    """What defines the sweep's episodes (its manifest)."""
+    return {
+        "scenario": a.scenario, "samples": a.samples, "seed": a.seed, "design": a.design,
+        "segments": a.segments, "duration": a.duration, "ranges": DESIGNS[a.design],
+    }  # fmt: skip
+
+
+def _crashed(path: str) -> int:
+    """Rows of results.csv whose episode crashed."""
+    import csv
+
+    with open(path, newline="") as f:
+        return sum(1 for r in csv.DictReader(f) if r.get("reason") == "crashed")
 
 
 if __name__ == "__main__":

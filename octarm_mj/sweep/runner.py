@@ -14,6 +14,7 @@ from typing import Any
 from octarm_mj.sweep.cluster import close_quietly, start_local_cluster
 from octarm_mj.sweep.design import FIELDS
 from octarm_mj.sweep.store import ResultsStore, SweepError
+from octarm_mj.util.interrupt import last_signal
 
 __all__ = ["SCHEDULER_TIMEOUT_S", "episode_row", "run_sweep"]
 
@@ -93,6 +94,8 @@ def run_sweep(
             for e in todo
         ]
         for i, fut in enumerate(as_completed(futures), 1):
+            if last_signal() is not None:  # a signal Python swallowed (e.g. in a fork's callbacks)
+                raise KeyboardInterrupt
             row = fut.result()
             store.append(row)
             if progress:

@@ -15,7 +15,7 @@ import json
 import os
 from typing import Any
 
-__all__ = ["ResultsStore", "SweepError", "count_rows"]
+__all__ = ["ResultsStore", "SweepError", "check_results", "count_rows"]
 
 
 class SweepError(ValueError):
@@ -54,6 +54,8 @@ class ResultsStore:
     ) -> None:
         if not out:
             raise SweepError("--out must name a folder, got ''")
+        if resume and count_rows(os.path.join(out, "results.csv")) == 0:  # (before creating anything)
+            raise SweepError(f"--resume: {out} holds no sweep to continue (no rows in its results.csv)")
         try:
             os.makedirs(out, exist_ok=True)
             self._lock_fd = os.open(os.path.join(out, ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
@@ -65,6 +67,12 @@ class ResultsStore:
         manifest_path = os.path.join(out, "manifest.json")
         design = json.loads(json.dumps({**design, "fields": fields}))  # as it reads back
         exists = os.path.exists(self.path) and self._has_rows()
+        if exists and resume:
+            try:
+                check_results(self.path, fields)
+            except SweepError:
+                self.close()
+                raise
         if exists and not (resume or overwrite):
             self.close()
             raise SweepError(
@@ -168,7 +176,38 @@ class ResultsStore:
 def count_rows(path: str) -> int:
     """Whole rows (header excluded) in a results file; 0 if there is none."""
     try:
-        with open(path) as f:
-            return max(0, sum(1 for line in f if line.endswith("\n")) - 1)
+        with open(path, "rb") as f:
+            return max(0, sum(1 for line in f if line.endswith(b"\n")) - 1)
     except OSError:
         return 0
+
+
+def check_results(path: str, fields: list[str]) -> None:
+    """Raise SweepError naming the line where ``path`` is not a results file of these
+    ``fields``: a header other than theirs, a row with another number of columns or
+    without an episode number, a repeated episode, bytes that are not text. A torn last
+    row (no final newline: a write cut short) is not an error; resuming drops it."""
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            text = f.read()
+    except UnicodeDecodeError:
+        raise SweepError(f"{path} is not a text CSV file; move it aside or use --overwrite") from None
+    lines = text.split("\n")
+    if not text.endswith("\n"):
+        lines = lines[:-1]  # the torn last row
+    rows = list(csv.reader(lines))
+    if not rows or rows[0] != fields:
+        raise SweepError(f"{path}: line 1 is not the results header of this version; use --overwrite")
+    seen: set[int] = set()
+    for i, row in enumerate(rows[1:], 2):
+        if not row:
+            continue
+        ep = row[0] if row else ""
+        if len(row) != len(fields) or not ep.isdigit():
+            raise SweepError(
+                f"{path}: line {i} is not a results row ({len(row)} of {len(fields)} columns, "
+                f"episode {ep[:20]!r}); move the file aside or use --overwrite"
+            )
+        if int(ep) in seen:
+            raise SweepError(f"{path}: line {i} repeats episode {ep}; move the file aside or use --overwrite")
+        seen.add(int(ep))

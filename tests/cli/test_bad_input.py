@@ -63,6 +63,10 @@ RUN: list[tuple[str, list[str], list[str]]] = [
     ("object-radius-small", ["--object", "0.5,0.1,0.01", "--no-video"], ["0.01"]),
     ("object-radius-large", ["--object", "0.5,0.1,0.09", "--no-video"], ["0.09"]),
     ("object-on-the-arm", ["--object", "0.2,0.0,0.04", "--no-video"], ["arm"]),
+    ("object-negative-x", ["--object", "-0.45,0,0.035", "--no-video"], ["off the table"]),
+    ("object-and-radius", ["--object", "0.5,0.1,0.04", "--cylinder-radius", "0.03"], ["--cylinder-radius"]),
+    ("friction-huge", ["--cylinder-friction", "1e9", "--no-video"], ["friction", "1e+09"]),
+    ("mass-tiny", ["--cylinder-mass", "1e-9", "--no-video"], ["mass", "1e-09"]),
     ("goal-without-carry", ["--goal", "0.5,0.1", "--no-video"], ["goal_x", "grasp"]),
     (
         "goal-too-close",

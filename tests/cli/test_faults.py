@@ -191,6 +191,25 @@ def test_an_interrupted_sweep_says_what_it_kept(tmp_path, sig):
 
 
 @pytest.mark.episode
+@pytest.mark.parametrize("delay", [0.4, 0.8, 1.5, 2.5])
+def test_a_sigint_at_any_moment_of_a_sweeps_start_ends_it_cleanly(tmp_path, delay):
+    """SIGINT before the episodes are drawn, while the Dask workers start and as the
+    first episodes run: exit 130, no traceback, one line saying what was kept. (A signal
+    in the interpreter's own start-up, its first tenths of a second on a loaded machine,
+    ends it as the signal ends any program: killed by SIGINT, which a shell reports as
+    130 too.)"""
+    out = tmp_path / "s"
+    p = _start_sweep(out, stdout=subprocess.PIPE)
+    time.sleep(delay)
+    os.killpg(p.pid, signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode in (130, -signal.SIGINT) and "Traceback" not in stderr, (p.returncode, stderr)
+    assert "Warning" not in stderr and "WARNING" not in stderr, stderr
+    assert "sweep interrupted" in stdout or p.returncode == -signal.SIGINT, (stdout, stderr)
+    assert not (out / "results.csv").exists() or "--resume" in stdout
+
+
+@pytest.mark.episode
 def test_a_signal_python_swallows_is_still_remembered():
     # A signal whose KeyboardInterrupt is raised where Python cannot propagate it (here
     # in __del__; in a run, in a fork's at-fork callbacks) is swallowed; the interruption

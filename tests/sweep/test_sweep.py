@@ -129,3 +129,60 @@ def test_the_cluster_teardown_is_quiet_and_complete():
         assert seen == [("close", "client", logging.CRITICAL)]
     finally:
         log.setLevel(before)
+
+
+def _results(out, lines: list[str] | bytes) -> str:
+    os.makedirs(out, exist_ok=True)
+    path = os.path.join(out, "results.csv")
+    with open(path, "wb") as f:
+        f.write(lines if isinstance(lines, bytes) else ("\n".join(lines) + "\n").encode())
+    return path
+
+
+ROW = ",".join(["0"] + ["x"] * (len(FIELDS) - 1))
+BAD_RESULTS = [
+    ("garbage-row", [",".join(FIELDS), ROW, "not,a,row"], "line 3"),
+    ("no-episode-number", [",".join(FIELDS), ",".join(["abc"] + ["x"] * (len(FIELDS) - 1))], "line 2"),
+    ("repeated-episode", [",".join(FIELDS), ROW, ROW], "repeats episode 0"),
+    ("bad-header", ["episode,what", "0,1"], "line 1"),
+    ("binary", b"\x00\xff\xfe\x89PNG\r\n" * 40, "not a text CSV"),
+]
+
+
+@pytest.mark.parametrize(("lines", "needle"), [r[1:] for r in BAD_RESULTS], ids=[r[0] for r in BAD_RESULTS])
+def test_a_results_file_that_does_not_parse_is_refused_by_line(tmp_path, capsys, lines, needle):
+    out = str(tmp_path / "s")
+    path = _results(out, lines)
+    before = open(path, "rb").read()
+    assert needle in refused(main, [*TIP, "--out", out, "--resume"], capsys)
+    assert open(path, "rb").read() == before  # kept as it was, for the user to look at
+
+
+def test_resume_needs_a_sweep_and_a_design_must_apply(tmp_path, capsys):
+    out = tmp_path / "none"
+    assert "no sweep to continue" in refused(main, [*TIP, "--out", str(out), "--resume"], capsys)
+    assert not out.exists()  # nothing created
+    err = refused(
+        main, ["--scenario", "paper", "--design", "objects", "--samples", "2", "--out", str(out)], capsys
+    )
+    assert "does not apply to --scenario paper" in err and not out.exists()
+
+
+def test_a_sweep_whose_every_episode_crashed_exits_1(tmp_path, capsys, monkeypatch):
+    from octarm_mj.cli import sweep as cli_sweep
+
+    def fake_run(eps, out, **kw):  # two crashed rows, as episode_row writes them
+        rows = [",".join(FIELDS)]
+        for e in eps:
+            r = {k: "" for k in FIELDS} | {
+                "episode": str(e["episode"]),
+                "reason": "crashed",
+                "success": "False",
+            }
+            rows.append(",".join(r[k] for k in FIELDS))
+        return _results(out, rows)
+
+    monkeypatch.setattr(cli_sweep, "run_sweep", fake_run)
+    assert main([*TIP, "--out", str(tmp_path / "s")]) == 1
+    err = capsys.readouterr().err
+    assert "every episode crashed" in err and err.count("\n") == 1
