@@ -265,6 +265,12 @@ def _prepare(ap: Parser, args: Any) -> tuple[Any, str, list[str]]:
         check = getattr(get(cfg.scenario), "check", None)
         if check is not None:
             check(cfg)  # e.g. a placement the planner cannot grasp, before simulating
+        if not args.no_video and info(cfg.scenario).scene:
+            from octarm_mj.render.video import probe_rendering
+
+            why = probe_rendering()
+            if why is not None:
+                raise ValueError(f"no video can be rendered here: {why}")
         from octarm_mj.scenarios.base import prepare_out
 
         out = args.out if args.out is not None else os.path.join("renders", cfg.scenario)

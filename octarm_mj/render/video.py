@@ -32,7 +32,7 @@ import mujoco
 
 from octarm_mj.render.encoder import RENDER_FLAGS_OFF, Encoder, concat_mp4, make_renderer
 
-__all__ = ["make_renderer", "VideoRecorder", "RENDER_FLAGS_OFF"]
+__all__ = ["make_renderer", "probe_rendering", "VideoRecorder", "RENDER_FLAGS_OFF"]
 
 #: After an interrupt, the worker renders frames already queued for at most this long
 #: [s] (at least one, so that the MP4 plays), then closes the file.
@@ -43,6 +43,26 @@ IN_FLIGHT = 32
 
 #: A backlog of at least this many frames at the end is rendered by both processes.
 SPLIT_MIN = 60
+
+
+def probe_rendering() -> str | None:
+    """Why offscreen rendering cannot work here (one line), or None where it can: an
+    8 x 8 frame of an empty model through :func:`make_renderer`, the video worker's own
+    way (its fallback from EGL to OSMesa included), before anything is simulated."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (GLFW warns as well as it fails)
+            r = make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8)
+            try:
+                r.update_scene(mujoco.MjData(r.model))
+                r.render()
+            finally:
+                r.close()
+    except Exception as exc:  # noqa: BLE001 - any failure is the answer
+        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return None
 
 
 def _worker(model: mujoco.MjModel, args: tuple, frames: Any, results: Any, stop: Any) -> None:

@@ -61,16 +61,26 @@ def exit_code() -> int:
 
 @contextlib.contextmanager
 def sigint_ignored() -> Iterator[None]:
-    """Within the block SIGINT is ignored (main thread only; elsewhere a no-op).
+    """Within the block, processes started inherit an ignored SIGINT, and a SIGINT to
+    this process is held back and delivered when the block ends (main thread only;
+    elsewhere a no-op).
 
-    Processes started within inherit the ignored SIGINT: a terminal's Ctrl-C reaches the
-    whole process group, and only the parent, which shuts its children down, should
-    handle it (e.g. a sweep's Dask workers).
+    A terminal's Ctrl-C reaches the whole process group, and only the parent, which shuts
+    its children down, should handle it (e.g. a sweep's Dask workers). The signal is
+    blocked as well as ignored: Linux keeps a blocked signal pending even where it is
+    ignored, so a Ctrl-C while the children start is not lost but reaches the parent's
+    handler once the block has restored it. (The mask is the calling thread's and the
+    threads it starts: a thread started before the block, which does not block the
+    signal, would take it, ignored.)
     """
     main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    old = None
+    if main:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
         if main:
             signal.signal(signal.SIGINT, old)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})

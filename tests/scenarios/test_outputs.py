@@ -153,3 +153,19 @@ def test_a_cylinder_overlapping_the_start_pose_is_refused(capsys, tmp_path):
     cfg.write_text('scenario = "grasp"\ncylinder_dy = -0.15\n')
     err = refused(run_main, ["--config", str(cfg), "--no-video", "--out", str(tmp_path / "o")], capsys)
     assert "overlaps the arm's start pose" in err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.episode
+def test_a_gl_backend_that_cannot_render_is_refused_before_simulating(tmp_path):
+    """MUJOCO_GL=glfw without a display: a run asked for a video is refused with one line
+    before anything is simulated or written; without the video it runs."""
+    import time
+
+    t0 = time.perf_counter()
+    r = _cli("glfw", "--scenario", "grasp", "--out", str(tmp_path / "g"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "no video can be rendered" in r.stderr, (
+        r.stderr
+    )
+    assert not (tmp_path / "g").exists() and time.perf_counter() - t0 < 60
+    r = _cli("glfw", *TIP, "--out", str(tmp_path / "t"))
+    assert r.returncode == 1 and "Traceback" not in r.stderr and (tmp_path / "t" / "metrics.json").exists()
