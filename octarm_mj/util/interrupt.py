@@ -76,6 +76,11 @@ def sigint_ignored() -> Iterator[None]:
     main = threading.current_thread() is threading.main_thread()
     old = None
     if main:
+        # multiprocessing's resource tracker unblocks SIGINT in the thread that starts it:
+        # started here first, it is running already when the children start.
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:

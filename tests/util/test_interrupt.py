@@ -15,6 +15,9 @@ try:
         with sigint_ignored():
             child = subprocess.Popen([sys.executable, "-c",
                 "import signal, sys; sys.exit(int(signal.getsignal(2) == signal.SIG_IGN))"])
+            from multiprocessing import resource_tracker
+
+            resource_tracker.ensure_running()  # (as a Dask cluster's start does; it unblocks signals)
             os.kill(os.getpid(), signal.SIGINT)
             reached.append(child.wait(timeout=60))  # the signal waits for the block's end
         reached.append("after")
