@@ -110,9 +110,12 @@ def slide_without_arm(xml: str, force: float, *, duration: float = PUSH_S) -> fl
     mujoco.mj_forward(model, data)
     b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cylinder")
     p0 = data.xpos[b][:2].copy()
-    # A fixed number of steps (MuJoCo resets data.time where the simulation goes
-    # unstable, so a loop on the time might never end); unstable: NaN (a failure).
-    for _ in range(int(math.ceil(duration / model.opt.timestep - 1e-9))):
+    # Steps while MuJoCo's clock is short of ``duration``, at most as many as that takes
+    # (MuJoCo resets data.time where the simulation goes unstable, so the clock alone
+    # might never get there); unstable: NaN (a failure).
+    for _ in range(int(math.ceil(duration / model.opt.timestep)) + 2):
+        if not data.time < duration:
+            break
         data.xfrc_applied[b, :2] = (force, 0.0)
         mujoco.mj_step(model, data)
     if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
