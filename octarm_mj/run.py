@@ -2,5 +2,6 @@
 
 if __name__ == "__main__":
     from octarm_mj.cli.run import main
+    from octarm_mj.util.interrupt import quiet_exit
 
-    raise SystemExit(main())
+    quiet_exit(main())

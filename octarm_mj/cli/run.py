@@ -232,7 +232,7 @@ def _precompile(cfg: Any, *, say: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from octarm_mj.util import outputs
-    from octarm_mj.util.interrupt import exit_code, interruptible
+    from octarm_mj.util.interrupt import exit_code, interruptible, signals_held
 
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -244,10 +244,20 @@ def main(argv: list[str] | None = None) -> int:
             return exit_code()
     if removed and not args.quiet:
         print(f"replacing the earlier run's {len(removed)} output files in {out}", flush=True)
+    late: list[int] = []
     try:
-        return _run(ap, args, cfg, out)
+        with interruptible():  # (the run's own interruptions are handled in _run)
+            code = _run(ap, args, cfg, out)
+    except KeyboardInterrupt:  # while its outcome was printed: the outputs are complete
+        late.append(exit_code() - 128)
     finally:
-        outputs.finish(out)  # the manifest of what this run wrote; the lock released
+        with signals_held() as held:  # (a signal now would cut the manifest short)
+            outputs.finish(out)  # the manifest of what this run wrote; the lock released
+    late += held
+    if late:
+        print(f"interrupted (signal {late[0]}) after the run; its outputs are complete")
+        return 128 + late[0]
+    return code
 
 
 def _prepare(ap: Parser, args: Any) -> tuple[Any, str, list[str]]:
@@ -318,4 +328,6 @@ def _run(ap: Any, args: Any, cfg: Any, out: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from octarm_mj.util.interrupt import quiet_exit
+
+    quiet_exit(main())

@@ -167,4 +167,6 @@ def _crashed(path: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from octarm_mj.util.interrupt import quiet_exit
+
+    quiet_exit(main())

@@ -17,7 +17,7 @@ import sys
 import threading
 from collections.abc import Iterator
 
-__all__ = ["interruptible", "last_signal", "exit_code", "sigint_ignored"]
+__all__ = ["interruptible", "last_signal", "exit_code", "sigint_ignored", "signals_held", "quiet_exit"]
 
 _last: list[int] = []
 
@@ -89,3 +89,30 @@ def sigint_ignored() -> Iterator[None]:
         if main:
             signal.signal(signal.SIGINT, old)
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[list[int]]:
+    """Within the block SIGINT and SIGTERM wait (main thread; the block must not be cut
+    short, e.g. a folder's manifest being written); at its end the signals that arrived
+    are taken and listed in the yielded list, not raised."""
+    got: list[int] = []
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    try:
+        yield got
+    finally:
+        for s in sorted(signal.sigpending() & sigs):
+            signal.sigwait({s})
+            got.append(int(s))
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def quiet_exit(code: int) -> None:
+    """Exit with ``code``; a SIGINT from here on (the interpreter's own shutdown, after a
+    command line's outcome is printed) is ignored instead of printing a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise SystemExit(code)

@@ -273,3 +273,21 @@ def test_a_run_killed_at_random_moments_leaves_a_consistent_folder(tmp_path):
     assert "notes.txt" not in listed and "metrics.json" in listed and "log.npz" in listed
     assert (out / "notes.txt").read_text() == "mine"
     assert len(seen) >= 2, seen  # the moments reached more than one state
+
+
+@pytest.mark.episode
+@pytest.mark.parametrize("delay", [0.0, 0.005, 0.05])
+def test_a_sigint_as_a_run_prints_its_outcome_leaves_no_traceback(tmp_path, delay):
+    """SIGINT just after the outcome's first line: the outputs stay complete, the folder's
+    manifest is written and its lock released, no traceback, exit 1 (the outcome, a
+    too-short tip run) or 130 (interrupted after the run)."""
+    out = tmp_path / "t"
+    p = _start("--scenario", "tip", "--duration", "0.3", "--quiet", "--out", str(out))
+    assert p.stdout is not None
+    assert p.stdout.readline().startswith("tip: failed")
+    time.sleep(delay)
+    os.killpg(p.pid, signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode in (1, 130) and "Traceback" not in stderr, (p.returncode, stderr)
+    assert (out / ".octarm_outputs.json").exists() and not (out / ".octarm_run.lock").exists()
+    assert json.loads((out / "metrics.json").read_text())["scenario"] == "tip"
