@@ -248,7 +248,7 @@ def _consistent(out: Path) -> str:
 
 @pytest.mark.episode
 def test_a_run_killed_at_random_moments_leaves_a_consistent_folder(tmp_path):
-    """SIGKILL (no handler runs) at 4 seeded moments of a tip run into one folder: each
+    """SIGKILL (no handler runs) at 10 seeded moments of a tip run into one folder: each
     time the folder is consistent (metrics.json absent, "running", or final beside its
     whole log), and the next run into it removes what the killed one left and ends with a
     consistent folder too; a user's file in it is never touched."""
@@ -257,7 +257,7 @@ def test_a_run_killed_at_random_moments_leaves_a_consistent_folder(tmp_path):
     (out / "notes.txt").write_text("mine")
     args = ("--scenario", "tip", "--duration", "3", "--no-video", "--quiet", "--out", str(out))
     seen = set()
-    for delay in np.random.default_rng(7).uniform(0.5, 5.0, 4):
+    for delay in np.random.default_rng(7).uniform(0.5, 5.0, 10):
         p = _start(*args)
         time.sleep(float(delay))
         p.kill()

@@ -169,3 +169,25 @@ def test_a_gl_backend_that_cannot_render_is_refused_before_simulating(tmp_path):
     assert not (tmp_path / "g").exists() and time.perf_counter() - t0 < 60
     r = _cli("glfw", *TIP, "--out", str(tmp_path / "t"))
     assert r.returncode == 1 and "Traceback" not in r.stderr and (tmp_path / "t" / "metrics.json").exists()
+
+
+@pytest.mark.episode
+def test_a_full_disk_while_saving_is_one_line_and_leaves_no_partial_file(tmp_path, capsys, monkeypatch):
+    """The log's write fails half-way with ENOSPC: one line, exit 1, and no partial
+    log.npz, temporary file or metrics.json saying the run finished."""
+    from octarm_mj.plant.mujoco import log as mjlog
+
+    def full(log, path, **kw):
+        with open(path, "wb") as f:
+            f.write(b"PK\x03\x04 half a zip")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(mjlog, "save_log", full)
+    out = tmp_path / "t"
+    assert run_main([*TIP, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left on device" in err and str(out) in err, err
+    left = set(os.listdir(out))
+    assert "log.npz" not in left and not [n for n in left if ".tmp-" in n], left
+    if "metrics.json" in left:
+        assert json.loads((out / "metrics.json").read_text())["status"] == "running"
