@@ -1,8 +1,10 @@
 """octarm_mj: the 3-section planar OctArm in MuJoCo, its analytic model and the
 task-space controller of Kapadia & Walker."""
 
-# First: the offscreen GL backend is chosen before mujoco is imported (octarm_mj.util.gl).
+# First: the offscreen GL backend is chosen before mujoco is imported (octarm_mj.util.gl),
+# and a numba cache folder where none could be written (octarm_mj.util.cache).
 from octarm_mj.util.gl import INVALID_MUJOCO_GL  # noqa: I001
+from octarm_mj.util import cache as _cache  # noqa: F401
 
 
 # Everything else loads on first use (``octarm_mj.TaskSpaceController`` imports the
