@@ -10,6 +10,7 @@ import os, signal, subprocess, sys
 from octarm_mj.util.interrupt import interruptible, last_signal, sigint_ignored
 
 reached = []
+before = signal.getsignal(2)
 try:
     with interruptible():
         with sigint_ignored():
@@ -23,7 +24,7 @@ try:
         reached.append("after")
 except KeyboardInterrupt:
     blocked = signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())
-    print("interrupted", reached, last_signal(), blocked, signal.getsignal(2) is signal.default_int_handler)
+    print("interrupted", reached, last_signal(), blocked, signal.getsignal(2) is before)
 """
 
 
