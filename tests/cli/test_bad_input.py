@@ -67,6 +67,7 @@ RUN: list[tuple[str, list[str], list[str]]] = [
     ("object-and-radius", ["--object", "0.5,0.1,0.04", "--cylinder-radius", "0.03"], ["--cylinder-radius"]),
     ("friction-huge", ["--cylinder-friction", "1e9", "--no-video"], ["friction", "1e+09"]),
     ("mass-tiny", ["--cylinder-mass", "1e-9", "--no-video"], ["mass", "1e-09"]),
+    ("mass-huge", ["--cylinder-mass", "1e6", "--no-video"], ["mass", "1e+06"]),
     ("goal-without-carry", ["--goal", "0.5,0.1", "--no-video"], ["goal_x", "grasp"]),
     (
         "goal-too-close",
@@ -113,6 +114,8 @@ TOML: list[tuple[str, str, list[str]]] = [
         ["axial_damping", "0.1"],
     ),
     ("toml-cylinder-dx", 'scenario = "grasp"\ncylinder_dx = 0.5\n', ["cylinder_dx"]),
+    ("toml-plant-mass-scalar", "[plant]\nmass = 1.0\n", ["plant.arm", "list of numbers"]),
+    ("toml-binary", "\x00\xff\x89PNG garbage \x01", ["c.toml", "not valid TOML"]),
 ]
 
 # (id, argv of the sweep, strings the error line must contain); --out is added
