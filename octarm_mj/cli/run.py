@@ -143,6 +143,13 @@ def _flags(ap: argparse.ArgumentParser) -> None:
     )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument(
+        "--max-wall",
+        type=number("--max-wall", minimum=0),
+        default=None,
+        metavar="S",
+        help="end the simulation after S seconds of wall time (status timeout; its log is kept)",
+    )
 
 
 def config_from_args(args: Any):
@@ -292,12 +299,13 @@ def _prepare(ap: Parser, args: Any) -> tuple[Any, str, list[str]]:
 def _run(ap: Any, args: Any, cfg: Any, out: str) -> int:
     """Run the configured episode into the prepared ``out``; returns the exit code."""
     from octarm_mj.scenarios.base import CHUNK_GLOB, run_episode, write_metrics
-    from octarm_mj.util.interrupt import exit_code, interruptible, last_signal
+    from octarm_mj.util.interrupt import exit_code, interruptible, last_signal, wall_limit
 
     try:
         with interruptible():
             _precompile(cfg, say=not args.quiet)
-            m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
+            with wall_limit(args.max_wall):
+                m = run_episode(cfg, out=out, video=not args.no_video, progress=not args.quiet)
     except KeyboardInterrupt:
         # Interrupted outside the simulation loop (start-up, compilation): nothing was
         # simulated, or the loop's checkpoint chunks hold what was.

@@ -37,6 +37,7 @@ from octarm_mj.model.dynamics import GAUSS_NODES, GAUSS_WEIGHTS, model_terms
 from octarm_mj.model.kinematics import pose
 from octarm_mj.model.params import ArmParams
 from octarm_mj.plant.common import awgn, save_log, warm_up
+from octarm_mj.util.interrupt import past_wall_limit
 from octarm_mj.util.validation import check_q, check_qd
 
 __all__ = ["SimLog", "simulate", "rk4_step"]
@@ -204,6 +205,14 @@ def simulate(
                 break
             if bar is not None:
                 bar.update(1)
+            limit = past_wall_limit()
+            if limit is not None:
+                status, message, last = (
+                    "timeout",
+                    f"t={t + dt:.4f} s: the wall-time limit of {limit:g} s was reached",
+                    k,
+                )
+                break
     except KeyboardInterrupt:
         status, last = "interrupted", max(k - 1, -1)
         message = f"t={k * dt:.4f} s: interrupted"

@@ -17,7 +17,10 @@ import sys
 import threading
 from collections.abc import Iterator
 
-__all__ = ["interruptible", "last_signal", "exit_code", "sigint_ignored", "signals_held", "quiet_exit"]
+__all__ = [
+    "interruptible", "last_signal", "exit_code", "sigint_ignored", "signals_held", "quiet_exit", "wall_limit",
+    "past_wall_limit",
+]  # fmt: skip
 
 _last: list[int] = []
 
@@ -116,3 +119,32 @@ def quiet_exit(code: int) -> None:
     command line's outcome is printed) is ignored instead of printing a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise SystemExit(code)
+
+
+_deadline: list[tuple[float, float]] = []  # (wall-clock deadline, the limit [s])
+
+
+@contextlib.contextmanager
+def wall_limit(seconds: float | None) -> Iterator[None]:
+    """Within the block, the simulation loops end once ``seconds`` [s] of wall time have
+    passed (:func:`past_wall_limit`; None: no limit), keeping everything logged so far."""
+    if seconds is None:
+        yield
+        return
+    import time
+
+    _deadline.append((time.perf_counter() + float(seconds), float(seconds)))
+    try:
+        yield
+    finally:
+        _deadline.pop()
+
+
+def past_wall_limit() -> float | None:
+    """The limit [s] of the innermost :func:`wall_limit` if its time is up, else None."""
+    if not _deadline:
+        return None
+    import time
+
+    end, seconds = _deadline[-1]
+    return seconds if time.perf_counter() > end else None

@@ -191,3 +191,22 @@ def test_a_full_disk_while_saving_is_one_line_and_leaves_no_partial_file(tmp_pat
     assert "log.npz" not in left and not [n for n in left if ".tmp-" in n], left
     if "metrics.json" in left:
         assert json.loads((out / "metrics.json").read_text())["status"] == "running"
+
+
+@pytest.mark.episode
+@pytest.mark.parametrize("scenario", ["tip", "paper"])
+def test_a_wall_time_limit_ends_the_simulation_and_keeps_its_log(tmp_path, scenario):
+    """--max-wall S: the MuJoCo loop and the analytic plant's end after S s of wall time
+    with status "timeout" (a failure, exit 1), keeping every row logged so far."""
+    import numpy as np
+
+    out = tmp_path / scenario
+    assert (
+        run_main(["--scenario", scenario, "--max-wall", "0.3", "--quiet", "--no-video", "--out", str(out)])
+        == 1
+    )
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "timeout" and m["reason"] == "timeout" and m["success"] is False
+    log = np.load(out / "log.npz")
+    t = log["time"] if "time" in log.files else log["t"]
+    assert str(log["status"]) == "timeout" and 0.0 < t[-1] < 19.0

@@ -35,6 +35,7 @@ from octarm_mj.plant.mujoco.hardware import arm_index, estimate, material_pose, 
 from octarm_mj.plant.mujoco.log import MjLog, log_arrays, mujoco_warnings, step_trouble
 from octarm_mj.plant.mujoco.plant_io import PlantIO
 from octarm_mj.plant.mujoco.stretches import DONE, MEASURE_ERROR, NON_FINITE_STATE, RAISED, WARNING, Blocks
+from octarm_mj.util.interrupt import past_wall_limit
 
 __all__ = ["MjLog", "run_mujoco", "mujoco_warnings"]
 
@@ -104,6 +105,11 @@ def run_mujoco(
     mujoco.set_mju_user_warning(run.texts.append)
     try:
         while run.k <= run.n:
+            limit = past_wall_limit()
+            if limit is not None:
+                t = float(run.data.time)
+                run.end("timeout", f"t={t:.4f} s: the wall-time limit of {limit:g} s was reached", run.k - 1)
+                break
             verdict = run.stretch()
             if verdict == _STOP:
                 break
