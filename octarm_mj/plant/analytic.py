@@ -135,6 +135,20 @@ _FIELDS6 = ("q", "qd", "q_meas", "qd_meas", "tau", "e_N")
 _FIELDS3 = ("x", "x_dot", "x_d", "e", "e_true", "x_tip", "x_mid")
 
 
+def _end_of_step(
+    q: np.ndarray, qd: np.ndarray, lim: tuple[np.ndarray, np.ndarray, np.ndarray], t_next: float
+) -> tuple[str, str] | None:
+    """Why the run ends after the step to t_next [s]: (status, message) for a state out of
+    the plant's range (diverged) or the wall-time limit (timeout), else None."""
+    why = _out_of_range(q, qd, *lim, t_next)
+    if why is not None:
+        return "diverged", why
+    limit = past_wall_limit()
+    if limit is not None:
+        return "timeout", f"t={t_next:.4f} s: the wall-time limit of {limit:g} s was reached"
+    return None
+
+
 def simulate(
     plant: ArmParams,
     controller: TaskSpaceController,
@@ -199,20 +213,12 @@ def simulate(
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
                 status, message, last = "diverged", f"t={t:.4f} s: {exc}", k
                 break
-            why = _out_of_range(q, qd, *lim, t + dt)
-            if why is not None:
-                status, message, last = "diverged", why, k
+            end = _end_of_step(q, qd, lim, t + dt)
+            if end is not None:
+                (status, message), last = end, k
                 break
             if bar is not None:
                 bar.update(1)
-            limit = past_wall_limit()
-            if limit is not None:
-                status, message, last = (
-                    "timeout",
-                    f"t={t + dt:.4f} s: the wall-time limit of {limit:g} s was reached",
-                    k,
-                )
-                break
     except KeyboardInterrupt:
         status, last = "interrupted", max(k - 1, -1)
         message = f"t={k * dt:.4f} s: interrupted"
