@@ -73,6 +73,13 @@ def build_parser() -> Parser:
     ap.add_argument(
         "--overwrite", action="store_true", help="replace the results a finished sweep left in --out"
     )
+    ap.add_argument(
+        "--max-wall",
+        type=number("--max-wall", minimum=0),
+        default=None,
+        metavar="S",
+        help="end an episode's simulation after S seconds of wall time (its row: reason timeout)",
+    )
     return ap
 
 
@@ -107,7 +114,7 @@ def _main(ap: Parser, a: Any) -> int:
             eps = _episodes(ap, a)
             path = run_sweep(
                 eps, out, scheduler=a.scheduler, workers=a.workers, resume=a.resume,
-                overwrite=a.overwrite, design=_design(a),
+                overwrite=a.overwrite, design=_design(a), max_wall=a.max_wall,
             )  # fmt: skip
             if last_signal() is not None:
                 raise KeyboardInterrupt
@@ -154,7 +161,7 @@ def _design(a: Any) -> dict[str, Any]:
     """What defines the sweep's episodes (its manifest)."""
     return {
         "scenario": a.scenario, "samples": a.samples, "seed": a.seed, "design": a.design,
-        "segments": a.segments, "duration": a.duration, "ranges": DESIGNS[a.design],
+        "segments": a.segments, "duration": a.duration, "ranges": DESIGNS[a.design], "max_wall": a.max_wall,
     }  # fmt: skip
 
 

@@ -21,13 +21,16 @@ __all__ = ["SCHEDULER_TIMEOUT_S", "episode_row", "run_sweep"]
 SCHEDULER_TIMEOUT_S = 5.0  # [s] to reach a --scheduler before giving up
 
 
-def episode_row(ep: dict[str, Any]) -> dict[str, Any]:
-    """Run one drawn episode and return its results row (never raises)."""
+def episode_row(ep: dict[str, Any], max_wall: float | None = None) -> dict[str, Any]:
+    """Run one drawn episode and return its results row (never raises); ``max_wall``
+    [s]: its simulation ends with status timeout after that much wall time."""
     from octarm_mj.scenarios.base import run_episode
+    from octarm_mj.util.interrupt import wall_limit
 
     t0 = time.perf_counter()
     try:
-        m = run_episode(ep["config"])
+        with wall_limit(max_wall):
+            m = run_episode(ep["config"])
     except Exception as exc:  # noqa: BLE001 - a crash is a result too
         m = {"success": False, "reason": "crashed", "status": f"crashed: {type(exc).__name__}: {exc}"}
     row: dict[str, Any] = {"episode": ep["episode"], **ep["knobs"]}
@@ -53,13 +56,15 @@ def run_sweep(
     overwrite: bool = False,
     progress: bool = True,
     design: dict[str, Any] | None = None,
+    max_wall: float | None = None,
 ) -> str:
     """Run the episodes on Dask, appending rows to ``out/results.csv``; returns its path.
 
     The folder's safety (lock, manifest, refusals, atomic rows) is
     :class:`~octarm_mj.sweep.store.ResultsStore`'s; ``design`` is what its manifest
-    records (default: the episodes themselves). Raises SweepError for a sweep that must
-    not start, before any episode runs.
+    records (default: the episodes themselves); ``max_wall`` [s] bounds each episode's
+    simulation in wall time (:func:`episode_row`). Raises SweepError for a sweep that
+    must not start, before any episode runs.
     """
     from distributed import Client, as_completed
 
@@ -90,7 +95,9 @@ def run_sweep(
             cluster, client = start_local_cluster(workers or os.cpu_count() or 1)
         t0 = time.perf_counter()
         futures = [
-            client.submit(episode_row, e, key=f"episode-{e['episode']}-{time.time_ns()}", pure=False)
+            client.submit(
+                episode_row, e, max_wall, key=f"episode-{e['episode']}-{time.time_ns()}", pure=False
+            )
             for e in todo
         ]
         for i, fut in enumerate(as_completed(futures), 1):

@@ -186,3 +186,18 @@ def test_a_sweep_whose_every_episode_crashed_exits_1(tmp_path, capsys, monkeypat
     assert main([*TIP, "--out", str(tmp_path / "s")]) == 1
     err = capsys.readouterr().err
     assert "every episode crashed" in err and err.count("\n") == 1
+
+
+@pytest.mark.episode
+def test_max_wall_ends_each_episode_and_is_part_of_the_design(tmp_path, capsys):
+    """--max-wall S: each episode's simulation ends after S s of wall time (its row's
+    reason: timeout); resuming with another limit is refused, as any other design change."""
+    import csv
+
+    out = str(tmp_path / "s")
+    argv = ["--scenario", "tip", "--samples", "2", "--duration", "20", "--workers", "1", "--out", out]
+    assert main([*argv, "--max-wall", "0.2"]) == 0
+    with open(os.path.join(out, "results.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["reason"] for r in rows] == ["timeout", "timeout"], [r["reason"] for r in rows]
+    assert "max_wall" in refused(main, [*argv, "--resume", "--max-wall", "5"], capsys)
