@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pytest
+from _states import random_qd, regular_q
 from scipy.linalg import expm
 
 from octarm_mj.control.controller import ControllerState, Gains, TaskSpaceController, pinv_terms
@@ -35,19 +36,6 @@ SIG0, LAM = 0.02, 0.05  # controller defaults: DLS threshold and maximum damping
 # A configuration that reaches the paper's x_d(0) = (0.7494, 0.124, 0) with the tip
 # (octarm_mj.paper.nominal_posture, rounded; only needs to be a regular, in-range posture).
 Q_REF = np.array([0.2772, 0.2428, 0.2422, 0.9421, -0.1067, -0.9712])
-
-
-def random_q(rng, u: float = 3.0, smin: float = 0.05) -> np.ndarray:
-    """Random q inside the limits with sigma_min(J(q, u)) > smin (away from DLS)."""
-    while True:
-        q = rng.uniform(LO, HI)
-        if np.linalg.svd(jacobian(q, u), compute_uv=False)[-1] > smin:
-            return q
-
-
-def random_qd(rng) -> np.ndarray:
-    """Rates typical of the arm: ~0.1 m/s extension, ~5 (1/m)/s bending."""
-    return np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 5.0, 3)]
 
 
 def small(a, ref) -> float:
@@ -87,7 +75,7 @@ def _pinv(q, qd, u=3.0):
 def test_pinv_properties_28_to_30(u):
     rng = np.random.default_rng(11 + int(10 * u))
     for _ in range(20):
-        q = random_q(rng, u)
+        q = regular_q(rng, u)
         J, _, (Jp, _, smin, lam2) = _pinv(q, random_qd(rng), u)
         I3, I6 = np.eye(3), np.eye(6)
         # Returned sigma is sigma_min(J); above the threshold no damping is applied.
@@ -117,7 +105,7 @@ def test_pinv_properties_28_to_30(u):
 def test_pinv_dot_matches_finite_difference(u):
     rng = np.random.default_rng(21 + int(10 * u))
     for _ in range(10):
-        q = random_q(rng, u)
+        q = regular_q(rng, u)
         qd = random_qd(rng)
         _, _, (_, Jpd, _, _) = _pinv(q, qd, u)
 
@@ -137,7 +125,7 @@ def test_pinv_dot_identity_and_projector():
     rng = np.random.default_rng(31)
     for _ in range(20):
         u = float(rng.choice([3.0, 2.5, 2.2]))
-        q = random_q(rng, u)
+        q = regular_q(rng, u)
         J, Jd, (Jp, Jpd, _, _) = _pinv(q, random_qd(rng), u)
         Pn = np.eye(6) - Jp @ J
         lhs = Jp @ Jd @ Jp + Jpd
@@ -221,7 +209,7 @@ def test_controller_flags_singular_steps_and_stays_finite():
 def test_controller_dls_threshold():
     """A threshold above sigma_min(J) switches the same regular state to DLS."""
     rng = np.random.default_rng(51)
-    q = random_q(rng, 3.0, smin=0.1)
+    q = regular_q(rng, 3.0, smin=0.1)
     sv = np.linalg.svd(jacobian(q, 3.0), compute_uv=False)[-1]
     traj = HoldPose(tuple(pose(q, 3.0)))
     lo = TaskSpaceController(P, Gains(), traj, sigma_min=0.5 * sv)
@@ -251,7 +239,7 @@ def test_closed_loop_acceleration_decomposition(params, u, comp_d, comp_g):
     J+ Jdot J+ + d/dt J+ = P Jdot^T (J J^T)^-1)."""
     rng = np.random.default_rng(61 + int(10 * u) + 7 * comp_d)
     for _ in range(10):
-        q = random_q(rng, u)
+        q = regular_q(rng, u)
         qd = random_qd(rng)
         kp = rng.uniform(10, 300, 3)
         kv = rng.uniform(0, 40, 3)
@@ -299,7 +287,7 @@ def test_closed_loop_acceleration_decomposition(params, u, comp_d, comp_g):
 def test_gravity_and_damping_compensation_terms():
     """compensate_gravity / compensate_damping add exactly G(q) and D(q) qd to eq. (10)."""
     rng = np.random.default_rng(71)
-    q, qd = random_q(rng), random_qd(rng)
+    q, qd = regular_q(rng), random_qd(rng)
     traj = FixedTrajectory(pose(q) + 0.01, [0.01, 0.0, 0.1], [0.0, 0.1, 0.0])
     torques = {}
     for cg in (False, True):
@@ -318,7 +306,7 @@ def test_mismatched_damping_breaks_the_task_loop():
     """Sanity check of the previous test's sensitivity: without compensation of a damped
     plant, eq. (16) no longer holds (by far more than the 1e-9 tolerance)."""
     rng = np.random.default_rng(81)
-    q, qd = random_q(rng), random_qd(rng)
+    q, qd = regular_q(rng), random_qd(rng)
     xd = pose(q) + 0.01
     ctrl = TaskSpaceController(
         P, Gains(), FixedTrajectory(xd, np.zeros(3), np.zeros(3)), compensate_damping=False
@@ -618,7 +606,7 @@ def test_defaults_and_state_before_first_call():
 # =========================================================================== task point
 def test_set_task_point_switches_pose():
     rng = np.random.default_rng(91)
-    q, qd = random_q(rng, 2.5), random_qd(rng)
+    q, qd = regular_q(rng, 2.5), random_qd(rng)
     c = TaskSpaceController(P, Gains(), HoldPose(tuple(pose(q, 3.0))), u=3.0)
     tau3 = c.torque(0.0, q, qd)
     assert np.allclose(c.state.x, pose(q, 3.0), rtol=0, atol=1e-14)  # same kernel: round-off
@@ -650,13 +638,13 @@ def test_lookahead_evaluates_law_at_predicted_state():
     sub = WeightedSubtask(traj, 3.0, Q_REF, gain=1.0)
     look = TaskSpaceController(P, Gains(), traj, sub, lookahead=h)
     plain = TaskSpaceController(P, Gains(), traj, sub)
-    q0, qd0 = random_q(rng), random_qd(rng)
+    q0, qd0 = regular_q(rng), random_qd(rng)
     tau0 = look.torque(0.1, q0, qd0)
     assert np.array_equal(tau0, plain.torque(0.1, q0, qd0))  # 1st call: no prediction
     assert look.state.t == 0.1
     # with the exact model, the commanded acceleration is the forward dynamics of tau0
     a = forward_dynamics(P, q0, qd0, tau0, damping=True)
-    q1, qd1 = random_q(rng), random_qd(rng)
+    q1, qd1 = regular_q(rng), random_qd(rng)
     tau1 = look.torque(0.2, q1, qd1)
     ref = plain.torque(0.2 + h, q1 + h * qd1 + 0.5 * h * h * a, qd1 + h * a)
     # a carries round-off ~cond(M) eps ~1e-11 relative; through h it is invisible: 1e-9

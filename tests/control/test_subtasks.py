@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from _states import random_qd, regular_q
 from scipy.linalg import null_space
 
 from octarm_mj.control.subtasks import CurlSubtask, PostureSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
@@ -27,19 +28,6 @@ LO, HI = P.q_lower(), P.q_upper()
 # its default weights and checks W-orthogonality in this metric, so it fails if the
 # default changes.
 W_DEFAULT = np.array([100.0, 100.0, 100.0, 1.0, 1.0, 1.0])
-
-
-def random_q(rng, u: float = 3.0, smin: float = 0.05) -> np.ndarray:
-    """Random q inside the limits with sigma_min(J(q, u)) > smin (regular)."""
-    while True:
-        q = rng.uniform(LO, HI)
-        if np.linalg.svd(jacobian(q, u), compute_uv=False)[-1] > smin:
-            return q
-
-
-def random_qd(rng) -> np.ndarray:
-    """Rates typical of the arm: ~0.1 m/s extension, ~5 (1/m)/s bending."""
-    return np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 5.0, 3)]
 
 
 def fd_t(fun, t: float, h: float):
@@ -166,7 +154,7 @@ def test_posture_subtask_value_and_derivative_unclipped():
     gain = np.array([2.0, 2.0, 2.0, 0.5, 1.0, 1.5])
     sub = PostureSubtask(tuple(q_t), tuple(gain))
     for _ in range(10):
-        q, qd, a = random_q(rng), random_qd(rng), rng.normal(0, 50, 6)
+        q, qd, a = regular_q(rng), random_qd(rng), rng.normal(0, 50, 6)
         g, gd = sub(0.3, q, qd)
         assert np.allclose(g, gain * (q_t - q), atol=1e-15)
         assert np.allclose(gd, -gain * qd, atol=1e-15)
@@ -175,7 +163,7 @@ def test_posture_subtask_value_and_derivative_unclipped():
 
 def test_posture_subtask_clipped():
     rng = np.random.default_rng(202)
-    q = random_q(rng)
+    q = regular_q(rng)
     q_t = q + np.r_[0.01, -0.01, 0.0, 5.0, -5.0, 0.1]
     lim = (1.0, 1.0, 1.0, 2.0, 2.0, 2.0)
     sub = PostureSubtask(tuple(q_t), 1.0, lim)
@@ -226,7 +214,7 @@ def test_curl_direction_is_null_space(u, drive, fixed):
     free = [i for i in range(6) if d[i] == 0 and i not in fixed]
     assert sub.free.tolist() == free
     for _ in range(10):
-        q, qd = random_q(rng, u), random_qd(rng)
+        q, qd = regular_q(rng, u), random_qd(rng)
         n, nd = sub.direction(q, qd)
         J = jacobian(q, u)
         # J n = 0 up to round-off relative to |J| |n| (amplified by cond(J_F W^-1 J_F^T))
@@ -259,7 +247,7 @@ def test_curl_direction_is_null_space(u, drive, fixed):
 def test_curl_g_dot_is_total_derivative(u, drive, fixed, with_hold):
     rng = np.random.default_rng(311 + int(10 * u) + 2 * with_hold)
     for _ in range(8):
-        q, qd, a = random_q(rng, u), random_qd(rng), rng.normal(0, 50, 6)
+        q, qd, a = regular_q(rng, u), random_qd(rng), rng.normal(0, 50, 6)
         hold = None
         if with_hold:
             hold = (tuple(q + rng.normal(0, 0.01, 6)), (2.0, 2.0, 2.0, 0.0, 0.0, 0.5))
@@ -280,7 +268,7 @@ def test_curl_g_dot_is_total_derivative(u, drive, fixed, with_hold):
 
 def test_curl_rate_clipped():
     rng = np.random.default_rng(321)
-    q, qd, a = random_q(rng, 2.5), random_qd(rng), rng.normal(0, 50, 6)
+    q, qd, a = regular_q(rng, 2.5), random_qd(rng), rng.normal(0, 50, 6)
     sub = CurlSubtask(2.5, (0, 0, 0, 0, 0, 1.0), q[5] + 10.0, gain=1.0, max_rate=2.0, fixed=(2,))
     g, gd = sub(0.0, q, qd)
     n, nd = sub.direction(q, qd)
@@ -318,7 +306,7 @@ def test_curl_three_free_coordinates_is_enough():
     sub = CurlSubtask(3.0, (0, 0, 0, 0, 0, 1.0), 0.0, fixed=(0, 1))
     assert sub.free.tolist() == [2, 3, 4]
     rng = np.random.default_rng(331)
-    q = random_q(rng)
+    q = regular_q(rng)
     n, _ = sub.direction(q, random_qd(rng))
     assert np.abs(jacobian(q, 3.0) @ n).max() < 1e-10 * np.abs(n).max()
     assert n[0] == 0.0 and n[1] == 0.0
@@ -331,7 +319,7 @@ def test_weighted_subtask_resolves_task_velocity(u, with_traj):
     rng = np.random.default_rng(401 + int(10 * u) + with_traj)
     traj = PaperPath() if with_traj else None
     for _ in range(10):
-        q, qd, a = random_q(rng, u), random_qd(rng), rng.normal(0, 50, 6)
+        q, qd, a = regular_q(rng, u), random_qd(rng), rng.normal(0, 50, 6)
         q_t = q + np.r_[rng.normal(0, 0.02, 3), rng.normal(0, 1.0, 3)]
         gain = rng.uniform(0.2, 3.0, 6)
         sub = WeightedSubtask(traj, u, q_t, gain=gain)

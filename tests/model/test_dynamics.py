@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 from _fd import fd4, fd4_scalar
+from _states import random_q, random_qd
 
 from octarm_mj.model.dynamics import (
     GAUSS_NODES,
@@ -36,23 +37,6 @@ LO, HI = P0.q_lower(), P0.q_upper()
 # FD steps per coordinate: lengths enter multiplied by k (|k| <= 20) -> smaller step.
 H_Q = np.array([1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3])
 KINDS = ["random", "zero", "max", "mixed"]
-
-
-def random_q(rng, kind: str = "random") -> np.ndarray:
-    q = rng.uniform(LO, HI)
-    if kind == "zero":
-        q[3:] = 0.0
-    elif kind == "max":
-        q[:3] = HI[:3]
-        q[3:] = HI[3:] * rng.choice([-1.0, 1.0], size=3)
-    elif kind == "mixed":
-        q[3 + rng.integers(3)] = 0.0
-    return q
-
-
-def random_qd(rng) -> np.ndarray:
-    """Rates typical of the arm: ~0.1 m/s extension, ~5 (1/m)/s bending."""
-    return np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 5.0, 3)]
 
 
 def norm_mat(A: np.ndarray, M: np.ndarray) -> np.ndarray:

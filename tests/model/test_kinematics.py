@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from _fd import fd4, fd4_scalar
+from _states import random_q
 from scipy.integrate import solve_ivp
 
 from octarm_mj.model.kinematics import backbone, jacobian, jacobian_dot, pose, pose_jacobian
@@ -18,21 +19,6 @@ LO, HI = P.q_lower(), P.q_upper()
 # smaller step keeps the 4th-order truncation error (~h^4 |k|^5 / 30) below 1e-11.
 H_Q = np.array([1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3])
 U_LIST = [0.0, 0.37, 1.0, 1.5, 2.0, 2.5, 2.93, 3.0]
-
-
-def random_q(rng, kind: str = "random") -> np.ndarray:
-    """Random configuration inside the default limits; `kind` overrides the curvatures."""
-    q = rng.uniform(LO, HI)
-    if kind == "zero":
-        q[3:] = 0.0
-    elif kind == "tiny":
-        q[3:] = 1e-8 * rng.choice([-1.0, 1.0], size=3)
-    elif kind == "max":
-        q[:3] = HI[:3]
-        q[3:] = HI[3:] * rng.choice([-1.0, 1.0], size=3)
-    elif kind == "mixed":
-        q[3 + rng.integers(3)] = 0.0
-    return q
 
 
 def ode_pose(q: np.ndarray, u: float) -> np.ndarray:
