@@ -59,19 +59,25 @@ from scipy.optimize import least_squares
 
 from octarm_mj.model.kinematics import jacobian, pose
 from octarm_mj.model.params import ArmParams
+from octarm_mj.planning.objects import (
+    FRICTION_RANGE,
+    MASS_RANGE,
+    R_RANGE,
+    SUPPORTED,
+    TABLE_X,
+    TABLE_Y,
+    GraspObject,
+    check_supported,
+)
 from octarm_mj.planning.wrap import wrap_path
 from octarm_mj.plant.mujoco.mjcf import collision_radius
 
 __all__ = [
-    "GraspObject", "GraspPlan", "InfeasiblePlacement", "arm_radius_at", "clearance", "mid_arc_hug_radius",
-    "plan_grasp", "wrap_centre",
+    "FRICTION_RANGE", "GraspObject", "GraspPlan", "InfeasiblePlacement", "MASS_RANGE", "R_RANGE", "SUPPORTED",
+    "TABLE_X", "TABLE_Y", "arm_radius_at", "check_supported", "clearance", "mid_arc_hug_radius", "plan_grasp",
+    "wrap_centre",
 ]  # fmt: skip
 
-R_RANGE = (0.025, 0.055)  # [m] supported cylinder radii
-MASS_RANGE = (0.05, 0.30)  # [kg]
-FRICTION_RANGE = (0.3, 0.8)  # [-] with the table
-TABLE_X = (-0.15, 1.05)  # [m] the table top's extent in the world frame
-TABLE_Y = (-0.6, 0.6)
 
 GAP = 0.002  # [m] clearance of u_c from the surface in the touching configuration
 WRAP_TARGET_RAD = 4.0  # [rad] arc of the hug beyond u_c the plan sizes for (229 deg)
@@ -94,40 +100,6 @@ class InfeasiblePlacement(ValueError):
     def __init__(self, reason: str, detail: str = "") -> None:
         self.reason, self.detail = reason, detail
         super().__init__(f"{reason}: {detail}" if detail else reason)
-
-
-@dataclass(frozen=True)
-class GraspObject:
-    """A cylinder standing on the table.
-
-    Attributes: x, y: its axis [m] in the world frame (= paper X, Z; the arm's base at
-    the origin, rest direction +x). radius [m] in ``R_RANGE``, mass [kg] in
-    ``MASS_RANGE``, friction [-] with the table in ``FRICTION_RANGE``.
-    """
-
-    x: float
-    y: float
-    radius: float = 0.035
-    mass: float = 0.10
-    friction: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("x", "y", "radius", "mass", "friction"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"object {name} must be a finite number, got {v!r}")
-        for name, (lo, hi), unit in (
-            ("radius", R_RANGE, "m"),
-            ("mass", MASS_RANGE, "kg"),
-            ("friction", FRICTION_RANGE, ""),
-        ):
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ValueError(f"object {name} {v:g} {unit} is outside the supported [{lo:g}, {hi:g}]")
-        if not (TABLE_X[0] + self.radius <= self.x <= TABLE_X[1] - self.radius) or not (
-            TABLE_Y[0] + self.radius <= self.y <= TABLE_Y[1] - self.radius
-        ):
-            raise ValueError(f"object at ({self.x:g}, {self.y:g}) m is off the table")
 
 
 @dataclass(frozen=True)

@@ -244,14 +244,10 @@ class ObjectSpec:
             {"x": (True, ""), "y": (True, ""), "radius": (False, "+"), "mass": (False, "+"),
              "friction": (False, "+"), "dx": (False, ""), "dy": (False, "")},
         )  # fmt: skip
-        from octarm_mj.planning.planner import FRICTION_RANGE, MASS_RANGE
+        from octarm_mj.planning.objects import check_supported
 
-        for name, (lo, hi), unit in (("mass", MASS_RANGE, "kg"), ("friction", FRICTION_RANGE, "")):
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ValueError(
-                    f"object.{name}={v:g} {unit} is outside the supported [{lo:g}, {hi:g}]".replace(" ]", "]")
-                )
+        for name in ("mass", "friction"):  # (the radius: below; a placed object's, the planner's)
+            check_supported(name, getattr(self, name), f"object.{name}")
         lo, hi = OBJECT_RADIUS_M
         if not lo <= self.radius <= hi:
             raise ValueError(
@@ -265,7 +261,7 @@ class ObjectSpec:
                 f"puts it outside the workspace of the approach (|offset| <= {MAX_OFFSET_M} m)"
             )
         if self.placed:
-            from octarm_mj.planning.planner import GraspObject
+            from octarm_mj.planning.objects import GraspObject
 
             GraspObject(self.x, self.y, self.radius, self.mass, self.friction)  # type: ignore[arg-type]
 
