@@ -9,7 +9,7 @@ import re
 import sys
 from typing import Any, NoReturn
 
-__all__ = ["Parser", "floats_arg", "number"]
+__all__ = ["Parser", "add_max_wall", "floats_arg", "number"]
 
 
 # a negative number, or a comma list of numbers that starts with one ("-0.45,0,0.035")
@@ -73,3 +73,15 @@ def floats_arg(name: str, labels: str):
         return v
 
     return conv
+
+
+def add_max_wall(ap: argparse.ArgumentParser, what: str) -> None:
+    """The ``--max-wall S`` option: the wall-time limit [s] of ``what``
+    (:func:`octarm_mj.util.interrupt.wall_limit`)."""
+    ap.add_argument(
+        "--max-wall",
+        type=number("--max-wall", minimum=0),
+        default=None,
+        metavar="S",
+        help=f"end {what} after S seconds of wall time (status timeout; the log so far is kept)",
+    )

@@ -31,7 +31,7 @@ import os
 import sys
 from typing import Any
 
-from octarm_mj.cli.parser import Parser, floats_arg, number
+from octarm_mj.cli.parser import Parser, add_max_wall, floats_arg, number
 from octarm_mj.scenarios import get, info, names
 
 EXIT_NO_VIDEO = 3  # the run succeeded and its results are written; the video failed
@@ -143,13 +143,7 @@ def _flags(ap: argparse.ArgumentParser) -> None:
     )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    ap.add_argument(
-        "--max-wall",
-        type=number("--max-wall", minimum=0),
-        default=None,
-        metavar="S",
-        help="end the simulation after S seconds of wall time (status timeout; its log is kept)",
-    )
+    add_max_wall(ap, "the simulation")
 
 
 def config_from_args(args: Any):

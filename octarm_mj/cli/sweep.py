@@ -21,7 +21,7 @@ import os
 import sys
 from typing import Any
 
-from octarm_mj.cli.parser import Parser, number
+from octarm_mj.cli.parser import Parser, add_max_wall, number
 from octarm_mj.sweep.design import DESIGNS, MAX_SAMPLES, draw_episodes
 from octarm_mj.sweep.runner import run_sweep
 from octarm_mj.sweep.store import SweepError, count_rows
@@ -73,13 +73,7 @@ def build_parser() -> Parser:
     ap.add_argument(
         "--overwrite", action="store_true", help="replace the results a finished sweep left in --out"
     )
-    ap.add_argument(
-        "--max-wall",
-        type=number("--max-wall", minimum=0),
-        default=None,
-        metavar="S",
-        help="end an episode's simulation after S seconds of wall time (its row: reason timeout)",
-    )
+    add_max_wall(ap, "each episode's simulation")
     return ap
 
 
@@ -133,7 +127,7 @@ def _main(ap: Parser, a: Any) -> int:
         f"{s['successes']}/{s['episodes']} succeeded ({100 * s['success_rate']:.1f} %, 95 % CI "
         f"{100 * s['wilson95'][0]:.1f}-{100 * s['wilson95'][1]:.1f} %); {out}/summary.md"
     )
-    crashed = _crashed(path)
+    crashed = s["reasons"].get("crashed", 0)
     if crashed and crashed == s["episodes"]:
         print(
             f"{ap.prog}: error: every episode crashed (results.csv's status column says why)", file=sys.stderr
@@ -163,14 +157,6 @@ def _design(a: Any) -> dict[str, Any]:
         "scenario": a.scenario, "samples": a.samples, "seed": a.seed, "design": a.design,
         "segments": a.segments, "duration": a.duration, "ranges": DESIGNS[a.design], "max_wall": a.max_wall,
     }  # fmt: skip
-
-
-def _crashed(path: str) -> int:
-    """Rows of results.csv whose episode crashed."""
-    import csv
-
-    with open(path, newline="") as f:
-        return sum(1 for r in csv.DictReader(f) if r.get("reason") == "crashed")
 
 
 if __name__ == "__main__":

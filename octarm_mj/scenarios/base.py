@@ -253,12 +253,7 @@ def prepare_out(out: str, *, config_path: str | None = None) -> list[str]:
             f"--out {out!r} holds the configuration being replayed ({config_path}); choose another --out"
         )
     try:
-        os.makedirs(out, exist_ok=True)
-        probe = os.path.join(out, ".octarm_write_test")
-        with open(probe, "w") as f:
-            f.write("")
-        os.remove(probe)
-        return outputs.begin(out)
+        return outputs.begin(out)  # (creates the folder and its lock: it must be writable)
     except OSError as exc:
         raise ValueError(f"cannot write the output folder {out!r}: {exc.strerror or exc}") from None
 

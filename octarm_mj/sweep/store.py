@@ -15,6 +15,8 @@ import json
 import os
 from typing import Any
 
+from octarm_mj.util.outputs import write_json
+
 __all__ = ["ResultsStore", "SweepError", "check_results", "count_rows"]
 
 
@@ -97,10 +99,7 @@ class ResultsStore:
         if exists and overwrite and not resume:
             os.remove(self.path)
         self._repair_tail()
-        tmp = manifest_path + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump({**design, "version": _version()}, f, indent=1)
-        os.replace(tmp, manifest_path)
+        write_json(manifest_path, {**design, "version": _version()}, indent=1)
         new = not os.path.exists(self.path)
         self._created = new
         self._appended = 0

@@ -15,6 +15,7 @@ import contextlib
 import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 
 __all__ = [
@@ -131,8 +132,6 @@ def wall_limit(seconds: float | None) -> Iterator[None]:
     if seconds is None:
         yield
         return
-    import time
-
     _deadline.append((time.perf_counter() + float(seconds), float(seconds)))
     try:
         yield
@@ -144,7 +143,5 @@ def past_wall_limit() -> float | None:
     """The limit [s] of the innermost :func:`wall_limit` if its time is up, else None."""
     if not _deadline:
         return None
-    import time
-
     end, seconds = _deadline[-1]
     return seconds if time.perf_counter() > end else None

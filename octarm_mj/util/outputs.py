@@ -41,10 +41,10 @@ def atomic_path(path: str) -> Iterator[str]:
             os.remove(tmp)
 
 
-def write_json(path: str, obj: Any) -> None:
+def write_json(path: str, obj: Any, *, indent: int = 2) -> None:
     """``obj`` as JSON at ``path``, atomically (non-finite floats as ``NaN``)."""
     with atomic_path(path) as tmp, open(tmp, "w") as f:
-        json.dump(obj, f, indent=2, default=float)
+        json.dump(obj, f, indent=indent, default=float)
 
 
 def _snapshot(out: str) -> dict[str, list[int]]:

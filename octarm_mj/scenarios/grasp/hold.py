@@ -189,9 +189,10 @@ class GripTest:
     """
 
     def __init__(self, friction_limit: float, state: np.ndarray | None = None) -> None:
-        self.state = grip_state(friction_limit) if state is None else state
+        g = grip_state(friction_limit)
         if state is not None:
-            state[:] = grip_state(friction_limit)
+            state[:] = g
+        self.state = g if state is None else state
 
     @property
     def friction_limit(self) -> float:
