@@ -41,7 +41,15 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.observer import MomentumObserver, ObserverGains, observer_error, observer_kernel
+from octarm_mj.control.observer import (
+    MomentumObserver,
+    ObserverGains,
+    observer_error,
+    observer_kernel,
+    observer_slots,
+)  # fmt: skip
+from octarm_mj.model.arm import stiffness_regressor
+from octarm_mj.model.dims import PLANAR, ArmDims
 from octarm_mj.util.validation import refuse_rebinding
 
 __all__ = ["AdaptationGains", "StiffnessAdaptation"]
@@ -88,12 +96,11 @@ class AdaptationGains:
 @njit(cache=True, inline="always")
 def _adapt_step(b, q, r, w, eps, gain, frozen, lo, hi, rho):  # pragma: no cover - compiled
     """rho -= gain Y^T W r / (eps + tr(Y^T W Y)) per section, clipped to [lo, hi]."""
-    for i in range(3):
-        s, k = q[i], q[3 + i]
-        y_sc = b[2, i] * s * k * k  # Y entries: rows (s_i, k_i), columns (c_i, K_a,i)
-        y_sa = b[3, i] * (s - b[4, i])
-        y_kc = b[2, i] * s * s * k
-        num0 = w[0] * y_sc * r[i] + w[1] * y_kc * r[3 + i]  # Y^T W r
+    nsec = rho.shape[1]
+    for i in range(nsec):
+        # Y entries: rows (s_i, k_i), columns (c_i, K_a,i)
+        y_sc, y_sa, y_kc = stiffness_regressor(b, q, i)
+        num0 = w[0] * y_sc * r[i] + w[1] * y_kc * r[nsec + i]  # Y^T W r
         num1 = w[0] * y_sa * r[i]
         den = eps + w[0] * (y_sc * y_sc + y_sa * y_sa) + w[1] * y_kc * y_kc  # tr(Y^T W Y)
         for row, num in ((0, num0), (1, num1)):
@@ -103,11 +110,12 @@ def _adapt_step(b, q, r, w, eps, gain, frozen, lo, hi, rho):  # pragma: no cover
 
 @njit(cache=True)
 def adapted_arrays_kernel(base, rho, out):  # pragma: no cover - compiled
-    """The packed model arrays (8, 3) with the stiffness estimate rho (2, 3) into out."""
+    """The packed model arrays (8, sections) with the stiffness estimate rho (2, sections)
+    into out."""
     for r in range(base.shape[0]):
-        for c in range(3):
+        for c in range(base.shape[1]):
             out[r, c] = base[r, c]
-    for c in range(3):
+    for c in range(base.shape[1]):
         out[2, c] *= rho[0, c]
         out[3, c] *= rho[1, c]
 
@@ -115,35 +123,38 @@ def adapted_arrays_kernel(base, rho, out):  # pragma: no cover - compiled
 @njit(cache=True)
 def adaptation_kernel(base, ap, s, rho, frozen, op, os, t, q, obs):  # pragma: no cover - compiled
     """StiffnessAdaptation.update: ap = [w (2), eps, rate, lo, hi]; s = [t of the last
-    update (NaN: none)]; rho, frozen (2, 3); op, os its observer's (observer_kernel).
-    Returns the observer's status (0: fine)."""
-    status = observer_kernel(op, os, t, obs[0:6], obs[6:12], obs[12:18])
+    update (NaN: none)]; rho, frozen (2, sections); op, os its observer's
+    (observer_kernel); q (n,), obs (3 n,). Returns the observer's status (0: fine)."""
+    n = q.shape[0]
+    status = observer_kernel(op, os, t, obs[0:n], obs[n : 2 * n], obs[2 * n : 3 * n])
     if status:
         return status
     dt = 0.0 if s[0] != s[0] else t - s[0]
     s[0] = t
     if dt <= 0.0 or frozen.all():
         return 0
-    _adapt_step(base, q, os[26:32], ap[0:2], ap[2], dt * ap[3], frozen, ap[4], ap[5], rho)
+    r = observer_slots(n)[6]
+    _adapt_step(base, q, os[r : r + n], ap[0:2], ap[2], dt * ap[3], frozen, ap[4], ap[5], rho)
     return 0
 
 
 class StiffnessAdaptation:
-    """Estimate rho_hat (2, 3): rows (EI/L0, K_a) relative to the model, per section.
+    """Estimate rho_hat (2, sections): rows (EI/L0, K_a) relative to the model, per section.
 
     Args:
-        model_arrays: the controller model's packed (8, 3) arrays (``ArmParams.arrays``).
+        model_arrays: the controller model's packed (8, sections) arrays (``ArmParams.arrays``).
         gains: :class:`AdaptationGains`.
+        dims: the arm's dimensions.
     """
 
-    def __init__(self, model_arrays: np.ndarray, gains: AdaptationGains) -> None:
+    def __init__(self, model_arrays: np.ndarray, gains: AdaptationGains, dims: ArmDims = PLANAR) -> None:
         if not isinstance(gains, AdaptationGains):
             raise ValueError(f"gains must be an AdaptationGains, got {type(gains).__name__}")
         self.gains = gains
         self._base = np.array(model_arrays, float)
-        self.observer = MomentumObserver(ObserverGains(gains.observer_gain, None))
-        self.rho = np.full((2, 3), gains.prior)
-        self.frozen = np.zeros((2, 3), dtype=bool)  # (2, 3): rows (EI/L0, K_a), per section
+        self.observer = MomentumObserver(ObserverGains(gains.observer_gain, None), dims)
+        self.rho = np.full((2, dims.sections), gains.prior)
+        self.frozen = np.zeros((2, dims.sections), dtype=bool)  # rows (EI/L0, K_a), per section
         w = [1.0 / gains.force_scale[0] ** 2, 1.0 / gains.force_scale[1] ** 2]
         self.params = np.array(w + [gains.eps, gains.rate, gains.lo, gains.hi], float)
         self.state = np.full(1, np.nan)  # [t of the last update]
@@ -155,13 +166,13 @@ class StiffnessAdaptation:
         object.__setattr__(self, name, value)
 
     def arrays(self) -> np.ndarray:
-        """The model's packed arrays with the current stiffness estimate (8, 3)."""
+        """The model's packed arrays with the current stiffness estimate (8, sections)."""
         a = np.empty_like(self._base)
         adapted_arrays_kernel(self._base, self.rho, a)
         return a
 
     def update(self, t: float, q: np.ndarray, obs: np.ndarray) -> None:
-        """One step with the measured q (6,) and the law's observer inputs obs (18,)
+        """One step with the measured q (n,) and the law's observer inputs obs (3 n,)
         (momentum, h, scale), computed with :meth:`arrays`."""
         ob = self.observer
         status = adaptation_kernel(
@@ -172,11 +183,11 @@ class StiffnessAdaptation:
             raise ValueError(observer_error(ob.state, ob.params, t, status))
 
     def start_from(self, rho: np.ndarray) -> None:
-        """Continue from the estimate ``rho`` (2, 3) (e.g. a calibration's,
+        """Continue from the estimate ``rho`` (2, sections) (e.g. a calibration's,
         :mod:`octarm_mj.scenarios.calibration`), clipped to [lo, hi]."""
         r = np.asarray(rho, float)
-        if r.shape != (2, 3) or not np.all(np.isfinite(r)):
-            raise ValueError(f"rho must be a finite (2, 3) array, got {rho!r}")
+        if r.shape != self.rho.shape or not np.all(np.isfinite(r)):
+            raise ValueError(f"rho must be a finite {self.rho.shape} array, got {rho!r}")
         self.rho[:] = np.clip(r, self.gains.lo, self.gains.hi)
 
     def freeze(self, *, keep: tuple[tuple[int, int], ...] = ()) -> None:
@@ -187,5 +198,5 @@ class StiffnessAdaptation:
             self.frozen[r, i] = False
 
     def applied(self, tau: np.ndarray) -> None:
-        """The generalized force applied during the coming period (6,)."""
+        """The generalized force applied during the coming period (n,)."""
         self.observer.applied(tau)

@@ -17,18 +17,12 @@ from octarm_mj.control.adaptation import AdaptationGains, StiffnessAdaptation
 from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, FusedPlan, status_message
 from octarm_mj.control.gains import Gains
 from octarm_mj.control.integral import TaskIntegral
-from octarm_mj.control.law import (
-    INFO_E,
-    INFO_EN,
-    INFO_LAMBDA2,
-    INFO_SIGMA,
-    INFO_SIZE,
-    INFO_X,
-    pinv_terms,
-)  # fmt: skip
+from octarm_mj.control.law import pinv_terms, slots_of
 from octarm_mj.control.observer import MomentumObserver, ObserverGains
-from octarm_mj.control.subtasks import ZeroSubtask
+from octarm_mj.control.subtasks import ZeroSubtask, subtask_dims
+from octarm_mj.control.trajectory import trajectory_dims
 from octarm_mj.control.vent import SectionVent
+from octarm_mj.model.dims import PLANAR
 from octarm_mj.model.kinematics import split_u
 from octarm_mj.model.params import ArmParams
 from octarm_mj.util.validation import check_u, check_vec
@@ -49,11 +43,11 @@ class ControllerState:
     """What the controller computed at its last call (for logging)."""
 
     t: float = float("nan")
-    x: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    x_dot: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    x_d: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    e: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    e_N: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+    x: np.ndarray = field(default_factory=lambda: np.full(PLANAR.n_task, np.nan))
+    x_dot: np.ndarray = field(default_factory=lambda: np.full(PLANAR.n_task, np.nan))
+    x_d: np.ndarray = field(default_factory=lambda: np.full(PLANAR.n_task, np.nan))
+    e: np.ndarray = field(default_factory=lambda: np.full(PLANAR.n_task, np.nan))
+    e_N: np.ndarray = field(default_factory=lambda: np.full(PLANAR.n_q, np.nan))
     sigma_min: float = float("nan")
     singular: bool = False
     u: float = 3.0
@@ -114,6 +108,8 @@ class TaskSpaceController:
         if not (math.isfinite(lambda_max) and lambda_max > 0):
             raise ValueError(f"lambda_max must be > 0, got {lambda_max!r}")
         self.params = params
+        self.dims = dims = params.dims
+        self._slots = slots_of(dims.n_task, dims.n_q)
         self.set_gains(gains)  # validates; sets gains, _kp, _kv, _kn, integral (off)
         self.trajectory: Trajectory = trajectory
         self.subtask: Subtask = subtask if subtask is not None else ZeroSubtask()
@@ -128,21 +124,22 @@ class TaskSpaceController:
             raise ValueError(f"observer must be an ObserverGains or None, got {type(observer).__name__}")
         if observer is not None and self.lookahead > 0:
             raise ValueError("the disturbance observer needs lookahead = 0")
-        self.observer = MomentumObserver(observer) if observer is not None and observer.active else None
-        self._obs = np.zeros(18)
+        self.observer = MomentumObserver(observer, dims) if observer is not None and observer.active else None
+        self._obs = np.zeros(3 * dims.n_q)
         if adaptation is not None and not isinstance(adaptation, AdaptationGains):
             raise ValueError(
                 f"adaptation must be an AdaptationGains or None, got {type(adaptation).__name__}"
             )
         if adaptation is not None and self.lookahead > 0:
             raise ValueError("the stiffness adaptation needs lookahead = 0")
-        self.adaptation = StiffnessAdaptation(params.arrays, adaptation) if adaptation is not None else None
-        self._tau = np.zeros(6)
-        self._info = np.zeros(INFO_SIZE)
-        self._qdd_cmd = np.zeros(6)
+        self.adaptation = (
+            StiffnessAdaptation(params.arrays, adaptation, dims) if adaptation is not None else None
+        )
+        self._tau = np.zeros(dims.n_q)
+        self._info = np.zeros(self._slots.size)
+        self._qdd_cmd = np.zeros(dims.n_q)
         self.n_singular = 0
         self.n_calls = 0
-        self.state = ControllerState()
         self._vent: SectionVent | None = None
         self.compiled = True  # run torque() as one compiled call where the components allow
         self.used_compiled = False  # whether the last torque() call did
@@ -150,12 +147,17 @@ class TaskSpaceController:
         self._plan_objs: tuple = ()
         self._fused: FusedPlan | None = None
         self._w: np.ndarray | None = None  # the task inverse's metric W (None: J+)
-        self._winv = np.ones(6)
+        self._winv = np.ones(dims.n_q)
+        m = dims.n_task
+        self.state = ControllerState(
+            x=np.full(m, np.nan), x_dot=np.full(m, np.nan), x_d=np.full(m, np.nan), e=np.full(m, np.nan),
+            e_N=np.full(dims.n_q, np.nan),
+        )  # fmt: skip
         self.set_task_point(u)
 
     @property
     def task_weights(self) -> np.ndarray | None:
-        """The metric W (6,) of the task inverse, or None: the Euclidean J+ of eq. (27)."""
+        """The metric W (n,) of the task inverse, or None: the Euclidean J+ of eq. (27)."""
         return None if self._w is None else self._w.copy()
 
     def set_task_weights(self, weights: Any | None) -> None:
@@ -172,9 +174,9 @@ class TaskSpaceController:
         ``sigma_min`` compares with the smallest singular value of J W^-1/2."""
         if weights is None:
             self._w = None
-            self._winv = np.ones(6)
+            self._winv = np.ones(self.dims.n_q)
             return
-        w = check_vec(weights, 6, "task weights")
+        w = check_vec(weights, self.dims.n_q, "task weights")
         if np.any(w <= 0):
             raise ValueError(f"task weights must be > 0, got {w.tolist()}")
         self._w = w.copy()
@@ -185,6 +187,7 @@ class TaskSpaceController:
         :meth:`set_integral` is removed (set it again for the new gains)."""
         if not isinstance(gains, Gains):
             raise ValueError(f"gains must be a Gains, got {type(gains).__name__}")
+        gains.check_dims(self.dims)
         self.gains = gains
         self._kp = np.asarray(gains.kp)
         self._kv = np.asarray(gains.kv)
@@ -206,7 +209,9 @@ class TaskSpaceController:
         usual (its task acceleration spread over all six coordinates) and the section's
         two forces are then overwritten, so its motion is a disturbance to the task point
         (which moves with it if it lies in that section). ``None`` stops venting."""
-        self._vent = None if section is None else SectionVent(section, bend_s=bend_s, axial_s=axial_s)
+        self._vent = (
+            None if section is None else SectionVent(section, bend_s=bend_s, axial_s=axial_s, dims=self.dims)
+        )
 
     @property
     def u(self) -> float:
@@ -222,7 +227,7 @@ class TaskSpaceController:
         self._sec, self._f = split_u(self._u)
 
     def torque(self, t: float, q: Any, qd: Any) -> np.ndarray:
-        """Generalized force tau (6,) [N, N, N, N m^2, N m^2, N m^2] of eq. (10).
+        """Generalized force tau (n,) [N for the lengths, N m^2 for the curvatures] of eq. (10).
 
         The step is one compiled call (:mod:`octarm_mj.control.fused`). A trajectory or
         sub-task that is not one of this package's (or, with :attr:`compiled` off, each)
@@ -230,16 +235,17 @@ class TaskSpaceController:
         values handed in; :attr:`used_compiled` says whether the whole step was compiled.
 
         Args:
-            t: time [s]. q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
+            t: time [s]. q: (n,) configuration [m, 1/m]. qd: (n,) its rate.
 
         Raises:
             ValueError: q or qd not finite / wrong shape / non-positive lengths.
         """
         qv = np.asarray(q, dtype=float)
         qdv = np.asarray(qd, dtype=float)
-        if qv.shape != (6,) or qdv.shape != (6,):
-            check_vec(q, 6, "q")
-            check_vec(qd, 6, "qd")
+        n = self.dims.n_q
+        if qv.shape != (n,) or qdv.shape != (n,):
+            check_vec(q, n, "q")
+            check_vec(qd, n, "qd")
         plan = self._plan()
         self.used_compiled = plan.compiled
         t = float(t)
@@ -265,6 +271,7 @@ class TaskSpaceController:
         )  # fmt: skip
         key = (*map(id, objs), self.compiled)
         if key != self._plan_key:
+            _check_dims(self.trajectory, self.subtask, self.dims)
             self._plan_key = key
             self._plan_objs = objs  # keeps the ids valid
             self._fused = FusedPlan.build(self, given=not self.compiled)
@@ -293,34 +300,34 @@ class TaskSpaceController:
 
     @property
     def last_torque(self) -> np.ndarray:
-        """A copy of the last step's tau (6,) [N, N m^2]."""
+        """A copy of the last step's tau (n,) [N, N m^2]."""
         return self._tau.copy()
 
     @property
     def last_step_singular(self) -> bool:
         """Whether the last step was near a singularity (damped least squares)."""
-        return bool(self._info[INFO_LAMBDA2] > 0.0)
+        return bool(self._info[self._slots.lambda2] > 0.0)
 
     def record_step(self, t: float, xd: np.ndarray, e: np.ndarray) -> None:
-        """Record one step at controller time t [s], with its desired pose xd (3,) and
-        error e (3,): the call counts and ``state`` (a caller that runs the step through
+        """Record one step at controller time t [s], with its desired pose xd (m,) and
+        error e (m,): the call counts and ``state`` (a caller that runs the step through
         :meth:`compiled_plan` itself records it here, as :meth:`torque` does)."""
-        info = self._info
-        singular = info[INFO_LAMBDA2] > 0.0
+        info, sl, m = self._info, self._slots, self.dims.n_task
+        singular = info[sl.lambda2] > 0.0
         self.n_calls += 1
         if singular:
             self.n_singular += 1
         st = self.state
         st.t = t
         # one copy, viewed per field
-        snap = np.concatenate((info[INFO_X:INFO_E], xd, e, info[INFO_EN:INFO_SIGMA]))
-        st.x, st.x_dot, st.x_d, st.e, st.e_N = snap[0:3], snap[3:6], snap[6:9], snap[9:12], snap[12:18]
-        st.sigma_min = float(info[INFO_SIGMA])
+        snap = np.concatenate((info[sl.x : sl.e], xd, e, info[sl.en : sl.sigma]))
+        st.x, st.x_dot, st.x_d, st.e, st.e_N = np.split(snap, (m, 2 * m, 3 * m, 4 * m))
+        st.sigma_min = float(info[sl.sigma])
         st.singular = bool(singular)
         st.u = self._u
 
     def applied(self, tau: Any) -> None:
-        """Tell the observer the generalized force the plant really applied (6,) [N, N m^2]
+        """Tell the observer the generalized force the plant really applied (n,) [N, N m^2]
         during the coming period (after actuator limits and delay); without this call it
         assumes the torque it commanded."""
         if self.observer is not None:
@@ -332,3 +339,17 @@ class TaskSpaceController:
     def wants_applied(self) -> bool:
         """Whether :meth:`applied` is used (an observer or an adaptation is on)."""
         return self.observer is not None or self.adaptation is not None
+
+
+def _check_dims(traj: Any, sub: Any, dims: Any) -> None:
+    """A ValueError where one of the package's trajectories or sub-tasks was built for
+    another task or joint dimension than the arm's (before the compiled step would read
+    past its arrays)."""
+    for what, (m, n) in [
+        ("trajectory", trajectory_dims(traj)),
+        *(("sub-task", d) for d in subtask_dims(sub)),
+    ]:
+        if (m is not None and m != dims.n_task) or (n is not None and n != dims.n_q):
+            raise ValueError(
+                f"the {what} is for m = {m}, n = {n}; the arm has m = {dims.n_task}, n = {dims.n_q}"
+            )

@@ -27,8 +27,8 @@ from numba import njit
 
 from octarm_mj.control.adaptation import adaptation_kernel, adapted_arrays_kernel
 from octarm_mj.control.integral import integral_update_kernel
-from octarm_mj.control.law import INFO_E, INFO_QDD, law_kernel
-from octarm_mj.control.observer import observer_error, observer_kernel
+from octarm_mj.control.law import info_slots, law_kernel
+from octarm_mj.control.observer import observer_error, observer_kernel, observer_slots
 from octarm_mj.control.subtasks import MAX_PARTS, SUB_GIVEN, SUB_NP, SUB_ZERO, subtask_kernel, subtask_spec
 from octarm_mj.control.trajectory import NO_SHIFT, TRAJ_GIVEN, TRAJ_NP, trajectory_kernel, trajectory_spec
 from octarm_mj.control.vent import vent_kernel
@@ -58,7 +58,7 @@ class ModelArrays(NamedTuple):
 
 
 class GainArrays(NamedTuple):
-    """K_p, K_v (3, 3) and K_N (6, 6) of eqs. (10)-(11)."""
+    """The diagonals of K_p, K_v (m,) and K_N (n,) of eqs. (10)-(11)."""
 
     kp: np.ndarray
     kv: np.ndarray
@@ -94,7 +94,7 @@ class ComponentArrays(NamedTuple):
 
 class AdaptationArrays(NamedTuple):
     """The stiffness identification: the model's unadapted arrays, its parameters and
-    state, the identified factors rho (2, 3), which are frozen, and its observer."""
+    state, the identified factors rho (2, sections), which are frozen, and its observer."""
 
     base: np.ndarray
     params: np.ndarray
@@ -106,10 +106,10 @@ class AdaptationArrays(NamedTuple):
 
 
 class StepOutputs(NamedTuple):
-    """What one step writes: tau (6,), info (23,), obs (18,) as the law does, xd (3, 3)
-    the trajectory, qdd_cmd (6,), e (3,) the error to the trajectory, g (2, 6) the
-    sub-task's g and g_dot. A trajectory or sub-task given by the caller (``TRAJ_GIVEN``,
-    ``SUB_GIVEN``) is read from xd or g instead."""
+    """What one step writes: tau (n,), info (:class:`~octarm_mj.control.law.InfoSlots`),
+    obs (3 n,) as the law does, xd (3, m) the trajectory, qdd_cmd (n,), e (m,) the error
+    to the trajectory, g (2, n) the sub-task's g and g_dot. A trajectory or sub-task
+    given by the caller (``TRAJ_GIVEN``, ``SUB_GIVEN``) is read from xd or g instead."""
 
     tau: np.ndarray
     info: np.ndarray
@@ -124,7 +124,7 @@ class StepArrays(NamedTuple):
     """Everything :func:`fused_kernel` reads and writes besides (t, q, qd), by component.
     ``cp`` = [lookahead h [s], predict (a previous call exists), section, fraction of the
     task point, sigma_min, lambda_max, compensate G, compensate D, integral on, observer
-    on, identification on, vent on, the task inverse's W^-1 (6,)]."""
+    on, identification on, vent on, the number of sections, the task inverse's W^-1 (n,)]."""
 
     cp: np.ndarray
     model: ModelArrays
@@ -142,9 +142,10 @@ class StepArrays(NamedTuple):
 def predicted_state(t, q, qd, cp, qdd_cmd):  # pragma: no cover - compiled
     """The state the step works on: (status, t, q, qd) as measured, or with a lookahead
     h = cp[0] [s] after a previous call (cp[1] != 0) predicted h ahead on the commanded
-    acceleration qdd_cmd (6,). A status != 0: a bad state (non-finite, a length <= 0,
-    a predicted length <= 0)."""
-    bad = bad_state(q, qd)
+    acceleration qdd_cmd (n,). A status != 0: a bad state (non-finite, a length <= 0,
+    a predicted length <= 0; the lengths are q's first cp[12] entries)."""
+    nsec = int(cp[12])
+    bad = bad_state(q, qd, nsec)
     qv = q
     qdv = qd
     if bad != 0:
@@ -154,7 +155,7 @@ def predicted_state(t, q, qd, cp, qdd_cmd):  # pragma: no cover - compiled
         qv = q + h * qd + (0.5 * h * h) * qdd_cmd
         qdv = qd + h * qdd_cmd
         t = t + h
-        for i in range(3):
+        for i in range(nsec):
             if qv[i] <= 0:
                 return PREDICTED_LENGTH, t, qv, qdv
     return 0, t, qv, qdv
@@ -162,8 +163,9 @@ def predicted_state(t, q, qd, cp, qdd_cmd):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
-    """One step at t [s] on the measured q, qd (6,) and the components' arrays ``s``
+    """One step at t [s] on the measured q, qd (n,) and the components' arrays ``s``
     (:class:`StepArrays`); writes ``s.out``, returns a status (0: fine)."""
+    n, m = q.shape[0], s.out.e.shape[0]
     cp, ad, o = s.cp, s.adapt, s.out
     arr, grav, nodes, weights = s.model.arr, s.model.grav, s.model.nodes, s.model.weights
     kp, kv, kn, ip, ist = s.gains.kp, s.gains.kv, s.gains.kn, s.integ.params, s.integ.state
@@ -174,11 +176,11 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
     if bad != 0:
         return bad
     if s.traj.kind != TRAJ_GIVEN:
-        trajectory_kernel(s.traj.kind, s.traj.params, s.traj.state, t, xd)
+        trajectory_kernel(s.traj.kind, s.traj.params, s.traj.state, t, n, xd)
     has_integ, has_obs, has_adapt, has_vent = cp[8] != 0.0, cp[9] != 0.0, cp[10] != 0.0, cp[11] != 0.0
     x_set = xd[0].copy()
     if has_integ:
-        for i in range(3):
+        for i in range(m):
             x_set[i] = xd[0, i] + ip[i] * ist[i]
     gg = o.g
     sb = s.sub
@@ -192,29 +194,31 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
     law_kernel(
         a, grav, nodes, weights, qv, qdv, int(cp[2]), cp[3], x_set, xd[1].copy(), xd[2].copy(),
         kp, kv, kn, gg[0].copy(), gg[1].copy(), cp[4], cp[5], cp[6] != 0.0, cp[7] != 0.0,
-        cp[12:18].copy(), tau, info, obs,
+        cp[13 : 13 + n].copy(), tau, info, obs,
     )  # fmt: skip
+    o_tau, o_est = observer_slots(n)[5], observer_slots(n)[7]
     if has_obs:
-        st = observer_kernel(op, ost, t, obs[0:6], obs[6:12], obs[12:18])
+        st = observer_kernel(op, ost, t, obs[0:n], obs[n : 2 * n], obs[2 * n : 3 * n])
         if st != 0:
             return OBSERVER_ERROR + st
-        for i in range(6):
-            tau[i] -= ost[32 + i]
+        for i in range(n):
+            tau[i] -= ost[o_est + i]
     if has_vent:
         vent_kernel(vp, vst, t, tau)
     if has_obs:
-        for i in range(6):
-            ost[20 + i] = tau[i]
+        for i in range(n):
+            ost[o_tau + i] = tau[i]
     if has_adapt:
         st = adaptation_kernel(base, ap, ast, rho, frozen, aop, aost, t, qv, obs)
         if st != 0:
             return ADAPTATION_ERROR + st
-        for i in range(6):
-            aost[20 + i] = tau[i]
-    for i in range(6):
-        qdd_cmd[i] = info[INFO_QDD + i]
-    for i in range(3):
-        e[i] = info[INFO_E + i] - ip[i] * ist[i] if has_integ else info[INFO_E + i]
+        for i in range(n):
+            aost[o_tau + i] = tau[i]
+    _, _, i_e, _, _, _, i_qdd, _ = info_slots(m, n)
+    for i in range(n):
+        qdd_cmd[i] = info[i_qdd + i]
+    for i in range(m):
+        e[i] = info[i_e + i] - ip[i] * ist[i] if has_integ else info[i_e + i]
     if has_integ:
         integral_update_kernel(ip, ist, t, e)
     if not all_finite(tau):
@@ -225,10 +229,8 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
 _NONE1 = np.zeros(1)
 _NONE_P = np.zeros(SUB_NP)
 _NONE_TP = np.zeros(TRAJ_NP)
-_NONE39 = np.zeros(39)
-_NONE11 = np.zeros(11)
-_NONE_RHO = np.ones((2, 3))
-_NONE_FROZEN = np.ones((2, 3), dtype=bool)
+_NONE_RHO = np.ones((2, 1))  # (the placeholders of a component that is off: never read)
+_NONE_FROZEN = np.ones((2, 1), dtype=bool)
 
 
 class FusedPlan:
@@ -244,13 +246,14 @@ class FusedPlan:
 
     def __init__(self, ctrl: Any, tr: tuple, parts: list) -> None:
         p = ctrl.params
+        dims = p.dims
         integ, ob, ad, vent = ctrl.integral, ctrl.observer, ctrl.adaptation, ctrl._vent
         self.cp = np.array(
             [
                 ctrl.lookahead, 0.0, ctrl._sec, ctrl._f, ctrl.sigma_min, ctrl.lambda_max,
                 float(ctrl.compensate_gravity), float(ctrl.compensate_damping),
                 float(integ is not None), float(ob is not None), float(ad is not None),
-                float(vent is not None), *ctrl._winv,
+                float(vent is not None), float(dims.sections), *ctrl._winv,
             ]
         )  # fmt: skip
         kinds = np.full(MAX_PARTS, SUB_ZERO, dtype=np.int64)
@@ -260,9 +263,9 @@ class FusedPlan:
             kinds[k] = kind
             params[k] = par
             states[k] = state
-        self.xd = np.empty((3, 3))
-        self.e = np.empty(3)
-        self.g = np.empty((2, 6))
+        self.xd = np.empty((3, dims.n_task))
+        self.e = np.empty(dims.n_task)
+        self.g = np.empty((2, dims.n_q))
         self._entry: Any = None  # fused_kernel's entry for this plan's argument types
         self.args = StepArrays(
             self.cp,
@@ -270,14 +273,14 @@ class FusedPlan:
             GainArrays(ctrl._kp, ctrl._kv, ctrl._kn),
             TrajectoryArrays(tr[0], tr[1], tr[2]),
             SubtaskArrays(kinds, params[0], params[1], params[2], states[0], states[1], states[2]),
-            ComponentArrays(integ.params, integ.state) if integ else ComponentArrays(_NONE11, _NONE11),
-            ComponentArrays(ob.params, ob.state) if ob else ComponentArrays(_NONE39, _NONE39),
+            ComponentArrays(integ.params, integ.state) if integ else ComponentArrays(_NONE1, _NONE1),
+            ComponentArrays(ob.params, ob.state) if ob else ComponentArrays(_NONE1, _NONE1),
             AdaptationArrays(
                 ad._base, ad.params, ad.state, ad.rho, ad.frozen, ad.observer.params, ad.observer.state
             )
             if ad
-            else AdaptationArrays(p.arrays, _NONE11, _NONE1, _NONE_RHO, _NONE_FROZEN, _NONE39, _NONE39),
-            ComponentArrays(vent.params, vent.state) if vent else ComponentArrays(_NONE11, _NONE11),
+            else AdaptationArrays(p.arrays, _NONE1, _NONE1, _NONE_RHO, _NONE_FROZEN, _NONE1, _NONE1),
+            ComponentArrays(vent.params, vent.state) if vent else ComponentArrays(_NONE1, _NONE1),
             StepOutputs(ctrl._tau, ctrl._info, ctrl._obs, self.xd, ctrl._qdd_cmd, self.e, self.g),
         )
 
@@ -303,13 +306,13 @@ class FusedPlan:
 
     def given_state(self, t: float, q: np.ndarray, qd: np.ndarray, *, predict: bool) -> tuple:
         """(status, t, q, qd) at which the given pieces are evaluated for a step at t [s]
-        on the measured q, qd (6,) (:func:`predicted_state`, as the step computes it)."""
+        on the measured q, qd (n,) (:func:`predicted_state`, as the step computes it)."""
         self.cp[1] = 1.0 if predict else 0.0
         return predicted_state(t, q, qd, self.cp, self.args.out.qdd_cmd)
 
     def give(self, x: Any = None, g: Any = None) -> None:
         """The given pieces' values for the coming step: x = (x_d, xd_dot, xd_ddot), each
-        (3,) [m, m, rad and rates]; g = (g, g_dot), each (6,)."""
+        (m,) [the task pose's units and rates]; g = (g, g_dot), each (n,)."""
         if x is not None:
             for i in range(3):
                 self.xd[i] = x[i]
@@ -322,7 +325,7 @@ class FusedPlan:
         self.cp[1] = 1.0 if predict else 0.0
         if not (q.flags.writeable and qd.flags.writeable):  # (another array type: dispatch)
             return int(fused_kernel(t, q, qd, self.args))
-        if self._entry is None:  # t float, q and qd C-contiguous float (6,): the controller's
+        if self._entry is None:  # t float, q and qd C-contiguous float (n,): the controller's
             self._entry = entry_point(fused_kernel, (t, q, qd, self.args))
         return int(self._entry(t, q, qd, self.args))
 

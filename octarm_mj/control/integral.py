@@ -15,16 +15,18 @@ __all__ = ["TaskIntegral"]
 
 @njit(cache=True)
 def integral_update_kernel(p, s, t, e):  # pragma: no cover - compiled
-    """TaskIntegral.update: p = [K_p^-1 K_I (3), z_max (3)]; s = [z (3), t of the last
-    update (NaN: none), offset (3), offset0 (3), has offset]; e (3,) the call's error."""
-    ee = np.empty(3)
-    for i in range(3):
-        ee[i] = e[i] + (s[4 + i] - s[7 + i]) if s[10] != 0.0 else e[i]
-    if s[3] == s[3] and t > s[3]:
-        dt = t - s[3]
-        for i in range(3):
-            s[i] = min(max(s[i] + dt * ee[i], -p[3 + i]), p[3 + i])
-    s[3] = t
+    """TaskIntegral.update: p = [K_p^-1 K_I (m), z_max (m)]; s = [z (m), t of the last
+    update (NaN: none), offset (m), offset0 (m), has offset]; e (m,) the call's error."""
+    m = e.shape[0]
+    st, so, so0, sh = m, m + 1, 2 * m + 1, 3 * m + 1
+    ee = np.empty(m)
+    for i in range(m):
+        ee[i] = e[i] + (s[so + i] - s[so0 + i]) if s[sh] != 0.0 else e[i]
+    if s[st] == s[st] and t > s[st]:
+        dt = t - s[st]
+        for i in range(m):
+            s[i] = min(max(s[i] + dt * ee[i], -p[m + i]), p[m + i])
+    s[st] = t
 
 
 class TaskIntegral:
@@ -35,14 +37,15 @@ class TaskIntegral:
     starts at zero and is clipped so that the shift stays within ``limit``.
 
     Args:
-        ki: K_I (3,) or scalar [1/s^3]; with the law's K_p, K_v the linearized loop per
-            axis is s^3 + K_v s^2 + K_p s + K_I, stable for K_I < K_v K_p (refused
+        ki: K_I (m,) or scalar [1/s^3], m the task dimension (3 for the planar arm);
+            with the law's K_p, K_v the linearized loop per axis is
+            s^3 + K_v s^2 + K_p s + K_I, stable for K_I < K_v K_p (refused
             otherwise). 0 on every axis: inactive.
-        limit: largest set-point shift (3,) or scalar [m, m, rad] (anti-windup).
-        kp, kv: (3,) the law's gains [1/s^2, 1/s].
+        limit: largest set-point shift (m,) or scalar [m, m, rad] (anti-windup).
+        kp, kv: (m,) the law's gains [1/s^2, 1/s].
         measured: integrate the error of a *measured* pose of the task point instead of
             the model's: each step the loop gives :meth:`measure` the offset
-            x_model - x_measured (3,) [m, m, rad], and the integral adds its change since
+            x_model - x_measured (m,) [m, m, rad], and the integral adds its change since
             the first measurement to the law's error. It then holds the measured point
             where it was (relative to the trajectory) when the integral began, which also
             removes the model's own error under load: the MuJoCo arm deforms within a
@@ -52,8 +55,9 @@ class TaskIntegral:
     def __init__(
         self, ki: Any, limit: Any, kp: np.ndarray, kv: np.ndarray, *, measured: bool = False
     ) -> None:
-        k = np.broadcast_to(np.asarray(ki, float), (3,)).copy()
-        lim = np.broadcast_to(np.asarray(limit, float), (3,)).copy()
+        m = np.asarray(kp).shape[0]
+        k = np.broadcast_to(np.asarray(ki, float), (m,)).copy()
+        lim = np.broadcast_to(np.asarray(limit, float), (m,)).copy()
         if not (np.all(np.isfinite(k)) and np.all(k >= 0)):
             raise ValueError(f"ki must be finite and >= 0, got {ki!r}")
         if not (np.all(np.isfinite(lim)) and np.all(lim > 0)):
@@ -64,45 +68,49 @@ class TaskIntegral:
         gain = k / kp  # K_p^-1 K_I
         z_max = np.where(k > 0, lim / np.where(k > 0, gain, 1.0), 0.0)
         self.params = np.concatenate([gain, z_max])
-        self.state = np.zeros(11)  # [z (3), t, offset (3), offset0 (3), has offset]
-        self.state[3] = np.nan
+        self.m = m
+        self.state = np.zeros(3 * m + 2)  # [z (m), t, offset (m), offset0 (m), has offset]
+        self.state[m] = np.nan
         self.measured = bool(measured)
 
     def __setattr__(self, name: str, value: Any) -> None:
-        refuse_rebinding(self, name, frozenset(("params", "state")))
+        refuse_rebinding(self, name, frozenset(("params", "state", "m")))
         object.__setattr__(self, name, value)
 
     @property
     def z(self) -> np.ndarray:
-        """The integral of the error (3,) [m s, m s, rad s] (a view of ``state``)."""
-        return self.state[0:3]
+        """The integral of the error (m,) [m s, m s, rad s] (a view of ``state``)."""
+        return self.state[0 : self.m]
 
     @property
     def offset(self) -> np.ndarray | None:
-        """x_model - x_measured (3,) at the latest :meth:`measure`, or None."""
-        return self.state[4:7].copy() if self.state[10] else None
+        """x_model - x_measured (m,) at the latest :meth:`measure`, or None."""
+        m = self.m
+        return self.state[m + 1 : 2 * m + 1].copy() if self.state[3 * m + 1] else None
 
     @property
     def offset0(self) -> np.ndarray | None:
         """... at the first :meth:`measure`, or None."""
-        return self.state[7:10].copy() if self.state[10] else None
+        m = self.m
+        return self.state[2 * m + 1 : 3 * m + 1].copy() if self.state[3 * m + 1] else None
 
     @property
     def shift(self) -> np.ndarray:
-        """The set-point shift K_p^-1 K_I z (3,) [m, m, rad]."""
-        return self.params[0:3] * self.state[0:3]
+        """The set-point shift K_p^-1 K_I z (m,) [m, m, rad]."""
+        return self.params[0 : self.m] * self.state[0 : self.m]
 
     def measure(self, offset: np.ndarray) -> None:
-        """The measured pose's offset x_model - x_measured (3,) [m, m, rad] (``measured``)."""
+        """The measured pose's offset x_model - x_measured (m,) [m, m, rad] (``measured``)."""
+        m = self.m
         o = np.array(offset, float)
-        if o.shape != (3,) or not np.all(np.isfinite(o)):
-            raise ValueError(f"offset must be 3 finite numbers, got {offset!r}")
-        if not self.state[10]:
-            self.state[7:10] = o
-            self.state[10] = 1.0
-        self.state[4:7] = o
+        if o.shape != (m,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"offset must be {m} finite numbers, got {offset!r}")
+        if not self.state[3 * m + 1]:
+            self.state[2 * m + 1 : 3 * m + 1] = o
+            self.state[3 * m + 1] = 1.0
+        self.state[m + 1 : 2 * m + 1] = o
 
     def update(self, t: float, e: np.ndarray) -> None:
-        """Integrate the error e (3,) of the call at time t [s] (the step since the last);
+        """Integrate the error e (m,) of the call at time t [s] (the step since the last);
         with ``measured``, e plus the offset's change since the first :meth:`measure`."""
         integral_update_kernel(self.params, self.state, float(t), np.ascontiguousarray(e, float))

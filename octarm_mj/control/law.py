@@ -25,50 +25,71 @@ lambda^2 = lambda_max^2 (1 - (sigma/sigma_min)^2), and the step is flagged.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from octarm_mj.model.dynamics import model_terms
-from octarm_mj.model.kinematics import point_kin
-from octarm_mj.model.linalg3 import inv3, mat_mul, mat_vec, right_inverse, sym3_eig_min
+from octarm_mj.model.arm import model_terms, task_point
+from octarm_mj.model.linalg3 import inverse, mat_mul, mat_vec, right_inverse, sym_eig_min
 
-__all__ = [
-    "INFO_E", "INFO_EN", "INFO_LAMBDA2", "INFO_QDD", "INFO_SIGMA", "INFO_SIZE", "INFO_X", "INFO_XDOT",
-    "law_kernel", "pinv_terms",
-]  # fmt: skip
+__all__ = ["InfoSlots", "info_slots", "law_kernel", "pinv_terms"]
 
-# The law's ``info`` record, by slot: the task point's pose x (3,) and rate (3,), the error
-# e (3,), the null-space error e_N (6,), sigma_min, lambda^2 (> 0: damped least squares,
-# near a singularity) and the commanded qdd (6,).
-INFO_X, INFO_XDOT, INFO_E, INFO_EN, INFO_SIGMA, INFO_LAMBDA2, INFO_QDD, INFO_SIZE = 0, 3, 6, 9, 15, 16, 17, 23
+
+class InfoSlots(NamedTuple):
+    """Where each quantity sits in the law's ``info`` record, for an arm of n joint and m
+    task coordinates: the task point's pose x (m,) and rate (m,), the error e (m,), the
+    null-space error e_N (n,), sigma_min, lambda^2 (> 0: damped least squares, near a
+    singularity) and the commanded qdd (n,); ``size`` the record's length."""
+
+    x: int
+    xdot: int
+    e: int
+    en: int
+    sigma: int
+    lambda2: int
+    qdd: int
+    size: int
+
+
+@njit(cache=True)
+def info_slots(m, n):  # pragma: no cover - compiled
+    """The slots of :class:`InfoSlots` (as a tuple) for m task and n joint coordinates."""
+    return 0, m, 2 * m, 3 * m, 3 * m + n, 3 * m + n + 1, 3 * m + n + 2, 3 * m + 2 * n + 2
+
+
+def slots_of(m: int, n: int) -> InfoSlots:
+    """The law's :class:`InfoSlots` for m task and n joint coordinates."""
+    return InfoSlots(*info_slots(m, n))
 
 
 @njit(cache=True, inline="always")
 def pinv_terms(J, Jd, sig0, lam_max, winv):  # pragma: no cover - compiled
-    """J+ (6,3), d/dt J+ (6,3), smallest singular value, damping lambda^2 used.
+    """J+ (n, m), d/dt J+ (n, m), smallest singular value, damping lambda^2 used, for J
+    and Jd (m, n).
 
     J+ = X^T A^-1 and d/dt J+ = Xd^T A^-1 - J+ (Xd J^T + X Jd^T) A^-1, A = X J^T (+ lambda^2 I),
-    X = J W^-1 with winv (6,) the diagonal of W^-1 (all ones: the Euclidean J+ of eq. (27))."""
-    X = np.empty((3, 6))
-    Xd = np.empty((3, 6))
-    for i in range(3):
-        for k in range(6):
+    X = J W^-1 with winv (n,) the diagonal of W^-1 (all ones: the Euclidean J+ of eq. (27))."""
+    m, n = J.shape
+    X = np.empty((m, n))
+    Xd = np.empty((m, n))
+    for i in range(m):
+        for k in range(n):
             X[i, k] = J[i, k] * winv[k]
             Xd[i, k] = Jd[i, k] * winv[k]
-    A = np.empty((3, 3))
+    A = np.empty((m, m))
     mat_mul(X, J.T, A)
-    smin = math.sqrt(max(sym3_eig_min(A), 0.0))
+    smin = math.sqrt(max(sym_eig_min(A), 0.0))
     lam2 = 0.0
     if smin < sig0:
         r = smin / sig0
         lam2 = lam_max * lam_max * (1.0 - r * r)
-        for i in range(3):
+        for i in range(m):
             A[i, i] += lam2
-    Ai = np.empty((3, 3))
-    inv3(A, Ai)
-    Jp = np.empty((6, 3))
-    Jpd = np.empty((6, 3))
+    Ai = np.empty((m, m))
+    inverse(A, Ai)
+    Jp = np.empty((n, m))
+    Jpd = np.empty((n, m))
     right_inverse(X, Xd, J, Jd, Ai, Jp, Jpd)
     return Jp, Jpd, smin, lam2
 
@@ -100,34 +121,42 @@ def law_kernel(
     info,
     obs,
 ):  # pragma: no cover - compiled
-    """Eqs. (9)-(11). info: [x(3), xdot(3), e(3), e_N(6), sigma, lambda^2, qdd_cmd(6)] (23,).
+    """Eqs. (9)-(11) for q, qd, g, gd, tau (n,) and x_des, v_des, a_des (m,). info: [x (m),
+    xdot (m), e (m), e_N (n), sigma, lambda^2, qdd_cmd (n)] (:class:`InfoSlots`).
 
-    obs (18,): the momentum observer's inputs at this state, [M qd, V^T qd - G - B - E - D,
+    obs (3 n,): the momentum observer's inputs at this state, [M qd, V^T qd - G - B - E - D,
     |G| + |B| + |E| + |D|] (see :mod:`octarm_mj.control.observer`).
     """
-    buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, buf)
-    J = buf[1:4, :]
-    Jd = buf[4:7, :]
+    m, n = x_des.shape[0], q.shape[0]
+    jj = np.empty((2, m, n))
+    J, Jd = jj[0], jj[1]
+    w = np.empty(6 * m + 6 * n)  # the step's vectors, one allocation
+    x, xv, e, ed, acc, jg = (
+        w[0:m],
+        w[m : 2 * m],
+        w[2 * m : 3 * m],
+        w[3 * m : 4 * m],
+        w[4 * m : 5 * m],
+        w[5 * m : 6 * m],
+    )
+    task_point(q, qd, sec, f, x, xv, J, Jd)
     M, V, G, B, E, D = model_terms(arr, grav, q, qd, nodes, weights, True)
     Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max, winv)
-    w = np.empty((8, 6))  # the step's vectors, one allocation
-    x = buf[0, :3]
-    xv = buf[0, 3:]
-    e, ed, acc = w[0, 0:3], w[0, 3:6], w[1, 0:3]
     _task_acceleration(x, xv, x_des, v_des, a_des, kp, kv, Jd, qd, e, ed, acc)
-    eN, qc = w[3], w[7]  # the null-space error and the commanded qdd
-    _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, w, eN, qc)
+    wn = w[6 * m :].reshape((6, n))
+    eN, qc = wn[0], wn[5]  # the null-space error and the commanded qdd
+    _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, jg, wn, eN, qc)
     _torque(M, V, G, B, E, D, qd, qc, comp_g, comp_d, tau)
-    for i in range(3):
-        info[INFO_X + i] = x[i]
-        info[INFO_XDOT + i] = xv[i]
-        info[INFO_E + i] = e[i]
-    for i in range(6):
-        info[INFO_EN + i] = eN[i]
-        info[INFO_QDD + i] = qc[i]
-    info[INFO_SIGMA] = smin
-    info[INFO_LAMBDA2] = lam2
+    sx, sxd, se, sen, ssig, slam, sqdd, _ = info_slots(m, n)
+    for i in range(m):
+        info[sx + i] = x[i]
+        info[sxd + i] = xv[i]
+        info[se + i] = e[i]
+    for i in range(n):
+        info[sen + i] = eN[i]
+        info[sqdd + i] = qc[i]
+    info[ssig] = smin
+    info[slam] = lam2
     _observer_inputs(M, V, G, B, E, D, qd, obs)
 
 
@@ -135,60 +164,62 @@ def law_kernel(
 def _task_acceleration(x, xv, x_des, v_des, a_des, kp, kv, Jd, qd, e, ed, acc):  # pragma: no cover
     """The errors e = x_des - x (7) and ed = v_des - xdot (8) and the task acceleration
     a_des + K_v ed + K_p e - Jd qd the law inverts."""
-    for i in range(3):
+    m, n = Jd.shape
+    for i in range(m):
         e[i] = x_des[i] - x[i]  # (7)
         ed[i] = v_des[i] - xv[i]  # (8)
         s = 0.0
-        for k in range(6):
+        for k in range(n):
             s += Jd[i, k] * qd[k]
         acc[i] = a_des[i] + kv[i] * ed[i] + kp[i] * e[i] - s
 
 
 @njit(cache=True)
-def _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, w, eN, qc):  # pragma: no cover - compiled
+def _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, jg, w, eN, qc):  # pragma: no cover - compiled
     """e_N = P (g - qd) (9) with P = I - J+ J, and the commanded qdd = J+ acc + phi_N,
-    phi_N = P (gd + K_N e_N) - (J+ Jd J+ + d/dt J+) (J (g - qd)) (11, K_N e_N); ``w`` the
-    step's scratch rows."""
-    jg = w[1, 3:6]
-    gq = w[2]
-    for i in range(6):
+    phi_N = P (gd + K_N e_N) - (J+ Jd J+ + d/dt J+) (J (g - qd)) (11, K_N e_N); ``jg``
+    (m,) and the rows of ``w`` (6, n) the step's scratch."""
+    m, n = J.shape
+    gq = w[1]
+    for i in range(n):
         gq[i] = g[i] - qd[i]
     mat_vec(J, gq, jg)
-    P = np.empty((6, 6))  # I - J+ J
+    P = np.empty((n, n))  # I - J+ J
     mat_mul(Jp, J, P)
-    for i in range(6):
-        for j in range(6):
+    for i in range(n):
+        for j in range(n):
             P[i, j] = (1.0 if i == j else 0.0) - P[i, j]
     mat_vec(P, gq, eN)  # (9)
-    qdd_task = w[4]
+    qdd_task = w[2]
     mat_vec(Jp, acc, qdd_task)
-    r6 = w[5]
-    for i in range(6):
-        r6[i] = gd[i] + kn[i] * eN[i]
-    phiN = w[6]
-    mat_vec(P, r6, phiN)
-    y3 = np.empty((2, 3))
-    mat_vec(Jp, jg, r6)  # J+ (J gq)
-    mat_vec(Jd, r6, y3[0])  # Jd J+ (J gq)
-    mat_vec(Jpd, jg, r6)
-    for i in range(6):
+    rn = w[3]
+    for i in range(n):
+        rn[i] = gd[i] + kn[i] * eN[i]
+    phiN = w[4]
+    mat_vec(P, rn, phiN)
+    ym = np.empty(m)
+    mat_vec(Jp, jg, rn)  # J+ (J gq)
+    mat_vec(Jd, rn, ym)  # Jd J+ (J gq)
+    mat_vec(Jpd, jg, rn)
+    for i in range(n):
         s = 0.0
-        for k in range(3):
-            s += Jp[i, k] * y3[0, k]
-        phiN[i] -= s + r6[i]
-    for i in range(6):
+        for k in range(m):
+            s += Jp[i, k] * ym[k]
+        phiN[i] -= s + rn[i]
+    for i in range(n):
         qc[i] = qdd_task[i] + phiN[i]
 
 
 @njit(cache=True)
 def _torque(M, V, G, B, E, D, qd, qc, comp_g, comp_d, tau):  # pragma: no cover - compiled
     """Eq. (10): tau = M qc + V qd + B + E (+ G, + D where compensated)."""
-    for i in range(6):
+    n = qd.shape[0]
+    for i in range(n):
         s = 0.0
-        for k in range(6):
+        for k in range(n):
             s += M[i, k] * qc[k]
         v = 0.0
-        for k in range(6):
+        for k in range(n):
             v += V[i, k] * qd[k]
         t = s + v + B[i] + E[i]
         if comp_g:
@@ -200,13 +231,14 @@ def _torque(M, V, G, B, E, D, qd, qc, comp_g, comp_d, tau):  # pragma: no cover 
 
 @njit(cache=True)
 def _observer_inputs(M, V, G, B, E, D, qd, obs):  # pragma: no cover - compiled
-    """The momentum observer's inputs (18,): [M qd, V^T qd - G - B - E - D, |G| + |B| +
+    """The momentum observer's inputs (3 n,): [M qd, V^T qd - G - B - E - D, |G| + |B| +
     |E| + |D|]."""
-    pm = np.empty(6)
-    vt = np.empty(6)
+    n = qd.shape[0]
+    pv = np.empty((2, n))
+    pm, vt = pv[0], pv[1]
     mat_vec(M, qd, pm)
     mat_vec(V.T, qd, vt)
-    for i in range(6):
+    for i in range(n):
         obs[i] = pm[i]
-        obs[6 + i] = vt[i] - G[i] - B[i] - E[i] - D[i]
-        obs[12 + i] = abs(G[i]) + abs(B[i]) + abs(E[i]) + abs(D[i])
+        obs[n + i] = vt[i] - G[i] - B[i] - E[i] - D[i]
+        obs[2 * n + i] = abs(G[i]) + abs(B[i]) + abs(E[i]) + abs(D[i])

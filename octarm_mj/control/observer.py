@@ -45,14 +45,15 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from octarm_mj.model.dims import PLANAR, ArmDims
 from octarm_mj.util.validation import refuse_rebinding
 
-__all__ = ["ObserverGains", "MomentumObserver"]
+__all__ = ["ObserverGains", "MomentumObserver", "observer_slots"]
 
 # Floors of the trust region [N] for lengths, [N m^2] for curvatures: the size of a
 # disturbance always believed possible even where the model's forces vanish (straight,
 # unstretched sections).
-_FLOOR = np.array([2.0, 2.0, 2.0, 0.02, 0.02, 0.02])
+AXIAL_FLOOR, BENDING_FLOOR = 2.0, 0.02
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,9 @@ class ObserverGains:
     """Settings of the momentum observer.
 
     Attributes:
-        gain: K_O [1/s], the observer's bandwidth: one number, or 6 (one per row of q,
-            lengths first; a row with 0 is not observed). All 0 = observer off.
+        gain: K_O [1/s], the observer's bandwidth: one number, or one per row of q (6 for
+            the planar arm, lengths first; a row with 0 is not observed). All 0 = observer
+            off.
         bound: trust-region factor on the model's conservative and damping forces [-]
             (None = no cap).
     """
@@ -70,113 +72,150 @@ class ObserverGains:
     bound: float | None = 0.5
 
     def __post_init__(self) -> None:
-        try:
-            g = np.broadcast_to(np.asarray(self.gain, dtype=float), (6,))
-        except (TypeError, ValueError):
-            raise ValueError(f"ObserverGains.gain must be a number or 6 numbers, got {self.gain!r}") from None
+        g = np.asarray(self.gain, dtype=float) if _numeric(self.gain) else None
+        if g is None or g.ndim > 1 or g.size == 0:
+            raise ValueError(
+                f"ObserverGains.gain must be a number or one number per row of q, got {self.gain!r}"
+            )
         if not (np.all(np.isfinite(g)) and np.all(g >= 0)):
             raise ValueError(f"ObserverGains.gain must be finite and >= 0 [1/s], got {self.gain!r}")
         if np.ndim(self.gain) > 0:
             object.__setattr__(self, "gain", tuple(float(x) for x in g))
         else:
-            object.__setattr__(self, "gain", float(g[0]))
+            object.__setattr__(self, "gain", float(g))
         if self.bound is not None and not (math.isfinite(self.bound) and self.bound >= 0):
             raise ValueError(f"ObserverGains.bound must be >= 0 or None, got {self.bound!r}")
 
-    @property
-    def gains6(self) -> np.ndarray:
-        """K_O per row (6,) [1/s]."""
-        return np.broadcast_to(np.asarray(self.gain, dtype=float), (6,)).copy()
+    def per_row(self, n: int) -> np.ndarray:
+        """K_O per row of q (n,) [1/s]; a ValueError if ``gain`` has another length."""
+        g = np.asarray(self.gain, dtype=float)
+        if g.ndim == 1 and g.shape != (n,):
+            raise ValueError(
+                f"ObserverGains.gain has {g.shape[0]} entries; the arm has {n} joint coordinates"
+            )
+        return np.broadcast_to(g, (n,)).copy()
 
     @property
     def active(self) -> bool:
         """Whether any row is observed."""
-        return bool(np.any(self.gains6 > 0))
+        return bool(np.any(np.asarray(self.gain, dtype=float) > 0))
+
+
+def _numeric(v: Any) -> bool:
+    try:
+        np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return not isinstance(v, (str, bytes))
+
+
+@njit(cache=True)
+def observer_slots(n):  # pragma: no cover - compiled
+    """Where each quantity sits in the state of :func:`observer_kernel` for n joint
+    coordinates: (p0, started, t, integral, h, tau applied, residual, estimate,
+    n_capped, size)."""
+    return 0, n, n + 1, n + 2, 2 * n + 2, 3 * n + 2, 4 * n + 2, 5 * n + 2, 6 * n + 2, 6 * n + 3
 
 
 @njit(cache=True, inline="always")
 def _observer_step(dt, first, k, p, h, tau, p0, integral, h_prev, r_prev, r):  # pragma: no cover
     """integral += dt (tau + h_prev + r_prev); r = K (p - p0 - integral); h_prev = h."""
-    for i in range(6):
+    n = p.shape[0]
+    for i in range(n):
         if first:
             p0[i] = p[i]
         else:
             integral[i] += dt * ((tau[i] + h_prev[i]) + r_prev[i])
-    for i in range(6):
+    for i in range(n):
         r[i] = k[i] * ((p[i] - p0[i]) - integral[i])
         h_prev[i] = h[i]
 
 
 @njit(cache=True)
 def observer_kernel(op, s, t, p, h, scale):  # pragma: no cover - compiled
-    """MomentumObserver.update. op = [K_O (6), max K_O, bound (NaN: none)]; s = [p0 (6),
-    started, t, integral (6), h (6), tau applied (6), residual (6), estimate (6),
-    n_capped]. Returns 0, or 1 (time went backwards) or 2 (K_O T >= 2), before any change."""
-    kmax = op[6]
+    """MomentumObserver.update for p, h, scale (n,). op = [K_O (n), trust-region floor (n),
+    max K_O, bound (NaN: none)]; s = [p0 (n), started, t, integral (n), h (n), tau applied
+    (n), residual (n), estimate (n), n_capped] (:func:`observer_slots`). Returns 0, or 1
+    (time went backwards) or 2 (K_O T >= 2), before any change."""
+    n = p.shape[0]
+    kmax = op[2 * n]
     if kmax == 0.0:
         return 0
-    first = s[6] == 0.0
+    _, st, stt, si, sh, stau, sr, se, sc, _ = observer_slots(n)
+    first = s[st] == 0.0
     dt = 0.0
     if first:
-        for i in range(6):
+        for i in range(n):
             s[i] = 0.0
     else:
-        dt = t - s[7]
+        dt = t - s[stt]
         if not dt >= 0:
             return 1
         if kmax * dt >= 2.0:
             return 2
-    s[6] = 1.0
-    s[7] = t
-    r = np.empty(6)
-    _observer_step(dt, first, op[0:6], p, h, s[20:26], s[0:6], s[8:14], s[14:20], s[26:32], r)
-    b = op[7]
+    s[st] = 1.0
+    s[stt] = t
+    r = np.empty(n)
+    _observer_step(dt, first, op[0:n], p, h, s[stau : stau + n], s[0:n], s[si : si + n], s[sh : sh + n], s[sr : sr + n], r)  # noqa: E501  # fmt: skip
+    b = op[2 * n + 1]
     capped = False
-    for i in range(6):
-        s[26 + i] = r[i]
+    for i in range(n):
+        s[sr + i] = r[i]
         if b == b:
-            lim = b * scale[i] + _FLOOR[i]
+            lim = b * scale[i] + op[n + i]
             d = min(max(r[i], -lim), lim)
             if d != r[i]:
                 capped = True
         else:
             d = r[i]
-        s[32 + i] = d
+        s[se + i] = d
     if capped:
-        s[38] += 1.0
+        s[sc] += 1.0
     return 0
 
 
 def observer_error(s: np.ndarray, op: np.ndarray, t: float, status: int) -> str:
     """The message of an :func:`observer_kernel` status."""
+    n = (op.shape[0] - 2) // 2
+    t_last, kmax = s[observer_slots(n)[2]], op[2 * n]
     if status == 1:
-        return f"observer time went backwards: {s[7]} -> {t} s"
-    return f"observer gain {op[6]} 1/s is unstable at period {t - s[7]} s (need K_O T < 2)"
+        return f"observer time went backwards: {t_last} -> {t} s"
+    return f"observer gain {kmax} 1/s is unstable at period {t - t_last} s (need K_O T < 2)"
 
 
 class MomentumObserver:
-    """Discrete generalized-momentum observer of the unmodelled force d (6,).
+    """Discrete generalized-momentum observer of the unmodelled force d (n,).
 
     The period T is the time between successive updates (the control period). The state
     lives in one array, ``state`` (see :func:`observer_kernel`).
 
     Args:
         gains: :class:`ObserverGains`.
+        dims: the arm's dimensions (its lengths' rows get the axial trust-region floor
+            [N], its curvatures' the bending one [N m^2]).
     """
 
-    def __init__(self, gains: ObserverGains) -> None:
+    def __init__(self, gains: ObserverGains, dims: ArmDims = PLANAR) -> None:
         if not isinstance(gains, ObserverGains):
             raise ValueError(f"gains must be an ObserverGains, got {type(gains).__name__}")
         self.gains = gains
-        k = gains.gains6
+        n = dims.n_q
+        k = gains.per_row(n)
+        floor = np.full(n, BENDING_FLOOR)
+        floor[dims.axial_index] = AXIAL_FLOOR
         b = gains.bound
-        self.params = np.concatenate([k, [float(k.max()), np.nan if b is None else float(b)]])
-        self.state = np.zeros(39)
+        self.params = np.concatenate([k, floor, [float(k.max()), np.nan if b is None else float(b)]])
+        self._slots = observer_slots(n)
+        self.state = np.zeros(self._slots[-1])
         self.reset()
 
     def __setattr__(self, name: str, value: Any) -> None:
         refuse_rebinding(self, name, frozenset(("gains", "params", "state")))
         object.__setattr__(self, name, value)
+
+    def _part(self, k: int) -> np.ndarray:
+        a = self._slots[k]
+        return self.state[a : a + self._slots[1]]
 
     def reset(self) -> None:
         """Forget the past (the next update starts a new integral)."""
@@ -184,24 +223,24 @@ class MomentumObserver:
 
     @property
     def residual(self) -> np.ndarray:
-        """r (6,) [N, N m^2], uncapped."""
-        return self.state[26:32].copy()
+        """r (n,) [N, N m^2], uncapped."""
+        return self._part(6).copy()
 
     @property
     def estimate(self) -> np.ndarray:
-        """d_hat (6,) [N, N m^2], capped."""
-        return self.state[32:38].copy()
+        """d_hat (n,) [N, N m^2], capped."""
+        return self._part(7).copy()
 
     @property
     def n_capped(self) -> int:
         """Updates at which the trust region capped the estimate."""
-        return int(self.state[38])
+        return int(self.state[self._slots[8]])
 
     def update(self, t: float, p: np.ndarray, h: np.ndarray, scale: np.ndarray) -> np.ndarray:
-        """One step at time t [s]: momentum p = M qd (6,), h = V^T qd - G - B - E - D qd
-        (6,) and the trust-region scale |G| + |B| + |E| + |D qd| (6,) at the measured state.
+        """One step at time t [s]: momentum p = M qd (n,), h = V^T qd - G - B - E - D qd
+        (n,) and the trust-region scale |G| + |B| + |E| + |D qd| (n,) at the measured state.
 
-        Returns d_hat (6,) [N, N m^2].
+        Returns d_hat (n,) [N, N m^2].
 
         Raises:
             ValueError: time went backwards, or K_O T >= 2 (the discrete observer would be
@@ -214,5 +253,5 @@ class MomentumObserver:
         return self.estimate
 
     def applied(self, tau: np.ndarray) -> None:
-        """The generalized force actually applied during the coming period (6,)."""
-        self.state[20:26] = tau
+        """The generalized force actually applied during the coming period (n,)."""
+        self._part(5)[:] = tau

@@ -1,7 +1,9 @@
 """Desired task-space trajectories x_d(t).
 
-A trajectory is any callable ``traj(t) -> (x_d, xd_d, xdd_d)``, each (3,) [m, m, rad]
-and their first two time derivatives. Null-space sub-tasks g(t) are in
+A trajectory is any callable ``traj(t) -> (x_d, xd_d, xdd_d)``, each (m,) (the arm's
+task pose; [m, m, rad] for the planar arm) and their first two time derivatives.
+:class:`PaperPath` (eq. (25)) and :class:`ShiftedPath`'s shift are planar: they move
+the pose's first two coordinates (X, Z). Null-space sub-tasks g(t) are in
 :mod:`octarm_mj.control.subtasks`.
 
 The trajectories defined here evaluate through one compiled kernel,
@@ -20,26 +22,34 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from octarm_mj.model.kinematics import point_kin, split_u
+from octarm_mj.model.arm import task_point
+from octarm_mj.model.dims import MAX_N_Q
+from octarm_mj.model.kinematics import split_u
 from octarm_mj.util.validation import check_vec, refuse_rebinding
 
 __all__ = ["PaperPath", "HoldPose", "MinJerk", "ConfigPath", "ShiftedPath", "trajectory_spec"]
 
 TRAJ_HOLD, TRAJ_MINJERK, TRAJ_CONFIG, TRAJ_PAPER = 0, 1, 2, 3
 TRAJ_GIVEN = -1  # x_d given by the controller's caller (a trajectory evaluated in Python)
-TRAJ_NP = 16  # length of a trajectory's parameter array; each kind names its slots:
-HOLD_X = 0  # HoldPose: the pose (3)
-MJ_A, MJ_B, MJ_T0, MJ_T = 0, 3, 6, 7  # MinJerk: start (3), end (3), start time, duration
-CP_QA, CP_QB, CP_T0, CP_T, CP_SEC, CP_FRAC = (
-    0,
-    6,
-    12,
-    13,
-    14,
-    15,
-)  # ConfigPath: q_a, q_b (6 each), t0, T, u's section, fraction
+TRAJ_NP = 2 * MAX_N_Q + 4  # length of a trajectory's parameter array; each kind names its slots
+HOLD_X = 0  # HoldPose: the pose (m)
+# MinJerk: start (m), end (m), start time, duration: slots MJ_A, mj_b(m), mj_t0(m), mj_t(m)
+MJ_A = 0
+# ConfigPath: q_a, q_b (n each), t0, T, u's section, fraction: config_slots(n)
 PP_X0, PP_Z0, PP_AX, PP_AZ, PP_W = 0, 1, 2, 3, 4  # PaperPath: centre, amplitudes, omega
 NO_SHIFT = np.full(6, np.nan)  # a shift state that is never steered (see ShiftedPath)
+
+
+@njit(cache=True, inline="always")
+def minjerk_slots(m):  # pragma: no cover - compiled
+    """MinJerk's slots for a pose of m coordinates: start, end, start time, duration."""
+    return 0, m, 2 * m, 2 * m + 1
+
+
+@njit(cache=True, inline="always")
+def config_slots(n):  # pragma: no cover - compiled
+    """ConfigPath's slots for n joint coordinates: q_a, q_b, t0, T, section, fraction."""
+    return 0, n, 2 * n, 2 * n + 1, 2 * n + 2, 2 * n + 3
 
 
 @njit(cache=True)
@@ -85,36 +95,43 @@ def shift_kernel(shift, t, out):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def config_path_kernel(p, t, out):  # pragma: no cover - compiled
-    """A ConfigPath's q*(t), q*_dot, q*_ddot (6,) into out (3, 6) from its parameters p."""
-    min_jerk_kernel(p[CP_QA : CP_QA + 6], p[CP_QB : CP_QB + 6], t, p[CP_T0], p[CP_T], out)
+    """A ConfigPath's q*(t), q*_dot, q*_ddot (n,) into out (3, n) from its parameters p."""
+    qa, qb, t0, tt, _, _ = config_slots(out.shape[1])
+    n = out.shape[1]
+    min_jerk_kernel(p[qa : qa + n], p[qb : qb + n], t, p[t0], p[tt], out)
 
 
 @njit(cache=True)
-def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
-    """x_d, xd_dot, xd_ddot (3,) each into out (3, 3) at time t [s] of the trajectory of
+def trajectory_kernel(kind, p, shift, t, n, out):  # pragma: no cover - compiled
+    """x_d, xd_dot, xd_ddot (m,) each into out (3, m) at time t [s] of the trajectory of
     ``kind`` with parameters p (TRAJ_NP,; its kind's slots) and planar shift state
-    ``shift`` (6,) [d0 (2) m, rate (2) m/s, t0 s (NaN: never steered), limit m]."""
+    ``shift`` (6,) [d0 (2) m, rate (2) m/s, t0 s (NaN: never steered), limit m]; n the
+    arm's joint coordinates (a ConfigPath's)."""
+    m = out.shape[1]
     for r in range(3):
-        for c in range(3):
+        for c in range(m):
             out[r, c] = 0.0
     if kind == TRAJ_HOLD:
-        for i in range(3):
+        for i in range(m):
             out[0, i] = p[HOLD_X + i]
     elif kind == TRAJ_MINJERK:
-        min_jerk_kernel(p[MJ_A : MJ_A + 3], p[MJ_B : MJ_B + 3], t, p[MJ_T0], p[MJ_T], out)
+        a0, b0, t0, tt = minjerk_slots(m)
+        min_jerk_kernel(p[a0 : a0 + m], p[b0 : b0 + m], t, p[t0], p[tt], out)
     elif kind == TRAJ_CONFIG:
-        cfg = np.empty((3, 6))
+        cfg = np.empty((3, n))
         config_path_kernel(p, t, cfg)
-        buf = np.empty((7, 6))
-        point_kin(cfg[0], cfg[1], int(p[CP_SEC]), p[CP_FRAC], buf)
-        J = buf[1:4, :].copy()
-        Jd = buf[4:7, :].copy()
+        sec, frac = config_slots(n)[4:6]
+        kin = np.empty((2, m))
+        jj = np.empty((2, m, n))
+        task_point(cfg[0], cfg[1], int(p[sec]), p[frac], kin[0], kin[1], jj[0], jj[1])
+        J = jj[0].copy()
+        Jd = jj[1].copy()
         qsd = cfg[1].copy()
         qsdd = cfg[2].copy()
         v = J @ qsd
         a = J @ qsdd + Jd @ qsd
-        for i in range(3):
-            out[0, i] = buf[0, i]
+        for i in range(m):
+            out[0, i] = kin[0, i]
             out[1, i] = v[i]
             out[2, i] = a[i]
     else:  # TRAJ_PAPER: eq. (25)
@@ -134,6 +151,11 @@ def trajectory_kernel(kind, p, shift, t, out):  # pragma: no cover - compiled
             out[1, i] += dv[1, i]
 
 
+def _length(v: Any) -> int:
+    """The length of a 1-D vector argument (1 for a scalar: check_vec then names it)."""
+    return int(np.size(v)) if np.ndim(v) == 1 else 1
+
+
 class Packed:
     """A frozen component's parameters as one array, ``params`` (set once, in
     ``__post_init__``; not a dataclass field, so equality, ``replace`` and ``asdict`` see
@@ -147,16 +169,30 @@ class Packed:
 def _params(*parts: Any) -> np.ndarray:
     p = np.zeros(TRAJ_NP)
     v = np.concatenate([np.atleast_1d(np.asarray(x, float)) for x in parts])
+    if len(v) > TRAJ_NP:
+        raise ValueError(f"a trajectory's parameters hold at most {TRAJ_NP} numbers, got {len(v)}")
     p[: len(v)] = v
     return p
 
 
 def _evaluate(
-    kind: int, p: np.ndarray, shift: np.ndarray, t: float
+    kind: int, p: np.ndarray, shift: np.ndarray, t: float, m: int, n: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    out = np.empty((3, 3))
-    trajectory_kernel(kind, p, shift, float(t), out)
+    out = np.empty((3, m))
+    trajectory_kernel(kind, p, shift, float(t), n, out)
     return out[0], out[1], out[2]
+
+
+def trajectory_dims(traj: Any) -> tuple[int | None, int | None]:
+    """(m, n) a trajectory of this module fixes: its pose's length m and a ConfigPath's
+    joint coordinates n (None where it does not fix one)."""
+    if type(traj) is ShiftedPath:
+        return trajectory_dims(traj.base)
+    if type(traj) is ConfigPath:
+        return None, len(traj.q_a)
+    if type(traj) in (HoldPose, MinJerk, PaperPath):
+        return traj.dim, None
+    return None, None
 
 
 def trajectory_spec(traj: Any) -> tuple[int, np.ndarray, np.ndarray] | None:
@@ -188,23 +224,33 @@ class PaperPath(Packed):
         object.__setattr__(self, "_params", _params(self.x0, self.z0, self.ax, self.az, self.omega))
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return _evaluate(TRAJ_PAPER, self.params, NO_SHIFT, t)
+        return _evaluate(TRAJ_PAPER, self.params, NO_SHIFT, t, 3)
+
+    @property
+    def dim(self) -> int:
+        """The pose's length: 3, [X, Z, psi]."""
+        return 3
 
 
 @dataclass(frozen=True)
 class HoldPose(Packed):
-    """A constant pose x (3,) [m, m, rad]: regulation."""
+    """A constant pose x (m,) [m, m, rad for the planar arm]: regulation."""
 
     x: tuple
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "x", tuple(check_vec(self.x, 3, "HoldPose.x")))
+        object.__setattr__(self, "x", tuple(check_vec(self.x, _length(self.x), "HoldPose.x")))
         object.__setattr__(self, "_params", _params(self.x))
 
     kind = TRAJ_HOLD
 
+    @property
+    def dim(self) -> int:
+        """The pose's length m."""
+        return len(self.x)
+
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return _evaluate(TRAJ_HOLD, self.params, NO_SHIFT, t)
+        return _evaluate(TRAJ_HOLD, self.params, NO_SHIFT, t, self.dim)
 
 
 @dataclass(frozen=True)
@@ -217,16 +263,22 @@ class MinJerk(Packed):
     duration: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "x_start", tuple(check_vec(self.x_start, 3, "x_start")))
-        object.__setattr__(self, "x_end", tuple(check_vec(self.x_end, 3, "x_end")))
+        m = _length(self.x_start)
+        object.__setattr__(self, "x_start", tuple(check_vec(self.x_start, m, "x_start")))
+        object.__setattr__(self, "x_end", tuple(check_vec(self.x_end, m, "x_end")))
         if not self.duration > 0:
             raise ValueError(f"MinJerk.duration must be > 0, got {self.duration!r}")
         object.__setattr__(self, "_params", _params(self.x_start, self.x_end, self.t0, self.duration))
 
     kind = TRAJ_MINJERK
 
+    @property
+    def dim(self) -> int:
+        """The pose's length m."""
+        return len(self.x_start)
+
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return _evaluate(TRAJ_MINJERK, self.params, NO_SHIFT, t)
+        return _evaluate(TRAJ_MINJERK, self.params, NO_SHIFT, t, self.dim)
 
 
 @dataclass(frozen=True)
@@ -236,6 +288,7 @@ class ConfigPath(Packed):
     q*(t) goes from q_a to q_b over [t0, t0 + duration]; as a trajectory it returns
     x_d = pose(q*, u), xdot_d = J q*_dot, xddot_d = J q*_ddot + Jdot q*_dot, so that a
     task-space controller and a configuration sub-task (:class:`WeightedSubtask`) agree.
+    q_a and q_b are the arm's configurations (n,); ``m`` the length of its task pose.
     """
 
     q_a: tuple
@@ -243,12 +296,16 @@ class ConfigPath(Packed):
     t0: float
     duration: float
     u: float = 3.0
+    m: int = 3
 
     def __post_init__(self) -> None:
-        from octarm_mj.util.validation import check_q, check_u
+        from octarm_mj.util.validation import check_u
 
-        object.__setattr__(self, "q_a", tuple(check_q(self.q_a, "q_a")))
-        object.__setattr__(self, "q_b", tuple(check_q(self.q_b, "q_b")))
+        n = _length(self.q_a)
+        object.__setattr__(self, "q_a", tuple(check_vec(self.q_a, n, "q_a")))
+        object.__setattr__(self, "q_b", tuple(check_vec(self.q_b, n, "q_b")))
+        if isinstance(self.m, bool) or not isinstance(self.m, int) or not 0 < self.m <= n:
+            raise ValueError(f"ConfigPath.m must be an int in 1..{n}, got {self.m!r}")
         check_u(self.u)
         if not self.duration > 0:
             raise ValueError(f"ConfigPath.duration must be > 0, got {self.duration!r}")
@@ -259,13 +316,13 @@ class ConfigPath(Packed):
     kind = TRAJ_CONFIG
 
     def config(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q*(t), q*_dot, q*_ddot (each (6,))."""
-        out = np.empty((3, 6))
+        """q*(t), q*_dot, q*_ddot (each (n,))."""
+        out = np.empty((3, len(self.q_a)))
         config_path_kernel(self.params, float(t), out)
         return out[0], out[1], out[2]
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return _evaluate(TRAJ_CONFIG, self.params, NO_SHIFT, t)
+        return _evaluate(TRAJ_CONFIG, self.params, NO_SHIFT, t, self.m, len(self.q_a))
 
 
 class ShiftedPath:
@@ -307,7 +364,10 @@ class ShiftedPath:
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         spec = trajectory_spec(self)
         if spec is not None:
-            return _evaluate(spec[0], spec[1], spec[2], t)
+            m, n = trajectory_dims(self.base)
+            if m is None:
+                m = self.base.m
+            return _evaluate(spec[0], spec[1], spec[2], t, m, n or 0)
         x, xd, xdd = self.base(t)
         x = np.array(x, float)
         xd = np.array(xd, float)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from octarm_mj.model.dims import PLANAR, ArmDims
 from octarm_mj.util.validation import refuse_rebinding
 
 __all__ = ["SectionVent"]
@@ -16,15 +17,20 @@ __all__ = ["SectionVent"]
 
 @njit(cache=True)
 def vent_kernel(p, s, t, tau):  # pragma: no cover - compiled
-    """SectionVent.apply: p = [section, bend_s, axial_s]; s = [t0 (NaN: not started),
-    axial force at t0, bending moment at t0]; tau (6,) overwritten in place."""
-    i = int(p[0])
+    """SectionVent.apply: p = [bend_s, axial_s, the section's axial index in q, its
+    bending indices (k)]; s = [t0 (NaN: not started), axial force at t0, bending moments
+    at t0 (k)]; tau (n,) overwritten in place."""
+    i = int(p[2])
+    nb = p.shape[0] - 3
     if s[0] != s[0]:
         s[0] = t
-        s[1], s[2] = tau[i], tau[3 + i]
+        s[1] = tau[i]
+        for b in range(nb):
+            s[2 + b] = tau[int(p[3 + b])]
     dt = t - s[0]
-    tau[3 + i] = max(0.0, 1.0 - dt / p[1]) * s[2]
-    tau[i] = min(1.0, max(0.0, 1.0 - (dt - p[1]) / p[2])) * s[1]
+    for b in range(nb):
+        tau[int(p[3 + b])] = max(0.0, 1.0 - dt / p[0]) * s[2 + b]
+    tau[i] = min(1.0, max(0.0, 1.0 - (dt - p[0]) / p[1])) * s[1]
 
 
 class SectionVent:
@@ -38,19 +44,23 @@ class SectionVent:
     axial force and the length change as it straightens), then it shortens.
 
     Args:
-        section: 0, 1 or 2. bend_s, axial_s: ramp durations [s], > 0.
+        section: the section's index (0, 1 or 2 on the planar arm). bend_s, axial_s: ramp
+            durations [s], > 0. dims: the arm's dimensions.
     """
 
-    def __init__(self, section: int, *, bend_s: float, axial_s: float) -> None:
-        if isinstance(section, bool) or section not in (0, 1, 2):
-            raise ValueError(f"section must be 0, 1, 2 or None, got {section!r}")
+    def __init__(self, section: int, *, bend_s: float, axial_s: float, dims: ArmDims = PLANAR) -> None:
+        if isinstance(section, bool) or section not in range(dims.sections):
+            choices = ", ".join(str(i) for i in range(dims.sections))
+            raise ValueError(f"section must be {choices} or None, got {section!r}")
         for name, v in (("bend_s", bend_s), ("axial_s", axial_s)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be > 0 [s], got {v!r}")
         self.section = int(section)
         self.bend_s, self.axial_s = float(bend_s), float(axial_s)
-        self.params = np.array([self.section, self.bend_s, self.axial_s], float)
-        self.state = np.array([np.nan, 0.0, 0.0])  # [t0, axial force, bending moment at t0]
+        bend = dims.bending[self.section]
+        self.params = np.array([self.bend_s, self.axial_s, dims.axial[self.section], *bend], float)
+        self.state = np.zeros(2 + len(bend))  # [t0, axial force, bending moments at t0]
+        self.state[0] = np.nan
 
     def __setattr__(self, name: str, value: Any) -> None:
         refuse_rebinding(self, name, frozenset(("section", "bend_s", "axial_s", "params", "state")))
@@ -63,9 +73,9 @@ class SectionVent:
 
     @property
     def tau0(self) -> np.ndarray:
-        """(axial force [N], bending moment [N m^2]) at t0."""
-        return self.state[1:3].copy()
+        """(axial force [N], bending moment(s) [N m^2]) at t0."""
+        return self.state[1:].copy()
 
     def apply(self, t: float, tau: np.ndarray) -> None:
-        """Overwrite the section's entries of tau (6,) in place for time t [s]."""
+        """Overwrite the section's entries of tau (n,) in place for time t [s]."""
         vent_kernel(self.params, self.state, float(t), tau)

@@ -113,6 +113,17 @@ def _elastic(arr, q, qd, B, E, D):  # pragma: no cover - compiled
         D[3 + i] = arr[5, i] * thd * s
 
 
+@njit(cache=True, inline="always")
+def stiffness_regressor(arr, q, i):  # pragma: no cover - compiled
+    """Section i's elastic force B + E as linear in its stiffness parameters (c_i = EI_i /
+    L0_i, K_a,i): the regressor's entries (Y_sc, Y_sa, Y_kc) of rows (s_i, k_i) and
+    columns (c_i, K_a,i) at the model's values ``arr`` (Y_ka = 0):
+    B_s = Y_sc, E_s = Y_sa, B_k = Y_kc."""
+    nsec = arr.shape[1]
+    s, k = q[i], q[nsec + i]
+    return arr[2, i] * s * k * k, arr[3, i] * (s - arr[4, i]), arr[2, i] * s * s * k
+
+
 @njit(cache=True)
 def model_terms(arr, grav, q, qd, nodes, weights, want_v):  # pragma: no cover - compiled
     """M (6,6), V (6,6), G, B, E and D qd (each (6,)) of eq. (4), freshly allocated."""

@@ -1,11 +1,14 @@
 """Small dense linear algebra for the compiled kernels, written out as loops.
 
-The controller's step multiplies 3x6, 6x3 and 6x6 matrices and inverts 3x3 symmetric
-ones a few dozen times per call. Through numpy's ``@`` and ``np.linalg`` inside numba,
+The controller's step multiplies m x n, n x m and n x n matrices (the planar arm: m = 3
+task coordinates, n = 6 joint coordinates) and inverts m x m symmetric ones a few dozen
+times per call. Through numpy's ``@`` and ``np.linalg`` inside numba,
 each of these is a BLAS or LAPACK call with its own checks, workspace and result
 allocation, which at these sizes cost more than the arithmetic. These helpers write into
 arrays the caller provides, the 3x3 inverse is an LU factorization, the symmetric
-3x3 smallest eigenvalue a closed form. Each is tested against numpy (``tests/model/test_linalg3.py``).
+3x3 smallest eigenvalue a closed form; other sizes (an arm with another task dimension)
+take the general LU inverse and cyclic Jacobi eigenvalues (``inverse``, ``sym_eig_min``
+choose). Each is tested against numpy (``tests/model/test_linalg3.py``).
 """
 
 from __future__ import annotations
@@ -15,7 +18,10 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["mat_mul", "mat_vec", "mat_mul_bt_rate", "right_inverse", "inv3", "sym3_eig_min", "pairwise_sum"]
+__all__ = [
+    "mat_mul", "mat_vec", "mat_mul_bt_rate", "right_inverse", "inv3", "inv_lu", "inverse", "sym3_eig_min",
+    "sym_eig_min", "sym_eig_min_jacobi", "pairwise_sum",
+]  # fmt: skip
 
 
 @njit(cache=True)
@@ -57,17 +63,18 @@ def mat_mul_bt_rate(X, Xd, J, Jd, out):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def right_inverse(X, Xd, J, Jd, Ai, Xp, Xpd):  # pragma: no cover - compiled
-    """The right inverse Xp (k, 3) = X^T Ai of J (3, k) and its rate Xpd (k, 3) =
-    Xd^T Ai - Xp (Xd J^T + X Jd^T) Ai, given Ai (3, 3) = (X J^T + lambda^2 I)^-1. X = J
+    """The right inverse Xp (k, m) = X^T Ai of J (m, k) and its rate Xpd (k, m) =
+    Xd^T Ai - Xp (Xd J^T + X Jd^T) Ai, given Ai (m, m) = (X J^T + lambda^2 I)^-1. X = J
     gives the pseudo-inverse J+ of eq. (27), X = J W^-1 the weighted one of a sub-task."""
+    m = X.shape[0]
     mat_mul(X.T, Ai, Xp)
-    Ad = np.empty((2, 3, 3))  # d/dt (X J^T), then that times Ai
+    Ad = np.empty((2, m, m))  # d/dt (X J^T), then that times Ai
     mat_mul_bt_rate(X, Xd, J, Jd, Ad[0])
     mat_mul(Ad[0], Ai, Ad[1])
     for i in range(Xp.shape[0]):
-        for j in range(3):
+        for j in range(m):
             s = 0.0
-            for k in range(3):
+            for k in range(m):
                 s += Xd[k, i] * Ai[k, j] - Xp[i, k] * Ad[1, k, j]
             Xpd[i, j] = s
 
@@ -118,6 +125,110 @@ def inv3(A, out):  # pragma: no cover - compiled
         out[0, col] = x0
         out[1, col] = x1
         out[2, col] = x2
+
+
+@njit(cache=True)
+def inv_lu(A, out):  # pragma: no cover - compiled
+    """out (n, n) = inverse of A (n, n), any n: LU factorization with partial pivoting
+    (as :func:`inv3`, written for any size). Raises LinAlgError for an exactly zero pivot."""
+    n = A.shape[0]
+    lu = A.copy()
+    perm = np.arange(n)
+    for c in range(n):
+        p = c
+        big = abs(lu[c, c])
+        for r in range(c + 1, n):
+            if abs(lu[r, c]) > big:
+                big = abs(lu[r, c])
+                p = r
+        if big == 0.0:
+            raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+        if p != c:
+            for j in range(n):
+                tmp = lu[c, j]
+                lu[c, j] = lu[p, j]
+                lu[p, j] = tmp
+            tp = perm[c]
+            perm[c] = perm[p]
+            perm[p] = tp
+        for r in range(c + 1, n):
+            lu[r, c] /= lu[c, c]
+            for j in range(c + 1, n):
+                lu[r, j] -= lu[r, c] * lu[c, j]
+    y = np.empty(n)
+    for col in range(n):  # solve L U x = P e_col
+        for i in range(n):
+            s = 1.0 if perm[i] == col else 0.0
+            for j in range(i):
+                s -= lu[i, j] * y[j]
+            y[i] = s
+        for i in range(n - 1, -1, -1):
+            s = y[i]
+            for j in range(i + 1, n):
+                s -= lu[i, j] * out[j, col]
+            out[i, col] = s / lu[i, i]
+
+
+@njit(cache=True)
+def inverse(A, out):  # pragma: no cover - compiled
+    """out = inverse of the square A: :func:`inv3` for 3x3, else :func:`inv_lu`."""
+    if A.shape[0] == 3:
+        inv3(A, out)
+    else:
+        inv_lu(A, out)
+
+
+@njit(cache=True)
+def sym_eig_min_jacobi(A):  # pragma: no cover - compiled
+    """Smallest eigenvalue of the symmetric A (n, n), any n (upper triangle read): cyclic
+    Jacobi rotations until the off-diagonal norm is below 1e-15 of the matrix's (at most
+    50 sweeps; each sweep converges quadratically once the off-diagonal is small)."""
+    n = A.shape[0]
+    a = np.empty((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            a[i, j] = A[i, j]
+            a[j, i] = A[i, j]
+    total = 0.0
+    for i in range(n):
+        for j in range(n):
+            total += a[i, j] * a[i, j]
+    for _ in range(50):
+        off = 0.0
+        for i in range(n):
+            for j in range(i + 1, n):
+                off += a[i, j] * a[i, j]
+        if off <= 1e-30 * total:
+            break
+        for p in range(n):
+            for r in range(p + 1, n):
+                if a[p, r] == 0.0:
+                    continue
+                theta = (a[r, r] - a[p, p]) / (2.0 * a[p, r])
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # columns p, r
+                    akp, akr = a[k, p], a[k, r]
+                    a[k, p] = c * akp - s * akr
+                    a[k, r] = s * akp + c * akr
+                for k in range(n):  # rows p, r
+                    apk, ark = a[p, k], a[r, k]
+                    a[p, k] = c * apk - s * ark
+                    a[r, k] = s * apk + c * ark
+    lam = a[0, 0]
+    for i in range(1, n):
+        lam = min(lam, a[i, i])
+    return lam
+
+
+@njit(cache=True)
+def sym_eig_min(A):  # pragma: no cover - compiled
+    """Smallest eigenvalue of the symmetric square A: :func:`sym3_eig_min` for 3x3, else
+    :func:`sym_eig_min_jacobi`."""
+    if A.shape[0] == 3:
+        return sym3_eig_min(A)
+    return sym_eig_min_jacobi(A)
 
 
 @njit(cache=True)

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from octarm_mj.model.dims import PLANAR, ArmDims
+
 __all__ = ["ArmParams", "NSEC"]
 
 NSEC = 3  # number of sections
@@ -142,6 +144,11 @@ class ArmParams:
         g = np.asarray(self.gravity, dtype=float)
         g.setflags(write=False)
         return g
+
+    @property
+    def dims(self) -> ArmDims:
+        """The arm's dimensions and the layout of q (:data:`~octarm_mj.model.dims.PLANAR`)."""
+        return PLANAR
 
     @property
     def q_rest(self) -> np.ndarray:

@@ -63,12 +63,13 @@ def check_u(u: Any) -> tuple[np.ndarray, bool]:
 
 
 @njit(cache=True)
-def bad_state(q, qd):  # pragma: no cover - compiled
-    """0: fine; 1: a non-finite entry of q or qd (6,); 2: a section length q[:3] <= 0."""
-    for i in range(6):
+def bad_state(q, qd, nsec):  # pragma: no cover - compiled
+    """0: fine; 1: a non-finite entry of q or qd (n,); 2: one of the ``nsec`` section
+    lengths (q's first entries) <= 0."""
+    for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
             return 1
-    for i in range(3):
+    for i in range(nsec):
         if q[i] <= 0:
             return 2
     return 0

@@ -21,7 +21,8 @@ import pytest
 from _states import random_qd, regular_q
 from scipy.linalg import expm
 
-from octarm_mj.control.controller import ControllerState, Gains, TaskSpaceController, pinv_terms
+from octarm_mj.control.controller import ControllerState, Gains, TaskSpaceController
+from octarm_mj.control.law import pinv_terms
 from octarm_mj.control.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
 from octarm_mj.control.trajectory import HoldPose, PaperPath
 from octarm_mj.model.dynamics import dynamics_terms, forward_dynamics
@@ -351,7 +352,6 @@ def test_gains_paper_and_critically_damped():
         dict(kn=(1.0,) * 5 + (-1.0,)),
         dict(kn=(np.nan,) * 6),
         dict(kp=(1.0, 2.0)),
-        dict(kn=(1.0,) * 3),
         dict(kv="fast"),
     ],
 )

@@ -65,7 +65,6 @@ def test_bound_caps_the_estimate_but_not_the_residual():
     [
         ({"gain": -1.0}, "gain"),
         ({"gain": float("nan")}, "gain"),
-        ({"gain": (1.0, 2.0)}, "gain"),
         ({"gain": (1.0,) * 5 + (-1.0,)}, "gain"),
         ({"bound": -0.1}, "bound"),
     ],

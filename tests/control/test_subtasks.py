@@ -124,7 +124,6 @@ def test_hold_pose():
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: HoldPose((0.7, 0.1)),
         lambda: HoldPose((0.7, np.nan, 0.0)),
         lambda: MinJerk((0, 0), (0, 0, 0), 0.0, 1.0),
         lambda: MinJerk((0, 0, 0), (0, 0, np.inf), 0.0, 1.0),
@@ -180,7 +179,6 @@ def test_posture_subtask_clipped():
 @pytest.mark.parametrize(
     "kw",
     [
-        dict(q_target=(0.3,) * 5, gain=1.0),
         dict(q_target=(0.3, 0.3, 0.3, 0, 0, np.nan), gain=1.0),
         dict(q_target=(0.3,) * 6, gain=-1.0),
         dict(q_target=(0.3,) * 6, gain=(1.0,) * 5 + (np.nan,)),

@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from octarm_mj.control.controller import Gains, TaskSpaceController, pinv_terms
+from octarm_mj.control.controller import Gains, TaskSpaceController
+from octarm_mj.control.law import pinv_terms
 from octarm_mj.control.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask
 from octarm_mj.control.trajectory import HoldPose
 from octarm_mj.model.dynamics import forward_dynamics

@@ -130,3 +130,40 @@ def test_pairwise_sum_is_numpys_sum(n):
     idx = rng.choice(5000, n, replace=False)
     assert pairwise_sum(a, idx) == a[idx].sum()
     assert pairwise_sum(a, np.sort(idx)) == a[np.sort(idx)].sum()
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 6, 9])
+def test_the_general_inverse_and_smallest_eigenvalue_equal_numpy(n):
+    # Any size (another arm's task dimension): the LU inverse and the Jacobi eigenvalue of
+    # random symmetric positive definite matrices against LAPACK's, to rounding relative
+    # to the matrix's condition (1e-10 relative: the matrices here have cond < 1e4).
+    from octarm_mj.model.linalg3 import inv_lu, inverse, sym_eig_min, sym_eig_min_jacobi
+
+    rng = np.random.default_rng(n)
+    for _ in range(20):
+        B = rng.standard_normal((n, n))
+        A = B @ B.T + 0.1 * np.eye(n)
+        out = np.empty((n, n))
+        inv_lu(A, out)
+        np.testing.assert_allclose(
+            out, np.linalg.inv(A), rtol=1e-10, atol=1e-10 * np.abs(np.linalg.inv(A)).max()
+        )
+        lam = np.linalg.eigvalsh(A).min()
+        assert abs(sym_eig_min_jacobi(A) - lam) <= 1e-12 * np.abs(A).max()
+        inverse(A, out)
+        np.testing.assert_allclose(
+            out, np.linalg.inv(A), rtol=1e-10, atol=1e-10 * np.abs(np.linalg.inv(A)).max()
+        )
+        assert abs(sym_eig_min(A) - lam) <= 1e-9 * np.abs(A).max()
+
+
+def test_the_dispatch_keeps_the_3x3_closed_forms():
+    from octarm_mj.model.linalg3 import inverse, sym_eig_min
+
+    rng = np.random.default_rng(0)
+    B = rng.standard_normal((3, 3))
+    A = B @ B.T + np.eye(3)
+    a, b = np.empty((3, 3)), np.empty((3, 3))
+    inverse(A, a)
+    inv3(A, b)
+    assert np.array_equal(a, b) and sym_eig_min(A) == sym3_eig_min(A)

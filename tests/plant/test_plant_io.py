@@ -214,10 +214,11 @@ def test_observer_and_identification_updates_equal_numpy(bound):
     # The whole compiled updates (first call, period, trust-region cap, freeze, clip)
     # against numpy versions of them, over a sequence of calls with uneven periods.
     from octarm_mj.control.adaptation import AdaptationGains, StiffnessAdaptation
-    from octarm_mj.control.observer import _FLOOR, MomentumObserver, ObserverGains
+    from octarm_mj.control.observer import AXIAL_FLOOR, BENDING_FLOOR, MomentumObserver, ObserverGains
     from octarm_mj.model.params import ArmParams
 
     rng = np.random.default_rng(7)
+    _FLOOR = np.array([AXIAL_FLOOR] * 3 + [BENDING_FLOOR] * 3)  # lengths, then curvatures
     k = np.array([20.0, 30.0, 40.0, 10.0, 15.0, 25.0])
     ob = MomentumObserver(ObserverGains(tuple(k), bound))
     ad = StiffnessAdaptation(ArmParams().arrays, AdaptationGains())

@@ -48,6 +48,7 @@ __all__ = [
     "TimeSubtask",
     "WeightedSubtask",
     "ZeroSubtask",
+    "subtask_dims",
     "subtask_kernel",
     "subtask_spec",
 ]
@@ -62,11 +63,12 @@ COMPILED: tuple[type, ...] = (PostureSubtask, CurlSubtask, WeightedSubtask)
 @njit(cache=True)
 def subtask_kernel(kinds, p0, p1, p2, s0, s1, s2, t, q, qd, out):  # pragma: no cover - compiled
     """The sum of up to MAX_PARTS parts (kinds (MAX_PARTS,), SUB_ZERO = unused; p0-p2
-    their parameters (SUB_NP,), s0-s2 their states): g, g_dot into out (2, 6)."""
-    for i in range(6):
+    their parameters (SUB_NP,), s0-s2 their states): g, g_dot into out (2, n) for q, qd (n,)."""
+    n = q.shape[0]
+    for i in range(n):
         out[0, i] = 0.0
         out[1, i] = 0.0
-    part = np.empty((2, 6))
+    part = np.empty((2, n))
     for k in range(kinds.shape[0]):
         kind = kinds[k]
         if kind == SUB_ZERO:
@@ -79,9 +81,24 @@ def subtask_kernel(kinds, p0, p1, p2, s0, s1, s2, t, q, qd, out):  # pragma: no 
             curl.curl_kernel(pk, st, t, q, qd, part)
         else:  # SUB_WEIGHTED
             weighted.weighted_kernel(pk, st, t, q, qd, part)
-        for i in range(6):
+        for i in range(n):
             out[0, i] += part[0, i]
             out[1, i] += part[1, i]
+
+
+def subtask_dims(sub: Any) -> set[tuple[int | None, int]]:
+    """The (m, n) each part of a sub-task of this package was built for (m None where
+    the part does not use the task dimension); empty for any other callable."""
+    tp = type(sub)
+    if tp is PostureSubtask:
+        return {(None, len(sub.q_target))}
+    if tp is CurlSubtask:
+        return {(sub.m, len(sub.drive))}
+    if tp is WeightedSubtask:
+        return {(sub.m, len(sub.winv))}
+    if tp is SumSubtask:
+        return set().union(*(subtask_dims(p) for p in sub.parts))
+    return set()
 
 
 def subtask_spec(sub: Any) -> list[tuple[int, np.ndarray, np.ndarray]] | None:

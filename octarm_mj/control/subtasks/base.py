@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from octarm_mj.model.dims import MAX_N_Q
+
 __all__ = [
     "MAX_PARTS",
     "NO_STATE",
@@ -20,7 +22,7 @@ __all__ = [
 
 SUB_ZERO = 0  # an unused part of the compiled step's sum
 SUB_GIVEN = -1  # g given by the controller's caller (a sub-task evaluated in Python)
-SUB_NP = 64  # length of a part's parameter array (each kind names its slots)
+SUB_NP = 8 * MAX_N_Q + 16  # length of a part's parameter array (each kind names its slots)
 MAX_PARTS = 3  # parts of a sum the compiled step evaluates
 NO_STATE = np.zeros(2)  # the state of a part that keeps none
 
@@ -30,7 +32,7 @@ class ZeroSubtask:
     """g = 0: the null-space velocity is damped to zero (no self-motion)."""
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.zeros(6), np.zeros(6)
+        return np.zeros(len(qd)), np.zeros(len(qd))
 
 
 class TimeSubtask:
@@ -58,7 +60,7 @@ class SumSubtask:
         return self._parts
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        g, gd = np.zeros(6), np.zeros(6)
+        g, gd = np.zeros(len(qd)), np.zeros(len(qd))
         for p in self.parts:
             a, b = p(t, q, qd)
             g += a

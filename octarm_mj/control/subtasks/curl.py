@@ -10,62 +10,71 @@ import numpy as np
 from numba import njit
 
 from octarm_mj.control.subtasks.base import SUB_NP
-from octarm_mj.model.kinematics import point_kin, split_u
-from octarm_mj.model.linalg3 import inv3, mat_mul, mat_mul_bt_rate, mat_vec
+from octarm_mj.model.arm import task_point
+from octarm_mj.model.dims import PLANAR, ArmDims
+from octarm_mj.model.kinematics import split_u
+from octarm_mj.model.linalg3 import inverse, mat_mul, mat_mul_bt_rate, mat_vec
 from octarm_mj.util.validation import check_vec, read_only, refuse_rebinding
 
-__all__ = ["KIND", "CurlSubtask", "curl_direction_kernel", "curl_kernel"]
+__all__ = ["KIND", "CurlSubtask", "curl_direction_kernel", "curl_kernel", "curl_slots", "default_weights"]
 
 KIND = 2  # its kind in the compiled step
-# parameter slots: the drive direction d (6), the number of free coordinates, their
-# indices (6) and 1/weights (6), the task point's section and fraction, the lead
-# coordinate, the target, gain, max rate and ramp (NaN: none), the hold posture (6) and gains (6)
-DRIVE, N_FREE, FREE, WINV, SEC, FRAC, LEAD = 0, 6, 7, 13, 19, 20, 21
-TARGET, GAIN, MAX_RATE, RAMP, Q_HOLD, HOLD_GAIN = 22, 23, 24, 25, 26, 32
 
 
 @njit(cache=True, inline="always")
-def curl_direction_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no cover - compiled
-    """Null-space direction n and its rate of CurlSubtask into out (2, 6): n = d + y on the
+def curl_slots(n):  # pragma: no cover - compiled
+    """The parameter slots for n joint coordinates: the drive direction d (n), the number
+    of free coordinates, their indices (n) and 1/weights (n), the task point's section
+    and fraction, the lead coordinate, the target, gain, max rate and ramp (NaN: none),
+    the hold posture (n) and gains (n), the task dimension m."""
+    return (0, n, n + 1, 2 * n + 1, 3 * n + 1, 3 * n + 2, 3 * n + 3, 3 * n + 4, 3 * n + 5, 3 * n + 6,
+            3 * n + 7, 3 * n + 8, 4 * n + 8, 5 * n + 8)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def curl_direction_kernel(q, qd, sec, f, d, free, winv_f, m, out):  # pragma: no cover - compiled
+    """Null-space direction n and its rate of CurlSubtask into out (2, n): n = d + y on the
     free columns, y = W_f^-1 A^T S^-1 b the weighted least-squares correction that keeps the
-    task point still (J n = 0), A the free columns of J, S = A W_f^-1 A^T, b = -J d."""
-    buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, buf)
+    task point still (J n = 0), A the free columns of J (m, n), S = A W_f^-1 A^T, b = -J d."""
+    nq = q.shape[0]
+    jj = np.empty((2, m, nq))
+    kin = np.empty((2, m))
+    task_point(q, qd, sec, f, kin[0], kin[1], jj[0], jj[1])
     nf = free.shape[0]
-    A = np.empty((4, 3, nf))  # A, Ad, A W^-1, Ad W^-1
-    for r in range(3):
+    A = np.empty((4, m, nf))  # A, Ad, A W^-1, Ad W^-1
+    for r in range(m):
         for c in range(nf):
-            A[0, r, c] = buf[1 + r, free[c]]
-            A[1, r, c] = buf[4 + r, free[c]]
+            A[0, r, c] = jj[0, r, free[c]]
+            A[1, r, c] = jj[1, r, free[c]]
             A[2, r, c] = A[0, r, c] * winv_f[c]
             A[3, r, c] = A[1, r, c] * winv_f[c]
-    v = np.empty((4, 3))  # b, bd, lambda, lambda_dot
-    for r in range(3):
+    v = np.empty((4, m))  # b, bd, lambda, lambda_dot
+    for r in range(m):
         sb = 0.0
         sbd = 0.0
-        for c in range(6):
-            sb += buf[1 + r, c] * d[c]
-            sbd += buf[4 + r, c] * d[c]
+        for c in range(nq):
+            sb += jj[0, r, c] * d[c]
+            sbd += jj[1, r, c] * d[c]
         v[0, r] = -sb
         v[1, r] = -sbd
-    S = np.empty((3, 3, 3))  # S, S_dot, S^-1
+    S = np.empty((3, m, m))  # S, S_dot, S^-1
     mat_mul(A[2], A[0].T, S[0])
     mat_mul_bt_rate(A[2], A[3], A[0], A[1], S[1])
-    inv3(S[0], S[2])
+    inverse(S[0], S[2])
     mat_vec(S[2], v[0], v[2])
-    for i in range(3):
+    for i in range(m):
         sd = 0.0
-        for k in range(3):
+        for k in range(m):
             sd += S[1, i, k] * v[2, k]
         v[1, i] -= sd
     mat_vec(S[2], v[1], v[3])
-    for i in range(6):
+    for i in range(nq):
         out[0, i] = d[i]
         out[1, i] = 0.0
     for c in range(nf):
         y = 0.0
         yd = 0.0
-        for k in range(3):
+        for k in range(m):
             y += A[2, k, c] * v[2, k]
             yd += A[3, k, c] * v[2, k] + A[2, k, c] * v[3, k]
         out[0, free[c]] += y
@@ -74,17 +83,21 @@ def curl_direction_kernel(q, qd, sec, f, d, free, winv_f, out):  # pragma: no co
 
 @njit(cache=True, inline="always")
 def curl_kernel(p, state, t, q, qd, out):  # pragma: no cover - compiled
-    """g, g_dot into out (2, 6) for the parameters p (the slots below) and the ramp's
-    state = [t0 (NaN: not started), c0] at time t [s] and q, qd (6,)."""
+    """g, g_dot into out (2, n) for the parameters p (:func:`curl_slots`) and the ramp's
+    state = [t0 (NaN: not started), c0] at time t [s] and q, qd (n,)."""
+    n = q.shape[0]
+    DRIVE, N_FREE, FREE, WINV, SEC, FRAC, LEAD, TARGET, GAIN, MAX_RATE, RAMP, Q_HOLD, HOLD_GAIN, M = (
+        curl_slots(n)
+    )
     nf = int(p[N_FREE])
     free = np.empty(nf, np.int64)
     winv = np.empty(nf)
     for c in range(nf):
         free[c] = int(p[FREE + c])
         winv[c] = p[WINV + c]
-    d = p[DRIVE : DRIVE + 6].copy()
-    nn = np.empty((2, 6))
-    curl_direction_kernel(q, qd, int(p[SEC]), p[FRAC], d, free, winv, nn)
+    d = p[DRIVE : DRIVE + n].copy()
+    nn = np.empty((2, n))
+    curl_direction_kernel(q, qd, int(p[SEC]), p[FRAC], d, free, winv, int(p[M]), nn)
     lead = int(p[LEAD])
     dl = d[lead]
     c = q[lead] / dl
@@ -106,20 +119,20 @@ def curl_kernel(p, state, t, q, qd, out):  # pragma: no cover - compiled
     raw = csd + gain * (cs - c)
     r = min(max(raw, -rmax), rmax)
     rd = gain * (csd - cd) if abs(raw) < rmax else 0.0
-    for i in range(6):
+    for i in range(n):
         lam = p[HOLD_GAIN + i]
         out[0, i] = r * nn[0, i] + lam * (p[Q_HOLD + i] - q[i])
         out[1, i] = rd * nn[0, i] + r * nn[1, i] - lam * qd[i]
 
 
 _CURL_PARAMS = frozenset(("target", "gain", "max_rate", "ramp", "q_hold", "hold_gain"))  # settable
-_CURL_FIXED = frozenset(("u", "drive", "lead", "free", "winv", "_sec", "_f", "state", "params"))
+_CURL_FIXED = frozenset(("u", "drive", "lead", "free", "winv", "_sec", "_f", "state", "params", "m"))
 
 
 class CurlSubtask:
     """Grasping-mode sub-task: curl the arm about a held task point, inside the null space.
 
-    g = r(q) n(q), where n is the null-space direction of the task Jacobian J(q, u) (3, 6)
+    g = r(q) n(q), where n is the null-space direction of the task Jacobian J(q, u) (m, n)
     that moves the *driven* coordinates at unit rate (``drive``, e.g. k3), keeps the
     ``fixed`` coordinates still (e.g. the tip section's length) and moves the remaining
     ones by the weighted minimum-norm amount that keeps the task point's pose:
@@ -132,17 +145,19 @@ class CurlSubtask:
 
     Args:
         u: material coordinate of the held point (the controller's task point).
-        drive: (6,) direction of the driven coordinates (e.g. unit k3).
+        drive: (n,) direction of the driven coordinates (e.g. unit k3).
         target: c* [units of the first driven coordinate].
         gain: K [1/s]. max_rate: r_max.
         fixed: indices held still (besides the driven ones).
-        weights: (6,) metric W on the free coordinates (large = move less).
+        weights: (n,) metric W on the free coordinates (large = move less); default
+            lengths 100, curvatures 1.
         ramp: if given, the set point c*(t) moves from the value at the first call to
             ``target`` at this rate [units of c per s], and r = c*_dot + K (c* - c) (a
             stiff position loop on a smooth set point); else c* = target.
-        hold: optional (q_hold (6,), gain (6,) [1/s]): an added posture term
+        hold: optional (q_hold (n,), gain (n,) [1/s]): an added posture term
             Lambda (q_hold - q) (e.g. on the section lengths) that keeps the coordinates
             the curl does not drive from drifting; it is projected by P like any g.
+        dims: the arm's dimensions.
     """
 
     def __init__(
@@ -154,15 +169,17 @@ class CurlSubtask:
         gain: float = 1.0,
         max_rate: float = 2.0,
         fixed: tuple[int, ...] = (),
-        weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+        weights=None,
         hold: tuple | None = None,
         ramp: float | None = None,
+        dims: ArmDims = PLANAR,
     ) -> None:
         from octarm_mj.util.validation import check_u
 
         check_u(u)
+        n, self.m = dims.n_q, dims.n_task
         self.u = float(u)
-        self.drive = check_vec(drive, 6, "drive")
+        self.drive = check_vec(drive, n, "drive")
         if not np.any(self.drive != 0):
             raise ValueError("CurlSubtask.drive must not be all zero")
         self.lead = int(np.argmax(np.abs(self.drive)))
@@ -170,23 +187,23 @@ class CurlSubtask:
         if not (gain > 0 and max_rate > 0):
             raise ValueError(f"CurlSubtask gain and max_rate must be > 0, got {gain}, {max_rate}")
         self.gain, self.max_rate = float(gain), float(max_rate)
-        w = check_vec(weights, 6, "weights")
+        w = check_vec(default_weights(dims) if weights is None else weights, n, "weights")
         if np.any(w <= 0):
             raise ValueError(f"CurlSubtask.weights must be > 0, got {w.tolist()}")
-        self.free = np.array([i for i in range(6) if self.drive[i] == 0 and i not in fixed], dtype=np.int64)
-        if len(self.free) < 3:
-            raise ValueError(f"CurlSubtask needs >= 3 free coordinates, got {self.free.tolist()}")
+        self.free = np.array([i for i in range(n) if self.drive[i] == 0 and i not in fixed], dtype=np.int64)
+        if len(self.free) < self.m:
+            raise ValueError(f"CurlSubtask needs >= {self.m} free coordinates, got {self.free.tolist()}")
         self.winv = 1.0 / w[self.free]
         self._sec, self._f = split_u(self.u)
         if ramp is not None and not (np.isfinite(ramp) and ramp > 0):
             raise ValueError(f"CurlSubtask.ramp must be > 0, got {ramp!r}")
         self.ramp = None if ramp is None else float(ramp)
         self.state = np.array([np.nan, 0.0])  # [t0 of the ramp (NaN: not started), c0]
-        self.q_hold = np.zeros(6)
-        self.hold_gain = np.zeros(6)
+        self.q_hold = np.zeros(n)
+        self.hold_gain = np.zeros(n)
         if hold is not None:
-            self.q_hold = check_vec(hold[0], 6, "hold q")
-            self.hold_gain = np.broadcast_to(np.asarray(hold[1], float), (6,)).copy()
+            self.q_hold = check_vec(hold[0], n, "hold q")
+            self.hold_gain = np.broadcast_to(np.asarray(hold[1], float), (n,)).copy()
             if np.any(~np.isfinite(self.hold_gain)) or np.any(self.hold_gain < 0):
                 raise ValueError(f"CurlSubtask hold gain must be >= 0, got {hold[1]!r}")
         for name in ("drive", "winv", "q_hold", "hold_gain"):
@@ -197,16 +214,20 @@ class CurlSubtask:
 
     def _pack(self) -> None:
         p = self.params
-        nf = len(self.free)
-        p[DRIVE : DRIVE + 6] = self.drive
+        n, nf = len(self.drive), len(self.free)
+        DRIVE, N_FREE, FREE, WINV, SEC, FRAC, LEAD, TARGET, GAIN, MAX_RATE, RAMP, Q_HOLD, HOLD_GAIN, M = (
+            curl_slots(n)
+        )
+        p[DRIVE : DRIVE + n] = self.drive
         p[N_FREE] = nf
         p[FREE : FREE + nf] = self.free
         p[WINV : WINV + nf] = self.winv
         p[SEC], p[FRAC], p[LEAD] = self._sec, self._f, self.lead
         p[TARGET], p[GAIN], p[MAX_RATE] = self.target, self.gain, self.max_rate
         p[RAMP] = np.nan if self.ramp is None else self.ramp
-        p[Q_HOLD : Q_HOLD + 6] = self.q_hold
-        p[HOLD_GAIN : HOLD_GAIN + 6] = self.hold_gain
+        p[Q_HOLD : Q_HOLD + n] = self.q_hold
+        p[HOLD_GAIN : HOLD_GAIN + n] = self.hold_gain
+        p[M] = self.m
 
     def compiled_parts(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """Its part of the compiled step: (kind, parameters, state)."""
@@ -218,14 +239,14 @@ class CurlSubtask:
         # so they reach the compiled kernel. The rest is fixed.
         if "params" in self.__dict__:
             refuse_rebinding(self, name, _CURL_FIXED)
-            value = _checked_curl(name, value)
+            value = _checked_curl(name, value, len(self.drive))
         object.__setattr__(self, name, value)
         if name in _CURL_PARAMS and "params" in self.__dict__:
             self._pack()
 
     def direction(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Unit-rate null-space direction n (6,) and its time derivative (6,)."""
-        out = np.empty((2, 6))
+        """Unit-rate null-space direction n (n,) and its time derivative (n,)."""
+        out = np.empty((2, len(self.drive)))
         curl_direction_kernel(
             np.asarray(q, float),
             np.asarray(qd, float),
@@ -234,20 +255,29 @@ class CurlSubtask:
             self.drive,
             self.free,
             self.winv,
+            self.m,
             out,
         )
         return out[0], out[1]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        out = np.empty((2, 6))
+        out = np.empty((2, len(self.drive)))
         curl_kernel(self.params, self.state, float(t), np.asarray(q, float), np.asarray(qd, float), out)
         return out[0], out[1]
 
 
-def _checked_curl(name: str, value: Any) -> Any:
+def default_weights(dims: ArmDims) -> np.ndarray:
+    """The metric W of the curl and the weighted sub-task by default: 100 on the lengths,
+    1 on the curvatures (a 1 cm length change costs as much as a 0.1 1/m curvature change)."""
+    w = np.ones(dims.n_q)
+    w[dims.axial_index] = 100.0
+    return w
+
+
+def _checked_curl(name: str, value: Any, n: int) -> Any:
     """A CurlSubtask parameter set after construction, checked as the constructor does."""
     if name in ("q_hold", "hold_gain"):
-        v = read_only(np.broadcast_to(np.asarray(value, float), (6,)), 6, name)
+        v = read_only(np.broadcast_to(np.asarray(value, float), (n,)), n, name)
         if name == "hold_gain" and np.any(v < 0):
             raise ValueError(f"CurlSubtask hold gain must be >= 0, got {v.tolist()}")
         return v

@@ -14,17 +14,23 @@ from octarm_mj.util.validation import check_vec
 __all__ = ["KIND", "PostureSubtask", "posture_kernel"]
 
 KIND = 1  # its kind in the compiled step
-TARGET, GAIN, MAX_RATE = 0, 6, 12  # parameter slots: q* (6), K_g (6), clip (6)
+
+
+@njit(cache=True, inline="always")
+def posture_slots(n):  # pragma: no cover - compiled
+    """The parameter slots for n joint coordinates: q* (n), K_g (n), clip (n)."""
+    return 0, n, 2 * n
 
 
 @njit(cache=True, inline="always")
 def posture_kernel(p, q, qd, out):  # pragma: no cover - compiled
-    """g, g_dot into out (2, 6) for the parameters p (slots ``TARGET``, ``GAIN``,
-    ``MAX_RATE``) at q, qd (6,)."""
-    for i in range(6):
-        k = p[GAIN + i]
-        lim = p[MAX_RATE + i]
-        raw = k * (p[TARGET + i] - q[i])
+    """g, g_dot into out (2, n) for the parameters p (:func:`posture_slots`) at q, qd (n,)."""
+    n = q.shape[0]
+    target, gain, max_rate = posture_slots(n)
+    for i in range(n):
+        k = p[gain + i]
+        lim = p[max_rate + i]
+        raw = k * (p[target + i] - q[i])
         out[0, i] = min(max(raw, -lim), lim)
         out[1, i] = -k * qd[i] if abs(raw) < lim else 0.0
 
@@ -39,19 +45,23 @@ class PostureSubtask(Packed):
     clip is inactive and 0 where it saturates.
 
     Attributes:
-        q_target: (6,) target posture [m, 1/m].
-        gain: (6,) K_g [1/s].
-        max_rate: (6,) clip on |g| [m/s, 1/(m s)].
+        q_target: (n,) target posture [m, 1/m].
+        gain: (n,) or scalar K_g [1/s].
+        max_rate: (n,) or scalar clip on |g| [m/s, 1/(m s)].
     """
 
     q_target: tuple
     gain: tuple
-    max_rate: tuple = field(default=(np.inf,) * 6)
+    max_rate: tuple | float = field(default=np.inf)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q_target", tuple(check_vec(self.q_target, 6, "q_target")))
-        g = np.broadcast_to(np.asarray(self.gain, float), (6,))
-        r = np.broadcast_to(np.asarray(self.max_rate, float), (6,))
+        n = int(np.size(self.q_target)) if np.ndim(self.q_target) == 1 else 6
+        object.__setattr__(self, "q_target", tuple(check_vec(self.q_target, n, "q_target")))
+        try:
+            g = np.broadcast_to(np.asarray(self.gain, float), (n,))
+            r = np.broadcast_to(np.asarray(self.max_rate, float), (n,))
+        except ValueError:
+            raise ValueError(f"PostureSubtask.gain and max_rate must be numbers or {n} numbers") from None
         if np.any(~np.isfinite(g)) or np.any(g < 0):
             raise ValueError(f"PostureSubtask.gain must be finite and >= 0, got {self.gain!r}")
         if np.any(np.isnan(r)) or np.any(r <= 0):
@@ -59,7 +69,8 @@ class PostureSubtask(Packed):
         object.__setattr__(self, "gain", tuple(g.tolist()))
         object.__setattr__(self, "max_rate", tuple(r.tolist()))
         p = np.zeros(SUB_NP)
-        p[TARGET : TARGET + 6], p[GAIN : GAIN + 6], p[MAX_RATE : MAX_RATE + 6] = self.q_target, g, r
+        a, b, c = posture_slots(n)
+        p[a : a + n], p[b : b + n], p[c : c + n] = self.q_target, g, r
         object.__setattr__(self, "_params", p)
 
     def compiled_parts(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
@@ -67,6 +78,6 @@ class PostureSubtask(Packed):
         return [(KIND, self.params, NO_STATE)]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        out = np.empty((2, 6))
+        out = np.empty((2, len(self.q_target)))
         posture_kernel(self.params, np.asarray(q, float), np.asarray(qd, float), out)
         return out[0], out[1]

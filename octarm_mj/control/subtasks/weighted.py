@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit
 
 from octarm_mj.control.subtasks.base import SUB_NP
+from octarm_mj.control.subtasks.curl import default_weights
 from octarm_mj.control.trajectory import (
     NO_SHIFT,
     TRAJ_NP,
@@ -17,57 +18,67 @@ from octarm_mj.control.trajectory import (
     trajectory_kernel,
     trajectory_spec,
 )
-from octarm_mj.model.kinematics import point_kin, split_u
-from octarm_mj.model.linalg3 import inv3, mat_mul, right_inverse
+from octarm_mj.model.arm import task_point
+from octarm_mj.model.dims import PLANAR, ArmDims
+from octarm_mj.model.kinematics import split_u
+from octarm_mj.model.linalg3 import inverse, mat_mul, right_inverse
 from octarm_mj.util.validation import check_vec, read_only, refuse_rebinding
 
 __all__ = ["KIND", "WeightedSubtask", "weighted_kernel", "weighted_rest_kernel"]
 
 KIND = 3  # its kind in the compiled step
-# parameter slots: the task point's section and fraction, 1/weights (6), K (6), q* (6),
-# whether q* moves on a ConfigPath, the trajectory's kind, its parameters (TRAJ_NP), the
-# ConfigPath's parameters (TRAJ_NP)
-SEC, FRAC, WINV, GAIN, Q_TARGET, HAS_PATH, TRAJ_KIND, TRAJ, PATH = 0, 1, 2, 8, 14, 20, 21, 22, 44
+SEC, FRAC, M = 0, 1, 2  # parameter slots: the task point's section and fraction, m; then weighted_slots
 NO_TRAJECTORY, PYTHON_TRAJECTORY = -2.0, -1.0  # TRAJ_KIND of none and of one evaluated in Python
 _WEIGHTED_PARAMS = frozenset(("q_target", "gain"))
-_WEIGHTED_FIXED = frozenset(("trajectory", "path", "u", "winv", "_sec", "_f", "shift", "params"))
+_WEIGHTED_FIXED = frozenset(("trajectory", "path", "u", "winv", "_sec", "_f", "shift", "params", "m"))
+
+
+@njit(cache=True, inline="always")
+def weighted_slots(n):  # pragma: no cover - compiled
+    """The slots after SEC, FRAC, M for n joint coordinates: 1/weights (n), K (n), q* (n),
+    whether q* moves on a ConfigPath, the trajectory's kind, its parameters (TRAJ_NP),
+    the ConfigPath's parameters (TRAJ_NP)."""
+    w = 3
+    return w, w + n, w + 2 * n, w + 3 * n, w + 3 * n + 1, w + 3 * n + 2, w + 3 * n + 2 + TRAJ_NP
 
 
 @njit(cache=True, inline="always")
 def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover - compiled
-    """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, 6):
+    """g = J_W^# v + P_W y and its rate (given y_dot) of WeightedSubtask into out (2, n):
     J_W^# = W^-1 J^T S^-1, S = J W^-1 J^T, so g = J_W^# (v - J y) + y and
-    g_dot = d/dt J_W^# (v - J y) + J_W^# (a - Jd y - J y_dot) + y_dot."""
-    buf = np.empty((7, 6))
-    point_kin(q, qd, sec, f, buf)
-    J = buf[1:4, :]
-    Jd = buf[4:7, :]
-    JW = np.empty((2, 3, 6))  # J W^-1, Jd W^-1
-    for r in range(3):
-        for c in range(6):
+    g_dot = d/dt J_W^# (v - J y) + J_W^# (a - Jd y - J y_dot) + y_dot; v, a (m,)."""
+    m, n = v.shape[0], q.shape[0]
+    jj = np.empty((2, m, n))
+    kin = np.empty((2, m))
+    task_point(q, qd, sec, f, kin[0], kin[1], jj[0], jj[1])
+    J = jj[0]
+    Jd = jj[1]
+    JW = np.empty((2, m, n))  # J W^-1, Jd W^-1
+    for r in range(m):
+        for c in range(n):
             JW[0, r, c] = J[r, c] * winv[c]
             JW[1, r, c] = Jd[r, c] * winv[c]
-    S = np.empty((3, 3))  # J W^-1 J^T
+    S = np.empty((m, m))  # J W^-1 J^T
     mat_mul(JW[0], J.T, S)
-    Si = np.empty((3, 3))
-    inv3(S, Si)
-    Jw = np.empty((2, 6, 3))  # J_W^#, its rate
+    Si = np.empty((m, m))
+    inverse(S, Si)
+    Jw = np.empty((2, n, m))  # J_W^#, its rate
     right_inverse(JW[0], JW[1], J, Jd, Si, Jw[0], Jw[1])
-    w = np.empty((2, 3))
-    for i in range(3):
+    w = np.empty((2, m))
+    for i in range(m):
         jy = 0.0
         jdy = 0.0
         jyd = 0.0
-        for c in range(6):
+        for c in range(n):
             jy += J[i, c] * y[c]
             jdy += Jd[i, c] * y[c]
             jyd += J[i, c] * yd[c]
         w[0, i] = v[i] - jy
         w[1, i] = a[i] - jdy - jyd
-    for i in range(6):
+    for i in range(n):
         g = 0.0
         gd = 0.0
-        for k in range(3):
+        for k in range(m):
             g += Jw[0, i, k] * w[0, k]
             gd += Jw[1, i, k] * w[0, k] + Jw[0, i, k] * w[1, k]
         out[0, i] = g + y[i]
@@ -76,32 +87,36 @@ def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover
 
 @njit(cache=True, inline="always")
 def weighted_rest_kernel(p, t, q, qd, v, a, out):  # pragma: no cover - compiled
-    """g, g_dot into out (2, 6) for the parameters p (the slots below) at time t [s] and
-    q, qd (6,), given the trajectory's xdot_d, xddot_d (3,)."""
-    gain = p[GAIN : GAIN + 6]
+    """g, g_dot into out (2, n) for the parameters p (the slots above) at time t [s] and
+    q, qd (n,), given the trajectory's xdot_d, xddot_d (m,)."""
+    n = q.shape[0]
+    WINV, GAIN, Q_TARGET, HAS_PATH, _, _, PATH = weighted_slots(n)
+    gain = p[GAIN : GAIN + n]
     if p[HAS_PATH] != 0.0:
-        cfg = np.empty((3, 6))
+        cfg = np.empty((3, n))
         config_path_kernel(p[PATH : PATH + TRAJ_NP], t, cfg)
         y = cfg[1] + gain * (cfg[0] - q)
         yd = cfg[2] + gain * (cfg[1] - qd)
     else:
-        y = gain * (p[Q_TARGET : Q_TARGET + 6] - q)
+        y = gain * (p[Q_TARGET : Q_TARGET + n] - q)
         yd = -gain * qd
-    _weighted_kernel(q, qd, int(p[SEC]), p[FRAC], v, a, p[WINV : WINV + 6].copy(), y, yd, out)
+    _weighted_kernel(q, qd, int(p[SEC]), p[FRAC], v, a, p[WINV : WINV + n].copy(), y, yd, out)
 
 
 @njit(cache=True, inline="always")
 def weighted_kernel(p, shift, t, q, qd, out):  # pragma: no cover - compiled
     """:func:`weighted_rest_kernel` with its trajectory evaluated here (its kind >= 0) or
     absent (``NO_TRAJECTORY``); ``shift`` the trajectory's live shift state (6,)."""
+    n, m = q.shape[0], int(p[M])
+    _, _, _, _, TRAJ_KIND, TRAJ, _ = weighted_slots(n)
     if p[TRAJ_KIND] >= 0.0:
-        tr = np.empty((3, 3))
-        trajectory_kernel(int(p[TRAJ_KIND]), p[TRAJ : TRAJ + TRAJ_NP], shift, t, tr)
+        tr = np.empty((3, m))
+        trajectory_kernel(int(p[TRAJ_KIND]), p[TRAJ : TRAJ + TRAJ_NP], shift, t, n, tr)
         v = tr[1].copy()
         a = tr[2].copy()
     else:
-        v = np.zeros(3)
-        a = np.zeros(3)
+        v = np.zeros(m)
+        a = np.zeros(m)
     weighted_rest_kernel(p, t, q, qd, v, a, out)
 
 
@@ -128,9 +143,10 @@ class WeightedSubtask:
         trajectory: x_d(t) -> (x_d, xd_dot, xd_ddot) (the controller's), or None for
             a pure posture term.
         u: task point (material coordinate).
-        q_target: q* (6,), or a :class:`ConfigPath`. gain: K [1/s] (scalar or (6,)).
-        weights: (6,) W (large = move less); default lengths 100, curvatures 1
+        q_target: q* (n,), or a :class:`ConfigPath`. gain: K [1/s] (scalar or (n,)).
+        weights: (n,) W (large = move less); default lengths 100, curvatures 1
             (a 1 cm length change costs as much as a 0.1 1/m curvature change).
+        dims: the arm's dimensions.
     """
 
     def __init__(
@@ -140,34 +156,43 @@ class WeightedSubtask:
         q_target,
         *,
         gain=1.0,
-        weights=(100.0, 100.0, 100.0, 1.0, 1.0, 1.0),
+        weights=None,
+        dims: ArmDims = PLANAR,
     ) -> None:
         from octarm_mj.util.validation import check_u
 
         check_u(u)
+        n = dims.n_q
+        self.m = dims.n_task
         self.trajectory = trajectory
         self.u = float(u)
         self.path = q_target if isinstance(q_target, ConfigPath) else None
-        self.q_target = np.asarray(self.path.q_b, float) if self.path else check_vec(q_target, 6, "q_target")
-        self.gain = np.broadcast_to(np.asarray(gain, float), (6,)).copy()
+        self.q_target = np.asarray(self.path.q_b, float) if self.path else check_vec(q_target, n, "q_target")
+        if self.q_target.shape != (n,):
+            raise ValueError(
+                f"WeightedSubtask's path has {self.q_target.shape[0]} coordinates; the arm has {n}"
+            )
+        self.gain = np.broadcast_to(np.asarray(gain, float), (n,)).copy()
         if np.any(~np.isfinite(self.gain)) or np.any(self.gain < 0):
             raise ValueError(f"WeightedSubtask.gain must be >= 0, got {gain!r}")
-        w = check_vec(weights, 6, "weights")
+        w = check_vec(default_weights(dims) if weights is None else weights, n, "weights")
         if np.any(w <= 0):
             raise ValueError(f"WeightedSubtask.weights must be > 0, got {w.tolist()}")
         self.winv = 1.0 / w
         self._sec, self._f = split_u(self.u)
         for name in ("q_target", "gain", "winv"):
-            object.__setattr__(self, name, read_only(getattr(self, name), 6, name))
+            object.__setattr__(self, name, read_only(getattr(self, name), n, name))
         self.params = np.zeros(SUB_NP)
         self._pack()
 
     def _pack(self) -> None:
         p = self.params
-        p[SEC], p[FRAC] = self._sec, self._f
-        p[WINV : WINV + 6] = self.winv
-        p[GAIN : GAIN + 6] = self.gain
-        p[Q_TARGET : Q_TARGET + 6] = self.q_target
+        n = len(self.winv)
+        WINV, GAIN, Q_TARGET, HAS_PATH, TRAJ_KIND, TRAJ, PATH = weighted_slots(n)
+        p[SEC], p[FRAC], p[M] = self._sec, self._f, self.m
+        p[WINV : WINV + n] = self.winv
+        p[GAIN : GAIN + n] = self.gain
+        p[Q_TARGET : Q_TARGET + n] = self.q_target
         p[HAS_PATH] = 0.0 if self.path is None else 1.0
         p[TRAJ_KIND] = NO_TRAJECTORY
         self.__dict__["shift"] = NO_SHIFT  # the trajectory's live shift state
@@ -183,7 +208,7 @@ class WeightedSubtask:
     def compiled_parts(self) -> list[tuple[int, np.ndarray, np.ndarray]] | None:
         """Its part of the compiled step: (kind, parameters, state = its trajectory's live
         shift), or None where its trajectory is evaluated in Python."""
-        if self.params[TRAJ_KIND] == PYTHON_TRAJECTORY:
+        if self.params[weighted_slots(len(self.winv))[4]] == PYTHON_TRAJECTORY:
             return None
         return [(KIND, self.params, self.__dict__["shift"])]
 
@@ -192,10 +217,11 @@ class WeightedSubtask:
         # repacked); the trajectory, path, task point and weights are fixed.
         if "params" in self.__dict__:
             refuse_rebinding(self, name, _WEIGHTED_FIXED)
+            n = len(self.winv)
             if name == "q_target":
-                value = read_only(value, 6, "q_target")
+                value = read_only(value, n, "q_target")
             elif name == "gain":
-                value = read_only(np.broadcast_to(np.asarray(value, float), (6,)), 6, "gain")
+                value = read_only(np.broadcast_to(np.asarray(value, float), (n,)), n, "gain")
                 if np.any(value < 0):
                     raise ValueError(f"WeightedSubtask.gain must be >= 0, got {value.tolist()}")
         object.__setattr__(self, name, value)
@@ -206,8 +232,8 @@ class WeightedSubtask:
         if self.trajectory is not None:
             _, v, a = self.trajectory(t)
         else:
-            v, a = np.zeros(3), np.zeros(3)
-        out = np.empty((2, 6))
+            v, a = np.zeros(self.m), np.zeros(self.m)
+        out = np.empty((2, len(self.winv)))
         weighted_rest_kernel(
             self.params,
             float(t),

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from octarm_mj.model.dims import PLANAR, ArmDims
 from octarm_mj.model.linalg3 import pairwise_sum
 from octarm_mj.util.validation import check_q, check_u, check_vec
 
@@ -68,6 +69,11 @@ class ArmIndex:
     arm_geoms: np.ndarray
     geom_sec: np.ndarray
     geom_seg: np.ndarray
+
+    @property
+    def dims(self) -> ArmDims:
+        """The arm model this MJCF realizes: the planar three-section arm's dimensions."""
+        return PLANAR
 
 
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:

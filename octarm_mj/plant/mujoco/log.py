@@ -10,6 +10,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from octarm_mj.model.dims import ArmDims
 from octarm_mj.plant.common import save_log
 from octarm_mj.util.validation import all_finite
 
@@ -50,10 +51,10 @@ class MjLog:
 
     Attributes:
         t: (n,) [s]. qpos, qvel: (n, nq), (n, nv) MuJoCo state. ctrl: (n, nu) motor controls
-        [N, N m]. q_hat, qd_hat: (n, 6) estimator (noise-free); q_meas: (n, 6) what the
-        controller saw. tau: (n, 6). x, x_d, e: (n, 3) the controller's task point pose,
-        desired pose, error. x_mj: (n, 3) MuJoCo's pose of the task point. u: (n,) task
-        point. e_N: (n, 6). singular: (n,) bool. phase: (n,) int (scenario-defined).
+        [N, N m]. q_hat, qd_hat: (n, n_q) estimator (noise-free); q_meas: (n, n_q) what the
+        controller saw. tau: (n, n_q). x, x_d, e: (n, n_task) the controller's task point pose,
+        desired pose, error. x_mj: (n, n_task) MuJoCo's pose of the task point. u: (n,) task
+        point. e_N: (n, n_q). singular: (n,) bool. phase: (n,) int (scenario-defined).
         status, message, wall_s, warnings: how it ended. physics_s: wall time [s] spent in
         ``mj_step`` (so wall_s / physics_s is the loop's cost over its own physics).
     """
@@ -86,17 +87,18 @@ class MjLog:
         save_log(self, path, compressed=compressed, time=self.t)
 
 
-def log_arrays(model: mujoco.MjModel, n: int) -> dict[str, np.ndarray]:
-    """The log's n + 1 rows of each array, NaN until written."""
+def log_arrays(model: mujoco.MjModel, n: int, dims: ArmDims) -> dict[str, np.ndarray]:
+    """The log's n + 1 rows of each array, NaN until written; the arm's joint-space
+    columns are ``dims.n_q`` wide, its task-space ones ``dims.n_task``."""
     L: dict[str, np.ndarray] = {
         "qpos": np.full((n + 1, model.nq), np.nan),
         "qvel": np.full((n + 1, model.nv), np.nan),
         "ctrl": np.full((n + 1, model.nu), np.nan),
     }
-    for k6 in ("q_hat", "qd_hat", "q_meas", "tau", "e_N"):
-        L[k6] = np.full((n + 1, 6), np.nan)
-    for k3 in ("x", "x_d", "e", "x_mj"):
-        L[k3] = np.full((n + 1, 3), np.nan)
+    for kq in ("q_hat", "qd_hat", "q_meas", "tau", "e_N"):
+        L[kq] = np.full((n + 1, dims.n_q), np.nan)
+    for kx in ("x", "x_d", "e", "x_mj"):
+        L[kx] = np.full((n + 1, dims.n_task), np.nan)
     return L
 
 

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from octarm_mj.control.controller import TaskSpaceController
-from octarm_mj.model.kinematics import pose
+from octarm_mj.model.arm import task_pose
 from octarm_mj.plant.common import warm_up
 from octarm_mj.plant.mujoco.hardware import arm_index, estimate, material_pose, material_pose_gather
 from octarm_mj.plant.mujoco.log import MjLog, log_arrays, mujoco_warnings, step_trouble
@@ -141,7 +141,8 @@ class _Run:
         self.io = PlantIO(model, snr_db=snr_db, seed=seed)
         self.snr_db = snr_db
         self.u_pose = np.full(1, 3.0)  # the task point whose MuJoCo pose is logged
-        self.L = log_arrays(model, n)
+        self.dims = ix.dims
+        self.L = log_arrays(model, n, ix.dims)
         self.t0_sim = float(data.time)
         self.t_arr = self.t0_sim + np.arange(n + 1) * control_dt
         self.u_arr = np.full(n + 1, np.nan)
@@ -153,7 +154,7 @@ class _Run:
         blocks = Blocks.make(model, data, controller, self.io, self.L, self.u_arr, self.sing, ix,
                              n_sub=self.n_sub, n=n, t0_sim=self.t0_sim)  # fmt: skip
         self.blocks = None if delay_steps else blocks
-        self.tau = np.zeros(6)
+        self.tau = np.zeros(ix.dims.n_q)
         self.every = max(int(round(checkpoint_dt / control_dt)), 1)
         self.physics_s, self.compiled_rows, self.bar = 0.0, 0, None
         self.texts: list[str] = []
@@ -178,7 +179,7 @@ class _Run:
             self.blocks.warm()
         spare = PlantIO(self.model, snr_db=self.snr_db, seed=0)  # the same for the loop's own kernels
         spare.sense(self.data)
-        spare.applied(spare.actuate(np.zeros(6)))
+        spare.applied(spare.actuate(np.zeros(self.dims.n_q)))
 
     def start(self, progress: bool) -> None:
         """The progress bar (``progress``) and the wall clock."""
@@ -322,7 +323,7 @@ class _Run:
         MuJoCo's pose of the task point (the integral's measured pose from it)."""
         L, st = self.L, getattr(self.controller, "state", None)
         if st is None:
-            L["x_mj"][k] = material_pose(self.model, self.data, 3.0)
+            L["x_mj"][k] = material_pose(self.model, self.data, float(self.dims.sections))
             return
         L["x"][k], L["x_d"][k], L["e"][k], L["e_N"][k] = st.x, st.x_d, st.e, st.e_N
         self.u_pose[0] = st.u
@@ -335,7 +336,7 @@ class _Run:
         if integ is not None and integ.measured:
             # The measured pose: MuJoCo's, plus the sensor noise as the controller's own
             # pose carries it (x - pose(q_hat)).
-            integ.measure(pose(qh, st.u) - L["x_mj"][k])
+            integ.measure(task_pose(qh, st.u, self.dims) - L["x_mj"][k])
 
     def physics(self, k: int, t: float) -> str | None:
         """The physics step after row k (at MuJoCo time t [s]) and what may end the run

@@ -7,8 +7,9 @@ kernels (:mod:`octarm_mj.plant.mujoco.hardware`'s and :func:`~octarm_mj.plant.co
 The arguments are checked once, at construction; per step there is one compiled call each
 way and no allocation.
 
-Sensor noise is drawn in blocks from the same generator: a block of k x 12 standard
-normals is the same sequence as k pairs of 6-vectors drawn one call at a time.
+Sensor noise is drawn in blocks from the same generator: a block of k x 2n standard
+normals is the same sequence as k pairs of n-vectors drawn one call at a time (n the
+arm's joint coordinates).
 """
 
 from __future__ import annotations
@@ -39,11 +40,12 @@ def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # 
     """The estimate (:func:`~octarm_mj.plant.mujoco.hardware.estimate_kernel`) and, with
     ``noise``, the measured state."""
     estimate_kernel(qpos, qvel, hq, sq, hd, sd, L0, q, qd)
+    n = q.shape[0]
     if noise:
-        awgn_kernel(q, 2, ratio, z[:6], qm)
-        awgn_kernel(qd, 2, ratio, z[6:], qdm)
+        awgn_kernel(q, 2, ratio, z[:n], qm)
+        awgn_kernel(qd, 2, ratio, z[n:], qdm)
     else:
-        for i in range(6):  # element by element: no broadcasting (and its error path) to compile
+        for i in range(n):  # element by element: no broadcasting (and its error path) to compile
             qm[i] = q[i]
             qdm[i] = qd[i]
 
@@ -53,7 +55,7 @@ def _actuate(q, tau, lo, hi, c):  # pragma: no cover - compiled
     """Motor controls of tau at q (:func:`~octarm_mj.plant.mujoco.hardware.ctrl_kernel`),
     clipped to [lo, hi]."""
     ctrl_kernel(q, tau, c)
-    for i in range(6):
+    for i in range(c.shape[0]):
         c[i] = min(max(c[i], lo[i]), hi[i])
 
 
@@ -64,13 +66,15 @@ class PlantIO:
         model: a compiled octarm model.
         snr_db: sensor SNR [dB] or None (no noise). seed: the noise generator's seed.
 
-    After :meth:`sense`: ``q``, ``qd`` (the estimate, noise-free, (6,) each [m, 1/m] and
+    After :meth:`sense`: ``q``, ``qd`` (the estimate, noise-free, (n,) each [m, 1/m] and
     rates) and ``qm``, ``qdm`` (what the controller sees). Buffers are reused: copy them
     to keep them.
     """
 
     def __init__(self, model: mujoco.MjModel, *, snr_db: float | None, seed: int) -> None:
         ix = arm_index(model)
+        self.dims = ix.dims
+        n = ix.dims.n_q
         *idx, self._L0 = estimator_indices(model)
         self._idx = tuple(idx)
         self.act = ix.act
@@ -79,19 +83,19 @@ class PlantIO:
         self.noise = snr_db is not None and snr_db != math.inf
         self._ratio = 10.0 ** (-snr_db / 10.0) if self.noise and snr_db is not None else 0.0
         self._rng = np.random.default_rng(seed)
-        self._z = np.zeros((0, 12))
-        self._z_none = np.zeros((1, 12))
+        self._z = np.zeros((0, 2 * n))
+        self._z_none = np.zeros((1, 2 * n))
         self._k = 0
-        self.q, self.qd, self.qm, self.qdm = (np.zeros(6) for _ in range(4))
-        self.ctrl = np.zeros(6)
-        self.tau_applied = np.zeros(6)
+        self.q, self.qd, self.qm, self.qdm = (np.zeros(n) for _ in range(4))
+        self.ctrl = np.zeros(n)
+        self.tau_applied = np.zeros(n)
 
     def sense(self, data: mujoco.MjData) -> None:
         """Estimate (and, with noise, measure) the state of ``data``."""
         z = self._z
         if self.noise:
             if self._k >= len(z):
-                self._z = z = self._rng.standard_normal((_BLOCK, 12))
+                self._z = z = self._rng.standard_normal((_BLOCK, 2 * self.dims.n_q))
                 self._k = 0
             row = z[self._k]
             self._k += 1
@@ -116,11 +120,11 @@ class PlantIO:
         )
 
     def noise_rows(self) -> tuple[np.ndarray, int, int]:
-        """For a compiled stretch of steps: the noise block (k, 12), the index of the next
+        """For a compiled stretch of steps: the noise block (k, 2 n), the index of the next
         row and how many rows are left (drawing the next block first if none is). The
         caller advances ``consume`` by the rows it used."""
         if self.noise and self._k >= len(self._z):
-            self._z = self._rng.standard_normal((_BLOCK, 12))
+            self._z = self._rng.standard_normal((_BLOCK, 2 * self.dims.n_q))
             self._k = 0
         if not self.noise:
             return self._z_none, 0, 1 << 30
@@ -132,7 +136,7 @@ class PlantIO:
             self._k += rows
 
     def actuate(self, tau: np.ndarray) -> np.ndarray:
-        """Clipped motor controls (6,) [N, N m] of tau (6,) at the measured q (a reused
+        """Clipped motor controls (n,) [N, N m] of tau (n,) at the measured q (a reused
         buffer).
 
         Raises:
@@ -144,6 +148,6 @@ class PlantIO:
         return self.ctrl
 
     def applied(self, ctrl: np.ndarray) -> np.ndarray:
-        """The generalized force (6,) that ``ctrl`` applies at the measured q (reused)."""
+        """The generalized force (n,) that ``ctrl`` applies at the measured q (reused)."""
         applied_kernel(self.qm, ctrl, self.tau_applied)
         return self.tau_applied

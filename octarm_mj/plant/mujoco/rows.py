@@ -14,8 +14,10 @@ from typing import Any, NamedTuple, cast
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.law import INFO_EN, INFO_LAMBDA2, INFO_X
-from octarm_mj.model.kinematics import many_point_kin
+from octarm_mj.control.law import info_slots
+from octarm_mj.control.observer import observer_slots
+from octarm_mj.model.arm import task_point
+from octarm_mj.model.kinematics import split_u
 from octarm_mj.plant.mujoco.hardware import applied_kernel, material_pose_gather
 from octarm_mj.plant.mujoco.log import LOG_COLUMNS
 from octarm_mj.plant.mujoco.plant_io import _actuate
@@ -127,24 +129,30 @@ NO_HOOK_ARGS = (np.zeros(1),)
 
 
 @njit(cache=True)
-def measured_pose(q, u_pose, x_mj, ist):  # pragma: no cover - compiled
+def measured_pose(q, nsec, u_pose, x_mj, ist):  # pragma: no cover - compiled
     """The integral's measured pose: MuJoCo's, plus the sensor noise as the controller's
-    own pose carries it (TaskIntegral.measure of pose(q) - x_mj); False if it failed."""
-    for i in range(3):
+    own pose carries it (TaskIntegral.measure of pose(q) - x_mj, x_mj (m,)); False if it
+    failed (a non-finite pose, or one of the nsec lengths of q not > 0)."""
+    m, n = x_mj.shape[0], q.shape[0]
+    for i in range(nsec):
         if not (q[i] > 0.0):
             return False
-    res = many_point_kin(q, np.zeros(6), u_pose)
-    o = np.empty(3)
-    for i in range(3):
-        o[i] = res[0, 0, i] - x_mj[i]
+    sec, f = split_u(u_pose[0])
+    kin = np.empty((2, m))
+    jj = np.empty((2, m, n))
+    task_point(q, np.zeros(n), sec, f, kin[0], kin[1], jj[0], jj[1])
+    o = np.empty(m)
+    for i in range(m):
+        o[i] = kin[0, i] - x_mj[i]
         if not math.isfinite(o[i]):
             return False
-    if ist[10] == 0.0:
-        for i in range(3):
-            ist[7 + i] = o[i]
-        ist[10] = 1.0
-    for i in range(3):
-        ist[4 + i] = o[i]
+    so, so0, sh = m + 1, 2 * m + 1, 3 * m + 1  # TaskIntegral's state: offset, offset0, has offset
+    if ist[sh] == 0.0:
+        for i in range(m):
+            ist[so0 + i] = o[i]
+        ist[sh] = 1.0
+    for i in range(m):
+        ist[so + i] = o[i]
     return True
 
 
@@ -152,12 +160,14 @@ def measured_pose(q, u_pose, x_mj, ist):  # pragma: no cover - compiled
 def log_task(k, mj, s, pose, lg):  # pragma: no cover - compiled
     """Row k of the log's task-space columns and MuJoCo's pose of the task point."""
     info, xd, e = s.out.info, s.out.xd, s.out.e
-    for i in range(3):
-        lg.x[k, i] = info[INFO_X + i]
+    m, n = e.shape[0], s.out.tau.shape[0]
+    sx, _, _, sen, _, _, _, _ = info_slots(m, n)
+    for i in range(m):
+        lg.x[k, i] = info[sx + i]
         lg.x_d[k, i] = xd[0, i]
         lg.e[k, i] = e[i]
-    for i in range(6):
-        lg.e_N[k, i] = info[INFO_EN + i]
+    for i in range(n):
+        lg.e_N[k, i] = info[sen + i]
     material_pose_gather(mj.xpos, mj.qpos, pose.point_body, pose.hinge_qpos, pose.u_pose, lg.x_mj[k : k + 1])
 
 
@@ -165,14 +175,15 @@ def log_task(k, mj, s, pose, lg):  # pragma: no cover - compiled
 def log_state(k, mj, io, s, pose, lg):  # pragma: no cover - compiled
     """Row k's state, controls, estimate, measurement and torque."""
     lg.u[k] = pose.u_pose[0]
-    lg.singular[k] = s.out.info[INFO_LAMBDA2] > 0.0
+    n = io.q.shape[0]
+    lg.singular[k] = s.out.info[info_slots(s.out.e.shape[0], n)[5]] > 0.0
     for i in range(mj.qpos.shape[0]):
         lg.qpos[k, i] = mj.qpos[i]
     for i in range(mj.qvel.shape[0]):
         lg.qvel[k, i] = mj.qvel[i]
     for i in range(mj.ctrl.shape[0]):
         lg.ctrl[k, i] = mj.ctrl[i]
-    for i in range(6):
+    for i in range(n):
         lg.q_hat[k, i] = io.q[i]
         lg.qd_hat[k, i] = io.qd[i]
         lg.q_meas[k, i] = io.qm[i]
@@ -190,15 +201,17 @@ def warned(warn, warn0):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def actuate_row(io, mj, tau):  # pragma: no cover - compiled
-    """The motors' controls for torque ``tau`` (6,) into MuJoCo's ctrl, and the torque
-    they apply told to the observers (their states' entries 20-25)."""
+    """The motors' controls for torque ``tau`` (n,) into MuJoCo's ctrl, and the torque
+    they apply told to the observers (their states' applied-torque entries)."""
+    n = tau.shape[0]
+    st = observer_slots(n)[5]
     _actuate(io.qm, tau, io.lo, io.hi, io.c)
     for i in range(mj.act.shape[0]):
         mj.ctrl[mj.act[i]] = io.c[i]
     applied_kernel(io.qm, io.c, io.tau_app)
     if io.obs_state.shape[0] > 1:
-        for i in range(6):
-            io.obs_state[20 + i] = io.tau_app[i]
+        for i in range(n):
+            io.obs_state[st + i] = io.tau_app[i]
     if io.ad_state.shape[0] > 1:
-        for i in range(6):
-            io.ad_state[20 + i] = io.tau_app[i]
+        for i in range(n):
+            io.ad_state[st + i] = io.tau_app[i]

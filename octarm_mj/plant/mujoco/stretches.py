@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, fused_step_address
-from octarm_mj.control.law import INFO_LAMBDA2
+from octarm_mj.control.law import info_slots
 from octarm_mj.plant.mujoco.log import LOG_COLUMNS
 from octarm_mj.plant.mujoco.plant_io import _sense
 from octarm_mj.plant.mujoco.rows import (
@@ -89,6 +89,7 @@ def block_kernel(
     raised at that row, not logged); or the controller's status at the row it stopped at
     (that row not logged)."""
     info, e, tau = s.out.info, s.out.e, s.out.tau
+    i_lam = info_slots(e.shape[0], tau.shape[0])[5]
     n_sing, k, t, t_row, phys, code = 0, r.k0, r.t_now, r.t_now, 0.0, DONE
     while k < r.k1:
         if not (t < r.t_stop):
@@ -110,15 +111,15 @@ def block_kernel(
             code = RAISED
             break
         if status != STATUS_OK:
-            if status == NON_FINITE_TORQUE and info[INFO_LAMBDA2] > 0.0:
+            if status == NON_FINITE_TORQUE and info[i_lam] > 0.0:
                 n_sing += 1
             code = status
             break
-        if info[INFO_LAMBDA2] > 0.0:
+        if info[i_lam] > 0.0:
             n_sing += 1
         actuate_row(io, mj, tau)
         log_task(k, mj, s, pose, lg)
-        if r.measured and not measured_pose(io.q, pose.u_pose, lg.x_mj[k], s.integ.state):
+        if r.measured and not measured_pose(io.q, int(s.cp[12]), pose.u_pose, lg.x_mj[k], s.integ.state):
             code = MEASURE_ERROR
             break
         log_state(k, mj, io, s, pose, lg)

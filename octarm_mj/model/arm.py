@@ -1,0 +1,57 @@
+"""The arm model as the layers above see it: its dimensions, the layout of q, and the
+compiled entry points of its kinematics and dynamics.
+
+The controller, the loop and the scenarios size every array from an :class:`ArmDims`
+(``ArmParams.dims``) or from the shapes of the arrays they are given, and reach the
+model's kinematics and dynamics only through :func:`task_point`, :func:`model_terms`
+and :func:`stiffness_regressor`,
+whose arguments and results are shaped by (n, m): q and qd (n,), a task pose x (m,), the
+task Jacobian J (m, n), M and V (n, n). The planar three-section arm is the one arm
+model here: n = 6 (q = [s1, s2, s3, k1, k2, k3]), m = 3 (x = [X, Z, psi]). A second arm
+(the spatial OctArm: each section extending and bending about two axes, n = 9, m = 6)
+would bring its own parameters, kinematics and dynamics in this subpackage, an
+:class:`ArmDims` of its own, and a branch of these entry points on its parameters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from octarm_mj.model.dims import PLANAR, ArmDims
+from octarm_mj.model.dynamics import model_terms, stiffness_regressor
+from octarm_mj.model.kinematics import point_kin, split_u
+
+__all__ = ["ArmDims", "PLANAR", "model_terms", "stiffness_regressor", "task_point", "task_pose"]
+
+
+@njit(cache=True)
+def task_point(q, qd, sec, f, x, xv, J, Jd):  # pragma: no cover - compiled
+    """The pose x (m,) [m, m, rad], its rate xv (m,), the Jacobian J (m, n) and its rate
+    Jd (m, n) of the material point at fraction f in [0, 1] of section ``sec``, for the
+    configuration q (n,) and its rate qd (n,) (eqs. (1)-(3) for the planar arm)."""
+    m, n = J.shape
+    buf = np.empty((1 + 2 * m, n))
+    point_kin(q, qd, sec, f, buf)
+    for i in range(m):
+        x[i] = buf[0, i]
+        xv[i] = buf[0, m + i]
+        for k in range(n):
+            J[i, k] = buf[1 + i, k]
+            Jd[i, k] = buf[1 + m + i, k]
+
+
+def task_pose(q: np.ndarray, u: float, dims: ArmDims = PLANAR) -> np.ndarray:
+    """The pose (m,) of material coordinate u (section index plus fraction) at the
+    configuration q (n,), through :func:`task_point`."""
+    sec, f = split_u(float(u))
+    n, m = dims.n_q, dims.n_task
+    qv = np.ascontiguousarray(q, dtype=float)
+    if qv.shape != (n,) or not np.all(np.isfinite(qv)):
+        raise ValueError(f"q must be {n} finite numbers, got {np.asarray(q).tolist()}")
+    for i in range(dims.sections):
+        if not qv[dims.axial[i]] > 0:
+            raise ValueError(f"q: section length s{i + 1}={qv[dims.axial[i]]} must be > 0 [m]")
+    x, xv, J, Jd = np.empty(m), np.empty(m), np.empty((m, n)), np.empty((m, n))
+    task_point(qv, np.zeros(n), sec, f, x, xv, J, Jd)
+    return x
