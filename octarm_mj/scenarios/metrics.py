@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from octarm_mj.plant.mujoco.hardware import arm_index
 from octarm_mj.plant.mujoco.loop import MjLog
 from octarm_mj.scenarios.grasp.events import DONE, HOLD, GraspEvents
 from octarm_mj.scenarios.grasp.hold import G
@@ -30,6 +31,8 @@ __all__ = [
     "limit_ratios",
     "penetration_criterion",
     "record_adaptation",
+    "saturation_line",
+    "saturation_shares",
     "wrap_criterion",
     "tip_metrics",
     "TIP_TARGET_M",
@@ -208,6 +211,50 @@ def limit_ratios(params: Any, q: np.ndarray) -> dict[str, Any]:
         "section_curvature_max_ratio": k.tolist(),
         "length_limit_ratio": float(s.max()),
     }
+
+
+def saturation_shares(log: Any, model: Any, phases: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """How much of a run the arm's motors spent at their limits: per motor (named as in
+    the MJCF: ``force1`` ... ``moment3``), the share [-] of the logged control steps whose
+    command sat at either end of its range (the loop clips to the range, so a saturated
+    command equals the bound), over the run and, with ``phases`` (the names of the log's
+    phase numbers), per phase. Steps without a finite command are not counted. None where
+    no step is."""
+    ix = arm_index(model)
+    names = [model.actuator(int(a)).name for a in ix.act]
+    lo, hi = model.actuator_ctrlrange[ix.act, 0], model.actuator_ctrlrange[ix.act, 1]
+    c = np.asarray(log.ctrl, float)[:, ix.act]
+    rows = np.all(np.isfinite(c), axis=1)
+    if not rows.any():
+        return {"saturation_share": None, "saturation_share_by_phase": None}
+    sat = (c[rows] <= lo) | (c[rows] >= hi)
+    out: dict[str, Any] = {"saturation_share": dict(zip(names, sat.mean(axis=0).tolist(), strict=True))}
+    if phases is not None:
+        ph = np.asarray(log.phase)[rows]
+        out["saturation_share_by_phase"] = {
+            phases[p] if 0 <= p < len(phases) else str(p): dict(
+                zip(names, sat[ph == p].mean(axis=0).tolist(), strict=True)
+            )
+            for p in np.unique(ph).tolist()
+        }
+    return out
+
+
+def saturation_line(m: dict[str, Any]) -> list[str]:
+    """The command line's lines on the motors that spent 1 % or more of a phase (or of
+    the run, without phases) at their limits, one per motor (none if none did)."""
+    by = m.get("saturation_share_by_phase") or (
+        {"run": m["saturation_share"]} if m.get("saturation_share") else {}
+    )
+    hot: dict[str, list[str]] = {}
+    for phase, shares in by.items():
+        for name, share in shares.items():
+            if share >= 0.01:
+                hot.setdefault(name, []).append(f"{phase} {100 * share:.0f} %")
+    return [
+        f"  {name} at its limit: {', '.join(parts)} of the control steps (the law's command is clipped there)"
+        for name, parts in hot.items()
+    ]
 
 
 def limit_line(m: dict[str, Any]) -> list[str]:

@@ -38,7 +38,15 @@ from octarm_mj.scenarios.grasp.hold import (
     hold_force,
     push,
 )
-from octarm_mj.scenarios.metrics import Criterion, contact_point_drift, judge, limit_line, limit_ratios
+from octarm_mj.scenarios.metrics import (
+    Criterion,
+    contact_point_drift,
+    judge,
+    limit_line,
+    limit_ratios,
+    saturation_line,
+    saturation_shares,
+)
 from octarm_mj.scenarios.specs import GoalSpec, ObjectSpec, TimingSpec
 from octarm_mj.sweep import FIELDS, RANGES, draw_episodes
 from octarm_mj.sweep.summary import summarize, wilson_interval
@@ -51,6 +59,27 @@ def _circle(center, degs, r=0.05):
 
 
 # --- limits ----------------------------------------------------------------------------
+def test_saturation_shares_count_the_steps_at_either_end_of_each_motors_range():
+    model = mujoco.MjModel.from_xml_string(build_mjcf(ArmParams(), segments=4))
+    lo, hi = model.actuator_ctrlrange[:6, 0], model.actuator_ctrlrange[:6, 1]
+    ctrl = np.zeros((10, model.nu))
+    ctrl[:4, 5] = hi[5]  # moment3 at its upper limit in 4 of phase 0's 5 rows
+    ctrl[5:, 0] = lo[0]  # force1 at its lower limit for all of phase 1
+    ctrl[9] = np.nan  # a row without a command is not counted
+    phase = np.array([0] * 5 + [1] * 5)
+    m = saturation_shares(SimpleNamespace(ctrl=ctrl, phase=phase), model, ("move", "hold"))
+    assert m["saturation_share"]["moment3"] == pytest.approx(4 / 9)
+    assert m["saturation_share"]["force1"] == pytest.approx(4 / 9)
+    assert m["saturation_share_by_phase"]["move"] == dict.fromkeys(
+        ["force1", "force2", "force3", "moment1", "moment2"], 0.0
+    ) | {"moment3": 0.8}
+    assert m["saturation_share_by_phase"]["hold"]["force1"] == 1.0
+    lines = saturation_line(m)
+    assert lines[0].startswith("  moment3 at its limit: move 80 % of the control steps")
+    assert lines[1].startswith("  force1 at its limit: hold 100 % of the control steps")
+    assert saturation_line({"saturation_share": dict.fromkeys(["force1"], 0.001)}) == []
+
+
 def test_limit_ratios_are_the_largest_excursions_over_the_limits():
     p = ArmParams()  # max lengths 0.40, 0.38, 0.36 m; max curvatures 8, 12, 20 1/m
     q = np.array(

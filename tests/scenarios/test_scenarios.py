@@ -40,6 +40,12 @@ def test_default_grasp_meets_its_targets(grasp_metrics):
     # its length limit (MuJoCo's joint limits are soft); 0.02 covers noise realisations.
     assert m["section_length_max_ratio"][2] == pytest.approx(1.27, abs=0.02)
     assert max(m["section_length_max_ratio"][:2]) < 1.0
+    # Known limitation: the tip section's moment sits at its motor limit for the whole
+    # hold and grip tests (the squeeze is the actuator's saturation), and for part of the wrap.
+    by = m["saturation_share_by_phase"]
+    assert by["hold test"]["moment3"] == 1.0 and by["grip test"]["moment3"] == 1.0
+    assert 0.1 < by["wrap"]["moment3"] < 0.4 and by["approach"]["moment3"] == 0.0
+    assert all(by[p][a] == 0.0 for p in by for a in ("force1", "force2", "force3", "moment1", "moment2"))
     assert m["warnings"] == {}
 
 

@@ -45,6 +45,7 @@ from octarm_mj.scenarios.metrics import (
     limit_line,
     limit_ratios,
     penetration_criterion,
+    saturation_line,
     wrap_criterion,
 )
 
@@ -222,7 +223,18 @@ def run(
     m = carry_metrics(log, ev, cfg)
     video_info = finish_video()
     return finish(
-        m, cfg, log, ev, xml, plan, name="carry", video_info=video_info, t0=t0, out=out, video=video
+        m,
+        cfg,
+        log,
+        ev,
+        xml,
+        plan,
+        name="carry",
+        phases=CARRY_PHASES,
+        video_info=video_info,
+        t0=t0,
+        out=out,
+        video=video,
     )
 
 
@@ -246,4 +258,4 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
             f"  placed {fmt_mm(m['placement_error_m'])} from the goal; moved {fmt_mm(m['release_motion_m'])} "
             f"in the release; arm {fmt_mm(m['arm_clearance_m'], 0)} clear"
         )
-    return [*lines, *limit_line(m)]
+    return [*lines, *limit_line(m), *saturation_line(m)]

@@ -63,6 +63,8 @@ from octarm_mj.scenarios.metrics import (
     grasp_metrics,
     limit_line,
     record_adaptation,
+    saturation_line,
+    saturation_shares,
 )
 
 __all__ = ["build_grasp_model", "check", "plan_of", "run", "run_grasp", "summary_lines"]
@@ -315,7 +317,18 @@ def run(
         log, ev, seed=cfg.seed, segments=cfg.plant.segments, snr_db=cfg.noise.snr_db, slide_m=slide
     )
     return finish(
-        m, cfg, log, ev, xml, plan, name="grasp", video_info=video_info, t0=t0, out=out, video=video
+        m,
+        cfg,
+        log,
+        ev,
+        xml,
+        plan,
+        name="grasp",
+        phases=PHASES,
+        video_info=video_info,
+        t0=t0,
+        out=out,
+        video=video,
     )
 
 
@@ -328,6 +341,7 @@ def finish(
     plan: GraspPlan | None,
     *,
     name: str,
+    phases: tuple[str, ...],
     video_info: dict[str, Any],
     t0: float,
     out: str | None,
@@ -345,6 +359,7 @@ def finish(
     m.update(adaptation_metrics(cfg, log))
     m.update({k: log.extra.get(k) for k in ("calibration", "calibration_wall_s")})
     m["plan"] = plan.as_dict() if plan is not None else None
+    m.update(saturation_shares(log, ev.model, phases))
     if video and out and not m.get("video_error"):
         m["video"] = os.path.join(out, f"{name}.mp4")
 
@@ -396,4 +411,4 @@ def summary_lines(m: dict[str, Any], out: str) -> list[str]:
             f"  grip test: holds {ge}{m['grip_min_net_force_N']:.2f} N beyond friction in every direction "
             f"(per direction {', '.join(f'{x:.2f}' for x in g)} N)"
         )
-    return [*lines, *limit_line(m)]
+    return [*lines, *limit_line(m), *saturation_line(m)]
