@@ -321,7 +321,13 @@ class TaskSpaceController:
         st.t = t
         # one copy, viewed per field
         snap = np.concatenate((info[sl.x : sl.e], xd, e, info[sl.en : sl.sigma]))
-        st.x, st.x_dot, st.x_d, st.e, st.e_N = np.split(snap, (m, 2 * m, 3 * m, 4 * m))
+        st.x, st.x_dot, st.x_d, st.e, st.e_N = (
+            snap[:m],
+            snap[m : 2 * m],
+            snap[2 * m : 3 * m],
+            snap[3 * m : 4 * m],
+            snap[4 * m :],
+        )
         st.sigma_min = float(info[sl.sigma])
         st.singular = bool(singular)
         st.u = self._u
