@@ -16,7 +16,7 @@ import numpy as np
 
 from octarm_mj.plant.mujoco.hardware import arm_index
 from octarm_mj.plant.mujoco.loop import MjLog
-from octarm_mj.scenarios.grasp.events import DONE, HOLD, GraspEvents
+from octarm_mj.scenarios.grasp.events import DONE, HOLD, PHASES, GraspEvents
 from octarm_mj.scenarios.grasp.hold import G
 
 __all__ = [
@@ -338,6 +338,7 @@ def grasp_metrics(
         "n_contacts": ev.n_contacts,
         "max_penetration_m": ev.max_penetration,
         **limit_ratios(ev.params, log.q_hat),
+        **saturation_shares(log, ev.model, PHASES),
         "warnings": log.warnings,
         "n_singular_steps": int(log.singular.sum()),
         "cylinder": asdict(ev.cyl),

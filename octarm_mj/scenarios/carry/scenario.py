@@ -46,6 +46,7 @@ from octarm_mj.scenarios.metrics import (
     limit_ratios,
     penetration_criterion,
     saturation_line,
+    saturation_shares,
     wrap_criterion,
 )
 
@@ -156,6 +157,7 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "release_duration_s": ev.t_retract0 - ev.t_release0 if ev.phase > RELEASE else None,
         "arm_clearance_m": ev.final_gap,
         **limit_ratios(cfg.plant.arm, log.q_hat),
+        **saturation_shares(log, ev.model, CARRY_PHASES),
         "warnings": log.warnings,
     }
     ended, end_reason = grasp_run_end(
@@ -230,7 +232,6 @@ def run(
         xml,
         plan,
         name="carry",
-        phases=CARRY_PHASES,
         video_info=video_info,
         t0=t0,
         out=out,

@@ -64,7 +64,6 @@ from octarm_mj.scenarios.metrics import (
     limit_line,
     record_adaptation,
     saturation_line,
-    saturation_shares,
 )
 
 __all__ = ["build_grasp_model", "check", "plan_of", "run", "run_grasp", "summary_lines"]
@@ -317,18 +316,7 @@ def run(
         log, ev, seed=cfg.seed, segments=cfg.plant.segments, snr_db=cfg.noise.snr_db, slide_m=slide
     )
     return finish(
-        m,
-        cfg,
-        log,
-        ev,
-        xml,
-        plan,
-        name="grasp",
-        phases=PHASES,
-        video_info=video_info,
-        t0=t0,
-        out=out,
-        video=video,
+        m, cfg, log, ev, xml, plan, name="grasp", video_info=video_info, t0=t0, out=out, video=video
     )
 
 
@@ -341,7 +329,6 @@ def finish(
     plan: GraspPlan | None,
     *,
     name: str,
-    phases: tuple[str, ...],
     video_info: dict[str, Any],
     t0: float,
     out: str | None,
@@ -359,7 +346,6 @@ def finish(
     m.update(adaptation_metrics(cfg, log))
     m.update({k: log.extra.get(k) for k in ("calibration", "calibration_wall_s")})
     m["plan"] = plan.as_dict() if plan is not None else None
-    m.update(saturation_shares(log, ev.model, phases))
     if video and out and not m.get("video_error"):
         m["video"] = os.path.join(out, f"{name}.mp4")
 
