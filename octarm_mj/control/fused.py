@@ -37,6 +37,7 @@ from octarm_mj.util.compiled import FunctionAddress, capture_unraisable, entry_p
 from octarm_mj.util.validation import all_finite, bad_state
 
 __all__ = [
+    "CP_PREDICT", "CP_SECTIONS", "CP_WINV",
     "FusedPlan", "StepArrays", "capture_unraisable", "fused_kernel", "fused_step_address", "predicted_state",
     "status_message", "STATUS_OK", "NON_FINITE_TORQUE",
 ]  # fmt: skip
@@ -45,6 +46,8 @@ STATUS_OK = 0
 # status codes of fused_kernel
 NON_FINITE_STATE, NON_POSITIVE_LENGTH, PREDICTED_LENGTH, NON_FINITE_TORQUE = 1, 2, 3, 4
 OBSERVER_ERROR, ADAPTATION_ERROR = 10, 20  # + the observer's own status (1 or 2)
+# the slots of StepArrays.cp that callers outside this module read or set
+CP_PREDICT, CP_SECTIONS, CP_WINV = 1, 12, 13
 
 
 class ModelArrays(NamedTuple):
@@ -143,15 +146,15 @@ def predicted_state(t, q, qd, cp, qdd_cmd):  # pragma: no cover - compiled
     """The state the step works on: (status, t, q, qd) as measured, or with a lookahead
     h = cp[0] [s] after a previous call (cp[1] != 0) predicted h ahead on the commanded
     acceleration qdd_cmd (n,). A status != 0: a bad state (non-finite, a length <= 0,
-    a predicted length <= 0; the lengths are q's first cp[12] entries)."""
-    nsec = int(cp[12])
+    a predicted length <= 0; the lengths are q's first cp[CP_SECTIONS] entries)."""
+    nsec = int(cp[CP_SECTIONS])
     bad = bad_state(q, qd, nsec)
     qv = q
     qdv = qd
     if bad != 0:
         return bad, t, qv, qdv
     h = cp[0]
-    if h > 0.0 and cp[1] != 0.0:
+    if h > 0.0 and cp[CP_PREDICT] != 0.0:
         qv = q + h * qd + (0.5 * h * h) * qdd_cmd
         qdv = qd + h * qdd_cmd
         t = t + h
@@ -194,9 +197,10 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
     law_kernel(
         a, grav, nodes, weights, qv, qdv, int(cp[2]), cp[3], x_set, xd[1].copy(), xd[2].copy(),
         kp, kv, kn, gg[0].copy(), gg[1].copy(), cp[4], cp[5], cp[6] != 0.0, cp[7] != 0.0,
-        cp[13 : 13 + n].copy(), tau, info, obs,
+        cp[CP_WINV : CP_WINV + n].copy(), tau, info, obs,
     )  # fmt: skip
-    o_tau, o_est = observer_slots(n)[5], observer_slots(n)[7]
+    o_slots = observer_slots(n)
+    o_tau, o_est = o_slots[5], o_slots[7]
     if has_obs:
         st = observer_kernel(op, ost, t, obs[0:n], obs[n : 2 * n], obs[2 * n : 3 * n])
         if st != 0:
@@ -307,7 +311,7 @@ class FusedPlan:
     def given_state(self, t: float, q: np.ndarray, qd: np.ndarray, *, predict: bool) -> tuple:
         """(status, t, q, qd) at which the given pieces are evaluated for a step at t [s]
         on the measured q, qd (n,) (:func:`predicted_state`, as the step computes it)."""
-        self.cp[1] = 1.0 if predict else 0.0
+        self.cp[CP_PREDICT] = 1.0 if predict else 0.0
         return predicted_state(t, q, qd, self.cp, self.args.out.qdd_cmd)
 
     def give(self, x: Any = None, g: Any = None) -> None:
@@ -322,7 +326,7 @@ class FusedPlan:
     def step(self, t: float, q: np.ndarray, qd: np.ndarray, *, predict: bool) -> int:
         """Run :func:`fused_kernel` (``predict``: a previous call succeeded, so lookahead
         may use its commanded acceleration); returns its status."""
-        self.cp[1] = 1.0 if predict else 0.0
+        self.cp[CP_PREDICT] = 1.0 if predict else 0.0
         if not (q.flags.writeable and qd.flags.writeable):  # (another array type: dispatch)
             return int(fused_kernel(t, q, qd, self.args))
         if self._entry is None:  # t float, q and qd C-contiguous float (n,): the controller's

@@ -13,12 +13,32 @@ from octarm_mj.util.validation import refuse_rebinding
 __all__ = ["TaskIntegral"]
 
 
+@njit(cache=True, inline="always")
+def integral_slots(m):  # pragma: no cover - compiled
+    """Where each quantity sits in a TaskIntegral's state for an m-coordinate task pose,
+    after z (m) at 0: (t of the last update, offset, offset0, has offset, size)."""
+    return m, m + 1, 2 * m + 1, 3 * m + 1, 3 * m + 2
+
+
+@njit(cache=True)
+def integral_measure_kernel(s, o):  # pragma: no cover - compiled
+    """TaskIntegral.measure on its state s: the offset o (m,); the first also sets offset0."""
+    m = o.shape[0]
+    _, so, so0, sh, _ = integral_slots(m)
+    if s[sh] == 0.0:
+        for i in range(m):
+            s[so0 + i] = o[i]
+        s[sh] = 1.0
+    for i in range(m):
+        s[so + i] = o[i]
+
+
 @njit(cache=True)
 def integral_update_kernel(p, s, t, e):  # pragma: no cover - compiled
     """TaskIntegral.update: p = [K_p^-1 K_I (m), z_max (m)]; s = [z (m), t of the last
     update (NaN: none), offset (m), offset0 (m), has offset]; e (m,) the call's error."""
     m = e.shape[0]
-    st, so, so0, sh = m, m + 1, 2 * m + 1, 3 * m + 1
+    st, so, so0, sh, _ = integral_slots(m)
     ee = np.empty(m)
     for i in range(m):
         ee[i] = e[i] + (s[so + i] - s[so0 + i]) if s[sh] != 0.0 else e[i]
@@ -69,8 +89,9 @@ class TaskIntegral:
         z_max = np.where(k > 0, lim / np.where(k > 0, gain, 1.0), 0.0)
         self.params = np.concatenate([gain, z_max])
         self.m = m
-        self.state = np.zeros(3 * m + 2)  # [z (m), t, offset (m), offset0 (m), has offset]
-        self.state[m] = np.nan
+        self._slots = integral_slots(m)  # (t, offset, offset0, has offset, size) after z (m)
+        self.state = np.zeros(self._slots[4])
+        self.state[self._slots[0]] = np.nan
         self.measured = bool(measured)
 
     def __setattr__(self, name: str, value: Any) -> None:
@@ -85,14 +106,14 @@ class TaskIntegral:
     @property
     def offset(self) -> np.ndarray | None:
         """x_model - x_measured (m,) at the latest :meth:`measure`, or None."""
-        m = self.m
-        return self.state[m + 1 : 2 * m + 1].copy() if self.state[3 * m + 1] else None
+        _, so, _, sh, _ = self._slots
+        return self.state[so : so + self.m].copy() if self.state[sh] else None
 
     @property
     def offset0(self) -> np.ndarray | None:
         """... at the first :meth:`measure`, or None."""
-        m = self.m
-        return self.state[2 * m + 1 : 3 * m + 1].copy() if self.state[3 * m + 1] else None
+        _, _, so0, sh, _ = self._slots
+        return self.state[so0 : so0 + self.m].copy() if self.state[sh] else None
 
     @property
     def shift(self) -> np.ndarray:
@@ -105,10 +126,7 @@ class TaskIntegral:
         o = np.array(offset, float)
         if o.shape != (m,) or not np.all(np.isfinite(o)):
             raise ValueError(f"offset must be {m} finite numbers, got {offset!r}")
-        if not self.state[3 * m + 1]:
-            self.state[2 * m + 1 : 3 * m + 1] = o
-            self.state[3 * m + 1] = 1.0
-        self.state[m + 1 : 2 * m + 1] = o
+        integral_measure_kernel(self.state, o)
 
     def update(self, t: float, e: np.ndarray) -> None:
         """Integrate the error e (m,) of the call at time t [s] (the step since the last);

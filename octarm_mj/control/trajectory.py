@@ -96,8 +96,8 @@ def shift_kernel(shift, t, out):  # pragma: no cover - compiled
 @njit(cache=True, inline="always")
 def config_path_kernel(p, t, out):  # pragma: no cover - compiled
     """A ConfigPath's q*(t), q*_dot, q*_ddot (n,) into out (3, n) from its parameters p."""
-    qa, qb, t0, tt, _, _ = config_slots(out.shape[1])
     n = out.shape[1]
+    qa, qb, t0, tt, _, _ = config_slots(n)
     min_jerk_kernel(p[qa : qa + n], p[qb : qb + n], t, p[t0], p[tt], out)
 
 

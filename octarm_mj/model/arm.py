@@ -21,6 +21,7 @@ from numba import njit
 from octarm_mj.model.dims import PLANAR, ArmDims
 from octarm_mj.model.dynamics import model_terms, stiffness_regressor
 from octarm_mj.model.kinematics import point_kin, split_u
+from octarm_mj.util.validation import check_q
 
 __all__ = ["ArmDims", "PLANAR", "model_terms", "stiffness_regressor", "task_point", "task_pose"]
 
@@ -46,12 +47,7 @@ def task_pose(q: np.ndarray, u: float, dims: ArmDims = PLANAR) -> np.ndarray:
     configuration q (n,), through :func:`task_point`."""
     sec, f = split_u(float(u))
     n, m = dims.n_q, dims.n_task
-    qv = np.ascontiguousarray(q, dtype=float)
-    if qv.shape != (n,) or not np.all(np.isfinite(qv)):
-        raise ValueError(f"q must be {n} finite numbers, got {np.asarray(q).tolist()}")
-    for i in range(dims.sections):
-        if not qv[dims.axial[i]] > 0:
-            raise ValueError(f"q: section length s{i + 1}={qv[dims.axial[i]]} must be > 0 [m]")
+    qv = check_q(q, n=n, nsec=dims.sections)
     x, xv, J, Jd = np.empty(m), np.empty(m), np.empty((m, n)), np.empty((m, n))
     task_point(qv, np.zeros(n), sec, f, x, xv, J, Jd)
     return x

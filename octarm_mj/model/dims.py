@@ -18,7 +18,8 @@ class ArmDims:
         sections: number of sections.
         n_q: number of joint coordinates n (the length of q, qd and tau).
         n_task: task-space dimension m (the length of a pose x; J is (m, n)).
-        axial: for each section, the index in q of its length [m].
+        axial: for each section, the index in q of its length [m]; the lengths come first
+            (0, 1, ...), as the compiled step's checks of q read them.
         bending: for each section, the indices in q of its curvatures [1/m].
         task_names: the names of the pose's coordinates, in order.
     """
@@ -35,6 +36,10 @@ class ArmDims:
             raise ValueError(f"ArmDims needs 0 < n_task <= n_q, got {self.n_task} and {self.n_q}")
         if len(self.axial) != self.sections or len(self.bending) != self.sections:
             raise ValueError(f"ArmDims needs one axial and one bending entry per section ({self.sections})")
+        if tuple(self.axial) != tuple(range(self.sections)):
+            raise ValueError(
+                f"ArmDims: the lengths come first in q (axial = 0..{self.sections - 1}), got {self.axial}"
+            )
         idx = sorted([*self.axial, *(i for b in self.bending for i in b)])
         if idx != list(range(self.n_q)):
             raise ValueError(f"ArmDims: the axial and bending indices must cover 0..{self.n_q - 1} once each")

@@ -5,10 +5,10 @@ task coordinates, n = 6 joint coordinates) and inverts m x m symmetric ones a fe
 times per call. Through numpy's ``@`` and ``np.linalg`` inside numba,
 each of these is a BLAS or LAPACK call with its own checks, workspace and result
 allocation, which at these sizes cost more than the arithmetic. These helpers write into
-arrays the caller provides, the 3x3 inverse is an LU factorization, the symmetric
-3x3 smallest eigenvalue a closed form; other sizes (an arm with another task dimension)
-take the general LU inverse and cyclic Jacobi eigenvalues (``inverse``, ``sym_eig_min``
-choose). Each is tested against numpy (``tests/model/test_linalg3.py``).
+arrays the caller provides, the inverse is an LU factorization, the symmetric 3x3
+smallest eigenvalue a closed form; other sizes (an arm with another task dimension)
+take cyclic Jacobi eigenvalues (``sym_eig_min`` chooses). Each is tested against numpy
+(``tests/model/test_linalg3.py``).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "mat_mul", "mat_vec", "mat_mul_bt_rate", "right_inverse", "inv3", "inv_lu", "inverse", "sym3_eig_min",
-    "sym_eig_min", "sym_eig_min_jacobi", "pairwise_sum",
+    "mat_mul", "mat_vec", "mat_mul_bt_rate", "right_inverse", "inverse", "sym3_eig_min", "sym_eig_min",
+    "sym_eig_min_jacobi", "pairwise_sum",
 ]  # fmt: skip
 
 
@@ -80,60 +80,16 @@ def right_inverse(X, Xd, J, Jd, Ai, Xp, Xpd):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def inv3(A, out):  # pragma: no cover - compiled
-    """out (3, 3) = inverse of A (3, 3), by LU factorization with partial pivoting (as
-    LAPACK's getrf/getri): backward stable, so A @ out - I stays near machine precision
-    relative to |A| |out| even when A is ill-conditioned. Raises LinAlgError, as
-    ``np.linalg.inv`` does, when a pivot is exactly zero; a matrix singular only up to
+def inverse(A, out):  # pragma: no cover - compiled
+    """out (n, n) = inverse of the square A (n, n), by LU factorization with partial
+    pivoting (as LAPACK's getrf/getri): backward stable, so A @ out - I stays near machine
+    precision relative to |A| |out| even when A is ill-conditioned. Raises LinAlgError,
+    as ``np.linalg.inv`` does, when a pivot is exactly zero; a matrix singular only up to
     rounding (an exactly singular one whose elimination rounds differently from
     LAPACK's) gives a finite inverse of huge entries instead."""
-    lu = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            lu[i, j] = A[i, j]
-    perm = np.empty(3, np.int64)  # row r of the factored matrix is row perm[r] of A
-    for i in range(3):
-        perm[i] = i
-    for c in range(3):
-        p = c
-        big = abs(lu[c, c])
-        for r in range(c + 1, 3):
-            if abs(lu[r, c]) > big:
-                big = abs(lu[r, c])
-                p = r
-        if big == 0.0:
-            raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
-        if p != c:
-            for j in range(3):
-                tmp = lu[c, j]
-                lu[c, j] = lu[p, j]
-                lu[p, j] = tmp
-            tp = perm[c]
-            perm[c] = perm[p]
-            perm[p] = tp
-        for r in range(c + 1, 3):
-            lu[r, c] /= lu[c, c]
-            for j in range(c + 1, 3):
-                lu[r, j] -= lu[r, c] * lu[c, j]
-    for col in range(3):  # solve L U x = P e_col
-        y0 = 1.0 if perm[0] == col else 0.0
-        y1 = (1.0 if perm[1] == col else 0.0) - lu[1, 0] * y0
-        y2 = (1.0 if perm[2] == col else 0.0) - lu[2, 0] * y0 - lu[2, 1] * y1
-        x2 = y2 / lu[2, 2]
-        x1 = (y1 - lu[1, 2] * x2) / lu[1, 1]
-        x0 = (y0 - lu[0, 1] * x1 - lu[0, 2] * x2) / lu[0, 0]
-        out[0, col] = x0
-        out[1, col] = x1
-        out[2, col] = x2
-
-
-@njit(cache=True)
-def inv_lu(A, out):  # pragma: no cover - compiled
-    """out (n, n) = inverse of A (n, n), any n: LU factorization with partial pivoting
-    (as :func:`inv3`, written for any size). Raises LinAlgError for an exactly zero pivot."""
     n = A.shape[0]
     lu = A.copy()
-    perm = np.arange(n)
+    perm = np.arange(n)  # row r of the factored matrix is row perm[r] of A
     for c in range(n):
         p = c
         big = abs(lu[c, c])
@@ -155,27 +111,17 @@ def inv_lu(A, out):  # pragma: no cover - compiled
             lu[r, c] /= lu[c, c]
             for j in range(c + 1, n):
                 lu[r, j] -= lu[r, c] * lu[c, j]
-    y = np.empty(n)
-    for col in range(n):  # solve L U x = P e_col
+    for col in range(n):  # solve L y = P e_col, then U x = y, in out[:, col]
         for i in range(n):
             s = 1.0 if perm[i] == col else 0.0
             for j in range(i):
-                s -= lu[i, j] * y[j]
-            y[i] = s
+                s -= lu[i, j] * out[j, col]
+            out[i, col] = s
         for i in range(n - 1, -1, -1):
-            s = y[i]
+            s = out[i, col]
             for j in range(i + 1, n):
                 s -= lu[i, j] * out[j, col]
             out[i, col] = s / lu[i, i]
-
-
-@njit(cache=True)
-def inverse(A, out):  # pragma: no cover - compiled
-    """out = inverse of the square A: :func:`inv3` for 3x3, else :func:`inv_lu`."""
-    if A.shape[0] == 3:
-        inv3(A, out)
-    else:
-        inv_lu(A, out)
 
 
 @njit(cache=True)

@@ -33,11 +33,12 @@ def check_vec(x: Any, n: int, name: str) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
-def check_q(q: Any, name: str = "q") -> np.ndarray:
-    """Configuration [s1, s2, s3, k1, k2, k3]: finite, shape (6,), lengths > 0."""
-    a = check_vec(q, 6, name)
-    if np.any(a[:3] <= 0):
-        i = int(np.argmax(a[:3] <= 0))
+def check_q(q: Any, name: str = "q", *, n: int = 6, nsec: int = 3) -> np.ndarray:
+    """Configuration, lengths first ([s1, s2, s3, k1, k2, k3] for the planar arm): finite,
+    shape (n,), the nsec lengths > 0."""
+    a = check_vec(q, n, name)
+    if np.any(a[:nsec] <= 0):
+        i = int(np.argmax(a[:nsec] <= 0))
         raise ValueError(f"{name}: section length s{i + 1}={a[i]} must be > 0 [m]")
     return a
 

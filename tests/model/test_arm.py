@@ -21,6 +21,7 @@ def test_the_planar_arm_dims():
     [
         dict(n_task=7),
         dict(axial=(0, 1)),
+        dict(axial=(3, 4, 5), bending=((0,), (1,), (2,))),  # the lengths must come first
         dict(bending=((3,), (4,), (4,))),
         dict(task_names=("X", "Z")),
     ],

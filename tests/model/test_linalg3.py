@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from octarm_mj.model.linalg3 import (
-    inv3,
+    inverse,
     mat_mul,
     mat_mul_bt_rate,
     mat_vec,
@@ -64,14 +64,14 @@ def test_rate_of_a_product_and_the_right_inverse_match_numpy():
 
 @pytest.mark.parametrize("cond", [1.0, 1e4, 1e8, 1e12])
 def test_inverse_is_backward_stable(cond):
-    """inv3 of matrices with condition number up to 1e12: A X - I within 1e-15 cond
+    """inverse of 3x3 matrices with condition number up to 1e12: A X - I within 1e-15 cond
     (the forward bound of any backward-stable inverse), and X within cond * 1e-15 of
     numpy's relative to |X|."""
     for _ in range(50):
         U, _s, Vt = np.linalg.svd(RNG.normal(size=(3, 3)))
         A = U @ np.diag([1.0, cond**-0.5, 1.0 / cond]) @ Vt
         X = np.empty((3, 3))
-        inv3(A, X)
+        inverse(A, X)
         ref = np.linalg.inv(A)
         assert np.abs(A @ X - np.eye(3)).max() < 1e-15 * cond * 10
         assert np.abs(X - ref).max() < 1e-15 * cond * 10 * np.abs(ref).max()
@@ -79,7 +79,7 @@ def test_inverse_is_backward_stable(cond):
 
 def test_a_singular_matrix_raises_as_numpy():
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
-        inv3(np.zeros((3, 3)), np.empty((3, 3)))
+        inverse(np.zeros((3, 3)), np.empty((3, 3)))
 
 
 EPS = np.finfo(float).eps
@@ -133,37 +133,30 @@ def test_pairwise_sum_is_numpys_sum(n):
 
 
 @pytest.mark.parametrize("n", [1, 2, 4, 6, 9])
-def test_the_general_inverse_and_smallest_eigenvalue_equal_numpy(n):
+def test_the_inverse_and_smallest_eigenvalue_of_any_size_equal_numpy(n):
     # Any size (another arm's task dimension): the LU inverse and the Jacobi eigenvalue of
     # random symmetric positive definite matrices against LAPACK's, to rounding relative
     # to the matrix's condition (1e-10 relative: the matrices here have cond < 1e4).
-    from octarm_mj.model.linalg3 import inv_lu, inverse, sym_eig_min, sym_eig_min_jacobi
+    from octarm_mj.model.linalg3 import sym_eig_min, sym_eig_min_jacobi
 
     rng = np.random.default_rng(n)
     for _ in range(20):
         B = rng.standard_normal((n, n))
         A = B @ B.T + 0.1 * np.eye(n)
         out = np.empty((n, n))
-        inv_lu(A, out)
+        inverse(A, out)
         np.testing.assert_allclose(
             out, np.linalg.inv(A), rtol=1e-10, atol=1e-10 * np.abs(np.linalg.inv(A)).max()
         )
         lam = np.linalg.eigvalsh(A).min()
         assert abs(sym_eig_min_jacobi(A) - lam) <= 1e-12 * np.abs(A).max()
-        inverse(A, out)
-        np.testing.assert_allclose(
-            out, np.linalg.inv(A), rtol=1e-10, atol=1e-10 * np.abs(np.linalg.inv(A)).max()
-        )
         assert abs(sym_eig_min(A) - lam) <= 1e-9 * np.abs(A).max()
 
 
-def test_the_dispatch_keeps_the_3x3_closed_forms():
-    from octarm_mj.model.linalg3 import inverse, sym_eig_min
+def test_the_dispatch_keeps_the_3x3_closed_form_eigenvalue():
+    from octarm_mj.model.linalg3 import sym_eig_min
 
     rng = np.random.default_rng(0)
     B = rng.standard_normal((3, 3))
     A = B @ B.T + np.eye(3)
-    a, b = np.empty((3, 3)), np.empty((3, 3))
-    inverse(A, a)
-    inv3(A, b)
-    assert np.array_equal(a, b) and sym_eig_min(A) == sym3_eig_min(A)
+    assert sym_eig_min(A) == sym3_eig_min(A)

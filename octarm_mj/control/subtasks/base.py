@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from octarm_mj.model.dims import MAX_N_Q
+from octarm_mj.model.dims import MAX_N_Q, ArmDims
 
 __all__ = [
     "MAX_PARTS",
@@ -18,6 +18,7 @@ __all__ = [
     "SumSubtask",
     "TimeSubtask",
     "ZeroSubtask",
+    "default_weights",
 ]
 
 SUB_ZERO = 0  # an unused part of the compiled step's sum
@@ -66,3 +67,11 @@ class SumSubtask:
             g += a
             gd += b
         return g, gd
+
+
+def default_weights(dims: ArmDims) -> np.ndarray:
+    """The metric W of the curl and the weighted sub-task by default: 100 on the lengths,
+    1 on the curvatures (a 1 cm length change costs as much as a 0.1 1/m curvature change)."""
+    w = np.ones(dims.n_q)
+    w[dims.axial_index] = 100.0
+    return w

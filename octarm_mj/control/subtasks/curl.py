@@ -9,14 +9,14 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.subtasks.base import SUB_NP
+from octarm_mj.control.subtasks.base import SUB_NP, default_weights
 from octarm_mj.model.arm import task_point
 from octarm_mj.model.dims import PLANAR, ArmDims
 from octarm_mj.model.kinematics import split_u
 from octarm_mj.model.linalg3 import inverse, mat_mul, mat_mul_bt_rate, mat_vec
 from octarm_mj.util.validation import check_vec, read_only, refuse_rebinding
 
-__all__ = ["KIND", "CurlSubtask", "curl_direction_kernel", "curl_kernel", "curl_slots", "default_weights"]
+__all__ = ["KIND", "CurlSubtask", "curl_direction_kernel", "curl_kernel", "curl_slots"]
 
 KIND = 2  # its kind in the compiled step
 
@@ -264,14 +264,6 @@ class CurlSubtask:
         out = np.empty((2, len(self.drive)))
         curl_kernel(self.params, self.state, float(t), np.asarray(q, float), np.asarray(qd, float), out)
         return out[0], out[1]
-
-
-def default_weights(dims: ArmDims) -> np.ndarray:
-    """The metric W of the curl and the weighted sub-task by default: 100 on the lengths,
-    1 on the curvatures (a 1 cm length change costs as much as a 0.1 1/m curvature change)."""
-    w = np.ones(dims.n_q)
-    w[dims.axial_index] = 100.0
-    return w
 
 
 def _checked_curl(name: str, value: Any, n: int) -> Any:

@@ -9,6 +9,7 @@ from numba import njit
 
 from octarm_mj.control.subtasks.base import NO_STATE, SUB_NP
 from octarm_mj.control.trajectory import Packed
+from octarm_mj.model.dims import PLANAR
 from octarm_mj.util.validation import check_vec
 
 __all__ = ["KIND", "PostureSubtask", "posture_kernel"]
@@ -55,7 +56,7 @@ class PostureSubtask(Packed):
     max_rate: tuple | float = field(default=np.inf)
 
     def __post_init__(self) -> None:
-        n = int(np.size(self.q_target)) if np.ndim(self.q_target) == 1 else 6
+        n = int(np.size(self.q_target)) if np.ndim(self.q_target) == 1 else PLANAR.n_q
         object.__setattr__(self, "q_target", tuple(check_vec(self.q_target, n, "q_target")))
         try:
             g = np.broadcast_to(np.asarray(self.gain, float), (n,))

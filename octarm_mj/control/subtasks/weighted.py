@@ -8,8 +8,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.subtasks.base import SUB_NP
-from octarm_mj.control.subtasks.curl import default_weights
+from octarm_mj.control.subtasks.base import SUB_NP, default_weights
 from octarm_mj.control.trajectory import (
     NO_SHIFT,
     TRAJ_NP,

@@ -14,6 +14,7 @@ from typing import Any, NamedTuple, cast
 import numpy as np
 from numba import njit
 
+from octarm_mj.control.integral import integral_measure_kernel
 from octarm_mj.control.law import info_slots
 from octarm_mj.control.observer import observer_slots
 from octarm_mj.model.arm import task_point
@@ -146,13 +147,7 @@ def measured_pose(q, nsec, u_pose, x_mj, ist):  # pragma: no cover - compiled
         o[i] = kin[0, i] - x_mj[i]
         if not math.isfinite(o[i]):
             return False
-    so, so0, sh = m + 1, 2 * m + 1, 3 * m + 1  # TaskIntegral's state: offset, offset0, has offset
-    if ist[sh] == 0.0:
-        for i in range(m):
-            ist[so0 + i] = o[i]
-        ist[sh] = 1.0
-    for i in range(m):
-        ist[so + i] = o[i]
+    integral_measure_kernel(ist, o)
     return True
 
 

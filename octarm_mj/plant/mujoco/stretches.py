@@ -26,7 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.fused import NON_FINITE_TORQUE, STATUS_OK, fused_step_address
+from octarm_mj.control.fused import CP_PREDICT, CP_SECTIONS, NON_FINITE_TORQUE, STATUS_OK, fused_step_address
 from octarm_mj.control.law import info_slots
 from octarm_mj.plant.mujoco.log import LOG_COLUMNS
 from octarm_mj.plant.mujoco.plant_io import _sense
@@ -104,7 +104,7 @@ def block_kernel(
             _sense(mj.qpos, mj.qvel, io.hq, io.sq, io.hd, io.sd, io.L0, io.noise, io.ratio, row,
                    io.q, io.qd, io.qm, io.qdm)  # fmt: skip
         if k > r.k0:
-            s.cp[1] = 1.0  # the previous step succeeded: lookahead may use its acceleration
+            s.cp[CP_PREDICT] = 1.0  # the previous step succeeded: lookahead may use its acceleration
         e[0] = math.nan  # fstep writes e last: still NaN after a return of 0, it raised
         status = fstep(t - r.t0_sim, io.qm, io.qdm, s)
         if status == STATUS_OK and not (e[0] == e[0]):
@@ -119,7 +119,9 @@ def block_kernel(
             n_sing += 1
         actuate_row(io, mj, tau)
         log_task(k, mj, s, pose, lg)
-        if r.measured and not measured_pose(io.q, int(s.cp[12]), pose.u_pose, lg.x_mj[k], s.integ.state):
+        if r.measured and not measured_pose(
+            io.q, int(s.cp[CP_SECTIONS]), pose.u_pose, lg.x_mj[k], s.integ.state
+        ):
             code = MEASURE_ERROR
             break
         log_state(k, mj, io, s, pose, lg)
@@ -223,7 +225,7 @@ class Blocks:
         io = self.io
         z, zk, avail = io.noise_rows()
         k1 = min(k1, k + MAX_BLOCK, k + avail + (1 if sensed else 0))
-        plan.cp[1] = 1.0 if c.n_calls > 0 else 0.0
+        plan.cp[CP_PREDICT] = 1.0 if c.n_calls > 0 else 0.0
         self.u_pose[0] = c.u
         ob, ad = c.observer, c.adaptation
         t_now = float(d.time)
