@@ -128,22 +128,15 @@ def law_kernel(
     |G| + |B| + |E| + |D|] (see :mod:`octarm_mj.control.observer`).
     """
     m, n = x_des.shape[0], q.shape[0]
-    jj = np.empty((2, m, n))
-    J, Jd = jj[0], jj[1]
-    w = np.empty(6 * m + 6 * n)  # the step's vectors, one allocation
-    x, xv, e, ed, acc, jg = (
-        w[0:m],
-        w[m : 2 * m],
-        w[2 * m : 3 * m],
-        w[3 * m : 4 * m],
-        w[4 * m : 5 * m],
-        w[5 * m : 6 * m],
-    )
-    task_point(q, qd, sec, f, x, xv, J, Jd)
+    kin = np.empty((2 + 2 * m, n))
+    task_point(q, qd, sec, f, kin)
+    x, xv, J, Jd = kin[0, :m], kin[1, :m], kin[2 : 2 + m], kin[2 + m :]
+    w = np.empty(4 * m + 6 * n)  # the step's vectors, one allocation
+    e, ed, acc, jg = w[0:m], w[m : 2 * m], w[2 * m : 3 * m], w[3 * m : 4 * m]
     M, V, G, B, E, D = model_terms(arr, grav, q, qd, nodes, weights, True)
     Jp, Jpd, smin, lam2 = pinv_terms(J, Jd, sig0, lam_max, winv)
     _task_acceleration(x, xv, x_des, v_des, a_des, kp, kv, Jd, qd, e, ed, acc)
-    wn = w[6 * m :].reshape((6, n))
+    wn = w[4 * m :].reshape((6, n))
     eN, qc = wn[0], wn[5]  # the null-space error and the commanded qdd
     _null_space(J, Jd, Jp, Jpd, qd, g, gd, kn, acc, jg, wn, eN, qc)
     _torque(M, V, G, B, E, D, qd, qc, comp_g, comp_d, tau)

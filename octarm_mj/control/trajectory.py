@@ -121,11 +121,10 @@ def trajectory_kernel(kind, p, shift, t, n, out):  # pragma: no cover - compiled
         cfg = np.empty((3, n))
         config_path_kernel(p, t, cfg)
         sec, frac = config_slots(n)[4:6]
-        kin = np.empty((2, m))
-        jj = np.empty((2, m, n))
-        task_point(cfg[0], cfg[1], int(p[sec]), p[frac], kin[0], kin[1], jj[0], jj[1])
-        J = jj[0].copy()
-        Jd = jj[1].copy()
+        kin = np.empty((2 + 2 * m, n))
+        task_point(cfg[0], cfg[1], int(p[sec]), p[frac], kin)
+        J = kin[2 : 2 + m].copy()
+        Jd = kin[2 + m :].copy()
         qsd = cfg[1].copy()
         qsdd = cfg[2].copy()
         v = J @ qsd

@@ -5,12 +5,14 @@ The controller, the loop and the scenarios size every array from an :class:`ArmD
 (``ArmParams.dims``) or from the shapes of the arrays they are given, and reach the
 model's kinematics and dynamics only through :func:`task_point`, :func:`model_terms`
 and :func:`stiffness_regressor`,
-whose arguments and results are shaped by (n, m): q and qd (n,), a task pose x (m,), the
-task Jacobian J (m, n), M and V (n, n). The planar three-section arm is the one arm
-model here: n = 6 (q = [s1, s2, s3, k1, k2, k3]), m = 3 (x = [X, Z, psi]). A second arm
-(the spatial OctArm: each section extending and bending about two axes, n = 9, m = 6)
-would bring its own parameters, kinematics and dynamics in this subpackage, an
-:class:`ArmDims` of its own, and a branch of these entry points on its parameters.
+whose arguments and results are shaped by (n, m): q and qd (n,), M and V (n, n), and one
+point's kinematics as a (2 + 2 m, n) record (:func:`task_point`: the pose x (m,) and its
+rate in rows 0 and 1, the task Jacobian J (m, n) and its rate below). The planar
+three-section arm is the one arm model here: n = 6 (q = [s1, s2, s3, k1, k2, k3]),
+m = 3 (x = [X, Z, psi]). A second arm (the spatial OctArm: each section extending and
+bending about two axes, n = 9, m = 6) would bring its own parameters, kinematics and
+dynamics in this subpackage, an :class:`ArmDims` of its own, and a branch of these entry
+points on its parameters.
 """
 
 from __future__ import annotations
@@ -27,19 +29,13 @@ __all__ = ["ArmDims", "PLANAR", "model_terms", "stiffness_regressor", "task_poin
 
 
 @njit(cache=True)
-def task_point(q, qd, sec, f, x, xv, J, Jd):  # pragma: no cover - compiled
-    """The pose x (m,) [m, m, rad], its rate xv (m,), the Jacobian J (m, n) and its rate
-    Jd (m, n) of the material point at fraction f in [0, 1] of section ``sec``, for the
-    configuration q (n,) and its rate qd (n,) (eqs. (1)-(3) for the planar arm)."""
-    m, n = J.shape
-    buf = np.empty((1 + 2 * m, n))
-    point_kin(q, qd, sec, f, buf)
-    for i in range(m):
-        x[i] = buf[0, i]
-        xv[i] = buf[0, m + i]
-        for k in range(n):
-            J[i, k] = buf[1 + i, k]
-            Jd[i, k] = buf[1 + m + i, k]
+def task_point(q, qd, sec, f, kin):  # pragma: no cover - compiled
+    """The kinematics of the material point at fraction f in [0, 1] of section ``sec``,
+    for the configuration q (n,) and its rate qd (n,), into ``kin`` (2 + 2 m, n): row 0
+    the pose x (m,) [m, m, rad], row 1 its rate (m,) (the rest of rows 0-1 zero), rows
+    2 .. 2 + m the Jacobian J (m, n), the last m rows its rate Jd (eqs. (1)-(3) for the
+    planar arm). Views of ``kin`` are the caller's x, xdot, J and Jd."""
+    point_kin(q, qd, sec, f, kin)
 
 
 def task_pose(q: np.ndarray, u: float, dims: ArmDims = PLANAR) -> np.ndarray:
@@ -48,6 +44,6 @@ def task_pose(q: np.ndarray, u: float, dims: ArmDims = PLANAR) -> np.ndarray:
     sec, f = split_u(float(u))
     n, m = dims.n_q, dims.n_task
     qv = check_q(q, n=n, nsec=dims.sections)
-    x, xv, J, Jd = np.empty(m), np.empty(m), np.empty((m, n)), np.empty((m, n))
-    task_point(qv, np.zeros(n), sec, f, x, xv, J, Jd)
-    return x
+    kin = np.empty((2 + 2 * m, n))
+    task_point(qv, np.zeros(n), sec, f, kin)
+    return kin[0, :m].copy()

@@ -59,7 +59,7 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
     A point of section i moves only with the lengths and curvatures of sections 0..i, so
     only those columns of its Jacobian are non-zero and only they are accumulated (the
     others would add exact zeros)."""
-    buf = np.empty((7, 6))
+    buf = np.empty((8, 6))
     Pb = np.empty(4, dtype=np.complex128)
     Pdb = np.empty(4, dtype=np.complex128)
     psb = np.empty(4)
@@ -85,15 +85,15 @@ def _terms(arr, grav, q, qd, nodes, weights, want_v, M, V, G):  # pragma: no cov
             w = weights[g] * m
             for ia in range(nc):
                 a = cols[ia]
-                jxa = buf[1, a]
-                jza = buf[2, a]
-                jpa = buf[3, a]
+                jxa = buf[2, a]
+                jza = buf[3, a]
+                jpa = buf[4, a]
                 G[a] -= w * (jxa * grav[0] + jza * grav[1])
                 for ib in range(nc):
                     b = cols[ib]
-                    M[a, b] += w * (jxa * buf[1, b] + jza * buf[2, b] + rho * jpa * buf[3, b])
+                    M[a, b] += w * (jxa * buf[2, b] + jza * buf[3, b] + rho * jpa * buf[4, b])
                     if want_v:
-                        V[a, b] += w * (jxa * buf[4, b] + jza * buf[5, b] + rho * jpa * buf[6, b])
+                        V[a, b] += w * (jxa * buf[5, b] + jza * buf[6, b] + rho * jpa * buf[7, b])
 
 
 @njit(cache=True)

@@ -127,8 +127,9 @@ def point_kin(q, qd, sec, f, out):  # pragma: no cover - compiled
     Args:
         q: (6,) configuration [m, 1/m]. qd: (6,) its rate.
         sec: section index 0..2; f: fraction in [0, 1] of that section.
-        out: (7, 6) buffer. Row 0[:3] = [X, Z, psi] and row 0[3:] = [Xdot, Zdot, psidot];
-            rows 1-3 = J (3, 6); rows 4-6 = Jdot (3, 6) (zero for qd = 0).
+        out: (8, 6) buffer, the arm interface's layout (:func:`octarm_mj.model.arm.task_point`):
+            row 0[:3] = [X, Z, psi], row 1[:3] = [Xdot, Zdot, psidot] (the rest of rows
+            0-1 zero); rows 2-4 = J (3, 6); rows 5-7 = Jdot (3, 6) (zero for qd = 0).
     """
     Pb = np.empty(4, dtype=np.complex128)
     Pdb = np.empty(4, dtype=np.complex128)
@@ -172,7 +173,7 @@ def point_from_frames(q, qd, sec, f, Pb, Pdb, psb, psdb, out):  # pragma: no cov
 def point_from_consts(q, qd, sec, f, Pb, Pdb, psb, psdb, C, out):  # pragma: no cover
     """:func:`point_from_frames` given also the upstream factors of :func:`section_consts`
     (computed once for many points, as the quadrature of :mod:`octarm_mj.model.dynamics` does)."""
-    for r in range(7):
+    for r in range(8):
         for c in range(6):
             out[r, c] = 0.0
     P = Pb[sec]
@@ -197,18 +198,18 @@ def point_from_consts(q, qd, sec, f, Pb, Pdb, psb, psdb, C, out):  # pragma: no 
     phid = f * (sd * k + s * kd)
     zd = Pd + rot * (1j * psid_b * ll * e0 + lld * e0 + ll * e1 * phid)
     psid = psid_b + phid
-    out[0, 3] = zd.real
-    out[0, 4] = zd.imag
-    out[0, 5] = psid
+    out[1, 0] = zd.real
+    out[1, 1] = zd.imag
+    out[1, 2] = psid
     # Columns of the own section.
     cs = f * _cis(psi)  # dz/ds_i
     ck = rot * ll * ll * e1  # dz/dk_i
-    _put(out, 1, sec, cs, f * k)
-    _put(out, 1, 3 + sec, ck, ll)
+    _put(out, 2, sec, cs, f * k)
+    _put(out, 2, 3 + sec, ck, ll)
     dcs = 1j * f * psid * _cis(psi)
     dck = rot * (1j * psid_b * ll * ll * e1 + 2.0 * ll * lld * e1 + ll * ll * e2 * phid)
-    _put(out, 4, sec, dcs, f * kd)
-    _put(out, 4, 3 + sec, dck, lld)
+    _put(out, 5, sec, dcs, f * kd)
+    _put(out, 5, 3 + sec, dck, lld)
     # Columns of upstream sections j < sec.
     for j in range(sec):
         s = q[j]
@@ -220,8 +221,8 @@ def point_from_consts(q, qd, sec, f, Pb, Pdb, psb, psdb, C, out):  # pragma: no 
         rel = z - Pb[j + 1]
         cs = cj + 1j * k * rel
         ck = rb * s * s * e1 + 1j * s * rel
-        _put(out, 1, j, cs, k)
-        _put(out, 1, 3 + j, ck, s)
+        _put(out, 2, j, cs, k)
+        _put(out, 2, 3 + j, ck, s)
         sd = qd[j]
         kd = qd[3 + j]
         thd = sd * k + s * kd
@@ -233,8 +234,8 @@ def point_from_consts(q, qd, sec, f, Pb, Pdb, psb, psdb, C, out):  # pragma: no 
             + 1j * sd * rel
             + 1j * s * reld
         )
-        _put(out, 4, j, dcs, kd)
-        _put(out, 4, 3 + j, dck, sd)
+        _put(out, 5, j, dcs, kd)
+        _put(out, 5, 3 + j, dck, sd)
 
 
 @njit(cache=True)
@@ -250,7 +251,7 @@ def split_u(u):  # pragma: no cover - compiled
 def many_point_kin(q, qd, us):  # pragma: no cover - compiled
     # The rates come with every point (Jdot = 0 for qd = 0).
     n = us.shape[0]
-    res = np.empty((n, 7, 6))
+    res = np.empty((n, 8, 6))
     for a in range(n):
         sec, f = split_u(us[a])
         point_kin(q, qd, sec, f, res[a])
@@ -292,14 +293,14 @@ def jacobian(q, u=3.0) -> np.ndarray:
         else (n, 3, 6).
     """
     res, scalar = _eval(q, u)
-    out = res[:, 1:4, :].copy()
+    out = res[:, 2:5, :].copy()
     return out[0] if scalar else out
 
 
 def jacobian_dot(q, qd, u=3.0) -> np.ndarray:
     """Time derivative of :func:`jacobian` along qd, for eq. (2). (3, 6) or (n, 3, 6)."""
     res, scalar = _eval(q, u, qd)
-    out = res[:, 4:7, :].copy()
+    out = res[:, 5:8, :].copy()
     return out[0] if scalar else out
 
 
@@ -309,7 +310,7 @@ def pose_jacobian(q, qd, u=3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     if not scalar:
         raise ValueError(f"pose_jacobian takes a scalar u, got shape {np.shape(u)}")
     r = res[0]
-    return r[0, :3].copy(), r[0, 3:].copy(), r[1:4].copy(), r[4:7].copy()
+    return r[0, :3].copy(), r[1, :3].copy(), r[2:5].copy(), r[5:8].copy()
 
 
 def backbone(q, n: int = 100) -> np.ndarray:

@@ -39,9 +39,11 @@ def test_task_point_is_the_kinematics_pose_jacobian_and_rates():
     q = np.r_[rng.uniform(0.22, 0.36, 3), rng.uniform(-6, 6, 3)]
     qd = rng.standard_normal(6)
     for u in (0.4, 1.5, 3.0):
-        x, xv, J, Jd = np.empty(3), np.empty(3), np.empty((3, 6)), np.empty((3, 6))
+        kin = np.empty((8, 6))
         sec, f = min(int(u), 2), u - min(int(u), 2)
-        task_point(q, qd, sec, f, x, xv, J, Jd)
+        task_point(q, qd, sec, f, kin)
+        x, xv, J, Jd = kin[0, :3], kin[1, :3], kin[2:5], kin[5:8]
+        assert not kin[:2, 3:].any()  # the rest of rows 0-1 is zero
         x0, xv0, J0, Jd0 = pose_jacobian(q, qd, u)
         assert np.array_equal(x, x0) and np.array_equal(xv, xv0)
         assert np.array_equal(J, J0) and np.array_equal(Jd, Jd0)

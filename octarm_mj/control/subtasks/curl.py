@@ -37,15 +37,15 @@ def curl_direction_kernel(q, qd, sec, f, d, free, winv_f, m, out):  # pragma: no
     free columns, y = W_f^-1 A^T S^-1 b the weighted least-squares correction that keeps the
     task point still (J n = 0), A the free columns of J (m, n), S = A W_f^-1 A^T, b = -J d."""
     nq = q.shape[0]
-    jj = np.empty((2, m, nq))
-    kin = np.empty((2, m))
-    task_point(q, qd, sec, f, kin[0], kin[1], jj[0], jj[1])
+    kin = np.empty((2 + 2 * m, nq))
+    task_point(q, qd, sec, f, kin)
+    J, Jd = kin[2 : 2 + m], kin[2 + m :]
     nf = free.shape[0]
     A = np.empty((4, m, nf))  # A, Ad, A W^-1, Ad W^-1
     for r in range(m):
         for c in range(nf):
-            A[0, r, c] = jj[0, r, free[c]]
-            A[1, r, c] = jj[1, r, free[c]]
+            A[0, r, c] = J[r, free[c]]
+            A[1, r, c] = Jd[r, free[c]]
             A[2, r, c] = A[0, r, c] * winv_f[c]
             A[3, r, c] = A[1, r, c] * winv_f[c]
     v = np.empty((4, m))  # b, bd, lambda, lambda_dot
@@ -53,8 +53,8 @@ def curl_direction_kernel(q, qd, sec, f, d, free, winv_f, m, out):  # pragma: no
         sb = 0.0
         sbd = 0.0
         for c in range(nq):
-            sb += jj[0, r, c] * d[c]
-            sbd += jj[1, r, c] * d[c]
+            sb += J[r, c] * d[c]
+            sbd += Jd[r, c] * d[c]
         v[0, r] = -sb
         v[1, r] = -sbd
     S = np.empty((3, m, m))  # S, S_dot, S^-1

@@ -47,11 +47,10 @@ def _weighted_kernel(q, qd, sec, f, v, a, winv, y, yd, out):  # pragma: no cover
     J_W^# = W^-1 J^T S^-1, S = J W^-1 J^T, so g = J_W^# (v - J y) + y and
     g_dot = d/dt J_W^# (v - J y) + J_W^# (a - Jd y - J y_dot) + y_dot; v, a (m,)."""
     m, n = v.shape[0], q.shape[0]
-    jj = np.empty((2, m, n))
-    kin = np.empty((2, m))
-    task_point(q, qd, sec, f, kin[0], kin[1], jj[0], jj[1])
-    J = jj[0]
-    Jd = jj[1]
+    kin = np.empty((2 + 2 * m, n))
+    task_point(q, qd, sec, f, kin)
+    J = kin[2 : 2 + m]
+    Jd = kin[2 + m :]
     JW = np.empty((2, m, n))  # J W^-1, Jd W^-1
     for r in range(m):
         for c in range(n):

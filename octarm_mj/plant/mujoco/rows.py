@@ -139,9 +139,8 @@ def measured_pose(q, nsec, u_pose, x_mj, ist):  # pragma: no cover - compiled
         if not (q[i] > 0.0):
             return False
     sec, f = split_u(u_pose[0])
-    kin = np.empty((2, m))
-    jj = np.empty((2, m, n))
-    task_point(q, np.zeros(n), sec, f, kin[0], kin[1], jj[0], jj[1])
+    kin = np.empty((2 + 2 * m, n))
+    task_point(q, np.zeros(n), sec, f, kin)
     o = np.empty(m)
     for i in range(m):
         o[i] = kin[0, i] - x_mj[i]
