@@ -3,8 +3,11 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81"/>
   <default>
+    <default class="limit">
+      <tendon limited="true" solreflimit="0.002 1" solimplimit="0.99 0.9999 0.001"/>
+    </default>
     <default class="octarm">
-      <joint armature="0" limited="true"/>
+      <joint armature="0" limited="true" solreflimit="0.002 1" solimplimit="0.99 0.9999 0.001"/>
       <default class="slide">
         <joint type="slide" axis="1 0 0"/>
       </default>
@@ -272,7 +275,7 @@
       <joint joint="s1_j8_hinge" coef="1"/>
       <joint joint="s1_j9_hinge" coef="1"/>
     </fixed>
-    <fixed name="ext1">
+    <fixed name="ext1" class="limit" range="-0.08 0.1">
       <joint joint="s1_j0_slide" coef="1"/>
       <joint joint="s1_j1_slide" coef="1"/>
       <joint joint="s1_j2_slide" coef="1"/>
@@ -284,6 +287,52 @@
       <joint joint="s1_j8_slide" coef="1"/>
       <joint joint="s1_j9_slide" coef="1"/>
       <joint joint="s1_end_slide" coef="1"/>
+    </fixed>
+    <fixed name="curv1_pos" class="limit" range="-12.8 2.4">
+      <joint joint="s1_j0_hinge" coef="1"/>
+      <joint joint="s1_j1_hinge" coef="1"/>
+      <joint joint="s1_j2_hinge" coef="1"/>
+      <joint joint="s1_j3_hinge" coef="1"/>
+      <joint joint="s1_j4_hinge" coef="1"/>
+      <joint joint="s1_j5_hinge" coef="1"/>
+      <joint joint="s1_j6_hinge" coef="1"/>
+      <joint joint="s1_j7_hinge" coef="1"/>
+      <joint joint="s1_j8_hinge" coef="1"/>
+      <joint joint="s1_j9_hinge" coef="1"/>
+      <joint joint="s1_j0_slide" coef="-8"/>
+      <joint joint="s1_j1_slide" coef="-8"/>
+      <joint joint="s1_j2_slide" coef="-8"/>
+      <joint joint="s1_j3_slide" coef="-8"/>
+      <joint joint="s1_j4_slide" coef="-8"/>
+      <joint joint="s1_j5_slide" coef="-8"/>
+      <joint joint="s1_j6_slide" coef="-8"/>
+      <joint joint="s1_j7_slide" coef="-8"/>
+      <joint joint="s1_j8_slide" coef="-8"/>
+      <joint joint="s1_j9_slide" coef="-8"/>
+      <joint joint="s1_end_slide" coef="-8"/>
+    </fixed>
+    <fixed name="curv1_neg" class="limit" range="-2.4 12.8">
+      <joint joint="s1_j0_hinge" coef="1"/>
+      <joint joint="s1_j1_hinge" coef="1"/>
+      <joint joint="s1_j2_hinge" coef="1"/>
+      <joint joint="s1_j3_hinge" coef="1"/>
+      <joint joint="s1_j4_hinge" coef="1"/>
+      <joint joint="s1_j5_hinge" coef="1"/>
+      <joint joint="s1_j6_hinge" coef="1"/>
+      <joint joint="s1_j7_hinge" coef="1"/>
+      <joint joint="s1_j8_hinge" coef="1"/>
+      <joint joint="s1_j9_hinge" coef="1"/>
+      <joint joint="s1_j0_slide" coef="8"/>
+      <joint joint="s1_j1_slide" coef="8"/>
+      <joint joint="s1_j2_slide" coef="8"/>
+      <joint joint="s1_j3_slide" coef="8"/>
+      <joint joint="s1_j4_slide" coef="8"/>
+      <joint joint="s1_j5_slide" coef="8"/>
+      <joint joint="s1_j6_slide" coef="8"/>
+      <joint joint="s1_j7_slide" coef="8"/>
+      <joint joint="s1_j8_slide" coef="8"/>
+      <joint joint="s1_j9_slide" coef="8"/>
+      <joint joint="s1_end_slide" coef="8"/>
     </fixed>
     <fixed name="bend2">
       <joint joint="s2_j0_hinge" coef="1"/>
@@ -297,7 +346,7 @@
       <joint joint="s2_j8_hinge" coef="1"/>
       <joint joint="s2_j9_hinge" coef="1"/>
     </fixed>
-    <fixed name="ext2">
+    <fixed name="ext2" class="limit" range="-0.07 0.1">
       <joint joint="s2_j0_slide" coef="1"/>
       <joint joint="s2_j1_slide" coef="1"/>
       <joint joint="s2_j2_slide" coef="1"/>
@@ -309,6 +358,52 @@
       <joint joint="s2_j8_slide" coef="1"/>
       <joint joint="s2_j9_slide" coef="1"/>
       <joint joint="s2_end_slide" coef="1"/>
+    </fixed>
+    <fixed name="curv2_pos" class="limit" range="-18.24 3.36">
+      <joint joint="s2_j0_hinge" coef="1"/>
+      <joint joint="s2_j1_hinge" coef="1"/>
+      <joint joint="s2_j2_hinge" coef="1"/>
+      <joint joint="s2_j3_hinge" coef="1"/>
+      <joint joint="s2_j4_hinge" coef="1"/>
+      <joint joint="s2_j5_hinge" coef="1"/>
+      <joint joint="s2_j6_hinge" coef="1"/>
+      <joint joint="s2_j7_hinge" coef="1"/>
+      <joint joint="s2_j8_hinge" coef="1"/>
+      <joint joint="s2_j9_hinge" coef="1"/>
+      <joint joint="s2_j0_slide" coef="-12"/>
+      <joint joint="s2_j1_slide" coef="-12"/>
+      <joint joint="s2_j2_slide" coef="-12"/>
+      <joint joint="s2_j3_slide" coef="-12"/>
+      <joint joint="s2_j4_slide" coef="-12"/>
+      <joint joint="s2_j5_slide" coef="-12"/>
+      <joint joint="s2_j6_slide" coef="-12"/>
+      <joint joint="s2_j7_slide" coef="-12"/>
+      <joint joint="s2_j8_slide" coef="-12"/>
+      <joint joint="s2_j9_slide" coef="-12"/>
+      <joint joint="s2_end_slide" coef="-12"/>
+    </fixed>
+    <fixed name="curv2_neg" class="limit" range="-3.36 18.24">
+      <joint joint="s2_j0_hinge" coef="1"/>
+      <joint joint="s2_j1_hinge" coef="1"/>
+      <joint joint="s2_j2_hinge" coef="1"/>
+      <joint joint="s2_j3_hinge" coef="1"/>
+      <joint joint="s2_j4_hinge" coef="1"/>
+      <joint joint="s2_j5_hinge" coef="1"/>
+      <joint joint="s2_j6_hinge" coef="1"/>
+      <joint joint="s2_j7_hinge" coef="1"/>
+      <joint joint="s2_j8_hinge" coef="1"/>
+      <joint joint="s2_j9_hinge" coef="1"/>
+      <joint joint="s2_j0_slide" coef="12"/>
+      <joint joint="s2_j1_slide" coef="12"/>
+      <joint joint="s2_j2_slide" coef="12"/>
+      <joint joint="s2_j3_slide" coef="12"/>
+      <joint joint="s2_j4_slide" coef="12"/>
+      <joint joint="s2_j5_slide" coef="12"/>
+      <joint joint="s2_j6_slide" coef="12"/>
+      <joint joint="s2_j7_slide" coef="12"/>
+      <joint joint="s2_j8_slide" coef="12"/>
+      <joint joint="s2_j9_slide" coef="12"/>
+      <joint joint="s2_end_slide" coef="12"/>
     </fixed>
     <fixed name="bend3">
       <joint joint="s3_j0_hinge" coef="1"/>
@@ -322,7 +417,7 @@
       <joint joint="s3_j8_hinge" coef="1"/>
       <joint joint="s3_j9_hinge" coef="1"/>
     </fixed>
-    <fixed name="ext3">
+    <fixed name="ext3" class="limit" range="-0.06 0.1">
       <joint joint="s3_j0_slide" coef="1"/>
       <joint joint="s3_j1_slide" coef="1"/>
       <joint joint="s3_j2_slide" coef="1"/>
@@ -334,6 +429,52 @@
       <joint joint="s3_j8_slide" coef="1"/>
       <joint joint="s3_j9_slide" coef="1"/>
       <joint joint="s3_end_slide" coef="1"/>
+    </fixed>
+    <fixed name="curv3_pos" class="limit" range="-28.8 5.2">
+      <joint joint="s3_j0_hinge" coef="1"/>
+      <joint joint="s3_j1_hinge" coef="1"/>
+      <joint joint="s3_j2_hinge" coef="1"/>
+      <joint joint="s3_j3_hinge" coef="1"/>
+      <joint joint="s3_j4_hinge" coef="1"/>
+      <joint joint="s3_j5_hinge" coef="1"/>
+      <joint joint="s3_j6_hinge" coef="1"/>
+      <joint joint="s3_j7_hinge" coef="1"/>
+      <joint joint="s3_j8_hinge" coef="1"/>
+      <joint joint="s3_j9_hinge" coef="1"/>
+      <joint joint="s3_j0_slide" coef="-20"/>
+      <joint joint="s3_j1_slide" coef="-20"/>
+      <joint joint="s3_j2_slide" coef="-20"/>
+      <joint joint="s3_j3_slide" coef="-20"/>
+      <joint joint="s3_j4_slide" coef="-20"/>
+      <joint joint="s3_j5_slide" coef="-20"/>
+      <joint joint="s3_j6_slide" coef="-20"/>
+      <joint joint="s3_j7_slide" coef="-20"/>
+      <joint joint="s3_j8_slide" coef="-20"/>
+      <joint joint="s3_j9_slide" coef="-20"/>
+      <joint joint="s3_end_slide" coef="-20"/>
+    </fixed>
+    <fixed name="curv3_neg" class="limit" range="-5.2 28.8">
+      <joint joint="s3_j0_hinge" coef="1"/>
+      <joint joint="s3_j1_hinge" coef="1"/>
+      <joint joint="s3_j2_hinge" coef="1"/>
+      <joint joint="s3_j3_hinge" coef="1"/>
+      <joint joint="s3_j4_hinge" coef="1"/>
+      <joint joint="s3_j5_hinge" coef="1"/>
+      <joint joint="s3_j6_hinge" coef="1"/>
+      <joint joint="s3_j7_hinge" coef="1"/>
+      <joint joint="s3_j8_hinge" coef="1"/>
+      <joint joint="s3_j9_hinge" coef="1"/>
+      <joint joint="s3_j0_slide" coef="20"/>
+      <joint joint="s3_j1_slide" coef="20"/>
+      <joint joint="s3_j2_slide" coef="20"/>
+      <joint joint="s3_j3_slide" coef="20"/>
+      <joint joint="s3_j4_slide" coef="20"/>
+      <joint joint="s3_j5_slide" coef="20"/>
+      <joint joint="s3_j6_slide" coef="20"/>
+      <joint joint="s3_j7_slide" coef="20"/>
+      <joint joint="s3_j8_slide" coef="20"/>
+      <joint joint="s3_j9_slide" coef="20"/>
+      <joint joint="s3_end_slide" coef="20"/>
     </fixed>
   </tendon>
   <actuator>

@@ -111,10 +111,11 @@ class PlantSpec:
     Attributes:
         arm: its parameters (an :class:`~octarm_mj.model.params.ArmParams`).
         segments: MuJoCo segments per section N (1 to :data:`MAX_SEGMENTS`).
-        joint_limit_timeconst: time constant [s] of the MuJoCo arm's joint limits (their
-            ``solreflimit``; in [0.002, 1]; None: MuJoCo's default, 0.02 s). The limits
-            are soft constraints: a large force pushes a joint past its range, less so
-            the smaller this is.
+        joint_limit_timeconst: time constant [s] of the MuJoCo arm's length and
+            curvature limits (their ``solreflimit``; in [0.002, 1]; None: two physics
+            steps, the stiffest the step allows; 0.02 is MuJoCo's own default). The
+            limits are soft constraints: a large force pushes a section past them, more
+            so the larger this is.
     """
 
     arm: ArmParams = field(default_factory=ArmParams)

@@ -295,8 +295,8 @@ def test_the_curl_gain_is_raised_where_the_curvature_limit_caps_the_wrap(R):
     gain = capped_curl_gain(p, tn, plan, R)
     planned = planned_tuning(tn, plan, p, radius=R)
     assert planned.curl_gain == gain
-    # From contact on a planned grasp weights its task inverse as the curl does.
-    assert tn.contact_task_weights is None and planned.contact_task_weights == CURL_WEIGHTS
+    # From contact on every grasp weights its task inverse as the curl does.
+    assert tn.contact_task_weights == CURL_WEIGHTS and planned.contact_task_weights == CURL_WEIGHTS
     capped = abs(plan.k_wrap) >= WRAP_CURVATURE_CAP * p.max_curvature[2] - 1e-9
     assert capped == (R <= 0.032)
     if not capped:

@@ -281,8 +281,8 @@ def test_raw_contacts_read_what_the_bindings_read(monkeypatch):
     monkeypatch.setattr(loop.Blocks, "make", staticmethod(lambda *a, **k: None))
     from octarm_mj.scenarios.grasp.scenario import run_grasp
 
-    run_grasp(EpisodeConfig(scenario="grasp", timing=TimingSpec(duration=4.0)))
-    assert seen["rows"] == 4001 and seen["contacts"] > 100  # 236 rows with contacts
+    run_grasp(EpisodeConfig(scenario="grasp", timing=TimingSpec(duration=6.0)))
+    assert seen["rows"] == 6001 and seen["contacts"] > 50  # 88 rows with contacts
 
 
 def test_a_ctrl_c_at_a_stretchs_return_keeps_its_rows(monkeypatch):

@@ -119,31 +119,66 @@ def test_build_mjcf_rejects_bad_input(kwargs, needle):
     assert next(iter(kwargs)) in str(exc.value)  # names the argument too
 
 
-def _tip_pulled_out(limit_timeconst):
-    """Tip section's length over its limit after 1 s at its largest axial force (100 N)."""
+def _pulled(motor: str, end: int, limit_timeconst=None, segments: int = 10):
+    """A section driven from rest by one motor at one end of its range (``end`` 1: the
+    largest extending force or bending moment, 0: the largest contracting force) for
+    1.5 s: (largest, mean over the last 0.5 s) of the limit ratio it loads [-]: s /
+    max_length, min_length / s or |k| / max_curvature."""
     from octarm_mj.plant.mujoco.hardware import estimate
 
     p = ArmParams()
-    m = mujoco.MjModel.from_xml_string(build_mjcf(p, 4, "arm", limit_timeconst=limit_timeconst))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(p, segments, "arm", limit_timeconst=limit_timeconst))
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
-    a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "force3")
-    d.ctrl[a] = m.actuator_ctrlrange[a][1]
-    for _ in range(1000):
+    a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, motor)
+    d.ctrl[a] = m.actuator_ctrlrange[a][end]
+    i = int(motor[-1]) - 1
+    r = np.empty(1500)
+    for n in range(1500):
         mujoco.mj_step(m, d)
-    return float(np.asarray(estimate(m, d)[0])[2] / p.max_length[2])
+        q = np.asarray(estimate(m, d)[0])
+        if motor.startswith("moment"):
+            r[n] = abs(q[3 + i]) / p.max_curvature[i]
+        else:
+            r[n] = q[i] / p.max_length[i] if end == 1 else p.min_length[i] / q[i]
+    return float(r.max()), float(r[-500:].mean())
 
 
-def test_joint_limit_timeconst_stiffens_the_arms_limits():
-    # MuJoCo's joint limits are soft (solreflimit 0.02 s by default): the largest axial
-    # force pulls the tip section out to 1.30x its length limit; at 0.005 s to 1.05x, at
-    # 0.002 s (two 1 ms steps, the stiffest the step resolves) to 1.01x (measured 1.3046,
-    # 1.0490, 1.0106; tolerances allow another CPU's floating-point order).
-    soft = _tip_pulled_out(None)
-    assert soft == _tip_pulled_out(0.02)  # None is MuJoCo's default
-    assert soft == pytest.approx(1.30, abs=0.01)
-    assert _tip_pulled_out(0.005) == pytest.approx(1.049, abs=0.005)
-    assert _tip_pulled_out(0.002) == pytest.approx(1.011, abs=0.005)
+@pytest.mark.parametrize(
+    ("motor", "end"),
+    [("force1", 1), ("force2", 1), ("force3", 1), ("force1", 0), ("force2", 0), ("force3", 0)],
+)
+def test_a_section_pulled_by_its_largest_force_stops_within_its_length_limits(motor, end):
+    # Stiff limits (the default, two 1 ms steps): where the section comes to rest (mean
+    # of the last 0.5 s) it is within 1.02x its length limit (measured 1.008, 1.002,
+    # 1.008 against max_length; 1.018, 1.003, 1.017 against min_length). The step's
+    # overshoot on arrival is larger (up to 1.04x and 1.08x; docs/model.md, "Limits").
+    peak, rest = _pulled(motor, end)
+    assert rest <= 1.02
+    assert peak <= 1.10
+    # MuJoCo's own soft default lets the same pull through (1.04-1.18x at rest).
+    assert _pulled(motor, end, limit_timeconst=0.02)[1] > rest + 0.01
+
+
+@pytest.mark.parametrize(
+    "motor",
+    [
+        "moment1",
+        "moment2",
+        pytest.param(
+            "moment3",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="the tip section bounces on its curvature limit: mean 1.028x, peaks 1.049x at N = 10",
+            ),
+        ),
+    ],
+)
+def test_a_section_bent_by_its_largest_moment_stops_within_its_curvature_limit(motor):
+    # Measured at rest (mean of the last 0.5 s): 1.008 and 1.014 for sections 1 and 2.
+    peak, rest = _pulled(motor, 1)
+    assert rest <= 1.02
+    assert peak <= 1.06
 
 
 @pytest.mark.parametrize("n", [1, 3])
@@ -284,10 +319,11 @@ def test_the_damping_floor_runs_and_below_it_is_refused(segments, which):
         build_mjcf(below, segments=segments)
 
 
-@pytest.mark.parametrize(("which", "segments"), [("axial", 10), ("axial", 20), ("bending", 20)])
+@pytest.mark.parametrize(("which", "segments"), [("axial", 20), ("bending", 20)])
 def test_a_third_of_the_damping_floor_blows_up(which, segments, monkeypatch):
     # The floor is needed: with the check bypassed, a third of it makes the same run
-    # diverge within 0.15 s (the fast modes, not the slow control loop).
+    # diverge within 0.15 s (the fast modes, not the slow control loop). At N = 10 the
+    # same axial damping runs the 0.3 s with the stiff limits; the floor holds for all N.
     from octarm_mj.plant.mujoco import mjcf
     from octarm_mj.scenarios import run_episode
     from octarm_mj.scenarios.config import EpisodeConfig

@@ -82,8 +82,8 @@ def test_plant_io_equals_estimate_awgn_and_the_actuator_map(segments, snr):
 
 @pytest.fixture(scope="module")
 def grasp_states():
-    """MJCF and (qpos, qvel, ctrl, xfrc_applied) every 10 ms of the first 5 s of the
-    default grasp (approach, contact at 2.4 s, wrap)."""
+    """MJCF and (qpos, qvel, ctrl, xfrc_applied) every 10 ms of the first 8 s of the
+    default grasp (approach, contact at 2.4 s, wrap, the hold's start)."""
     from octarm_mj.scenarios.config import EpisodeConfig
     from octarm_mj.scenarios.grasp.scenario import run_grasp
 
@@ -92,7 +92,7 @@ def grasp_states():
     def keep(t, model, data, phase):
         states.append((data.qpos.copy(), data.qvel.copy(), data.ctrl.copy(), data.xfrc_applied.copy()))
 
-    cfg = EpisodeConfig(scenario="grasp", grip_test=False, timing=TimingSpec(duration=5.0))
+    cfg = EpisodeConfig(scenario="grasp", grip_test=False, timing=TimingSpec(duration=8.0))
     log, _, xml, _ = run_grasp(cfg, on_frame=keep, frame_dt=0.01)
     assert log.status in ("ok", "stopped")
     return xml, states

@@ -22,8 +22,12 @@ shapes: m dtheta + f ds = (f + m k) ds + (m s) dk, so tau_s = f + m k and tau_k 
 (:func:`octarm_mj.plant.mujoco.hardware.ctrl_from_tau` inverts it).
 
 Limits: hinge angles |phi| <= k_max L_max / N; slides within the length limits
-(min_length, max_length) shared as the extension is; motors limited to ``MOMENT_LIMIT``
-[N m] and ``FORCE_LIMIT`` [N] (assumed actuator capacities). The arm's geoms do not
+(min_length, max_length) shared as the extension is; per section, the tendon ``ext{i}``
+within the length limits and two curvature tendons for |k_i| <= k_max
+(:mod:`.limits`); motors limited to ``MOMENT_LIMIT`` [N m] and
+``FORCE_LIMIT`` [N] (assumed actuator capacities). MuJoCo's limits are soft constraints;
+by default they are as stiff as the physics step allows (time constant two steps,
+impedance ``limits.LIMIT_SOLIMP``): measured in docs/model.md, "Limits". The arm's geoms do not
 collide with each other (contype/conaffinity), only with objects of the scene.
 
 Run ``python -m octarm_mj.mjcf`` to (re)write ``models/octarm.xml`` and
@@ -40,6 +44,7 @@ import numpy as np
 
 from octarm_mj.model.params import ArmParams
 
+from .limits import curvature_tendons, length_range, limit_attributes
 from .scene import _SCENE_ASSETS, ARM_HEIGHT, TABLE_TOP, Cylinder, _f, _goal_marker, _scene_body  # noqa: F401
 
 __all__ = [
@@ -65,7 +70,7 @@ TIMESTEP = 1e-3  # [s] default physics step
 #: section: (axial, bending). Below them its fastest modes (the light section-end bodies
 #: between two stiff half slides, about 2300 rad/s at N = 10) are left undamped at the
 #: 1 ms step and the simulation blows up within milliseconds (measured for N = 5 to 40 in
-#: the closed-loop tip scenario: at N >= 10 it does from 1 % axial or 0.3 % bending,
+#: the closed-loop tip scenario: at N = 20 it does from 1 % axial or 0.3 % bending,
 #: while 3 % and 1 % never did). The limits hold the numerics; they do not make every
 #: damping a good plant (docs/model.md).
 DAMPING_FLOOR = (0.03, 0.01)
@@ -210,9 +215,10 @@ def _arm_parts(p: ArmParams, n_seg: int, timestep: float, limit_timeconst: float
         tendons.append(f'    <fixed name="bend{i + 1}">')
         tendons += [f'      <joint joint="{h}" coef="1"/>' for h in hinges[i]]
         tendons.append("    </fixed>")
-        tendons.append(f'    <fixed name="ext{i + 1}">')
+        tendons.append(f'    <fixed name="ext{i + 1}" class="limit" range="{length_range(p, i)}">')
         tendons += [f'      <joint joint="{s}" coef="1"/>' for s in slides[i]]
         tendons.append("    </fixed>")
+        tendons += curvature_tendons(p, i, hinges[i], slides[i])
     for i in range(3):
         fl = FORCE_LIMIT[i]
         acts.append(f'    <motor name="force{i + 1}" tendon="ext{i + 1}" ctrlrange="{_f(-fl)} {_f(fl)}"/>')
@@ -223,10 +229,13 @@ def _arm_parts(p: ArmParams, n_seg: int, timestep: float, limit_timeconst: float
         sensors.append(f'    <tendonpos name="theta{i + 1}" tendon="bend{i + 1}"/>')
         sensors.append(f'    <tendonpos name="delta{i + 1}" tendon="ext{i + 1}"/>')
     sensors.append('    <framepos name="tip_pos" objtype="site" objname="tip_site"/>')
-    sol = "" if limit_timeconst is None else f' solreflimit="{_f(limit_timeconst)} 1"'
+    sol = limit_attributes(timestep, limit_timeconst)
     defaults = f"""  <default>
+    <default class="limit">
+      <tendon limited="true" {sol}/>
+    </default>
     <default class="octarm">
-      <joint armature="0" limited="true"{sol}/>
+      <joint armature="0" limited="true" {sol}/>
       <default class="slide">
         <joint type="slide" axis="1 0 0"/>
       </default>
@@ -292,8 +301,9 @@ def build_mjcf(
         cylinder: the object of the grasp scene (default :class:`Cylinder`).
         timestep: physics step [s].
         goal: (x, y) [m] of a carry's goal, marked on the table (visual only).
-        limit_timeconst: time constant [s] of the joint limits' soft constraint
-            (``solreflimit``, damping ratio 1; >= 2 timesteps; None: MuJoCo's 0.02 s).
+        limit_timeconst: time constant [s] of the limits' soft constraints
+            (``solreflimit``, damping ratio 1; >= 2 timesteps; None: 2 timesteps, the
+            stiffest the step allows; MuJoCo's own default is 0.02 s).
 
     Returns:
         A complete MJCF document.

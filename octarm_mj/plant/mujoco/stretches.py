@@ -175,8 +175,7 @@ class Blocks:
         self._measure_row, self.k_start, self.in_call = 0, 0, False
         self._plan: Any = None
         self._fstep: Any = None  # the plan's fused_kernel as a first-class function
-        self._entry: Any = None  # block_kernel's compiled entry (_kernel)
-        self._entry_key: tuple = ()
+        self._entries: dict[tuple, Any] = {}  # block_kernel's compiled entries (_kernel)
         self.raised: BaseException = RuntimeError()  # what it raised (code RAISED)
 
     def rows_logged_by(self, k: int) -> int:
@@ -290,12 +289,17 @@ class Blocks:
 
     def _kernel(self, plan: Any, hook: CompiledHook, args: tuple) -> Any:
         """block_kernel's compiled entry for these argument types, typed once per plan and
-        hook (numba's dispatcher would type the named argument groups field by field in
-        Python at every stretch); the groups' own fields keep their types within a run."""
-        key = (plan, hook.fn, type(hook.args))
-        if self._entry_key != key:
-            self._entry, self._entry_key = entry_point(block_kernel, args), key
-        return self._entry
+        hook, kept for each pair a run alternates between (numba's dispatcher would type the
+        named argument groups field by field in Python at every stretch, about 2 ms); the
+        groups' own fields keep their types within a run."""
+        key = (id(plan), id(hook.fn), type(hook.args))
+        found = self._entries.get(key)
+        if found is None:
+            if len(self._entries) > 16:  # (plans of a long run: keep the table small)
+                self._entries.clear()
+            # the plan and the hook's function kept alive with it, so their ids stay theirs
+            found = self._entries[key] = (entry_point(block_kernel, args), plan, hook.fn)
+        return found[0]
 
     def warm(self) -> None:
         """Compile the kernel (a stretch of no rows) before the run is timed."""

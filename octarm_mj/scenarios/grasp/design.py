@@ -106,13 +106,13 @@ class GraspTuning:
     adaptive_mass_prior: float | tuple = 0.85
     side: int = 1
     k_wrap: float | None = None
-    hold_ki: float = 0.0
-    hold_kp: float | None = None
+    hold_ki: float = 2000.0
+    hold_kp: float | None = 800.0
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
-    hold_ki_measured: bool = False
+    hold_ki_measured: bool = True
     calibrate: bool = False
-    hold_centre_gain: float = 0.0
-    contact_task_weights: tuple | None = None
+    hold_centre_gain: float = 2.0
+    contact_task_weights: tuple | None = CURL_WEIGHTS
 
 
 def design_grasp(
