@@ -1,14 +1,8 @@
-"""Metrics of the MuJoCo scenarios and the success logic every scenario shares.
-
-:func:`judge` turns measured values into ``success`` and ``reason``: a run succeeds only
-if it ended as planned (status "ok" or "stopped" by its own schedule), every metric it
-needs is finite, and every criterion passes. Each criterion is reported separately in
-``metrics["criteria"]`` (value, limit, passed), so a table can say which one failed.
-"""
+"""Metrics of the MuJoCo scenarios: what each run measured, judged by the shared
+success logic of :mod:`octarm_mj.scenarios.criteria`."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict
 from typing import Any
 
@@ -16,24 +10,33 @@ import numpy as np
 
 from octarm_mj.plant.mujoco.hardware import arm_index
 from octarm_mj.plant.mujoco.loop import MjLog
+from octarm_mj.scenarios.criteria import (
+    HOLD_MAX_M,
+    Criterion,
+    _finite,
+    grasp_run_end,
+    grip_criterion,
+    judge,
+    limits_criterion,
+    lost_criterion,
+    object_excursion,
+    penetration_criterion,
+    wrap_criterion,
+)
 from octarm_mj.scenarios.grasp.events import DONE, HOLD, PHASES, GraspEvents
 from octarm_mj.scenarios.grasp.hold import G
 
 __all__ = [
-    "Criterion",
     "adaptation_metrics",
     "contact_point_drift",
     "error_stats",
     "fmt_mm",
     "grasp_metrics",
-    "judge",
     "limit_line",
     "limit_ratios",
-    "penetration_criterion",
     "record_adaptation",
     "saturation_line",
     "saturation_shares",
-    "wrap_criterion",
     "tip_metrics",
     "TIP_TARGET_M",
     "TIP_WINDOW_S",
@@ -41,72 +44,6 @@ __all__ = [
 
 TIP_WINDOW_S = 5.0  # [s] tip errors are measured from this time on (transient excluded)
 TIP_TARGET_M = 0.01  # [m] the tip's RMS error target under model mismatch
-
-
-def _finite(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-class Criterion:
-    """A success criterion: ``value <= limit`` (``at_most``) or ``value >= limit``.
-
-    ``reason`` is what the run's ``reason`` says when this criterion is the first to fail.
-    """
-
-    def __init__(self, name: str, value: Any, limit: float, *, at_most: bool, reason: str) -> None:
-        self.name, self.value, self.limit, self.at_most, self.reason = name, value, limit, at_most, reason
-
-    @property
-    def passed(self) -> bool:
-        if not _finite(self.value):
-            return False
-        return bool(self.value <= self.limit) if self.at_most else bool(self.value >= self.limit)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "value": self.value if _finite(self.value) else None,
-            "limit": self.limit,
-            "at_most": self.at_most,
-            "passed": self.passed,
-        }
-
-
-def grasp_run_end(log: Any, ev: Any, *, done: int, unfinished: str) -> tuple[bool, str]:
-    """Whether a grasp-like run ended as planned (the loop finished or stopped by design
-    with ``ev.phase == done``) and, if not, why: the loop's status, "no contact", or
-    ``unfinished``."""
-    ok = log.status in ("ok", "stopped")
-    ended = ok and ev.phase == done
-    reason = log.status if not ok else "no contact" if ev.contact_time is None else unfinished
-    return ended, reason
-
-
-def judge(
-    m: dict[str, Any],
-    *,
-    ended: bool,
-    end_reason: str,
-    required: dict[str, Any],
-    criteria: list[Criterion],
-) -> None:
-    """Set ``m["success"]``, ``m["reason"]``, ``m["ran_to_end"]`` and ``m["criteria"]`` in place.
-
-    Args:
-        ended: the run ended as planned. end_reason: the reason if it did not.
-        required: metrics that must be finite (name -> value); the first that is not
-            gives the reason "non-finite NAME".
-        criteria: checked in order; the first failure gives its ``reason``.
-    """
-    m["criteria"] = {c.name: c.as_dict() for c in criteria}
-    m["ran_to_end"] = bool(ended)
-    if not ended:
-        reason = end_reason
-    else:
-        bad = [k for k, v in required.items() if not _finite(v)]
-        failed = [c for c in criteria if not c.passed]
-        reason = f"non-finite {bad[0]}" if bad else failed[0].reason if failed else "ok"
-    m["reason"] = reason
-    m["success"] = reason == "ok"
 
 
 def error_stats(err: np.ndarray, window: np.ndarray) -> dict[str, float]:
@@ -188,28 +125,33 @@ def contact_point_drift(log: MjLog, contact_pose: np.ndarray | None) -> float:
 
 def limit_ratios(params: Any, q: np.ndarray) -> dict[str, Any]:
     """How far the arm went against its limits over a run: per section, the largest
-    s_i / max_length_i and |k_i| / max_curvature_i [-] over the finite rows of ``q``
+    s_i / max_length_i, min_length_i / s_i and |k_i| / max_curvature_i [-] over the finite rows of ``q``
     (n, 6) (e.g. ``MjLog.q_hat``, the estimator's noise-free reading of MuJoCo's chain).
 
     MuJoCo's joint limits are soft constraints, so a large enough force pushes the chain
     past them; a ratio above 1 says the run relied on a section longer (or more curved)
     than the arm is built to be. ``length_limit_ratio`` is the largest of the length
-    ratios. None where no row is finite.
+    ratios, ``limit_max_ratio`` the largest of them all. None where no row is finite.
     """
     q = np.asarray(q, float).reshape(-1, 6)
     q = q[np.all(np.isfinite(q), axis=1)]
     if len(q) == 0:
         return {
             "section_length_max_ratio": None,
+            "section_length_min_ratio": None,
             "section_curvature_max_ratio": None,
             "length_limit_ratio": None,
+            "limit_max_ratio": None,
         }
     s = q[:, :3].max(axis=0) / np.asarray(params.max_length)
+    s_min = np.asarray(params.min_length) / q[:, :3].min(axis=0)
     k = np.abs(q[:, 3:]).max(axis=0) / np.asarray(params.max_curvature)
     return {
         "section_length_max_ratio": s.tolist(),
+        "section_length_min_ratio": s_min.tolist(),
         "section_curvature_max_ratio": k.tolist(),
         "length_limit_ratio": float(s.max()),
+        "limit_max_ratio": float(max(s.max(), s_min.max(), k.max())),
     }
 
 
@@ -260,13 +202,17 @@ def saturation_line(m: dict[str, Any]) -> list[str]:
 def limit_line(m: dict[str, Any]) -> list[str]:
     """The command line's line on the sections that went past a limit (none if none did)."""
     over = []
-    for key, what in (("section_length_max_ratio", "length"), ("section_curvature_max_ratio", "curvature")):
+    for key, what in (
+        ("section_length_max_ratio", "length"),
+        ("section_length_min_ratio", "shortest length"),
+        ("section_curvature_max_ratio", "curvature"),
+    ):
         for i, r in enumerate(m.get(key) or []):
             if round(r, 2) > 1.0:  # past the limit at the printed precision
                 over.append(f"section {i + 1} {r:.2f}x its {what} limit")
     if not over:
         return []
-    return [f"  limits: {', '.join(over)} (MuJoCo's joint limits are soft; the arm is built to stop at 1x)"]
+    return [f"  limits: {', '.join(over)} (MuJoCo's limits are soft; a success allows at most 1.02x)"]
 
 
 def record_adaptation(log: Any, ctrl: Any) -> None:
@@ -289,19 +235,17 @@ def adaptation_metrics(cfg: Any, log: Any) -> dict[str, Any]:
     }
 
 
-WRAP_MIN_DEG = 180.0  # a planar grasp of a free object needs a wrap above 180 deg
-HOLD_MAX_M = 0.01  # [m] the cylinder may move at most this much in the hold test
-PENETRATION_MAX_M = 0.002  # [m] deepest arm-cylinder penetration allowed
-
-
 def grasp_metrics(
     log: MjLog, ev: GraspEvents, *, seed: int, segments: int, snr_db: float | None, slide_m: float
 ) -> dict[str, Any]:
     """The grasp's measures and its success.
 
-    Success: the run reached the end of the hold test without diverging, and
-    ``wrap_angle_deg`` (force-carrying contacts) >= 180, ``hold_test_max_displacement_m``
-    <= 10 mm and ``max_penetration_m`` <= 2 mm; each criterion is in ``criteria``.
+    Success: the run reached the end of the grip test without diverging, the object
+    stayed within ``OBJECT_LOST_M`` of its placement, and ``wrap_angle_deg``
+    (force-carrying contacts) >= 180, ``hold_test_max_displacement_m`` <= 10 mm,
+    ``grip_min_net_force_N`` >= ``GRIP_MIN_WEIGHTS`` x its weight, ``max_penetration_m``
+    <= 2 mm and every section within ``LIMIT_MAX_RATIO`` of its limits; each criterion is
+    in ``criteria`` (:mod:`octarm_mj.scenarios.criteria`: the order of the labels).
     """
     drift = contact_point_drift(log, ev.contact_pose)
     sim_t = float(log.t[-1] - log.t[0]) if len(log.t) else 0.0
@@ -337,47 +281,34 @@ def grasp_metrics(
         "grip_capped": ev.grip.capped.tolist() if gripped else None,
         "n_contacts": ev.n_contacts,
         "max_penetration_m": ev.max_penetration,
+        "object_excursion_m": object_excursion(log.qpos, _object_qpos(ev.model, ev.cyl_body), ev.cyl.pos),
         **limit_ratios(ev.params, log.q_hat),
         **saturation_shares(log, ev.model, PHASES),
         "warnings": log.warnings,
         "n_singular_steps": int(log.singular.sum()),
         "cylinder": asdict(ev.cyl),
     }
-    ended, end_reason = grasp_run_end(
-        log,
-        ev,
-        done=DONE,
-        unfinished="run ended before the hold test finished"
-        if ev.phase <= HOLD
-        else "run ended before the grip test finished",
-    )
+    unfinished = f"run ended before the {'hold' if ev.phase <= HOLD else 'grip'} test finished"
+    ended, end_reason = grasp_run_end(log, ev, done=DONE, unfinished=unfinished)
+    held_m = m["hold_test_max_displacement_m"]
     judge(
         m,
         ended=ended,
         end_reason=end_reason,
+        loop_failed=log.status not in ("ok", "stopped"),
         required={"contact_point_drift_m": drift, "slide_without_arm_m": slide_m},
+        first=[lost_criterion(m["object_excursion_m"])],
         criteria=[
             wrap_criterion(m["wrap_angle_deg"]),
-            Criterion(
-                "hold_test_max_displacement_m",
-                m["hold_test_max_displacement_m"],
-                HOLD_MAX_M,
-                at_most=True,
-                reason="slipped",
-            ),
+            Criterion("hold_test_max_displacement_m", held_m, HOLD_MAX_M, at_most=True, reason="slipped"),
+            grip_criterion(m["grip_min_net_force_N"], ev.cyl.mass * G, measured=ev.grip_test),
             penetration_criterion(m["max_penetration_m"]),
+            limits_criterion(m),
         ],
     )
     return m
 
 
-def wrap_criterion(wrap_deg: Any) -> Criterion:
-    """A wrap of the force-carrying contacts of at least ``WRAP_MIN_DEG`` (grasp, carry)."""
-    return Criterion("wrap_angle_deg", wrap_deg, WRAP_MIN_DEG, at_most=False, reason="wrap below 180 deg")
-
-
-def penetration_criterion(penetration_m: Any) -> Criterion:
-    """An arm-cylinder penetration of at most ``PENETRATION_MAX_M`` (grasp, carry)."""
-    return Criterion(
-        "max_penetration_m", penetration_m, PENETRATION_MAX_M, at_most=True, reason="penetration above 2 mm"
-    )
+def _object_qpos(model: Any, body: int) -> int:
+    """qpos address of the object body's free joint."""
+    return int(model.jnt_qposadr[model.body_jntadr[body]])

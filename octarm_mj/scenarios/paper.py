@@ -34,7 +34,8 @@ from octarm_mj.model.params import ArmParams
 from octarm_mj.plant.analytic import SimLog, simulate
 from octarm_mj.scenarios.base import ScenarioResult, duration_of, gains_name, gains_of, timing
 from octarm_mj.scenarios.config import EpisodeConfig
-from octarm_mj.scenarios.metrics import TIP_WINDOW_S, error_stats, judge
+from octarm_mj.scenarios.criteria import judge
+from octarm_mj.scenarios.metrics import TIP_WINDOW_S, error_stats
 
 __all__ = ["PaperScenario", "nominal_posture", "run_paper", "paper_metrics", "run", "summary_lines"]
 

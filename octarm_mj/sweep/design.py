@@ -75,6 +75,8 @@ FIELDS = [
     "tip_rms_error_m",
     "max_penetration_m",
     "length_limit_ratio",
+    "limit_max_ratio",
+    "object_excursion_m",
     "carry_path_rms_m",
     "slip_during_carry_m",
     "centre_estimate_error_m",
@@ -142,7 +144,6 @@ def draw_episodes(
                 cylinder_radius=k["radius_m"],
                 cylinder_mass=k["mass_kg"],
                 cylinder_friction=k["friction"],
-                grip_test=False,
             )
         if "goal_dist_m" in k:
             _place_goal(k, cfg)

@@ -24,6 +24,7 @@ METRICS: dict[str, tuple[str, float, str]] = {
     "hold_test_max_displacement_m": ("hold-test displacement", 1e3, "mm"),
     "max_penetration_m": ("max penetration", 1e3, "mm"),
     "length_limit_ratio": ("longest section / its length limit", 1.0, "-"),
+    "limit_max_ratio": ("largest of every section's length and curvature ratios to its limits", 1.0, "-"),
     "grip_min_net_force_N": ("grip: weakest direction, beyond friction", 1.0, "N"),
     "tip_rms_error_m": ("tip RMS error", 1e3, "mm"),
     "placement_error_m": ("carry: placement error", 1e3, "mm"),

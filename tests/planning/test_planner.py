@@ -196,14 +196,16 @@ def test_planned_grasps_hold_on_mujoco(obj):
     # End to end on the MuJoCo plant (60 dB, seed 0, stiffness calibrated, then identified
     # online): a large object wrapped on the arm's left, a small one on its right
     # (measured: wrap 225 / 238 deg, hold 2.5 / 2.5 mm, penetration 0.43 / 0.26 mm). Every
-    # grasp criterion must pass (wrap >= 180 deg, hold <= 10 mm, penetration <= 2 mm), and
-    # the object must not move more than 5 mm before the wrap starts.
+    # grasp criterion it measures must pass (wrap >= 180 deg, hold <= 10 mm, penetration
+    # <= 2 mm, limits; the grip test is skipped, so the run is not a success), and the
+    # object must not move more than 5 mm before the wrap starts.
     from octarm_mj.scenarios import run_episode
     from octarm_mj.scenarios.config import EpisodeConfig
 
     cfg = EpisodeConfig(grip_test=False, object=ObjectSpec(x=obj[0], y=obj[1], radius=obj[2]))
     m = run_episode(cfg)
-    assert m["reason"] == "ok", (m["reason"], m["criteria"])
+    assert m["reason"] == "grip not measured", (m["reason"], m["criteria"])
+    assert all(c["passed"] for k, c in m["criteria"].items() if k != "grip_min_net_force_N")
     assert m["plan"]["side"] == (1 if obj[1] > 0 else -1)
     assert m["object_moved_before_wrap_m"] <= 0.005
 
@@ -224,7 +226,7 @@ def test_the_objects_centre_fed_back_stiffens_the_hold(monkeypatch):
     on = run_episode(cfg)
     monkeypatch.setattr(design, "PLANNED_HOLD_CENTRE_GAIN", 0.0)
     off = run_episode(cfg)
-    assert on["reason"] == "ok", (on["reason"], on["criteria"])
+    assert on["reason"] == "grip not measured", (on["reason"], on["criteria"])
     assert on["hold_test_max_displacement_m"] < 0.4 * off["hold_test_max_displacement_m"]
     assert on["wrap_angle_deg"] == off["wrap_angle_deg"]  # the same grasp until the hold
 

@@ -19,6 +19,7 @@ from octarm_mj.model.params import ArmParams
 from octarm_mj.plant.mujoco.hardware import material_pose, qpos_from_q
 from octarm_mj.plant.mujoco.mjcf import Cylinder, build_mjcf
 from octarm_mj.scenarios.config import EpisodeConfig
+from octarm_mj.scenarios.criteria import Criterion, judge
 from octarm_mj.scenarios.grasp.contact import (
     FORCE_MIN,
     ContactWindow,
@@ -39,9 +40,7 @@ from octarm_mj.scenarios.grasp.hold import (
     push,
 )
 from octarm_mj.scenarios.metrics import (
-    Criterion,
     contact_point_drift,
-    judge,
     limit_line,
     limit_ratios,
     saturation_line,
@@ -96,16 +95,23 @@ def test_limit_ratios_are_the_largest_excursions_over_the_limits():
     np.testing.assert_allclose(
         r["section_curvature_max_ratio"], [4.0 / 8.0, 6.0 / 12.0, 25.0 / 20.0], rtol=1e-12
     )
+    np.testing.assert_allclose(  # min lengths 0.22, 0.21, 0.20 m
+        r["section_length_min_ratio"], [0.22 / 0.20, 0.21 / 0.19, 0.20 / 0.26], rtol=1e-12
+    )
     assert r["length_limit_ratio"] == pytest.approx(0.40 / 0.36, rel=1e-12)
+    assert r["limit_max_ratio"] == pytest.approx(25.0 / 20.0, rel=1e-12)
     assert limit_line(r) == [
-        "  limits: section 3 1.11x its length limit, section 3 1.25x its curvature limit "
-        "(MuJoCo's joint limits are soft; the arm is built to stop at 1x)"
+        "  limits: section 3 1.11x its length limit, section 1 1.10x its shortest length limit, "
+        "section 2 1.11x its shortest length limit, section 3 1.25x its curvature limit "
+        "(MuJoCo's limits are soft; a success allows at most 1.02x)"
     ]
-    assert limit_line(limit_ratios(p, q[1:2] * [1, 1, 1, 0, 0, 0])) == []
+    assert limit_line(limit_ratios(p, np.array([[0.30, 0.28, 0.30, 0.0, 0.0, 0.0]]))) == []
     assert limit_ratios(p, np.full((3, 6), np.nan)) == {
         "section_length_max_ratio": None,
+        "section_length_min_ratio": None,
         "section_curvature_max_ratio": None,
         "length_limit_ratio": None,
+        "limit_max_ratio": None,
     }
 
 

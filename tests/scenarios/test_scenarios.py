@@ -157,14 +157,21 @@ _SLIPS_AT_40DB = pytest.mark.xfail(
 )
 
 
+def _passed_but_the_grip(m: dict) -> None:
+    """A grasp run without its grip test: every criterion it measured passed, and it is
+    not a success, for the grip is required."""
+    assert m["reason"] == "grip not measured", (m["reason"], m["criteria"])
+    assert all(c["passed"] for k, c in m["criteria"].items() if k != "grip_min_net_force_N"), m["criteria"]
+
+
 @pytest.mark.episode
 @pytest.mark.parametrize(
     "case", [pytest.param(c, marks=_SLIPS_AT_40DB) if c == "snr_40dB" else c for c in MISMATCH]
 )
 def test_grasp_succeeds_under_mismatch(case):
-    # (the grip test is a measure, not a criterion: skipped here to save ~3 s per grasp)
+    # (the grip test skipped here to save ~3 s per grasp: every other criterion holds)
     m = run_episode(EpisodeConfig(scenario="grasp", seed=0, grip_test=False, **MISMATCH[case]))
-    assert m["reason"] == "ok", (case, m["reason"], m["criteria"])
+    _passed_but_the_grip(m)
     assert m["warnings"] == {}
 
 
@@ -175,10 +182,10 @@ def test_grasp_light_and_stiff_model():
             scenario="grasp", seed=0, grip_test=False, model=ModelErrors(mass=0.8, bending=1.2, axial=1.2)
         )
     )
-    assert m["reason"] == "ok", (m["reason"], m["criteria"])
+    _passed_but_the_grip(m)
 
 
 @pytest.mark.episode
 def test_grasp_succeeds_with_40_segments():
     m = run_episode(EpisodeConfig(scenario="grasp", seed=0, grip_test=False, plant=PlantSpec(segments=40)))
-    assert m["reason"] == "ok", (m["reason"], m["wrap_angle_deg"], m["hold_test_max_displacement_m"])
+    _passed_but_the_grip(m)

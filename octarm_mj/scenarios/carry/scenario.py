@@ -17,10 +17,12 @@
    of the object where the model believes it (or as clear as the grid gets), the tip
    section still venting; it ends no earlier than the vent.
 
-Success: the object ends within 1 cm of the goal, upright (tilt <= 10 deg), moved
-<= 5 mm during the release and retract, and the arm's surface ends >= 5 cm from it; and
-the grasp's own criteria held (wrap >= 180 deg at the end of the wrap, penetration
-<= 2 mm).
+Success: the object slips at most 1 cm relative to the held point during the carry
+(MuJoCo's poses of both), ends within 1 cm of the goal, upright (tilt <= 10 deg), moved
+<= 5 mm during the release and retract, and the arm's surface ends >= 5 cm from it; the
+grasp's own criteria held (wrap >= 180 deg at the end of the wrap, penetration <= 2 mm);
+no section beyond 1.02x a limit; and the object never strays 5 cm from the segment from
+its placement to the goal (else it is lost).
 """
 
 from __future__ import annotations
@@ -36,19 +38,18 @@ from octarm_mj.planning.planner import GraspObject, InfeasiblePlacement, plan_gr
 from octarm_mj.scenarios.base import ScenarioResult, infeasible_result
 from octarm_mj.scenarios.carry.events import CARRY, CARRY_PHASES, DONE, RELEASE, CarryEvents
 from octarm_mj.scenarios.config import EpisodeConfig
-from octarm_mj.scenarios.grasp.scenario import finish, plan_of, run_recorded
-from octarm_mj.scenarios.metrics import (
+from octarm_mj.scenarios.criteria import (
     Criterion,
-    fmt_mm,
     grasp_run_end,
     judge,
-    limit_line,
-    limit_ratios,
+    limits_criterion,
+    lost_criterion,
+    object_excursion,
     penetration_criterion,
-    saturation_line,
-    saturation_shares,
     wrap_criterion,
 )
+from octarm_mj.scenarios.grasp.scenario import finish, plan_of, run_recorded
+from octarm_mj.scenarios.metrics import fmt_mm, limit_line, limit_ratios, saturation_line, saturation_shares
 
 __all__ = ["carry_metrics", "check", "events_for", "run", "summary_lines"]
 
@@ -58,6 +59,7 @@ GOAL_DISTANCE = (0.10, 0.25)  # [m] supported distance of the goal from the obje
 PLACE_TOL_M = 0.01
 TILT_MAX_DEG = 10.0
 RELEASE_MOVE_MAX_M = 0.005
+SLIP_MAX_M = 0.01  # [m] the object's slip relative to the held point during the carry
 CLEARANCE_MIN_M = 0.05
 
 
@@ -156,6 +158,9 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "release_motion_m": ev.release_move if ev.phase > RELEASE else None,
         "release_duration_s": ev.t_retract0 - ev.t_release0 if ev.phase > RELEASE else None,
         "arm_clearance_m": ev.final_gap,
+        "object_excursion_m": object_excursion(
+            log.qpos, int(ev.model.jnt_qposadr[ev.model.body_jntadr[ev.cyl_body]]), ev.cyl.pos, ev.goal
+        ),
         **limit_ratios(cfg.plant.arm, log.q_hat),
         **saturation_shares(log, ev.model, CARRY_PHASES),
         "warnings": log.warnings,
@@ -167,9 +172,14 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         m,
         ended=ended,
         end_reason=end_reason,
+        loop_failed=log.status not in ("ok", "stopped"),
         required={k: m[k] for k in ("carry_path_rms_m", "carry_path_max_m", "slip_during_carry_m")},
+        first=[lost_criterion(m["object_excursion_m"])],
         criteria=[
             wrap_criterion(m["wrap_angle_deg"]),
+            Criterion(
+                "slip_during_carry_m", m["slip_during_carry_m"], SLIP_MAX_M, at_most=True, reason="slipped"
+            ),
             penetration_criterion(m["max_penetration_m"]),
             Criterion(
                 "placement_error_m",
@@ -189,6 +199,7 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
             Criterion(
                 "arm_clearance_m", ev.final_gap, CLEARANCE_MIN_M, at_most=False, reason="arm not clear of it"
             ),
+            limits_criterion(m),
         ],
     )
     return m
