@@ -202,15 +202,27 @@ class TaskSpaceController:
         integ = TaskIntegral(ki, limit, self._kp, self._kv, measured=measured)
         self.integral = integ if integ.active else None
 
-    def set_vent(self, section: int | None, *, bend_s: float = 1.5, axial_s: float = 1.5) -> None:
-        """From the next :meth:`torque` call, vent ``section`` (0-2): its bending moment,
-        then its axial force ramp to zero over ``bend_s``, ``axial_s`` [s]
+    def set_vent(
+        self,
+        section: int | None,
+        *,
+        bend_s: float = 1.5,
+        axial_s: float = 1.5,
+        axial_after_s: float | None = None,
+    ) -> None:
+        """From the next :meth:`torque` call, vent ``section`` (0-2): its bending moment
+        ramps to zero over ``bend_s`` [s], its axial force over ``axial_s`` [s] from
+        ``axial_after_s`` [s] on (default: after the moment's ramp)
         (:class:`~octarm_mj.control.vent.SectionVent`; not in the paper). Eq. (10) is computed as
         usual (its task acceleration spread over all six coordinates) and the section's
         two forces are then overwritten, so its motion is a disturbance to the task point
         (which moves with it if it lies in that section). ``None`` stops venting."""
         self._vent = (
-            None if section is None else SectionVent(section, bend_s=bend_s, axial_s=axial_s, dims=self.dims)
+            None
+            if section is None
+            else SectionVent(
+                section, bend_s=bend_s, axial_s=axial_s, axial_after_s=axial_after_s, dims=self.dims
+            )
         )
 
     @property

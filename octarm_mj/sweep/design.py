@@ -77,6 +77,8 @@ FIELDS = [
     "length_limit_ratio",
     "limit_max_ratio",
     "object_excursion_m",
+    "saturation_max_share",
+    "tip_moment_saturation_hold",
     "carry_path_rms_m",
     "slip_during_carry_m",
     "centre_estimate_error_m",

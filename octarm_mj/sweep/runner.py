@@ -39,11 +39,26 @@ def episode_row(ep: dict[str, Any], max_wall: float | None = None) -> dict[str, 
     crit = m.get("criteria") or {}
     failed = [k for k, c in crit.items() if not c.get("passed")]
     m["failed_criteria"] = ";".join(failed) if m.get("ran_to_end") else ""
+    m.update(_saturation_columns(m))
     for k in FIELDS:
         if k not in row:
             row[k] = m.get(k, "")
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _saturation_columns(m: dict[str, Any]) -> dict[str, Any]:
+    """A row's saturation: ``saturation_max_share``, the largest share [-] of control steps
+    any motor spent at its limit in any phase, and ``tip_moment_saturation_hold``, the tip
+    section's moment's share in the hold test (a grasp) or the carry (a carry); "" where
+    the run has no such record."""
+    by = m.get("saturation_share_by_phase") or {}
+    shares = [v for phase in by.values() for v in phase.values() if v is not None]
+    hold = by.get("hold test") or by.get("carry") or {}
+    return {
+        "saturation_max_share": max(shares) if shares else "",
+        "tip_moment_saturation_hold": hold.get("moment3", ""),
+    }
 
 
 def run_sweep(

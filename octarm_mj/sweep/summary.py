@@ -25,6 +25,12 @@ METRICS: dict[str, tuple[str, float, str]] = {
     "max_penetration_m": ("max penetration", 1e3, "mm"),
     "length_limit_ratio": ("longest section / its length limit", 1.0, "-"),
     "limit_max_ratio": ("largest of every section's length and curvature ratios to its limits", 1.0, "-"),
+    "tip_moment_saturation_hold": (
+        "tip moment at its limit, share of the hold (carry: of the carry)",
+        1.0,
+        "-",
+    ),
+    "saturation_max_share": ("any motor at its limit, largest share of a phase", 1.0, "-"),
     "grip_min_net_force_N": ("grip: weakest direction, beyond friction", 1.0, "N"),
     "tip_rms_error_m": ("tip RMS error", 1e3, "mm"),
     "placement_error_m": ("carry: placement error", 1e3, "mm"),

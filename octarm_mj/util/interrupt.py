@@ -75,7 +75,8 @@ def sigint_ignored() -> Iterator[None]:
     ignored, so a Ctrl-C while the children start is not lost but reaches the parent's
     handler once the block has restored it. (The mask is the calling thread's and the
     threads it starts: a thread started before the block, which does not block the
-    signal, would take it, ignored.)
+    signal, would take it, ignored; the command lines start their libraries' threads with
+    it blocked, :mod:`octarm_mj.cli`.)
     """
     main = threading.current_thread() is threading.main_thread()
     old = None

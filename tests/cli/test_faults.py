@@ -291,3 +291,24 @@ def test_a_sigint_as_a_run_prints_its_outcome_leaves_no_traceback(tmp_path, dela
     assert p.returncode in (1, 130) and "Traceback" not in stderr, (p.returncode, stderr)
     assert (out / ".octarm_outputs.json").exists() and not (out / ".octarm_run.lock").exists()
     assert json.loads((out / "metrics.json").read_text())["scenario"] == "tip"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads Linux's /proc")
+def test_the_blas_threads_leave_the_signals_to_the_main_thread():
+    # numpy's and scipy's BLAS start threads at import; started under the command lines'
+    # block they never take SIGINT (taken while a sweep ignores it for its workers, the
+    # signal was lost and the sweep ran on).
+    code = """
+import glob, signal, threading
+import octarm_mj.cli
+main = threading.get_native_id()
+blocked = {}
+for t in glob.glob("/proc/self/task/*"):
+    line = next(l for l in open(t + "/status") if l.startswith("SigBlk"))
+    blocked[int(t.rsplit("/", 1)[1])] = int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)) != 0
+assert len(blocked) >= 2, blocked  # the BLAS threads exist
+assert not blocked.pop(main) and all(blocked.values()), blocked
+print("ok")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr

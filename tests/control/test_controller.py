@@ -823,6 +823,12 @@ def test_vent_ramps_the_sections_moment_then_its_axial_force_to_zero():
         np.testing.assert_allclose(got[[2, 5]], [fa * tau0[2], fb * tau0[5]], rtol=0, atol=1e-12)
     vented.set_vent(None)
     np.testing.assert_allclose(vented.torque(10.0, Q_REF, qd), plain.torque(10.0, Q_REF, qd), atol=1e-12)
+    # axial_after_s: the axial ramp starts that long after t0 (0: with the moment's)
+    vented.set_vent(2, bend_s=2.0, axial_s=1.0, axial_after_s=0.0)
+    tau0 = plain.torque(20.0, Q_REF, qd)
+    for t, fa, fb in [(20.0, 1, 1), (20.5, 0.5, 0.75), (21.0, 0, 0.5), (22.0, 0, 0)]:
+        got = vented.torque(t, Q_REF, qd)
+        np.testing.assert_allclose(got[[2, 5]], [fa * tau0[2], fb * tau0[5]], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -835,6 +841,8 @@ def test_vent_ramps_the_sections_moment_then_its_axial_force_to_zero():
         (0, {"bend_s": 0.0}, "bend_s"),
         (1, {"axial_s": np.nan}, "axial_s"),
         (2, {"bend_s": -1.0}, "bend_s"),
+        (2, {"axial_after_s": -0.5}, "axial_after_s"),
+        (2, {"axial_after_s": np.inf}, "axial_after_s"),
     ],
 )
 def test_vent_refuses_bad_arguments(section, kw, pattern):
