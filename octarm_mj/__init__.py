@@ -13,7 +13,8 @@ _LAZY = {
     **dict.fromkeys(("Gains", "TaskSpaceController"), "control.controller"),
     **dict.fromkeys(("MomentumObserver", "ObserverGains"), "control.observer"),
     **dict.fromkeys(
-        ("CurlSubtask", "PostureSubtask", "TimeSubtask", "WeightedSubtask", "ZeroSubtask"), "control.subtasks"
+        ("CurlSubtask", "LimitSubtask", "PostureSubtask", "TimeSubtask", "WeightedSubtask", "ZeroSubtask"),
+        "control.subtasks",
     ),
     **dict.fromkeys(("ConfigPath", "HoldPose", "MinJerk", "PaperPath"), "control.trajectory"),
     "SectionVent": "control.vent",
@@ -76,6 +77,7 @@ __all__ = [
     "MomentumObserver",
     "ObserverGains",
     "PaperPath",
+    "LimitSubtask",
     "PostureSubtask",
     "SectionVent",
     "SimLog",

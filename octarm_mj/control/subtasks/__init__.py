@@ -7,7 +7,7 @@ the motion. Desired task-space paths are in :mod:`octarm_mj.control.trajectory`.
 Each sub-task with a compiled kernel is one module of this package: its kind, its
 parameters' named slots, its kernel and its class (whose ``__call__`` runs the kernel and
 whose ``compiled_parts()`` hands its arrays to the controller's compiled step):
-:mod:`.posture`, :mod:`.curl`, :mod:`.weighted`. This module registers them: it imports
+:mod:`.posture`, :mod:`.curl`, :mod:`.weighted`, :mod:`.limits`. This module registers them: it imports
 each, gives its kind a branch of :func:`subtask_kernel` and lists its class in
 :data:`COMPILED`. :mod:`.base` holds what they share and the sub-tasks without a kernel
 (zero, explicit functions of time, sums).
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.subtasks import curl, posture, weighted
+from octarm_mj.control.subtasks import curl, limits, posture, weighted
 from octarm_mj.control.subtasks.base import (
     MAX_PARTS,
     SUB_GIVEN,
@@ -33,6 +33,7 @@ from octarm_mj.control.subtasks.base import (
     ZeroSubtask,
 )
 from octarm_mj.control.subtasks.curl import CurlSubtask
+from octarm_mj.control.subtasks.limits import LimitSubtask
 from octarm_mj.control.subtasks.posture import PostureSubtask
 from octarm_mj.control.subtasks.weighted import WeightedSubtask
 
@@ -43,6 +44,7 @@ __all__ = [
     "SUB_NP",
     "SUB_ZERO",
     "CurlSubtask",
+    "LimitSubtask",
     "PostureSubtask",
     "SumSubtask",
     "TimeSubtask",
@@ -53,11 +55,11 @@ __all__ = [
     "subtask_spec",
 ]
 
-SUB_POSTURE, SUB_CURL, SUB_WEIGHTED = posture.KIND, curl.KIND, weighted.KIND
+SUB_POSTURE, SUB_CURL, SUB_WEIGHTED, SUB_LIMIT = posture.KIND, curl.KIND, weighted.KIND, limits.KIND
 
 # the sub-tasks whose compiled_parts() the compiled step takes (exactly these classes: a
 # subclass may change what a call does)
-COMPILED: tuple[type, ...] = (PostureSubtask, CurlSubtask, WeightedSubtask)
+COMPILED: tuple[type, ...] = (PostureSubtask, CurlSubtask, WeightedSubtask, LimitSubtask)
 
 
 @njit(cache=True)
@@ -79,6 +81,8 @@ def subtask_kernel(kinds, p0, p1, p2, s0, s1, s2, t, q, qd, out):  # pragma: no 
             posture.posture_kernel(pk, q, qd, part)
         elif kind == SUB_CURL:
             curl.curl_kernel(pk, st, t, q, qd, part)
+        elif kind == SUB_LIMIT:
+            limits.limit_kernel(pk, q, qd, part)
         else:  # SUB_WEIGHTED
             weighted.weighted_kernel(pk, st, t, q, qd, part)
         for i in range(n):
@@ -96,6 +100,8 @@ def subtask_dims(sub: Any) -> set[tuple[int | None, int]]:
         return {(sub.m, len(sub.drive))}
     if tp is WeightedSubtask:
         return {(sub.m, len(sub.winv))}
+    if tp is LimitSubtask:
+        return {(None, len(sub.lower))}
     if tp is SumSubtask:
         return set().union(*(subtask_dims(p) for p in sub.parts))
     return set()
