@@ -6,14 +6,25 @@ kernel with ``cache=True`` for which neither can be written makes numba fail whe
 module is imported. Where neither can be, and ``NUMBA_CACHE_DIR`` is not set, it is set
 here to a fresh temporary folder (:data:`FALLBACK_CACHE_DIR`): the kernels then compile
 once per process instead of failing. The package imports this module first.
+
+Numba checks a cached kernel against its own module's file only, yet a kernel that
+calls another module's kernel carries a copy of it: after an edit of the callee the
+caller's cache is stale and reads arrays by the old layout (memory corruption, not an
+error). So where the package's sources differ from those the caches beside them were
+built from (:func:`purge_stale_kernels`: the paths, sizes and modification times of the
+modules that define kernels), every
+cached kernel of the package is deleted first and compiles again.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 
-__all__ = ["FALLBACK_CACHE_DIR", "cache_dir_needed"]
+__all__ = ["FALLBACK_CACHE_DIR", "STAMP", "cache_dir_needed", "purge_stale_kernels"]
+
+STAMP = "octarm_mj_sources.stamp"  # in the package's __pycache__: the sources' signature
 
 
 def _writable(path: str) -> bool:
@@ -42,3 +53,58 @@ FALLBACK_CACHE_DIR: str | None = None
 if cache_dir_needed(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))):
     FALLBACK_CACHE_DIR = tempfile.mkdtemp(prefix="octarm_mj-numba-")
     os.environ["NUMBA_CACHE_DIR"] = FALLBACK_CACHE_DIR
+
+
+def _signature(package_dir: str) -> str:
+    """A digest of the relative path, size and modification time of every ``.py`` file
+    that defines compiled kernels (names ``njit``); the others cannot make a cache stale."""
+    h = hashlib.sha256()
+    for root, dirs, files in os.walk(package_dir):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(root, name)
+                with open(path, "rb") as f:
+                    if b"njit" not in f.read():
+                        continue
+                st = os.stat(path)
+                h.update(f"{os.path.relpath(path, package_dir)}:{st.st_size}:{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def purge_stale_kernels(package_dir: str) -> int:
+    """Delete the package's cached kernels (``*.nbi``, ``*.nbc`` in its ``__pycache__``
+    folders) where its sources changed since they were stamped; returns how many files
+    were deleted. Does nothing where the package's ``__pycache__`` cannot be written."""
+    cache = os.path.join(package_dir, "__pycache__")
+    if not _writable(cache):
+        return 0
+    stamp = os.path.join(cache, STAMP)
+    sig = _signature(package_dir)
+    try:
+        with open(stamp) as f:
+            if f.read() == sig:
+                return 0
+    except OSError:
+        pass
+    n = 0
+    for root, _dirs, files in os.walk(package_dir):
+        if os.path.basename(root) != "__pycache__":
+            continue
+        for name in files:
+            if name.endswith((".nbi", ".nbc")):
+                try:
+                    os.remove(os.path.join(root, name))
+                    n += 1
+                except OSError:
+                    pass  # (another process removed it first)
+    os.makedirs(cache, exist_ok=True)
+    tmp = f"{stamp}.{os.getpid()}"
+    with open(tmp, "w") as f:
+        f.write(sig)
+    os.replace(tmp, stamp)
+    return n
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    purge_stale_kernels(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -35,3 +35,33 @@ def test_the_package_imports_and_compiles_with_the_fallback(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0 and r.stdout.strip() == "3.0", r.stderr
     assert any(p.suffix == ".nbi" for p in (tmp_path / "cache").rglob("*"))
+
+
+def test_cached_kernels_are_purged_when_the_sources_change(tmp_path):
+    # numba checks a cached kernel against its own file only; a caller's cache that holds
+    # a copy of an edited callee would read arrays by the old layout. The package's
+    # caches are deleted whenever any of its sources differs from the stamped ones.
+    import os
+
+    from octarm_mj.util.cache import STAMP, purge_stale_kernels
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub" / "__pycache__").mkdir(parents=True)
+    (pkg / "__pycache__").mkdir()
+    (pkg / "a.py").write_text("from numba import njit\n")
+    (pkg / "sub" / "b.py").write_text("from numba import njit\n")
+    (pkg / "c.py").write_text("z = 3\n")  # no kernels: its edits cannot make a cache stale
+    kept = pkg / "__pycache__" / "a.cpython-311.pyc"  # not numba's: never touched
+    kept.write_bytes(b"pyc")
+    for name in ("b.k-1.py311.nbi", "b.k-1.py311.1.nbc"):
+        (pkg / "sub" / "__pycache__" / name).write_bytes(b"cached")
+    assert purge_stale_kernels(str(pkg)) == 2  # no stamp yet: the caches are of unknown sources
+    assert (pkg / "__pycache__" / STAMP).exists() and kept.exists()
+    (pkg / "sub" / "__pycache__" / "b.k-1.py311.nbi").write_bytes(b"cached")
+    assert purge_stale_kernels(str(pkg)) == 0  # the same sources: kept
+    (pkg / "c.py").write_text("z = 4\n")
+    assert purge_stale_kernels(str(pkg)) == 0
+    st = os.stat(pkg / "a.py")
+    os.utime(pkg / "a.py", ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))  # an edit elsewhere
+    assert purge_stale_kernels(str(pkg)) == 1
+    assert not (pkg / "sub" / "__pycache__" / "b.k-1.py311.nbi").exists() and kept.exists()
