@@ -166,9 +166,11 @@ def _markdown(s: dict[str, Any]) -> list[str]:
         f"Success rate: {k}/{n} = {100 * k / max(n, 1):.1f} % (95 % Wilson interval "
         f"{100 * lo:.1f}-{100 * hi:.1f} %). An episode succeeds when its run ends as planned "
         "and passes every criterion of its scenario (grasp: wrap >= 180 deg, hold-test "
-        "displacement <= 10 mm, penetration <= 2 mm; carry: wrap >= 180 deg, penetration "
-        "<= 2 mm, placed within 1 cm of the goal, tilt <= 10 deg, moved <= 5 mm in the "
-        "release, arm >= 5 cm clear; tip: RMS error <= 10 mm).",
+        "displacement <= 10 mm, grip in the weakest direction >= the object's weight beyond "
+        "friction, penetration <= 2 mm; carry: wrap >= 180 deg, slip at the held point <= 1 cm, "
+        "penetration <= 2 mm, placed within 1 cm of the goal, tilt <= 10 deg, moved <= 5 mm in "
+        "the release, arm >= 5 cm clear; both: every section within 1.02x its limits, the "
+        "object within 5 cm of where it should be; tip: RMS error <= 10 mm).",
         "",
         "Outcomes: " + ", ".join(f"{a}: {b}" for a, b in sorted(s["reasons"].items())),
         "",
@@ -183,7 +185,8 @@ def _markdown(s: dict[str, Any]) -> list[str]:
         for over in ("successes", "measured"):
             d = m[over]
             if d["n"]:
-                vals = " | ".join(f"{d[q]:.2f}" for q in ("min", "median", "p95", "max"))
+                fmt = ".3f" if m["unit"] == "-" else ".2f"  # (ratios: 1.002 is not 1.00)
+                vals = " | ".join(f"{d[q]:{fmt}}" for q in ("min", "median", "p95", "max"))
                 lines.append(f"| {m['label']} [{m['unit']}] | {over} | {d['n']} | {vals} |")
     lines += ["", "| knob | range | n | success |", "|---|---|---|---|"]
     for knob, bins in s["per_knob"].items():
