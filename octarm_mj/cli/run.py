@@ -139,7 +139,9 @@ def _flags(ap: argparse.ArgumentParser) -> None:
         help="the paper's law as printed, no stiffness identification (default for tip)",
     )
     ap.add_argument(
-        "--no-grip-test", action="store_true", help="grasp: skip the grip test after the hold test"
+        "--no-grip-test",
+        action="store_true",
+        help="grasp: skip the grip test after the hold test (no success without it)",
     )
     ap.add_argument("--no-video", action="store_true", help="do not render grasp.mp4")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")

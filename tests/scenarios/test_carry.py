@@ -155,3 +155,23 @@ def test_the_release_does_not_oscillate_at_half_the_control_rate():
     log, ev, _, _ = run_grasp(cfg, plan=plan_of(cfg), events=events_for(obj, goal), goal=goal)
     assert log.status == "stopped" and ev.t_release0 > 0, log.message
     assert release_chatter_steps(log, ev.t_release0) < 50
+
+
+def test_the_slip_is_measured_in_the_held_points_frame():
+    # An object held rigidly while the held point turns and moves has not slipped (in
+    # world axes its offset from the held point turns: 2 |r| sin(dpsi / 2), 23 mm for
+    # r = 6 cm turned 22 deg); moved within the grasp, it has.
+    import numpy as np
+
+    from octarm_mj.scenarios.carry.events import in_held_frame
+
+    held0, c0 = np.array([0.50, -0.10, 0.3]), np.array([0.53, -0.05])
+    rel0 = in_held_frame(c0, held0)
+    turn = np.radians(22.0)
+    r = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    held1 = np.r_[held0[:2] + [0.02, 0.15], held0[2] + turn]
+    c1 = held1[:2] + r @ (c0 - held0[:2])
+    np.testing.assert_allclose(in_held_frame(c1, held1), rel0, atol=1e-15)
+    assert np.linalg.norm((c1 - held1[:2]) - (c0 - held0[:2])) > 0.02  # the world-axes reading
+    d = np.array([0.004, -0.003])  # slid 5 mm within the grasp
+    assert np.linalg.norm(in_held_frame(c1 + r @ d, held1) - rel0) == pytest.approx(0.005, abs=1e-12)

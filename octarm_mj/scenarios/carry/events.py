@@ -27,7 +27,7 @@ from octarm_mj.scenarios.grasp.contact import measured_centre
 from octarm_mj.scenarios.grasp.design import GraspTuning
 from octarm_mj.scenarios.grasp.events import GraspEvents
 
-__all__ = ["CARRY_PHASES", "CarryEvents", "measured_centre", "surface_gap"]
+__all__ = ["CARRY_PHASES", "CarryEvents", "in_held_frame", "measured_centre", "surface_gap"]
 
 CARRY_PHASES = ("approach", "wrap", "carry", "release", "retract", "done")
 APPROACH, WRAP, CARRY, RELEASE, RETRACT, DONE = range(6)
@@ -56,6 +56,12 @@ RETRACT_PATH_CLEAR = 0.01  # [m] ... and on the way
 def _rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
+
+
+def in_held_frame(centre: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """A point ``centre`` (2,) [m] in the frame of the held pose ``held`` (x, y, psi)
+    [m, m, rad]: a grasp that turns and moves with the held point leaves it unchanged."""
+    return _rot(-float(held[2])) @ (np.asarray(centre, float)[:2] - np.asarray(held, float)[:2])
 
 
 def surface_gap(model: mujoco.MjModel, data: mujoco.MjData, cutoff: float = 0.5) -> float:
@@ -140,8 +146,9 @@ class CarryEvents(GraspEvents):
                 float(np.linalg.norm(center - (self.c_start + s * (self.goal - self.c_start))))
             )
             if self.steps % 10 == 0:
-                p = material_pose(model, data, np.array([self.contact_u]))[0, :2]
-                self.slip_max = max(self.slip_max, float(np.linalg.norm((center - p) - self._rel0)))
+                self.slip_max = max(
+                    self.slip_max, float(np.linalg.norm(self._held_rel(model, data) - self._rel0))
+                )
             if self.steps % CENTRE_EVERY == 0:
                 self._feed_back_centre(t, s, model, data)
             if t >= self.t_carry_end:
@@ -174,8 +181,7 @@ class CarryEvents(GraspEvents):
         shifted so that the believed object centre lands on the goal."""
         center = data.xpos[self.cyl_body][:2].copy()  # for the metrics only
         self.c_start = center
-        p = material_pose(model, data, np.array([self.contact_u]))[0, :2]
-        self._rel0 = center - p
+        self._rel0 = self._held_rel(model, data)
         assert self.contact_u is not None and self.contact_pose is not None
         x0 = np.asarray(ctrl.trajectory(t)[0])  # the held pose
         xc = self.contact_pose
@@ -210,6 +216,12 @@ class CarryEvents(GraspEvents):
         self.t_carry0 = t
         self.t_carry_end = t + self.carry_T + CARRY_SETTLE_S
         self.phase = CARRY
+
+    def _held_rel(self, model, data) -> np.ndarray:
+        """The object's centre in the held point's frame (:func:`in_held_frame`), both
+        MuJoCo's: its change over the carry is the object's slip in the grasp."""
+        x = material_pose(model, data, np.array([self.contact_u]))[0]
+        return in_held_frame(data.xpos[self.cyl_body][:2], x)
 
     def _retract_target(self, q: np.ndarray, obj: GraspObject) -> np.ndarray:
         """Where the retract goes, on the model: from configuration q with the tip section
