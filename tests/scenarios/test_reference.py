@@ -1,4 +1,5 @@
-"""The checked-in sweep results (renders/reference/) are results of this code.
+"""The checked-in test-seed sweeps (renders/reference/, those in SWEEPS) are results of
+this code; the older tables there are of the soft-limit plant (docs say which).
 
 Each sweep's episode 0 is run again and compared with its row: the same outcome, wrap
 and hold (a carry: placement). MuJoCo and numba are deterministic on one machine, so the same code and the
@@ -22,18 +23,13 @@ REF = Path(__file__).resolve().parents[2] / "renders" / "reference"
 
 # (file stem, scenario, design, episodes drawn, design seed)
 SWEEPS = [
-    ("sweep200_heldout_seed7", "grasp", "mismatch", 200, 7),
-    ("sweep200_objects_seed14", "grasp", "objects", 200, 14),
-    ("sweep100_carry_seed14", "carry", "carry", 100, 14),
+    ("sweep200_mismatch_seed507079", "grasp", "mismatch", 200, 507079),
+    ("sweep200_objects_seed604589", "grasp", "objects", 200, 604589),
+    ("sweep100_carry_seed225792", "carry", "carry", 100, 225792),
 ]
 
 
 @pytest.mark.episode
-@pytest.mark.xfail(
-    strict=True,
-    reason="the checked-in tables were measured on the arm with MuJoCo's soft limits and "
-    "no section limit tendons, before the grip was a criterion; they await re-measurement",
-)
 @pytest.mark.parametrize(("stem", "scenario", "design", "n", "seed"), SWEEPS, ids=[s[0] for s in SWEEPS])
 def test_reference_episode_reproduces(stem, scenario, design, n, seed):
     rows = list(csv.DictReader(open(REF / f"{stem}_results.csv")))
