@@ -184,7 +184,9 @@ def saturation_shares(log: Any, model: Any, phases: tuple[str, ...] | None = Non
 
 def saturation_line(m: dict[str, Any]) -> list[str]:
     """The command line's lines on the motors that spent 1 % or more of a phase (or of
-    the run, without phases) at their limits, one per motor (none if none did)."""
+    the run, without phases) at their limits, one per motor (none if none did), and for a
+    successful grasp whose tip moment sat at its limit for half the grip test or more, a
+    line saying the grip exists at the actuator's capacity."""
     by = m.get("saturation_share_by_phase") or (
         {"run": m["saturation_share"]} if m.get("saturation_share") else {}
     )
@@ -193,10 +195,17 @@ def saturation_line(m: dict[str, Any]) -> list[str]:
         for name, share in shares.items():
             if share >= 0.01:
                 hot.setdefault(name, []).append(f"{phase} {100 * share:.0f} %")
-    return [
+    lines = [
         f"  {name} at its limit: {', '.join(parts)} of the control steps (the law's command is clipped there)"
         for name, parts in hot.items()
     ]
+    grip = (by.get("grip test") or {}).get("moment3", 0.0)
+    if m.get("success") and grip >= 0.5:
+        lines.append(
+            f"  the grip holds with the tip section's moment at its limit for {100 * grip:.0f} % of the "
+            "grip test: at the actuator's capacity, not inside it"
+        )
+    return lines
 
 
 def limit_line(m: dict[str, Any]) -> list[str]:

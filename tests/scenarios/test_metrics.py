@@ -77,6 +77,12 @@ def test_saturation_shares_count_the_steps_at_either_end_of_each_motors_range():
     assert lines[0].startswith("  moment3 at its limit: move 80 % of the control steps")
     assert lines[1].startswith("  force1 at its limit: hold 100 % of the control steps")
     assert saturation_line({"saturation_share": dict.fromkeys(["force1"], 0.001)}) == []
+    # a grip that only exists at the tip motor's limit says so
+    at_cap = {"success": True, "saturation_share_by_phase": {"grip test": {"moment3": 0.66}}}
+    assert saturation_line(at_cap)[-1].startswith(
+        "  the grip holds with the tip section's moment at its limit for 66 %"
+    )
+    assert len(saturation_line(at_cap | {"success": False})) == 1
 
 
 def test_limit_ratios_are_the_largest_excursions_over_the_limits():
