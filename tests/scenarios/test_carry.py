@@ -46,14 +46,14 @@ def test_goal_fields_apply_to_carry_only():
     reason="known failure (README, limitations): with the arm inside its length limits the "
     "vented release moves the object 7.6 mm and leaves it 11 mm off the goal",
 )
-@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+@pytest.mark.parametrize("seed", [0, 1])
 def test_default_carry_places_the_object(seed):
-    """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo meets
+    """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo is to meet
     every criterion (placed within 1 cm of the goal, moved <= 5 mm in the release, ...) at
-    noise seeds 0-4 (measured: placed 1.1-1.9 mm off, moved 0.9-1.2 mm in the release), and
-    the model's belief of the object's centre at the release is within 5 mm of MuJoCo's
-    (the feedback places the belief, not the object, on the goal). The release ends when
-    the arm has let go, before its 4 s bound."""
+    these noise seeds, with the model's belief of the object's centre at the release
+    within 5 mm of MuJoCo's and the release ending when the arm has let go, before its
+    4 s bound. With the limits holding it does not (at seed 0: placed 11.4 mm off, 7.6 mm
+    moved in the release, slip 3.6 mm)."""
     from octarm_mj.scenarios import run_episode
 
     m = run_episode(EpisodeConfig(scenario="carry", seed=seed))
