@@ -310,5 +310,9 @@ assert len(blocked) >= 2, blocked  # the BLAS threads exist
 assert not blocked.pop(main) and all(blocked.values()), blocked
 print("ok")
 """
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    # two BLAS threads asked for (a Dask cluster started in this process sets the thread
+    # counts to 1 in its environment, and a one-core machine would start none)
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
