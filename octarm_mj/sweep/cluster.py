@@ -13,6 +13,7 @@ logged as before.
 from __future__ import annotations
 
 import logging
+import os
 from typing import Any
 
 from octarm_mj.util.interrupt import sigint_ignored
@@ -27,14 +28,25 @@ def start_local_cluster(n_workers: int) -> tuple[Any, Any]:
 
     The workers start with SIGINT ignored (a terminal's Ctrl-C reaches the whole process
     group; this process handles it and shuts them down), and the HTTP dashboard takes a
-    free port (two sweeps at once do not compete for one).
+    free port (two sweeps at once do not compete for one). This process's environment is
+    as it was before (Dask sets the workers' thread counts in it to spawn them).
     """
     from distributed import Client, LocalCluster
 
-    with sigint_ignored():
-        cluster = LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0"
-        )
+    env = dict(os.environ)
+    try:
+        with sigint_ignored():
+            cluster = LocalCluster(
+                n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0"
+            )
+    finally:
+        # Dask's nannies set their workers' variables (OMP_NUM_THREADS=1, ...) in this
+        # process's environment before spawning them; the caller's is given back.
+        for k in set(os.environ) - set(env):
+            del os.environ[k]
+        for k, v in env.items():
+            if os.environ.get(k) != v:
+                os.environ[k] = v
     return cluster, Client(cluster)
 
 

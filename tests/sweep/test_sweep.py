@@ -201,3 +201,19 @@ def test_max_wall_ends_each_episode_and_is_part_of_the_design(tmp_path, capsys):
         rows = list(csv.DictReader(f))
     assert [r["reason"] for r in rows] == ["timeout", "timeout"], [r["reason"] for r in rows]
     assert "max_wall" in refused(main, [*argv, "--resume", "--max-wall", "5"], capsys)
+
+
+@pytest.mark.episode
+def test_starting_the_cluster_leaves_this_processs_environment_as_it_was(monkeypatch):
+    # Dask's nannies set their workers' thread counts (OMP_NUM_THREADS=1, ...) in the
+    # parent's os.environ before spawning them; a Python caller's environment is its own.
+    from octarm_mj.sweep.cluster import close_quietly, start_local_cluster
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    before = dict(os.environ)
+    cluster, client = start_local_cluster(1)
+    try:
+        assert dict(os.environ) == before
+    finally:
+        close_quietly(client, cluster)
