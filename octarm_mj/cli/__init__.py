@@ -14,20 +14,30 @@ which would lose it.
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 
 
 def _import_blas() -> None:
     """numpy and scipy.linalg imported with SIGINT and SIGTERM blocked in this thread
-    (the main thread only; the mask is restored after)."""
+    (the main thread only; the mask is restored after). A signal that arrived meanwhile
+    then ends the process by its default action (killed by it, no traceback), as it
+    would end any program still starting."""
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
     try:
         import numpy  # noqa: F401
         import scipy.linalg  # noqa: F401
     finally:
+        got = sorted(signal.sigpending() & sigs)
+        if got:  # a Ctrl-C while the command starts: it ends as it ends any program
+            signal.sigwait({got[0]})
+            signal.signal(got[0], signal.SIG_DFL)
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+            os.kill(os.getpid(), got[0])
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 

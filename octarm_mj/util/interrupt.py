@@ -106,13 +106,6 @@ def signals_held() -> Iterator[list[int]]:
     if threading.current_thread() is not threading.main_thread():
         yield got
         return
-
-    def note(signum: int, frame: object) -> None:
-        got.append(int(signum))
-
-    # Blocked in this thread, and noted (not raised) where another thread of the process
-    # (a library's worker) takes the signal: Python runs every handler in the main thread.
-    handlers = {s: signal.signal(s, note) for s in sigs}
     old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
     try:
         yield got
@@ -121,9 +114,6 @@ def signals_held() -> Iterator[list[int]]:
             signal.sigwait({s})
             got.append(int(s))
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
-        for s, h in handlers.items():
-            signal.signal(s, h)
-        got[:] = sorted(set(got), key=got.index)
 
 
 def quiet_exit(code: int) -> None:
