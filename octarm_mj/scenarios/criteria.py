@@ -26,6 +26,7 @@ __all__ = [
     "OBJECT_LOST_M",
     "PENETRATION_MAX_M",
     "WRAP_MIN_DEG",
+    "finite",
     "grasp_run_end",
     "grip_criterion",
     "judge",
@@ -53,7 +54,8 @@ GRIP_MIN_WEIGHTS = 1.0
 OBJECT_LOST_M = 0.05
 
 
-def _finite(v: Any) -> bool:
+def finite(v: Any) -> bool:
+    """Whether ``v`` is a finite number (not a bool, not None)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -68,13 +70,13 @@ class Criterion:
 
     @property
     def passed(self) -> bool:
-        if not _finite(self.value):
+        if not finite(self.value):
             return False
         return bool(self.value <= self.limit) if self.at_most else bool(self.value >= self.limit)
 
     def as_dict(self) -> dict[str, Any]:
         return {
-            "value": self.value if _finite(self.value) else None,
+            "value": self.value if finite(self.value) else None,
             "limit": self.limit,
             "at_most": self.at_most,
             "passed": self.passed,
@@ -116,7 +118,7 @@ def judge(
     early = first or []
     m["criteria"] = {c.name: c.as_dict() for c in [*early, *criteria]}
     m["ran_to_end"] = bool(ended)
-    lost = [c for c in early if _finite(c.value) and not c.passed]
+    lost = [c for c in early if finite(c.value) and not c.passed]
     if not ended and loop_failed:
         reason = end_reason
     elif lost:
@@ -124,7 +126,7 @@ def judge(
     elif not ended:
         reason = end_reason
     else:
-        bad = [k for k, v in required.items() if not _finite(v)]
+        bad = [k for k, v in required.items() if not finite(v)]
         failed = [c for c in [*early, *criteria] if not c.passed]
         reason = f"non-finite {bad[0]}" if bad else failed[0].reason if failed else "ok"
     m["reason"] = reason

@@ -12,8 +12,9 @@ from octarm_mj.plant.mujoco.hardware import arm_index
 from octarm_mj.plant.mujoco.loop import MjLog
 from octarm_mj.scenarios.criteria import (
     HOLD_MAX_M,
+    LIMIT_MAX_RATIO,
     Criterion,
-    _finite,
+    finite,
     grasp_run_end,
     grip_criterion,
     judge,
@@ -32,6 +33,7 @@ __all__ = [
     "error_stats",
     "fmt_mm",
     "grasp_metrics",
+    "object_excursion_of",
     "limit_line",
     "limit_ratios",
     "record_adaptation",
@@ -57,7 +59,7 @@ def error_stats(err: np.ndarray, window: np.ndarray) -> dict[str, float]:
 
 def fmt_mm(x: Any, digits: int = 2) -> str:
     """A length [m] in mm for the terminal, or "n/a"."""
-    return f"{1e3 * x:.{digits}f} mm" if _finite(x) else "n/a"
+    return f"{1e3 * x:.{digits}f} mm" if finite(x) else "n/a"
 
 
 def tip_metrics(log: MjLog, *, gains_name: str, seed: int, segments: int, snr_db: float | None) -> dict:
@@ -221,7 +223,8 @@ def limit_line(m: dict[str, Any]) -> list[str]:
                 over.append(f"section {i + 1} {r:.2f}x its {what} limit")
     if not over:
         return []
-    return [f"  limits: {', '.join(over)} (MuJoCo's limits are soft; a success allows at most 1.02x)"]
+    soft = f"MuJoCo's limits are soft; a success allows at most {LIMIT_MAX_RATIO:g}x"
+    return [f"  limits: {', '.join(over)} ({soft})"]
 
 
 def record_adaptation(log: Any, ctrl: Any) -> None:
@@ -290,7 +293,7 @@ def grasp_metrics(
         "grip_capped": ev.grip.capped.tolist() if gripped else None,
         "n_contacts": ev.n_contacts,
         "max_penetration_m": ev.max_penetration,
-        "object_excursion_m": object_excursion(log.qpos, _object_qpos(ev.model, ev.cyl_body), ev.cyl.pos),
+        "object_excursion_m": object_excursion_of(log, ev),
         **limit_ratios(ev.params, log.q_hat),
         **saturation_shares(log, ev.model, PHASES),
         "warnings": log.warnings,
@@ -318,6 +321,9 @@ def grasp_metrics(
     return m
 
 
-def _object_qpos(model: Any, body: int) -> int:
-    """qpos address of the object body's free joint."""
-    return int(model.jnt_qposadr[model.body_jntadr[body]])
+def object_excursion_of(log: MjLog, ev: Any, goal: Any = None) -> float:
+    """:func:`~octarm_mj.scenarios.criteria.object_excursion` of a grasp-like run: the
+    object (``ev.cyl``, body ``ev.cyl_body`` of ``ev.model``) over ``log.qpos``, from its
+    placement, or with ``goal`` (2,) [m] from the segment to it."""
+    adr = int(ev.model.jnt_qposadr[ev.model.body_jntadr[ev.cyl_body]])
+    return object_excursion(log.qpos, adr, ev.cyl.pos, goal)

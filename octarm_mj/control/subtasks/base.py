@@ -19,6 +19,7 @@ __all__ = [
     "TimeSubtask",
     "ZeroSubtask",
     "default_weights",
+    "gain_and_rate",
 ]
 
 SUB_ZERO = 0  # an unused part of the compiled step's sum
@@ -26,6 +27,22 @@ SUB_GIVEN = -1  # g given by the controller's caller (a sub-task evaluated in Py
 SUB_NP = 8 * MAX_N_Q + 16  # length of a part's parameter array (each kind names its slots)
 MAX_PARTS = 3  # parts of a sum the compiled step evaluates
 NO_STATE = np.zeros(2)  # the state of a part that keeps none
+
+
+def gain_and_rate(owner: str, gain: object, max_rate: object, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A clipped proportional sub-task's gain K_g [1/s] and clip [m/s, 1/(m s)], each a
+    number or n numbers, as (n,) arrays; ValueError naming ``owner`` unless every gain is
+    finite and >= 0 and every clip > 0."""
+    try:
+        g = np.broadcast_to(np.asarray(gain, float), (n,))
+        r = np.broadcast_to(np.asarray(max_rate, float), (n,))
+    except ValueError:
+        raise ValueError(f"{owner}.gain and max_rate must be numbers or {n} numbers") from None
+    if np.any(~np.isfinite(g)) or np.any(g < 0):
+        raise ValueError(f"{owner}.gain must be finite and >= 0, got {gain!r}")
+    if np.any(np.isnan(r)) or np.any(r <= 0):
+        raise ValueError(f"{owner}.max_rate must be > 0, got {max_rate!r}")
+    return g, r
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.subtasks.base import NO_STATE, SUB_NP
+from octarm_mj.control.subtasks.base import NO_STATE, SUB_NP, gain_and_rate
 from octarm_mj.control.trajectory import Packed
 from octarm_mj.model.params import ArmParams
 from octarm_mj.util.validation import check_vec
@@ -86,15 +86,7 @@ class LimitSubtask(Packed):
             raise ValueError(
                 f"LimitSubtask needs lower < upper in every coordinate, got {self.lower!r}, {self.upper!r}"
             )
-        try:
-            g = np.broadcast_to(np.asarray(self.gain, float), (n,))
-            r = np.broadcast_to(np.asarray(self.max_rate, float), (n,))
-        except ValueError:
-            raise ValueError(f"LimitSubtask.gain and max_rate must be numbers or {n} numbers") from None
-        if np.any(~np.isfinite(g)) or np.any(g < 0):
-            raise ValueError(f"LimitSubtask.gain must be finite and >= 0, got {self.gain!r}")
-        if np.any(np.isnan(r)) or np.any(r <= 0):
-            raise ValueError(f"LimitSubtask.max_rate must be > 0, got {self.max_rate!r}")
+        g, r = gain_and_rate("LimitSubtask", self.gain, self.max_rate, n)
         object.__setattr__(self, "lower", tuple(lo.tolist()))
         object.__setattr__(self, "upper", tuple(hi.tolist()))
         object.__setattr__(self, "gain", tuple(g.tolist()))

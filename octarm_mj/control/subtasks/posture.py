@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from octarm_mj.control.subtasks.base import NO_STATE, SUB_NP
+from octarm_mj.control.subtasks.base import NO_STATE, SUB_NP, gain_and_rate
 from octarm_mj.control.trajectory import Packed
 from octarm_mj.model.dims import PLANAR
 from octarm_mj.util.validation import check_vec
@@ -58,15 +58,7 @@ class PostureSubtask(Packed):
     def __post_init__(self) -> None:
         n = int(np.size(self.q_target)) if np.ndim(self.q_target) == 1 else PLANAR.n_q
         object.__setattr__(self, "q_target", tuple(check_vec(self.q_target, n, "q_target")))
-        try:
-            g = np.broadcast_to(np.asarray(self.gain, float), (n,))
-            r = np.broadcast_to(np.asarray(self.max_rate, float), (n,))
-        except ValueError:
-            raise ValueError(f"PostureSubtask.gain and max_rate must be numbers or {n} numbers") from None
-        if np.any(~np.isfinite(g)) or np.any(g < 0):
-            raise ValueError(f"PostureSubtask.gain must be finite and >= 0, got {self.gain!r}")
-        if np.any(np.isnan(r)) or np.any(r <= 0):
-            raise ValueError(f"PostureSubtask.max_rate must be > 0, got {self.max_rate!r}")
+        g, r = gain_and_rate("PostureSubtask", self.gain, self.max_rate, n)
         object.__setattr__(self, "gain", tuple(g.tolist()))
         object.__setattr__(self, "max_rate", tuple(r.tolist()))
         p = np.zeros(SUB_NP)

@@ -44,12 +44,18 @@ from octarm_mj.scenarios.criteria import (
     judge,
     limits_criterion,
     lost_criterion,
-    object_excursion,
     penetration_criterion,
     wrap_criterion,
 )
 from octarm_mj.scenarios.grasp.scenario import finish, plan_of, run_recorded
-from octarm_mj.scenarios.metrics import fmt_mm, limit_line, limit_ratios, saturation_line, saturation_shares
+from octarm_mj.scenarios.metrics import (
+    fmt_mm,
+    limit_line,
+    limit_ratios,
+    object_excursion_of,
+    saturation_line,
+    saturation_shares,
+)
 
 __all__ = ["carry_metrics", "check", "events_for", "run", "summary_lines"]
 
@@ -158,9 +164,7 @@ def carry_metrics(log: Any, ev: CarryEvents, cfg: EpisodeConfig) -> dict[str, An
         "release_motion_m": ev.release_move if ev.phase > RELEASE else None,
         "release_duration_s": ev.t_retract0 - ev.t_release0 if ev.phase > RELEASE else None,
         "arm_clearance_m": ev.final_gap,
-        "object_excursion_m": object_excursion(
-            log.qpos, int(ev.model.jnt_qposadr[ev.model.body_jntadr[ev.cyl_body]]), ev.cyl.pos, ev.goal
-        ),
+        "object_excursion_m": object_excursion_of(log, ev, ev.goal),
         **limit_ratios(cfg.plant.arm, log.q_hat),
         **saturation_shares(log, ev.model, CARRY_PHASES),
         "warnings": log.warnings,

@@ -31,6 +31,25 @@ __all__ = [
 GRASP_GAINS = Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6)
 
 
+# The hold and contact choices of every grasp (GraspTuning's defaults; planned_tuning
+# sets them too):
+# - the hold is stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p
+#   times its task-space inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time
+#   constant K_p / K_I of 0.4 s) on the held point's measured pose: neither the table's
+#   friction (keeping the object where a push left it) nor the arm's deformation within a
+#   section under load (unseen by the constant-curvature estimate) lets the point give way;
+#   the object's centre (the arm's measured shape) is fed back onto the held point's set
+#   point, against the wrap's own give under a push;
+# - from contact on, the task inverse is weighted as the curl is (CURL_WEIGHTS: a 1 cm
+#   length change costs as much as 0.1 1/m of curvature): the Euclidean J+ puts the held
+#   point's correction mostly into the lengths, which run to their limits within the
+#   first half second of a wrap and leave the error no way to close.
+PLANNED_HOLD_KP = 800.0
+PLANNED_HOLD_KI = 2000.0
+PLANNED_HOLD_CENTRE_GAIN = 2.0
+PLANNED_CONTACT_TASK_WEIGHTS = CURL_WEIGHTS
+
+
 @dataclass(frozen=True)
 class GraspTuning:
     """Design constants of the grasp strategy (not episode inputs).
@@ -106,13 +125,13 @@ class GraspTuning:
     adaptive_mass_prior: float | tuple = 0.85
     side: int = 1
     k_wrap: float | None = None
-    hold_ki: float = 2000.0
-    hold_kp: float | None = 800.0
+    hold_ki: float = PLANNED_HOLD_KI
+    hold_kp: float | None = PLANNED_HOLD_KP
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
     hold_ki_measured: bool = True
     calibrate: bool = False
-    hold_centre_gain: float = 2.0
-    contact_task_weights: tuple | None = CURL_WEIGHTS
+    hold_centre_gain: float = PLANNED_HOLD_CENTRE_GAIN
+    contact_task_weights: tuple | None = PLANNED_CONTACT_TASK_WEIGHTS
 
 
 def design_grasp(
@@ -144,30 +163,16 @@ def arm_radius(p: ArmParams, u: float) -> float:
     return collision_radius(p, sum(p.rest_length[:sec]) + (u - sec) * p.rest_length[sec])
 
 
-# A planned grasp's choices where they differ from the demonstration's (docs/planner.md):
+# A planned grasp's own choices (docs/planner.md), beside the hold and contact ones every
+# grasp shares (above GraspTuning):
 # - the stiffness is calibrated on a free move before the object is placed, from rest
 #   through the touching configuration to the start (CALIBRATION_TIMES [s]): the prior's
 #   missing elastic force would throw the approach off its path;
 # - in contact only the tip section's bending estimate keeps adapting: the planned
 #   touching configurations load sections 1-2, whose estimates otherwise absorb the
-#   contact forces and rise above the plant's, a negative spring that flips the arm;
-# - the hold is stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p
-#   times its task-space inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time
-#   constant K_p / K_I of 0.4 s) on the held point's measured pose: neither the table's
-#   friction (keeping the object where a push left it) nor the arm's deformation within a
-#   section under load (unseen by the constant-curvature estimate) lets the point give way;
-#   the object's centre (the arm's measured shape) is fed back onto the held point's set
-#   point, against the wrap's own give under a push;
-# - from contact on, the task inverse is weighted as the curl is (CURL_WEIGHTS: a 1 cm
-#   length change costs as much as 0.1 1/m of curvature): the Euclidean J+ puts the held
-#   point's correction mostly into the lengths, which run to their limits within the
-#   first half second of a wrap and leave the error no way to close.
+#   contact forces and rise above the plant's, a negative spring that flips the arm.
 PLANNED_ADAPT_IN_CONTACT = (2,)
-PLANNED_HOLD_KP = 800.0
-PLANNED_HOLD_KI = 2000.0
-PLANNED_HOLD_CENTRE_GAIN = 2.0
 PLANNED_CALIBRATE = True
-PLANNED_CONTACT_TASK_WEIGHTS = CURL_WEIGHTS
 CALIBRATION_TIMES = {"move_s": 2.0, "via_hold_s": 1.5, "via_move_s": 1.5, "hold_s": 2.0}
 
 
