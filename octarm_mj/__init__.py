@@ -17,6 +17,7 @@ _LAZY = {
         "control.subtasks",
     ),
     **dict.fromkeys(("ConfigPath", "HoldPose", "MinJerk", "PaperPath"), "control.trajectory"),
+    "SectionGrip": "control.vent",
     "SectionVent": "control.vent",
     **dict.fromkeys(
         (
@@ -79,6 +80,7 @@ __all__ = [
     "PaperPath",
     "LimitSubtask",
     "PostureSubtask",
+    "SectionGrip",
     "SectionVent",
     "SimLog",
     "TaskSpaceController",

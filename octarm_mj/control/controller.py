@@ -21,7 +21,7 @@ from octarm_mj.control.law import pinv_terms, slots_of
 from octarm_mj.control.observer import MomentumObserver, ObserverGains
 from octarm_mj.control.subtasks import ZeroSubtask, subtask_dims
 from octarm_mj.control.trajectory import trajectory_dims
-from octarm_mj.control.vent import SectionVent
+from octarm_mj.control.vent import SectionGrip, SectionVent
 from octarm_mj.model.dims import PLANAR
 from octarm_mj.model.kinematics import split_u
 from octarm_mj.model.params import ArmParams
@@ -140,7 +140,7 @@ class TaskSpaceController:
         self._qdd_cmd = np.zeros(dims.n_q)
         self.n_singular = 0
         self.n_calls = 0
-        self._vent: SectionVent | None = None
+        self._vent: SectionVent | SectionGrip | None = None  # (one section override at a time)
         self.compiled = True  # run torque() as one compiled call where the components allow
         self.used_compiled = False  # whether the last torque() call did
         self._plan_key: tuple = ()
@@ -194,12 +194,13 @@ class TaskSpaceController:
         self._kn = np.asarray(gains.kn)
         self.integral: TaskIntegral | None = None  # task-space integral action (off)
 
-    def set_integral(self, ki: Any, *, limit: Any, measured: bool = False) -> None:
+    def set_integral(self, ki: Any, *, limit: Any, measured: bool = False, anti_windup: bool = False) -> None:
         """Add integral action on the task-space error to eq. (10) (not in the paper;
         README, "Deviations"), or remove it with ``ki = 0``: see
         :class:`~octarm_mj.control.integral.TaskIntegral` (ki [1/s^3], limit [m, m, rad];
-        ``measured``: on the measured pose the MuJoCo loop supplies)."""
-        integ = TaskIntegral(ki, limit, self._kp, self._kv, measured=measured)
+        ``measured``: on the measured pose the MuJoCo loop supplies; ``anti_windup``: no
+        growth while the MuJoCo loop reports a motor clipped)."""
+        integ = TaskIntegral(ki, limit, self._kp, self._kv, measured=measured, anti_windup=anti_windup)
         self.integral = integ if integ.active else None
 
     def set_vent(
@@ -216,13 +217,29 @@ class TaskSpaceController:
         (:class:`~octarm_mj.control.vent.SectionVent`; not in the paper). Eq. (10) is computed as
         usual (its task acceleration spread over all six coordinates) and the section's
         two forces are then overwritten, so its motion is a disturbance to the task point
-        (which moves with it if it lies in that section). ``None`` stops venting."""
+        (which moves with it if it lies in that section). ``None`` stops venting. A
+        section held by :meth:`set_grip` vents from the grip's moment."""
+        g = self._vent
+        held = g.moment if isinstance(g, SectionGrip) and g.section == section and g.t0 is not None else None
         self._vent = (
             None
             if section is None
             else SectionVent(
-                section, bend_s=bend_s, axial_s=axial_s, axial_after_s=axial_after_s, dims=self.dims
+                section, bend_s=bend_s, axial_s=axial_s, axial_after_s=axial_after_s, from_moment=held,
+                dims=self.dims,
             )
+        )  # fmt: skip
+
+    def set_grip(self, section: int | None, *, moment: float, ramp_s: float = 0.3) -> None:
+        """From the next :meth:`torque` call, hold ``section``'s bending motor at
+        ``moment`` [N m] (reached over ``ramp_s`` [s] from the law's value), its axial force
+        left to the law (:class:`~octarm_mj.control.vent.SectionGrip`; not in the paper): a
+        grip of a stated moment, inside the motor's capacity, instead of one the
+        null-space loop sets. It replaces a vent (and a vent set later replaces it, from
+        the moment it holds then). Eq. (10) is computed as usual and the section's bending
+        force overwritten, a disturbance to the task point. ``None`` ends it."""
+        self._vent = (
+            None if section is None else SectionGrip(section, moment=moment, ramp_s=ramp_s, dims=self.dims)
         )
 
     @property

@@ -208,7 +208,7 @@ def fused_kernel(t, q, qd, s):  # pragma: no cover - compiled
         for i in range(n):
             tau[i] -= ost[o_est + i]
     if has_vent:
-        vent_kernel(vp, vst, t, tau)
+        vent_kernel(vp, vst, t, qv, tau)
     if has_obs:
         for i in range(n):
             ost[o_tau + i] = tau[i]

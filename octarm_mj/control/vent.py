@@ -1,5 +1,8 @@
-"""Venting a section: its generalized forces ramp to zero (not in the paper; README,
-"Deviations"). Used through :meth:`TaskSpaceController.set_vent`."""
+"""Overriding a section's forces after the law (not in the paper; README, "Deviations"):
+venting it (its generalized forces ramp to zero, :class:`SectionVent`, used through
+:meth:`TaskSpaceController.set_vent`) or holding its bending motor at a set moment
+(:class:`SectionGrip`, through :meth:`TaskSpaceController.set_grip`). One compiled kernel
+does both."""
 
 from __future__ import annotations
 
@@ -12,25 +15,35 @@ from numba import njit
 from octarm_mj.model.dims import PLANAR, ArmDims
 from octarm_mj.util.validation import refuse_rebinding
 
-__all__ = ["SectionVent"]
+__all__ = ["SectionGrip", "SectionVent"]
+
+_NP = 7  # parameters before the bending indices
 
 
 @njit(cache=True)
-def vent_kernel(p, s, t, tau):  # pragma: no cover - compiled
-    """SectionVent.apply: p = [bend_s, axial_s, axial_after_s, the section's axial index
-    in q, its bending indices (k)]; s = [t0 (NaN: not started), axial force at t0, bending
-    moments at t0 (k)]; tau (n,) overwritten in place."""
+def vent_kernel(p, s, t, q, tau):  # pragma: no cover - compiled
+    """SectionVent.apply / SectionGrip.apply: p = [bend_s, axial_s, axial_after_s, the
+    section's axial index in q, the motor moment m* [N m] its first bending coordinate
+    goes to, axial ramp (1: to zero; 0: the law's), the motor moment m0 [N m] the first
+    bending coordinate starts from (NaN: the law's value at t0), its bending indices (k)];
+    s = [t0 (NaN: not started), axial force at t0, bending forces at t0 (k)]; q (n,) the
+    law's configuration; tau (n,) overwritten in place. A bending force goes linearly
+    from its t0 value (m0 s for the first, with m0) to m* s (the conjugate of the motor
+    moment m*, s the section's length; 0 for the others) over bend_s."""
     i = int(p[3])
-    nb = p.shape[0] - 4
+    nb = p.shape[0] - _NP
     if s[0] != s[0]:
         s[0] = t
         s[1] = tau[i]
         for b in range(nb):
-            s[2 + b] = tau[int(p[4 + b])]
+            s[2 + b] = p[6] * q[i] if b == 0 and p[6] == p[6] else tau[int(p[_NP + b])]
     dt = t - s[0]
+    a = max(0.0, 1.0 - dt / p[0])
     for b in range(nb):
-        tau[int(p[4 + b])] = max(0.0, 1.0 - dt / p[0]) * s[2 + b]
-    tau[i] = min(1.0, max(0.0, 1.0 - (dt - p[2]) / p[1])) * s[1]
+        target = p[4] * q[i] if b == 0 else 0.0
+        tau[int(p[_NP + b])] = a * s[2 + b] + (1.0 - a) * target
+    if p[5] != 0.0:
+        tau[i] = min(1.0, max(0.0, 1.0 - (dt - p[2]) / p[1])) * s[1]
 
 
 class SectionVent:
@@ -47,6 +60,8 @@ class SectionVent:
     Args:
         section: the section's index (0, 1 or 2 on the planar arm). bend_s, axial_s: ramp
             durations [s], > 0. axial_after_s: the axial ramp's start after t0 [s], >= 0.
+            from_moment: the bending motor moment [N m] the ramp starts from (a planar
+            section held by a :class:`SectionGrip`), None: the law's value at t0.
             dims: the arm's dimensions.
     """
 
@@ -57,6 +72,7 @@ class SectionVent:
         bend_s: float,
         axial_s: float,
         axial_after_s: float | None = None,
+        from_moment: float | None = None,
         dims: ArmDims = PLANAR,
     ) -> None:
         if isinstance(section, bool) or section not in range(dims.sections):
@@ -74,8 +90,10 @@ class SectionVent:
         self.bend_s, self.axial_s, self.axial_after_s = float(bend_s), float(axial_s), float(after)
         bend = dims.bending[self.section]
         self.params = np.array(
-            [self.bend_s, self.axial_s, self.axial_after_s, dims.axial[self.section], *bend], float
-        )
+            [self.bend_s, self.axial_s, self.axial_after_s, dims.axial[self.section], 0.0, 1.0,
+             np.nan if from_moment is None else float(from_moment), *bend],
+            float,
+        )  # fmt: skip
         self.state = np.zeros(2 + len(bend))  # [t0, axial force, bending moments at t0]
         self.state[0] = np.nan
 
@@ -95,6 +113,57 @@ class SectionVent:
         """(axial force [N], bending moment(s) [N m^2]) at t0."""
         return self.state[1:].copy()
 
-    def apply(self, t: float, tau: np.ndarray) -> None:
-        """Overwrite the section's entries of tau (n,) in place for time t [s]."""
-        vent_kernel(self.params, self.state, float(t), tau)
+    def apply(self, t: float, q: np.ndarray, tau: np.ndarray) -> None:
+        """Overwrite the section's entries of tau (n,) in place for time t [s] at q (n,)."""
+        vent_kernel(self.params, self.state, float(t), np.ascontiguousarray(q, float), tau)
+
+
+class SectionGrip:
+    """Hold a planar section's bending motor at a set moment: a grip of stated force.
+
+    From the first :meth:`apply` (time t0) the section's bending force goes linearly from
+    the law's value at t0 to m* s over ``ramp_s`` [s] and stays there: the motor's moment
+    is then m* (tau_k = m s, :func:`~octarm_mj.plant.mujoco.hardware.ctrl_from_tau`), s the
+    section's length at each step. Its axial force stays the law's. Where the section
+    is wrapped around an object and blocked by it, the moment beyond what holds the
+    section's own curvature presses it onto the object, whatever the model's errors.
+
+    Args:
+        section: the section's index (0, 1 or 2). moment: m* [N m], signed as the
+            curvature it drives (inside the motor's capacity: the caller's to choose).
+        ramp_s: the ramp's duration [s], > 0. dims: the arm's dimensions (one bending
+            coordinate per section).
+    """
+
+    def __init__(self, section: int, *, moment: float, ramp_s: float, dims: ArmDims = PLANAR) -> None:
+        if isinstance(section, bool) or section not in range(dims.sections):
+            choices = ", ".join(str(i) for i in range(dims.sections))
+            raise ValueError(f"section must be {choices}, got {section!r}")
+        if len(dims.bending[section]) != 1:
+            raise ValueError("SectionGrip needs one bending coordinate per section (a planar arm)")
+        for name, v in (("moment", moment), ("ramp_s", ramp_s)):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        if ramp_s <= 0:
+            raise ValueError(f"ramp_s must be > 0 [s], got {ramp_s!r}")
+        self.section, self.moment, self.ramp_s = int(section), float(moment), float(ramp_s)
+        self.params = np.array(
+            [self.ramp_s, 1.0, 0.0, dims.axial[self.section], self.moment, 0.0, np.nan,
+             *dims.bending[self.section]],
+            float,
+        )  # fmt: skip
+        self.state = np.zeros(3)  # [t0, axial force at t0 (unused), bending force at t0]
+        self.state[0] = np.nan
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        refuse_rebinding(self, name, frozenset(("section", "moment", "ramp_s", "params", "state")))
+        object.__setattr__(self, name, value)
+
+    @property
+    def t0(self) -> float | None:
+        """The time of the first :meth:`apply` [s], or None."""
+        return None if np.isnan(self.state[0]) else float(self.state[0])
+
+    def apply(self, t: float, q: np.ndarray, tau: np.ndarray) -> None:
+        """Overwrite the section's bending entry of tau (n,) in place for time t [s] at q (n,)."""
+        vent_kernel(self.params, self.state, float(t), np.ascontiguousarray(q, float), tau)

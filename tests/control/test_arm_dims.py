@@ -60,8 +60,8 @@ def test_the_observer_and_integral_size_themselves_from_the_arm():
 def test_a_vent_ramps_every_bending_coordinate_of_its_section():
     v = SectionVent(1, bend_s=1.0, axial_s=1.0, dims=SPATIAL)
     tau = np.arange(1.0, 10.0)
-    v.apply(0.0, tau)
-    v.apply(0.5, tau)
+    v.apply(0.0, np.ones(9), tau)
+    v.apply(0.5, np.ones(9), tau)
     np.testing.assert_array_equal(tau[[4, 7]], [0.5 * 5.0, 0.5 * 8.0])  # bending ramps halfway
     assert tau[1] == 2.0  # the axial force is held until the moments are off
 

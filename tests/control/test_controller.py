@@ -22,6 +22,7 @@ from _states import random_qd, regular_q
 from scipy.linalg import expm
 
 from octarm_mj.control.controller import ControllerState, Gains, TaskSpaceController
+from octarm_mj.control.integral import TaskIntegral
 from octarm_mj.control.law import pinv_terms
 from octarm_mj.control.subtasks import CurlSubtask, TimeSubtask, WeightedSubtask, ZeroSubtask
 from octarm_mj.control.trajectory import HoldPose, PaperPath
@@ -849,3 +850,111 @@ def test_vent_refuses_bad_arguments(section, kw, pattern):
     c = TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)))
     with pytest.raises(ValueError, match=pattern):
         c.set_vent(section, **kw)
+
+
+# ============================================================================ grip
+def test_grip_ramps_the_sections_bending_force_to_its_motor_moment_and_holds_it():
+    """set_grip(i, moment=m, ramp_s=T): the bending force goes linearly from the law's
+    value at t0 to m s (s the section's length in the q it is called with: the motor's
+    moment is then m, tau_k = m s) over T and stays; every other component is the law's.
+    A vent set afterwards ramps from the held value to zero."""
+    from octarm_mj.plant.mujoco.hardware import ctrl_from_tau
+
+    traj = HoldPose(tuple(pose(Q_REF, 2.2) + np.array([0.01, -0.01, 0.05])))
+    qd = np.array([0.01, -0.02, 0.03, 0.5, -0.4, 0.3])
+    plain = TaskSpaceController(P, Gains(), traj, u=2.2)
+    grip = TaskSpaceController(P, Gains(), traj, u=2.2)
+    grip.set_grip(2, moment=-1.5, ramp_s=0.5)
+    tau0 = plain.torque(1.0, Q_REF, qd)
+    for t, f in [(1.0, 1.0), (1.25, 0.5), (1.5, 0.0), (7.0, 0.0)]:
+        want = plain.torque(t, Q_REF, qd)
+        got = grip.torque(t, Q_REF, qd)
+        np.testing.assert_allclose(got[:5], want[:5], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[5], f * tau0[5] + (1 - f) * (-1.5 * Q_REF[2]), rtol=0, atol=1e-12)
+    assert ctrl_from_tau(Q_REF, got)[5] == pytest.approx(-1.5, abs=1e-12)  # the motor's moment
+    grip.set_vent(2, bend_s=1.0, axial_s=1.0)
+    grip.torque(8.0, Q_REF, qd)
+    np.testing.assert_allclose(grip.torque(8.5, Q_REF, qd)[5], 0.5 * (-1.5 * Q_REF[2]), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kw", "pattern"),
+    [
+        ({"section": 3, "moment": 1.0}, "section must be 0, 1, 2"),
+        ({"section": 2, "moment": np.nan}, "moment must be a finite number"),
+        ({"section": 2, "moment": 1.0, "ramp_s": 0.0}, "ramp_s must be > 0"),
+    ],
+)
+def test_grip_refuses_bad_arguments(kw, pattern):
+    c = TaskSpaceController(P, Gains(), HoldPose((0.7, 0.1, 0.0)))
+    with pytest.raises(ValueError, match=pattern):
+        c.set_grip(**kw)
+
+
+# ======================================================================= anti-windup
+def _integral(anti_windup: bool) -> TaskIntegral:
+    """K_I = 1000 1/s^3 under K_p = 400, K_v = 20 (the shift gain K_I / K_p = 2.5 1/s),
+    shift limit 1 m (never reached here)."""
+    return TaskIntegral(1000.0, 1.0, np.full(3, 400.0), np.full(3, 20.0), anti_windup=anti_windup)
+
+
+@pytest.mark.parametrize("anti_windup", [False, True])
+def test_integral_does_not_grow_while_the_motors_are_clipped(anti_windup):
+    """Conditional integration, by hand: z = (0.01, -0.01, 0.02) after 10 ms of the error
+    (1, -1, 2); then 10 ms of (1, 1, -1) with a motor clipped. With anti-windup the first
+    component (same sign as its z: it would grow) is held, the second and third (opposite
+    signs: they shrink) integrate; without it all three integrate. Unclipped again,
+    every component integrates."""
+    integ = _integral(anti_windup)
+    integ.update(0.0, np.zeros(3))
+    integ.update(0.01, np.array([1.0, -1.0, 2.0]))
+    np.testing.assert_allclose(integ.z, [0.01, -0.01, 0.02], rtol=1e-12)
+    integ.motors_clipped(True)
+    assert integ.clipped
+    integ.update(0.02, np.array([1.0, 1.0, -1.0]))
+    want = [0.01, 0.0, 0.01] if anti_windup else [0.02, 0.0, 0.01]
+    np.testing.assert_allclose(integ.z, want, rtol=1e-12, atol=1e-15)
+    integ.motors_clipped(False)
+    integ.update(0.03, np.array([1.0, 1.0, -1.0]))
+    np.testing.assert_allclose(integ.z, np.add(want, [0.01, 0.01, -0.01]), rtol=1e-12, atol=1e-15)
+
+
+def _saturating_mujoco_run(anti_windup: bool, *, compiled: bool):
+    """A MuJoCo arm (N = 4) told to hold its tip 0.3 m away with K_p = 400: every motor
+    command is far beyond its limit from the first step, and the integral (K_I = 1000)
+    sees that error for 0.1 s. ``compiled``: the package's trajectory (the compiled
+    stretches) or a Python one (the loop's own Python step)."""
+    import mujoco
+
+    from octarm_mj.plant.mujoco.hardware import qpos_from_q
+    from octarm_mj.plant.mujoco.loop import run_mujoco
+    from octarm_mj.plant.mujoco.mjcf import build_mjcf
+
+    model = mujoco.MjModel.from_xml_string(build_mjcf(P, 4, "arm"))
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_from_q(model, Q_REF, qpos=data.qpos)
+    mujoco.mj_forward(model, data)
+    far = HoldPose(tuple(np.asarray(pose(Q_REF, 3.0)) + np.array([-0.3, 0.3, 0.0])))
+    traj = far if compiled else (lambda t: far(t))
+    ctrl = TaskSpaceController(P, Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6), traj)
+    ctrl.set_integral(1000.0, limit=1.0, anti_windup=anti_windup)
+    log = run_mujoco(model, data, ctrl, duration=0.1, snr_db=None, seed=0)
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    return ctrl.integral, log, lo, hi
+
+
+def test_mujoco_loop_tells_the_integral_when_a_motor_is_clipped():
+    """The loop reports each step's clip to the integral, in the compiled stretches and
+    in its Python step alike (the same z from both, to round-off): the flag after the
+    last step says whether its command sat at a motor's limit, and with anti-windup the
+    position components of z (the far set point's error, clipped almost throughout)
+    gather under a fifth of what they gather without it."""
+    runs = {c: _saturating_mujoco_run(True, compiled=c) for c in (True, False)}
+    for integ, log, lo, hi in runs.values():
+        last = log.ctrl[-1]
+        assert integ.clipped == bool(np.any(np.isclose(last, lo) | np.isclose(last, hi)))
+        assert integ.clipped  # (this run ends clipped)
+    np.testing.assert_allclose(runs[True][0].z, runs[False][0].z, rtol=1e-9, atol=1e-12)
+    free = _saturating_mujoco_run(False, compiled=True)[0]
+    z = runs[True][0].z
+    assert np.all(np.abs(z[:2]) < 0.2 * np.abs(free.z[:2])), (z, free.z)

@@ -41,19 +41,13 @@ def test_goal_fields_apply_to_carry_only():
 
 
 @pytest.mark.episode
-@pytest.mark.xfail(
-    strict=True,
-    reason="known failure (README, limitations): with the arm inside its length limits the "
-    "vented release moves the object 7.6 mm and leaves it 11 mm off the goal",
-)
 @pytest.mark.parametrize("seed", [0, 1])
 def test_default_carry_places_the_object(seed):
-    """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo is to meet
+    """The default carry (R 35 mm from (0.52, -0.12) to (0.50, 0.06) m) on MuJoCo meets
     every criterion (placed within 1 cm of the goal, moved <= 5 mm in the release, ...) at
     these noise seeds, with the model's belief of the object's centre at the release
     within 5 mm of MuJoCo's and the release ending when the arm has let go, before its
-    4 s bound. With the limits holding it does not (at seed 0: placed 11.4 mm off, 7.6 mm
-    moved in the release, slip 3.6 mm)."""
+    4 s bound (at seed 0: placed 3.0 mm off, 2.9 mm moved in the release, slip 0.6 mm)."""
     from octarm_mj.scenarios import run_episode
 
     m = run_episode(EpisodeConfig(scenario="carry", seed=seed))

@@ -43,12 +43,10 @@ def test_default_grasp_meets_its_targets(grasp_metrics):
     # Inside the limits on the MuJoCo chain (stiff limits; measured 1.002x the tip
     # section's length limit, 0.85x its curvature limit).
     assert max(m["section_length_max_ratio"]) <= 1.02 and max(m["section_curvature_max_ratio"]) <= 1.02
-    # Known limitation: the tip section's moment sits at its motor limit for two thirds
-    # of the hold and grip tests (measured 67 % and 66 %), nowhere else; no other motor.
+    # Inside the motors' capacities: the hold's grip holds the tip motor at 90 % of its
+    # capacity, and no motor's command is clipped in any phase.
     by = m["saturation_share_by_phase"]
-    assert 0.5 < by["hold test"]["moment3"] < 0.8 and 0.5 < by["grip test"]["moment3"] < 0.8
-    assert by["wrap"]["moment3"] == 0.0 and by["approach"]["moment3"] == 0.0
-    assert all(by[p][a] == 0.0 for p in by for a in ("force1", "force2", "force3", "moment1", "moment2"))
+    assert all(v == 0.0 for p in by for v in by[p].values()), by
     assert m["warnings"] == {}
 
 
@@ -149,12 +147,6 @@ MISMATCH = {
     "snr_40dB": {"noise": NoiseSpec(40.0)},
     "segments_5": {"plant": PlantSpec(segments=5)},
 }
-_SLIPS_AT_40DB = pytest.mark.xfail(
-    strict=True,
-    reason="known failure (README, limitations): at 40 dB the hold lets the cylinder go "
-    "(the hold test moves it 214 mm); the planned grasp of the same cylinder holds it "
-    "within 8.9 mm but with a grip of 0.08 N",
-)
 
 
 def _passed_but_the_grip(m: dict) -> None:
@@ -165,9 +157,7 @@ def _passed_but_the_grip(m: dict) -> None:
 
 
 @pytest.mark.episode
-@pytest.mark.parametrize(
-    "case", [pytest.param(c, marks=_SLIPS_AT_40DB) if c == "snr_40dB" else c for c in MISMATCH]
-)
+@pytest.mark.parametrize("case", list(MISMATCH))
 def test_grasp_succeeds_under_mismatch(case):
     # (the grip test skipped here to save ~3 s per grasp: every other criterion holds)
     m = run_episode(EpisodeConfig(scenario="grasp", seed=0, grip_test=False, **MISMATCH[case]))

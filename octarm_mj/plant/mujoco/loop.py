@@ -309,6 +309,9 @@ class _Run:
             return qh
         self.tau = c.torque(t - self.t0_sim, io.qm, io.qdm)
         ctrl = io.actuate(self.tau)
+        integ = getattr(c, "integral", None)
+        if integ is not None:
+            integ.motors_clipped(io.clipped)
         if self.delay_steps:
             self.pending.append(ctrl.copy())
             ctrl = self.pending.pop(0)

@@ -53,10 +53,14 @@ def _sense(qpos, qvel, hq, sq, hd, sd, L0, noise, ratio, z, q, qd, qm, qdm):  # 
 @njit(cache=True)
 def _actuate(q, tau, lo, hi, c):  # pragma: no cover - compiled
     """Motor controls of tau at q (:func:`~octarm_mj.plant.mujoco.hardware.ctrl_kernel`),
-    clipped to [lo, hi]."""
+    clipped to [lo, hi]; returns whether any was clipped."""
     ctrl_kernel(q, tau, c)
+    clipped = False
     for i in range(c.shape[0]):
+        if c[i] < lo[i] or c[i] > hi[i]:
+            clipped = True
         c[i] = min(max(c[i], lo[i]), hi[i])
+    return clipped
 
 
 class PlantIO:
@@ -88,6 +92,7 @@ class PlantIO:
         self._k = 0
         self.q, self.qd, self.qm, self.qdm = (np.zeros(n) for _ in range(4))
         self.ctrl = np.zeros(n)
+        self.clipped = False  # whether the latest actuate clipped a motor
         self.tau_applied = np.zeros(n)
 
     def sense(self, data: mujoco.MjData) -> None:
@@ -144,7 +149,7 @@ class PlantIO:
         """
         if not all_finite(tau):
             raise ValueError(f"tau must be finite, got {np.asarray(tau).tolist()}")
-        _actuate(self.qm, tau, self.lo, self.hi, self.ctrl)
+        self.clipped = bool(_actuate(self.qm, tau, self.lo, self.hi, self.ctrl))
         return self.ctrl
 
     def applied(self, ctrl: np.ndarray) -> np.ndarray:

@@ -73,7 +73,8 @@ class IoArrays(NamedTuple):
     """The estimator's joint indices (hq, sq, hd, sd) and rest lengths, the noise (on,
     its ratio, the noise block z from row zk), the estimate and the measurement (q, qd,
     qm, qdm), the motors' ranges, the controls c, the applied torque and the observers'
-    states that are told it (size 1: none)."""
+    states that are told it, and the integral's state that is told whether a motor was
+    clipped (size 1: none)."""
 
     hq: np.ndarray
     sq: np.ndarray
@@ -94,6 +95,7 @@ class IoArrays(NamedTuple):
     tau_app: np.ndarray
     obs_state: np.ndarray
     ad_state: np.ndarray
+    int_state: np.ndarray
 
 
 class PoseArrays(NamedTuple):
@@ -196,10 +198,13 @@ def warned(warn, warn0):  # pragma: no cover - compiled
 @njit(cache=True)
 def actuate_row(io, mj, tau):  # pragma: no cover - compiled
     """The motors' controls for torque ``tau`` (n,) into MuJoCo's ctrl, and the torque
-    they apply told to the observers (their states' applied-torque entries)."""
+    they apply told to the observers (their states' applied-torque entries), whether a
+    motor was clipped told to the integral (its state's last entry)."""
     n = tau.shape[0]
     st = observer_slots(n)[5]
-    _actuate(io.qm, tau, io.lo, io.hi, io.c)
+    clipped = _actuate(io.qm, tau, io.lo, io.hi, io.c)
+    if io.int_state.shape[0] > 1:
+        io.int_state[io.int_state.shape[0] - 1] = 1.0 if clipped else 0.0
     for i in range(mj.act.shape[0]):
         mj.ctrl[mj.act[i]] = io.c[i]
     applied_kernel(io.qm, io.c, io.tau_app)

@@ -242,7 +242,7 @@ class Blocks:
         ioa = IoArrays(
             hq, sq, hd, sd, io._L0, io.noise, io._ratio, z, zk, io.q, io.qd, io.qm, io.qdm, io.lo, io.hi,
             io.ctrl, io.tau_applied, ob.state if ob is not None else _NONE,
-            ad.observer.state if ad is not None else _NONE,
+            ad.observer.state if ad is not None else _NONE, integ.state if integ is not None else _NONE,
         )  # fmt: skip
         args = (self.step, self._fstep, self.clock, hook.fn, hook.args, r, self.mj, ioa, self.pose, self.logs,
                 plan.args, self.out)  # fmt: skip

@@ -11,31 +11,38 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+import mujoco
 import numpy as np
 
-from octarm_mj.control.controller import Gains
+from octarm_mj.control.controller import Gains, TaskSpaceController
 from octarm_mj.model.kinematics import pose
 from octarm_mj.model.params import ArmParams
 from octarm_mj.planning.planner import WRAP_CURVATURE_CAP, GraspPlan, mid_arc_hug_radius
 from octarm_mj.planning.wrap import CURL_WEIGHTS
+from octarm_mj.plant.mujoco.hardware import arm_index
 from octarm_mj.plant.mujoco.mjcf import Cylinder, collision_radius
 from octarm_mj.scenarios.config import EpisodeConfig
 
 __all__ = [
     "CALIBRATION_TIMES", "GRASP_GAINS", "GraspTuning", "arm_radius", "capped_curl_gain", "design_grasp",
-    "planned_tuning",
+    "planned_tuning", "start_hold",
 ]  # fmt: skip
 
-# Kp = 400 with Kv = 20 (damping ratio 0.5: Kv above ~20 destabilizes the 1 kHz loop on
-# MuJoCo, and the grip's stiffness grows with Kp), K_N = 10; the same in every phase.
+# Kp = 400 with Kv = 20 (damping ratio 0.5), K_N = 10: the approach and the wrap (the hold
+# has its own Kp and Kv below). Much larger Kv destabilizes the 1 kHz loop on MuJoCo (40 in
+# the hold rang it at the control rate).
 GRASP_GAINS = Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6)
 
 
 # The hold and contact choices of every grasp (GraspTuning's defaults; planned_tuning
 # sets them too):
-# - the hold is stiffer: K_p = 800 (K_v = 20 unchanged; the held point's stiffness is K_p
-#   times its task-space inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time
-#   constant K_p / K_I of 0.4 s) on the held point's measured pose: neither the table's
+# - the hold is stiffer: K_p = 800 (the held point's stiffness is K_p times its task-space
+#   inertia, ~0.3 kg) with integral action (K_I = 2000 1/s^3, a time constant K_p / K_I of
+#   0.4 s) and K_v = 25: the loop s^3 + K_v s^2 + K_p s + K_I then has its oscillating pair
+#   at damping ratio 0.41 (0.32 with the approach's K_v = 20, where a push in the grip test
+#   rang the held point at 4 Hz until the object had moved 1 cm; K_v = 30 left too little
+#   margin at the 1 kHz rate against a model mass 20 % high), all on the held point's
+#   measured pose: neither the table's
 #   friction (keeping the object where a push left it) nor the arm's deformation within a
 #   section under load (unseen by the constant-curvature estimate) lets the point give way;
 #   the object's centre (the arm's measured shape) is fed back onto the held point's set
@@ -46,6 +53,14 @@ GRASP_GAINS = Gains(kp=(400.0,) * 3, kv=(20.0,) * 3, kn=(10.0,) * 6)
 #   first half second of a wrap and leave the error no way to close.
 PLANNED_HOLD_KP = 800.0
 PLANNED_HOLD_KI = 2000.0
+PLANNED_HOLD_KV = 25.0
+# - from the end of the wrap the tip section's bending motor is held at 90 % of its capacity
+#   (SectionGrip) instead of the squeeze the blocked curl's null-space loop sets, M P K_N
+#   (g - qd): that one scales with the model's mass matrix and ran the motor into its limit
+#   (for two thirds of the hold, its clipped command chattering against the object); the
+#   held moment grips the same with any model error and leaves the motor 10 % in reserve.
+PLANNED_GRIP_MOMENT_FRACTION = 0.9
+GRIP_RAMP_S = 0.3  # [s] the tip moment's ramp from the law's value to the grip's
 PLANNED_HOLD_CENTRE_GAIN = 2.0
 PLANNED_CONTACT_TASK_WEIGHTS = CURL_WEIGHTS
 
@@ -90,9 +105,14 @@ class GraspTuning:
             point's pose (:meth:`TaskSpaceController.set_integral`; 0 = off), the set
             point shifted by at most ``hold_ki_limit`` [m, m, rad]; with
             ``hold_ki_measured`` on the held point's measured (MuJoCo) pose, held where
-            it was at the end of the wrap (:class:`~octarm_mj.control.integral.TaskIntegral`).
-        hold_kp: from the end of the wrap, this Kp [1/s^2] on all three task axes (Kv and
-            K_N unchanged; None = the episode's gains throughout).
+            it was at the end of the wrap (:class:`~octarm_mj.control.integral.TaskIntegral`);
+            with ``hold_ki_anti_windup`` it does not grow while a motor is clipped.
+        hold_kp, hold_kv: from the end of the wrap, this Kp [1/s^2] and Kv [1/s] on all
+            three task axes (K_N unchanged; None = the episode's gain throughout).
+        grip_moment_fraction: from the end of the wrap, the tip section's bending motor
+            held at this fraction of its capacity, signed as the wrap
+            (:meth:`TaskSpaceController.set_grip`, reached over ``GRIP_RAMP_S``); None: the
+            law's moment (the squeeze the curl's null-space loop sets).
         calibrate: with the identification on, first identify the stiffness on a free
             move from rest to the start configuration (:mod:`octarm_mj.scenarios.calibration`)
             and start the grasp's identification from that estimate.
@@ -127,8 +147,11 @@ class GraspTuning:
     k_wrap: float | None = None
     hold_ki: float = PLANNED_HOLD_KI
     hold_kp: float | None = PLANNED_HOLD_KP
+    hold_kv: float | None = PLANNED_HOLD_KV
+    grip_moment_fraction: float | None = PLANNED_GRIP_MOMENT_FRACTION
     hold_ki_limit: tuple = (0.02, 0.02, 0.2)
     hold_ki_measured: bool = True
+    hold_ki_anti_windup: bool = False
     calibrate: bool = False
     hold_centre_gain: float = PLANNED_HOLD_CENTRE_GAIN
     contact_task_weights: tuple | None = PLANNED_CONTACT_TASK_WEIGHTS
@@ -216,9 +239,32 @@ def planned_tuning(tuning: GraspTuning, plan: GraspPlan, params: ArmParams, *, r
         k_wrap=plan.k_wrap,
         adapt_in_contact=PLANNED_ADAPT_IN_CONTACT,
         hold_kp=PLANNED_HOLD_KP,
+        hold_kv=PLANNED_HOLD_KV,
+        grip_moment_fraction=PLANNED_GRIP_MOMENT_FRACTION,
         hold_ki=PLANNED_HOLD_KI,
         calibrate=PLANNED_CALIBRATE,
         hold_ki_measured=True,
         hold_centre_gain=PLANNED_HOLD_CENTRE_GAIN,
         contact_task_weights=PLANNED_CONTACT_TASK_WEIGHTS,
     )
+
+
+def start_hold(ctrl: TaskSpaceController, tuning: GraspTuning, model: mujoco.MjModel) -> None:
+    """What the end of the wrap changes in the controller for the hold: the tip section's
+    grip moment (``grip_moment_fraction`` of its motor's capacity, read from ``model``'s
+    actuator range, signed as the wrap), the hold's K_p and K_v, and its integral action."""
+    if tuning.grip_moment_fraction is not None:
+        cap = float(model.actuator_ctrlrange[arm_index(model).act[5], 1])
+        ctrl.set_grip(2, moment=tuning.side * tuning.grip_moment_fraction * cap, ramp_s=GRIP_RAMP_S)
+    if tuning.hold_kp is not None or tuning.hold_kv is not None:
+        g = ctrl.gains
+        kp = g.kp if tuning.hold_kp is None else (tuning.hold_kp,) * 3
+        kv = g.kv if tuning.hold_kv is None else (tuning.hold_kv,) * 3
+        ctrl.set_gains(replace(g, kp=kp, kv=kv))
+    if tuning.hold_ki > 0:
+        ctrl.set_integral(
+            tuning.hold_ki,
+            limit=tuning.hold_ki_limit,
+            measured=tuning.hold_ki_measured,
+            anti_windup=tuning.hold_ki_anti_windup,
+        )

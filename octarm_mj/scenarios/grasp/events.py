@@ -22,7 +22,6 @@ of; the loop's compiled stretches and the steps taken here in Python run the sam
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Any
 
 import mujoco
@@ -49,7 +48,7 @@ from octarm_mj.scenarios.grasp.contact import (
     touching_points,
     wrap_gaps_deg,
 )
-from octarm_mj.scenarios.grasp.design import GraspTuning
+from octarm_mj.scenarios.grasp.design import GraspTuning, start_hold
 from octarm_mj.scenarios.grasp.events_compiled import (
     DUE_END_WRAP,
     DUE_GRIP_OVER,
@@ -320,12 +319,7 @@ class GraspEvents:
             sub.q_hold = qh.copy()
             hg = self.tuning.hold_gain
             sub.hold_gain = np.array([hg, hg, hg, hg, hg, 0.0])
-        if self.tuning.hold_kp is not None:
-            ctrl.set_gains(replace(ctrl.gains, kp=(self.tuning.hold_kp,) * 3))
-        if self.tuning.hold_ki > 0:
-            ctrl.set_integral(
-                self.tuning.hold_ki, limit=self.tuning.hold_ki_limit, measured=self.tuning.hold_ki_measured
-            )
+        start_hold(ctrl, self.tuning, model)
         self.hold_ref = center.copy()
         if self.tuning.hold_centre_gain > 0 and self.contact_u is not None:
             self._hold_path = ShiftedPath(ctrl.trajectory, HOLD_CENTRE_SHIFT_MAX)
