@@ -1,5 +1,6 @@
 """The checked-in test-seed sweeps (renders/reference/, those in SWEEPS) are results of
-this code; the older tables there are of the soft-limit plant (docs say which).
+this code; the older tables there are of earlier code (docs/test_seeds.md gives each
+one's commit).
 
 Each sweep's episode 0 is run again and compared with its row: the same outcome, wrap
 and hold (a carry: placement). MuJoCo and numba are deterministic on one machine, so the same code and the
@@ -23,9 +24,9 @@ REF = Path(__file__).resolve().parents[2] / "renders" / "reference"
 
 # (file stem, scenario, design, episodes drawn, design seed)
 SWEEPS = [
-    ("sweep200_mismatch_seed507079", "grasp", "mismatch", 200, 507079),
-    ("sweep200_objects_seed604589", "grasp", "objects", 200, 604589),
-    ("sweep100_carry_seed225792", "carry", "carry", 100, 225792),
+    ("sweep200_mismatch_seed487684", "grasp", "mismatch", 200, 487684),
+    ("sweep200_objects_seed399642", "grasp", "objects", 200, 399642),
+    ("sweep100_carry_seed620050", "carry", "carry", 100, 620050),
 ]
 
 
