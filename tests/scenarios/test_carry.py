@@ -47,7 +47,7 @@ def test_default_carry_places_the_object(seed):
     every criterion (placed within 1 cm of the goal, moved <= 5 mm in the release, ...) at
     these noise seeds, with the model's belief of the object's centre at the release
     within 5 mm of MuJoCo's and the release ending when the arm has let go, before its
-    4 s bound (at seed 0: placed 3.0 mm off, 2.9 mm moved in the release, slip 0.6 mm)."""
+    4 s bound (at seed 0: placed 2.2 mm off, 1.7 mm moved in the release, slip 0.6 mm)."""
     from octarm_mj.scenarios import run_episode
 
     m = run_episode(EpisodeConfig(scenario="carry", seed=seed))

@@ -29,18 +29,18 @@ def test_default_grasp_meets_its_targets(grasp_metrics):
     assert all(c["passed"] for c in m["criteria"].values()), m["criteria"]
     assert m["contact_time_s"] is not None and 2.0 <= m["contact_u"] <= 2.3
     assert m["wrap_angle_deg"] >= 180.0  # a planar grasp of a free object needs > 180 deg
-    # Under the pushes the force-carrying wrap dips below 180 deg (measured 169 deg) while
-    # the geometric one stays above it: not a criterion, watched here.
-    assert 160.0 <= m["wrap_angle_min_during_hold_deg"] <= m["wrap_angle_deg"]
+    # Under the hold test's pushes the force-carrying wrap stays above 180 deg (measured
+    # 228 deg, the grip's moment holding it): not a criterion, watched here.
+    assert 180.0 <= m["wrap_angle_min_during_hold_deg"] <= m["wrap_angle_deg"]
     # the geometric wrap (touching within 1 mm) includes gaps that carry no force
     assert m["wrap_touch_deg"] >= m["wrap_angle_deg"]
-    assert m["hold_test_max_displacement_m"] <= 0.005  # measured 2.3 mm
+    assert m["hold_test_max_displacement_m"] <= 0.005  # measured 2.5 mm
     assert m["hold_test_arm_force_N"] == pytest.approx(0.25 * m["table_friction_limit_N"])
     assert m["slide_without_arm_m"] > 0.05  # the same push slides a free cylinder away
     assert m["max_penetration_m"] <= 0.002  # the arm penetrates the cylinder <= 2 mm
     # The grip: every direction holds the test's 3 N cap beyond friction, 3x the weight.
     assert m["grip_min_net_force_N"] >= 2 * m["cylinder"]["mass"] * 9.81
-    # Inside the limits on the MuJoCo chain (stiff limits; measured 1.002x the tip
+    # Inside the limits on the MuJoCo chain (stiff limits; measured 1.003x the tip
     # section's length limit, 0.85x its curvature limit).
     assert max(m["section_length_max_ratio"]) <= 1.02 and max(m["section_curvature_max_ratio"]) <= 1.02
     # Inside the motors' capacities: the hold's grip holds the tip motor at 90 % of its
