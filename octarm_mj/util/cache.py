@@ -14,17 +14,32 @@ error). So where the package's sources differ from those the caches beside them 
 built from (:func:`purge_stale_kernels`: the paths, sizes and modification times of the
 modules that define kernels), every
 cached kernel of the package is deleted first and compiles again.
+
+That check alone cannot see a process that was started before an edit and compiles a
+kernel after it (a sweep's worker, say, on its first call): numba stamps what it saves with
+the module file as it is then, so the old code would be read as the new. Where the package's
+``__pycache__`` can be written and ``NUMBA_CACHE_DIR`` is not the user's own, numba's cache
+folder is therefore one per signature of the sources (:func:`choose_cache_dir`,
+``__pycache__/numba/<signature>``), set before numba is imported and handed on to child
+processes as the one this module chose (:data:`AUTO_ENV`), which choose again: a process
+only ever reads and writes the kernels of the sources it imported.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import tempfile
 
-__all__ = ["FALLBACK_CACHE_DIR", "STAMP", "cache_dir_needed", "purge_stale_kernels"]
+__all__ = [
+    "AUTO_ENV", "FALLBACK_CACHE_DIR", "KEEP_SIGNATURES", "STAMP", "cache_dir_needed", "choose_cache_dir",
+    "purge_stale_kernels",
+]  # fmt: skip
 
 STAMP = "octarm_mj_sources.stamp"  # in the package's __pycache__: the sources' signature
+AUTO_ENV = "OCTARM_MJ_NUMBA_CACHE_DIR"  # the NUMBA_CACHE_DIR this module chose (not the user's)
+KEEP_SIGNATURES = 8  # per-signature cache folders kept (the most recently used)
 
 
 def _writable(path: str) -> bool:
@@ -106,5 +121,34 @@ def purge_stale_kernels(package_dir: str) -> int:
     return n
 
 
-if not os.environ.get("NUMBA_CACHE_DIR"):
-    purge_stale_kernels(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+def choose_cache_dir(package_dir: str, environ: os._Environ | dict = os.environ) -> str | None:
+    """Set ``NUMBA_CACHE_DIR`` (and :data:`AUTO_ENV`) in ``environ`` to the package's
+    folder for the present sources' signature, ``__pycache__/numba/<signature>``, and
+    return it; None (``environ`` unchanged) where ``NUMBA_CACHE_DIR`` is the user's own or
+    the package's ``__pycache__`` cannot be written. Of the other signatures' folders the
+    :data:`KEEP_SIGNATURES` - 1 most recently modified are kept, the rest deleted."""
+    given = environ.get("NUMBA_CACHE_DIR")
+    if given and environ.get(AUTO_ENV) != given:
+        return None
+    cache = os.path.join(package_dir, "__pycache__")
+    if not _writable(cache):
+        return None
+    root = os.path.join(cache, "numba")
+    path = os.path.join(root, _signature(package_dir)[:16])
+    os.makedirs(path, exist_ok=True)
+    os.utime(path)
+    others = sorted(
+        (e for e in os.scandir(root) if e.is_dir() and e.path != path),
+        key=lambda e: e.stat().st_mtime,
+        reverse=True,
+    )
+    for e in others[KEEP_SIGNATURES - 1 :]:
+        shutil.rmtree(e.path, ignore_errors=True)
+    environ["NUMBA_CACHE_DIR"] = environ[AUTO_ENV] = path
+    return path
+
+
+_PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if not os.environ.get("NUMBA_CACHE_DIR") or os.environ.get(AUTO_ENV) == os.environ.get("NUMBA_CACHE_DIR"):
+    purge_stale_kernels(_PACKAGE)  # (kernels numba cached beside their modules)
+    choose_cache_dir(_PACKAGE)
