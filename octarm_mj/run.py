@@ -2,6 +2,6 @@
 
 if __name__ == "__main__":
     from octarm_mj.cli.run import main
-    from octarm_mj.util.interrupt import quiet_exit
+    from octarm_mj.util.interrupt import quiet_main
 
-    quiet_exit(main())
+    quiet_main(main)

@@ -235,7 +235,7 @@ def _precompile(cfg: Any, *, say: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from octarm_mj.util import outputs
-    from octarm_mj.util.interrupt import exit_code, interruptible, signals_held
+    from octarm_mj.util.interrupt import exit_code, interruptible, run_held
 
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -253,10 +253,8 @@ def main(argv: list[str] | None = None) -> int:
             code = _run(ap, args, cfg, out)
     except KeyboardInterrupt:  # while its outcome was printed: the outputs are complete
         late.append(exit_code() - 128)
-    finally:
-        with signals_held() as held:  # (a signal now would cut the manifest short)
-            outputs.finish(out)  # the manifest of what this run wrote; the lock released
-    late += held
+    finally:  # the manifest of what this run wrote, the lock released: never cut short
+        late += run_held(lambda: outputs.finish(out))
     if late:
         print(f"interrupted (signal {late[0]}) after the run; its outputs are complete")
         return 128 + late[0]
@@ -332,6 +330,6 @@ def _run(ap: Any, args: Any, cfg: Any, out: str) -> int:
 
 
 if __name__ == "__main__":
-    from octarm_mj.util.interrupt import quiet_exit
+    from octarm_mj.util.interrupt import quiet_main
 
-    quiet_exit(main())
+    quiet_main(main)

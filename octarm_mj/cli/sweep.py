@@ -160,6 +160,6 @@ def _design(a: Any) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    from octarm_mj.util.interrupt import quiet_exit
+    from octarm_mj.util.interrupt import quiet_main
 
-    quiet_exit(main())
+    quiet_main(main)

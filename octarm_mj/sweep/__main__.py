@@ -1,6 +1,6 @@
 """``python -m octarm_mj.sweep``: :func:`octarm_mj.cli.sweep.main`."""
 
 from octarm_mj.cli.sweep import main
-from octarm_mj.util.interrupt import quiet_exit
+from octarm_mj.util.interrupt import quiet_main
 
-quiet_exit(main())
+quiet_main(main)

@@ -16,10 +16,11 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 __all__ = [
-    "interruptible", "last_signal", "exit_code", "sigint_ignored", "signals_held", "quiet_exit", "wall_limit",
+    "interruptible", "last_signal", "exit_code", "sigint_ignored", "signals_held", "quiet_exit", "quiet_main",
+    "run_held", "wall_limit",
     "past_wall_limit",
 ]  # fmt: skip
 
@@ -114,6 +115,33 @@ def signals_held() -> Iterator[list[int]]:
             signal.sigwait({s})
             got.append(int(s))
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def run_held(fn: Callable[[], object]) -> list[int]:
+    """``fn()`` with SIGINT and SIGTERM held (:func:`signals_held`); returns the signals
+    that arrived, as numbers. A signal that lands in the instant before they are held
+    (Python's default handler restored, the block not yet entered) is noted too and the
+    block entered again, so ``fn`` runs once, whole, whatever arrives."""
+    got: list[int] = []
+    while True:
+        try:
+            with signals_held() as held:
+                fn()
+        except KeyboardInterrupt:
+            got.append(exit_code() - 128)
+            continue
+        return got + held
+
+
+def quiet_main(main: Callable[[], int]) -> None:
+    """A command line's ``__main__``: exit with ``main()``'s code; a SIGINT that escapes
+    ``main`` after its outputs are complete exits with 128 + the signal, one that arrives
+    later (the interpreter's own shutdown) is ignored (:func:`quiet_exit`); no traceback."""
+    try:
+        code = main()
+    except KeyboardInterrupt:
+        code = exit_code()
+    quiet_exit(code)
 
 
 def quiet_exit(code: int) -> None:
