@@ -113,7 +113,6 @@ class TaskIntegral:
         self.state = np.zeros(self._slots[5])
         self.state[self._slots[0]] = np.nan
         self.measured = bool(measured)
-        self.anti_windup = bool(anti_windup)
 
     def __setattr__(self, name: str, value: Any) -> None:
         refuse_rebinding(self, name, frozenset(("params", "state", "m")))
@@ -140,6 +139,11 @@ class TaskIntegral:
     def shift(self) -> np.ndarray:
         """The set-point shift K_p^-1 K_I z (m,) [m, m, rad]."""
         return self.params[0 : self.m] * self.state[0 : self.m]
+
+    @property
+    def anti_windup(self) -> bool:
+        """Whether z is kept from growing while the motors are clipped (``params``' flag)."""
+        return bool(self.params[2 * self.m])
 
     @property
     def clipped(self) -> bool:

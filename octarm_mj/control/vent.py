@@ -46,7 +46,62 @@ def vent_kernel(p, s, t, q, tau):  # pragma: no cover - compiled
         tau[i] = min(1.0, max(0.0, 1.0 - (dt - p[2]) / p[1])) * s[1]
 
 
-class SectionVent:
+class _SectionOverride:
+    """What a vent and a grip share: the section (validated against ``dims``), the
+    kernel's parameters (:meth:`_pack`) and state, the time of the first :meth:`apply`."""
+
+    _FIXED: frozenset = frozenset(("section", "params", "state"))
+    params: np.ndarray
+
+    def __init__(self, section: int, dims: ArmDims) -> None:
+        if isinstance(section, bool) or section not in range(dims.sections):
+            choices = ", ".join(str(i) for i in range(dims.sections))
+            raise ValueError(f"section must be {choices} or None, got {section!r}")
+        self.section = int(section)
+        # [t0 (NaN: not started), axial force at t0, bending forces at t0]
+        self.state = np.zeros(2 + len(dims.bending[self.section]))
+        self.state[0] = np.nan
+
+    def _pack(
+        self,
+        dims: ArmDims,
+        *,
+        bend_s: float,
+        axial_s: float,
+        axial_after_s: float,
+        target: float,
+        axial_ramp: bool,
+        from_moment: float | None,
+    ) -> None:
+        """The kernel's parameters (:func:`vent_kernel`)."""
+        self.params = np.array(
+            [bend_s, axial_s, axial_after_s, dims.axial[self.section], target, 1.0 if axial_ramp else 0.0,
+             np.nan if from_moment is None else from_moment, *dims.bending[self.section]],
+            float,
+        )  # fmt: skip
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        refuse_rebinding(self, name, self._FIXED)
+        object.__setattr__(self, name, value)
+
+    @property
+    def t0(self) -> float | None:
+        """The time of the first :meth:`apply` [s], or None."""
+        return None if np.isnan(self.state[0]) else float(self.state[0])
+
+    def apply(self, t: float, q: np.ndarray, tau: np.ndarray) -> None:
+        """Overwrite the section's entries of tau (n,) in place for time t [s] at q (n,)."""
+        vent_kernel(self.params, self.state, float(t), np.ascontiguousarray(q, float), tau)
+
+
+def _finite_number(name: str, v: object) -> float:
+    """``v`` as a float; ValueError naming ``name`` unless it is a finite number."""
+    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+    return float(v)
+
+
+class SectionVent(_SectionOverride):
     """Let a section go limp, as a pneumatic section does when it is vented.
 
     From the first :meth:`apply` (time t0), the bending moment [N m^2] of ``section``
@@ -65,6 +120,8 @@ class SectionVent:
             dims: the arm's dimensions.
     """
 
+    _FIXED = _SectionOverride._FIXED | {"bend_s", "axial_s", "axial_after_s"}
+
     def __init__(
         self,
         section: int,
@@ -75,9 +132,7 @@ class SectionVent:
         from_moment: float | None = None,
         dims: ArmDims = PLANAR,
     ) -> None:
-        if isinstance(section, bool) or section not in range(dims.sections):
-            choices = ", ".join(str(i) for i in range(dims.sections))
-            raise ValueError(f"section must be {choices} or None, got {section!r}")
+        super().__init__(section, dims)
         after = bend_s if axial_after_s is None else axial_after_s
         for name, v, zero_ok in (
             ("bend_s", bend_s, False),
@@ -86,39 +141,20 @@ class SectionVent:
         ):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 or (zero_ok and v == 0))):
                 raise ValueError(f"{name} must be {'>= 0' if zero_ok else '> 0'} [s], got {v!r}")
-        self.section = int(section)
+        start = None if from_moment is None else _finite_number("from_moment", from_moment)
         self.bend_s, self.axial_s, self.axial_after_s = float(bend_s), float(axial_s), float(after)
-        bend = dims.bending[self.section]
-        self.params = np.array(
-            [self.bend_s, self.axial_s, self.axial_after_s, dims.axial[self.section], 0.0, 1.0,
-             np.nan if from_moment is None else float(from_moment), *bend],
-            float,
+        self._pack(
+            dims, bend_s=self.bend_s, axial_s=self.axial_s, axial_after_s=self.axial_after_s, target=0.0,
+            axial_ramp=True, from_moment=start,
         )  # fmt: skip
-        self.state = np.zeros(2 + len(bend))  # [t0, axial force, bending moments at t0]
-        self.state[0] = np.nan
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        refuse_rebinding(
-            self, name, frozenset(("section", "bend_s", "axial_s", "axial_after_s", "params", "state"))
-        )
-        object.__setattr__(self, name, value)
-
-    @property
-    def t0(self) -> float | None:
-        """The time of the first :meth:`apply` [s], or None."""
-        return None if np.isnan(self.state[0]) else float(self.state[0])
 
     @property
     def tau0(self) -> np.ndarray:
         """(axial force [N], bending moment(s) [N m^2]) at t0."""
         return self.state[1:].copy()
 
-    def apply(self, t: float, q: np.ndarray, tau: np.ndarray) -> None:
-        """Overwrite the section's entries of tau (n,) in place for time t [s] at q (n,)."""
-        vent_kernel(self.params, self.state, float(t), np.ascontiguousarray(q, float), tau)
 
-
-class SectionGrip:
+class SectionGrip(_SectionOverride):
     """Hold a planar section's bending motor at a set moment: a grip of stated force.
 
     From the first :meth:`apply` (time t0) the section's bending force goes linearly from
@@ -135,35 +171,17 @@ class SectionGrip:
             coordinate per section).
     """
 
+    _FIXED = _SectionOverride._FIXED | {"moment", "ramp_s"}
+
     def __init__(self, section: int, *, moment: float, ramp_s: float, dims: ArmDims = PLANAR) -> None:
-        if isinstance(section, bool) or section not in range(dims.sections):
-            choices = ", ".join(str(i) for i in range(dims.sections))
-            raise ValueError(f"section must be {choices}, got {section!r}")
-        if len(dims.bending[section]) != 1:
+        super().__init__(section, dims)
+        if len(dims.bending[self.section]) != 1:
             raise ValueError("SectionGrip needs one bending coordinate per section (a planar arm)")
-        for name, v in (("moment", moment), ("ramp_s", ramp_s)):
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
-        if ramp_s <= 0:
+        self.moment = _finite_number("moment", moment)
+        self.ramp_s = _finite_number("ramp_s", ramp_s)
+        if self.ramp_s <= 0:
             raise ValueError(f"ramp_s must be > 0 [s], got {ramp_s!r}")
-        self.section, self.moment, self.ramp_s = int(section), float(moment), float(ramp_s)
-        self.params = np.array(
-            [self.ramp_s, 1.0, 0.0, dims.axial[self.section], self.moment, 0.0, np.nan,
-             *dims.bending[self.section]],
-            float,
+        self._pack(
+            dims, bend_s=self.ramp_s, axial_s=1.0, axial_after_s=0.0, target=self.moment, axial_ramp=False,
+            from_moment=None,
         )  # fmt: skip
-        self.state = np.zeros(3)  # [t0, axial force at t0 (unused), bending force at t0]
-        self.state[0] = np.nan
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        refuse_rebinding(self, name, frozenset(("section", "moment", "ramp_s", "params", "state")))
-        object.__setattr__(self, name, value)
-
-    @property
-    def t0(self) -> float | None:
-        """The time of the first :meth:`apply` [s], or None."""
-        return None if np.isnan(self.state[0]) else float(self.state[0])
-
-    def apply(self, t: float, q: np.ndarray, tau: np.ndarray) -> None:
-        """Overwrite the section's bending entry of tau (n,) in place for time t [s] at q (n,)."""
-        vent_kernel(self.params, self.state, float(t), np.ascontiguousarray(q, float), tau)

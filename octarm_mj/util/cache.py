@@ -87,15 +87,16 @@ def _signature(package_dir: str) -> str:
     return h.hexdigest()
 
 
-def purge_stale_kernels(package_dir: str) -> int:
+def purge_stale_kernels(package_dir: str, sig: str | None = None) -> int:
     """Delete the package's cached kernels (``*.nbi``, ``*.nbc`` in its ``__pycache__``
     folders) where its sources changed since they were stamped; returns how many files
-    were deleted. Does nothing where the package's ``__pycache__`` cannot be written."""
+    were deleted. Does nothing where the package's ``__pycache__`` cannot be written.
+    ``sig``: the sources' signature, if already computed."""
     cache = os.path.join(package_dir, "__pycache__")
     if not _writable(cache):
         return 0
     stamp = os.path.join(cache, STAMP)
-    sig = _signature(package_dir)
+    sig = _signature(package_dir) if sig is None else sig
     try:
         with open(stamp) as f:
             if f.read() == sig:
@@ -121,20 +122,28 @@ def purge_stale_kernels(package_dir: str) -> int:
     return n
 
 
-def choose_cache_dir(package_dir: str, environ: os._Environ | dict = os.environ) -> str | None:
+def _cache_dir_is_ours(environ: os._Environ | dict) -> bool:
+    """Whether ``NUMBA_CACHE_DIR`` is unset or the one this module chose (:data:`AUTO_ENV`)."""
+    given = environ.get("NUMBA_CACHE_DIR")
+    return not given or environ.get(AUTO_ENV) == given
+
+
+def choose_cache_dir(
+    package_dir: str, environ: os._Environ | dict = os.environ, sig: str | None = None
+) -> str | None:
     """Set ``NUMBA_CACHE_DIR`` (and :data:`AUTO_ENV`) in ``environ`` to the package's
     folder for the present sources' signature, ``__pycache__/numba/<signature>``, and
     return it; None (``environ`` unchanged) where ``NUMBA_CACHE_DIR`` is the user's own or
     the package's ``__pycache__`` cannot be written. Of the other signatures' folders the
-    :data:`KEEP_SIGNATURES` - 1 most recently modified are kept, the rest deleted."""
-    given = environ.get("NUMBA_CACHE_DIR")
-    if given and environ.get(AUTO_ENV) != given:
+    :data:`KEEP_SIGNATURES` - 1 most recently modified are kept, the rest deleted.
+    ``sig``: the sources' signature, if already computed."""
+    if not _cache_dir_is_ours(environ):
         return None
     cache = os.path.join(package_dir, "__pycache__")
     if not _writable(cache):
         return None
     root = os.path.join(cache, "numba")
-    path = os.path.join(root, _signature(package_dir)[:16])
+    path = os.path.join(root, (_signature(package_dir) if sig is None else sig)[:16])
     os.makedirs(path, exist_ok=True)
     os.utime(path)
     others = sorted(
@@ -149,6 +158,7 @@ def choose_cache_dir(package_dir: str, environ: os._Environ | dict = os.environ)
 
 
 _PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if not os.environ.get("NUMBA_CACHE_DIR") or os.environ.get(AUTO_ENV) == os.environ.get("NUMBA_CACHE_DIR"):
-    purge_stale_kernels(_PACKAGE)  # (kernels numba cached beside their modules)
-    choose_cache_dir(_PACKAGE)
+if _cache_dir_is_ours(os.environ) and _writable(os.path.join(_PACKAGE, "__pycache__")):
+    _SIG = _signature(_PACKAGE)  # (read once: every kernel module's path, size and time)
+    purge_stale_kernels(_PACKAGE, _SIG)  # (kernels numba cached beside their modules)
+    choose_cache_dir(_PACKAGE, os.environ, _SIG)

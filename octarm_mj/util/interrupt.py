@@ -123,11 +123,14 @@ def run_held(fn: Callable[[], object]) -> list[int]:
     (Python's default handler restored, the block not yet entered) is noted too and the
     block entered again, so ``fn`` runs once, whole, whatever arrives."""
     got: list[int] = []
+    done = False
     while True:
         try:
             with signals_held() as held:
-                fn()
-        except KeyboardInterrupt:
+                if not done:
+                    fn()
+                    done = True
+        except KeyboardInterrupt:  # (before the hold, or just after it: fn is not run twice)
             got.append(exit_code() - 128)
             continue
         return got + held
